@@ -1,0 +1,23 @@
+//! Flight-dynamics core: 6-DoF rigid body, ISA atmosphere, wind and turbulence, aircraft
+//! data, trim and the inner-loop autopilot.
+
+pub mod aero;
+pub mod aircraft;
+pub mod atmosphere;
+pub mod autopilot;
+pub mod geo;
+pub mod rigid_body;
+pub mod sim;
+pub mod trim;
+pub mod units;
+pub mod wind;
+
+pub use aero::{AirData, Controls};
+pub use aircraft::{Aircraft, AircraftError};
+pub use atmosphere::Atmosphere;
+pub use autopilot::{wrap_pi, Autopilot, AutopilotConfig};
+pub use geo::{Geodetic, NedOrigin};
+pub use rigid_body::RigidBodyState;
+pub use sim::{FlightState, SimConfig, Simulation};
+pub use trim::{trim_glide, GlideTrim};
+pub use wind::{TurbulenceConfig, WindConfig};

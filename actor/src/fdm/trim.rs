@@ -1,0 +1,91 @@
+//! Trim: the steady, wings-level, engine-off glide at a given airspeed.
+
+use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+
+use super::aero::{aero_loads, AirData, Controls};
+use super::aircraft::Aircraft;
+use super::atmosphere::{cas_to_tas, Atmosphere};
+use super::units::G0;
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GlideTrim {
+    pub alpha_rad: f64,
+    pub elevator_rad: f64,
+    /// Flight-path angle relative to the air mass (negative: descending).
+    pub gamma_rad: f64,
+    pub tas_mps: f64,
+}
+
+impl GlideTrim {
+    pub fn pitch_rad(&self) -> f64 {
+        self.gamma_rad + self.alpha_rad
+    }
+    /// Still-air glide ratio, horizontal distance per height lost.
+    pub fn glide_ratio(&self) -> f64 {
+        -1.0 / self.gamma_rad.tan()
+    }
+    /// Still-air sink rate, m/s (positive down).
+    pub fn sink_rate_mps(&self) -> f64 {
+        -self.tas_mps * self.gamma_rad.sin()
+    }
+    /// Air-relative body velocity.
+    pub fn air_velocity_body(&self) -> Vector3<f64> {
+        Vector3::new(self.tas_mps * self.alpha_rad.cos(), 0.0, self.tas_mps * self.alpha_rad.sin())
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+#[error("no steady glide at {cas_mps:.1} m/s CAS and {altitude_m:.0} m: {reason}")]
+pub struct TrimError {
+    pub cas_mps: f64,
+    pub altitude_m: f64,
+    pub reason: &'static str,
+}
+
+/// Solve for (α, δe, γ) such that the body accelerations and pitch acceleration vanish in a
+/// wings-level glide at calibrated airspeed `cas_mps`. Newton's method with a
+/// finite-difference Jacobian on the real force model, so the trim matches what the
+/// simulator flies.
+pub fn trim_glide(ac: &Aircraft, atm: &Atmosphere, altitude_m: f64, cas_mps: f64) -> Result<GlideTrim, TrimError> {
+    let err = |reason| TrimError { cas_mps, altitude_m, reason };
+    if !(cas_mps.is_finite() && cas_mps > 5.0) {
+        return Err(err("airspeed must be a finite number above 5 m/s"));
+    }
+    let air = atm.at(altitude_m);
+    let tas = cas_to_tas(cas_mps, &air);
+    let residual = |x: &Vector3<f64>| -> Vector3<f64> {
+        let (alpha, de, gamma) = (x[0], x[1], x[2]);
+        let v_air = Vector3::new(tas * alpha.cos(), 0.0, tas * alpha.sin());
+        let ad = AirData::from_air_velocity(&v_air, air.density_kg_m3);
+        let loads = aero_loads(ac, &ad, &Vector3::zeros(), &Controls { elevator: de, ..Default::default() });
+        let att = UnitQuaternion::from_euler_angles(0.0, gamma + alpha, 0.0);
+        let g_body = att.inverse_transform_vector(&Vector3::new(0.0, 0.0, G0));
+        let acc = loads.force / ac.mass_kg + g_body;
+        let qdot = (ac.inertia_inv * loads.moment).y;
+        Vector3::new(acc.x, acc.z, qdot)
+    };
+    let mut x = Vector3::new(0.08, 0.0, -0.1);
+    for _ in 0..50 {
+        let r = residual(&x);
+        if r.norm() < 1e-10 {
+            let trim = GlideTrim { alpha_rad: x[0], elevator_rad: x[1], gamma_rad: x[2], tas_mps: tas };
+            let (lo, hi) = ac.limits.elevator;
+            if !(lo..=hi).contains(&trim.elevator_rad) {
+                return Err(err("trim elevator is beyond its travel"));
+            }
+            return Ok(trim);
+        }
+        let mut jac = Matrix3::zeros();
+        for j in 0..3 {
+            let mut xp = x;
+            xp[j] += 1e-6;
+            jac.set_column(j, &((residual(&xp) - r) / 1e-6));
+        }
+        let dx = jac.lu().solve(&(-r)).ok_or_else(|| err("singular trim Jacobian"))?;
+        x += dx;
+        if !x.iter().all(|v| v.is_finite()) {
+            break;
+        }
+    }
+    Err(err("Newton iteration did not converge"))
+}

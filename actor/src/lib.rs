@@ -1,0 +1,9 @@
+//! Glidepath actor: the simulators and environments an actor process runs.
+//!
+//! - [`fdm`]: flight-dynamics core (6-DoF, atmosphere, wind, aircraft data, autopilot).
+//! - [`env`]: the Gymnasium-style environment interface, the glide guidance environments
+//!   of paper 004, and the vectorised runner.
+//! - [`guidance`]: the classical (non-learning) baseline guidance.
+//! - [`record`]: MCAP episode recording.
+
+pub mod fdm;

@@ -1,0 +1,1 @@
+//! Cross-crate validation tests live beside this file, one target per subject.
