@@ -1,0 +1,124 @@
+//! Validation of the flight-dynamics core against physics and published C172P figures.
+
+use std::sync::Arc;
+
+use glidepath_actor::fdm::units::{FT_TO_M, G0, KT_TO_MPS};
+use glidepath_actor::fdm::{
+    sim::state_in_wind, trim_glide, wrap_pi, Aircraft, Atmosphere, Autopilot, AutopilotConfig, FlightState,
+    GlideTrim, SimConfig, Simulation, WindConfig,
+};
+use nalgebra::{UnitQuaternion, Vector3};
+
+const ALT: f64 = 3000.0 * FT_TO_M;
+
+fn glide_sim(wind: WindConfig, heading: f64, config: SimConfig) -> (Simulation, Autopilot, GlideTrim) {
+    let ac = Arc::new(Aircraft::c172p());
+    let ap_cfg = AutopilotConfig::default();
+    let trim = trim_glide(&ac, &config.atmosphere, ALT, ap_cfg.target_ias_mps()).expect("trim");
+    let att = UnitQuaternion::from_euler_angles(0.0, trim.pitch_rad(), heading);
+    let state = state_in_wind(Vector3::new(0.0, 0.0, -ALT), att, trim.air_velocity_body(), Vector3::zeros(), &wind);
+    let mut sim = Simulation::new(ac, config, wind, state);
+    sim.set_controls(glidepath_actor::fdm::Controls { elevator: trim.elevator_rad, ..Default::default() });
+    (sim, Autopilot::new(ap_cfg, &trim), trim)
+}
+
+/// Fly with the autopilot for `seconds`, returning every flight state.
+fn fly(sim: &mut Simulation, ap: &mut Autopilot, heading_cmd: impl Fn(&FlightState) -> f64, seconds: f64) -> Vec<FlightState> {
+    let n = (seconds / sim.dt()).round() as usize;
+    let mut out = Vec::with_capacity(n);
+    for _ in 0..n {
+        let fs = sim.flight_state();
+        let c = ap.update(&fs, heading_cmd(&fs), sim.dt());
+        sim.set_controls(c);
+        sim.step();
+        out.push(sim.flight_state());
+    }
+    out
+}
+
+/// Published reference: Cessna 172P POH, §3 Emergency Procedures (best glide 65 KIAS,
+/// flaps up) and §5 Figure 5-11 "Maximum Glide" (≈ 1.5 NM per 1000 ft, i.e. 9.1:1,
+/// propeller windmilling, zero wind). Sink rate follows: 65 KIAS ≈ 110 ft/s TAS at
+/// 3000 ft / 9.1 ≈ 12 ft/s ≈ 720 ft/min. Tolerance ±12 % on the ratio and ±15 % on the sink
+/// rate: the JSBSim coefficients reproduce the POH within that, not better.
+#[test]
+fn engine_off_glide_at_65_kias_matches_the_poh() {
+    let ac = Aircraft::c172p();
+    let trim = trim_glide(&ac, &Atmosphere::default(), ALT, 65.0 * KT_TO_MPS).unwrap();
+    let ratio = trim.glide_ratio();
+    let sink_fpm = trim.sink_rate_mps() / FT_TO_M * 60.0;
+    assert!((ratio - 9.1).abs() / 9.1 < 0.12, "trim glide ratio {ratio:.2}");
+    assert!((sink_fpm - 720.0).abs() / 720.0 < 0.15, "trim sink rate {sink_fpm:.0} ft/min");
+
+    // The simulator, flown by the autopilot, settles on the same glide.
+    let (mut sim, mut ap, _) = glide_sim(WindConfig::calm(), 0.0, SimConfig::default());
+    let track = fly(&mut sim, &mut ap, |_| 0.0, 90.0);
+    let (a, b) = (&track[track.len() / 3], track.last().unwrap());
+    let dist = (b.pos_ned - a.pos_ned).xy().norm();
+    let lost = a.height_m - b.height_m;
+    let flown_ratio = dist / lost;
+    let ias_kt = b.cas_mps / KT_TO_MPS;
+    eprintln!("C172P engine-off at 65 KIAS, 3000 ft: trim glide ratio {ratio:.2}, sink {sink_fpm:.0} ft/min, alpha {:.2}°, flown ratio {flown_ratio:.2}", trim.alpha_rad.to_degrees());
+    assert!((ias_kt - 65.0).abs() < 1.0, "autopilot holds 65 KIAS, flies {ias_kt:.1}");
+    assert!((flown_ratio - ratio).abs() / ratio < 0.02, "flown {flown_ratio:.2} vs trim {ratio:.2}");
+    assert!(b.roll_rad.abs() < 0.01 && wrap_pi(b.heading_rad).abs() < 0.01);
+}
+
+#[test]
+fn aerodynamics_off_conserves_energy_and_quaternion_norm() {
+    let config = SimConfig { aerodynamics: false, ..Default::default() };
+    let (sim, _, _) = glide_sim(WindConfig::calm(), 1.0, config);
+    // Give it a tumble so the attitude integration is exercised too.
+    let mut s = *sim.state();
+    s.omega_body = Vector3::new(0.4, -0.2, 0.3);
+    let sim_ac = sim.aircraft().clone();
+    let mut sim = Simulation::new(sim_ac, SimConfig { aerodynamics: false, ..Default::default() }, WindConfig::calm(), s);
+    let ac = sim.aircraft().clone();
+    let energy = |sim: &Simulation| {
+        let st = sim.state();
+        0.5 * ac.mass_kg * st.vel_body.norm_squared() + ac.mass_kg * G0 * (-st.pos_ned.z)
+            + 0.5 * st.omega_body.dot(&(ac.inertia * st.omega_body))
+    };
+    let e0 = energy(&sim);
+    for _ in 0..120 * 20 {
+        sim.step();
+        assert!((sim.state().attitude.quaternion().norm() - 1.0).abs() < 1e-12);
+    }
+    let e1 = energy(&sim);
+    assert!((e1 - e0).abs() / e0 < 1e-9, "energy drift {:.3e}", (e1 - e0) / e0);
+}
+
+/// A coordinated steady turn at bank φ and true airspeed V turns at g·tanφ/V.
+#[test]
+fn steady_turn_rate_is_g_tan_phi_over_v() {
+    let (mut sim, mut ap, _) = glide_sim(WindConfig::calm(), 0.0, SimConfig::default());
+    // Command a heading that stays 90° ahead: the autopilot banks to its 20° limit.
+    let track = fly(&mut sim, &mut ap, |fs| fs.heading_rad + 1.5708, 60.0);
+    let last = &track[track.len() - 1];
+    let prev = &track[track.len() - 121];
+    let rate = wrap_pi(last.heading_rad - prev.heading_rad) / 1.0;
+    let phi = last.roll_rad;
+    let expected = G0 * phi.tan() / last.air.airspeed_mps * last.pitch_rad.cos();
+    assert!((phi.to_degrees() - 20.0).abs() < 1.0, "bank {:.2}°", phi.to_degrees());
+    assert!((rate - expected).abs() / expected < 0.03, "turn rate {rate:.4} vs g·tanφ/V {expected:.4}");
+    assert!(last.air.beta_rad.abs() < 0.02, "turn is coordinated: β = {:.4}", last.air.beta_rad);
+}
+
+/// The same air-relative flight in a steady wind drifts by exactly wind × time.
+#[test]
+fn steady_wind_moves_the_ground_track_by_the_wind() {
+    let heading_cmd = |fs: &FlightState| if fs.time_s < 20.0 { 0.3 } else { 2.0 };
+    let (mut calm, mut ap_calm, _) = glide_sim(WindConfig::calm(), 0.3, SimConfig::default());
+    let wind = WindConfig::steady(12.0, 250.0);
+    let (mut windy, mut ap_windy, _) = glide_sim(wind.clone(), 0.3, SimConfig::default());
+    let a = fly(&mut calm, &mut ap_calm, heading_cmd, 60.0);
+    let b = fly(&mut windy, &mut ap_windy, heading_cmd, 60.0);
+    let w = wind.steady_ned();
+    for (sa, sb) in a.iter().zip(&b).step_by(600) {
+        let drift = sb.pos_ned - sa.pos_ned;
+        assert!((drift - w * sa.time_s).norm() < 1e-6, "t={:.1}: drift {drift:?}", sa.time_s);
+        assert!((sb.cas_mps - sa.cas_mps).abs() < 1e-9);
+    }
+    let last = b.last().unwrap();
+    assert!((last.ground_speed_mps - a.last().unwrap().ground_speed_mps).abs() > 1.0, "wind changes ground speed");
+}

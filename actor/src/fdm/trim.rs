@@ -65,7 +65,7 @@ pub fn trim_glide(ac: &Aircraft, atm: &Atmosphere, altitude_m: f64, cas_mps: f64
         Vector3::new(acc.x, acc.z, qdot)
     };
     let mut x = Vector3::new(0.08, 0.0, -0.1);
-    for _ in 0..50 {
+    for _ in 0..100 {
         let r = residual(&x);
         if r.norm() < 1e-10 {
             let trim = GlideTrim { alpha_rad: x[0], elevator_rad: x[1], gamma_rad: x[2], tas_mps: tas };
@@ -82,7 +82,13 @@ pub fn trim_glide(ac: &Aircraft, atm: &Atmosphere, altitude_m: f64, cas_mps: f64
             jac.set_column(j, &((residual(&xp) - r) / 1e-6));
         }
         let dx = jac.lu().solve(&(-r)).ok_or_else(|| err("singular trim Jacobian"))?;
-        x += dx;
+        // The coefficient tables are piecewise linear, so a full Newton step can hop back
+        // and forth over a breakpoint: halve the step until the residual shrinks.
+        let mut step = 1.0;
+        while step > 1e-4 && residual(&(x + dx * step)).norm() >= r.norm() {
+            step *= 0.5;
+        }
+        x += dx * step;
         if !x.iter().all(|v| v.is_finite()) {
             break;
         }
