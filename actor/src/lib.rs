@@ -6,4 +6,8 @@
 //! - [`guidance`]: the classical (non-learning) baseline guidance.
 //! - [`record`]: MCAP episode recording.
 
+pub mod env;
 pub mod fdm;
+pub mod demo;
+pub mod guidance;
+pub mod record;

@@ -1,0 +1,147 @@
+//! The environment demo: N episodes of the baseline guidance, paper 004's metrics table,
+//! and an optional MCAP recording.
+
+use std::fmt;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::PathBuf;
+
+use crate::env::{Env, EnvError, EpisodeMetrics, GlideConfig, GlideEnv, GlideInfo, GlideSettings, GlideVariant, Interval};
+use crate::guidance::DubinsGuidance;
+use crate::record::{EpisodeRecorder, RecordError};
+
+#[derive(Clone, Debug)]
+pub struct DemoArgs {
+    pub variant: GlideVariant,
+    pub episodes: usize,
+    pub wind_fpm: f64,
+    pub spawn_radius_km: f64,
+    pub turbulence_kt: f64,
+    pub seed: u64,
+    pub physics_hz: f64,
+    pub mcap: Option<PathBuf>,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum DemoError {
+    #[error(transparent)]
+    Env(#[from] EnvError),
+    #[error(transparent)]
+    Record(#[from] RecordError),
+    #[error("cannot create {path}: {source}")]
+    Io { path: String, source: std::io::Error },
+    #[error("episodes must be at least 1")]
+    NoEpisodes,
+}
+
+/// Mean and sample standard deviation.
+fn mean_std(xs: &[f64]) -> (f64, f64) {
+    if xs.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    let n = xs.len() as f64;
+    let mean = xs.iter().sum::<f64>() / n;
+    let var = if xs.len() > 1 { xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0) } else { 0.0 };
+    (mean, var.sqrt())
+}
+
+/// The metrics table of paper 004 Tables 5–8 over a set of episodes.
+#[derive(Clone, Debug)]
+pub struct MetricsTable {
+    pub title: String,
+    pub episodes: Vec<EpisodeMetrics>,
+}
+
+impl MetricsTable {
+    pub fn at_target_rate(&self) -> f64 {
+        self.episodes.iter().filter(|m| m.at_target).count() as f64 / self.episodes.len() as f64
+    }
+    pub fn on_track_rate(&self) -> f64 {
+        self.episodes.iter().filter(|m| m.on_track).count() as f64 / self.episodes.len() as f64
+    }
+    pub fn distance_on_track_km(&self) -> (f64, f64) {
+        mean_std(&self.episodes.iter().filter(|m| m.on_track).map(|m| m.distance_km).collect::<Vec<_>>())
+    }
+    pub fn heading_error_deg(&self) -> (f64, f64) {
+        mean_std(&self.episodes.iter().map(|m| m.heading_error_deg).collect::<Vec<_>>())
+    }
+    pub fn reward(&self) -> (f64, f64) {
+        mean_std(&self.episodes.iter().map(|m| m.episode_return).collect::<Vec<_>>())
+    }
+}
+
+impl fmt::Display for MetricsTable {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let (d, ds) = self.distance_on_track_km();
+        let (h, hs) = self.heading_error_deg();
+        let (r, rs) = self.reward();
+        writeln!(f, "{} ({} episodes)", self.title, self.episodes.len())?;
+        writeln!(f, "  At-target                          {:6.1} %", 100.0 * self.at_target_rate())?;
+        writeln!(f, "  On-track (includes at-target)      {:6.1} %", 100.0 * self.on_track_rate())?;
+        writeln!(f, "  Distance to target (when on-track) {d:6.3} km ± {ds:.3} km")?;
+        writeln!(f, "  Heading error                      {h:6.2}° ± {hs:.2}°")?;
+        writeln!(f, "  Reward                             {r:8.2} ± {rs:.2}")
+    }
+}
+
+/// Fly `episodes` episodes of `guidance` in `env`, recording each to `recorder` if given.
+pub fn evaluate<W: std::io::Write + std::io::Seek>(
+    env: &mut GlideEnv,
+    guidance: &DubinsGuidance,
+    episodes: usize,
+    seed: u64,
+    mut recorder: Option<&mut EpisodeRecorder<W>>,
+) -> Result<Vec<EpisodeMetrics>, DemoError> {
+    let mut out = Vec::with_capacity(episodes);
+    for k in 0..episodes {
+        env.reset(Some(seed.wrapping_add(k as u64)), None)?;
+        if let Some(r) = recorder.as_deref_mut() {
+            r.record_step(&env.flight_state(), &[], 0.0, &GlideInfo { area: env.geometry().area, ..Default::default() })?;
+        }
+        loop {
+            let action = guidance.act(env);
+            let step = env.step(&action)?;
+            if let Some(r) = recorder.as_deref_mut() {
+                r.record_step(&env.flight_state(), &action, step.reward, &step.info)?;
+            }
+            if let Some(m) = step.info.metrics {
+                if let Some(r) = recorder.as_deref_mut() {
+                    r.record_episode(&m)?;
+                }
+                out.push(m);
+                break;
+            }
+        }
+    }
+    Ok(out)
+}
+
+pub fn run_demo(args: &DemoArgs) -> Result<MetricsTable, DemoError> {
+    if args.episodes == 0 {
+        return Err(DemoError::NoEpisodes);
+    }
+    let settings = GlideSettings {
+        spawn_radius_km: args.spawn_radius_km,
+        wind_speed_fpm: Interval::new(0.0, args.wind_fpm),
+        turbulence_w20_kt: args.turbulence_kt,
+        ..GlideSettings::default()
+    };
+    let config = GlideConfig { variant: args.variant, physics_hz: args.physics_hz, settings, ..GlideConfig::default() };
+    let mut env = GlideEnv::new(config)?;
+    let guidance = DubinsGuidance::default();
+    let episodes = match &args.mcap {
+        Some(path) => {
+            let file = File::create(path).map_err(|source| DemoError::Io { path: path.display().to_string(), source })?;
+            let mut rec = EpisodeRecorder::new(BufWriter::new(file))?;
+            let eps = evaluate(&mut env, &guidance, args.episodes, args.seed, Some(&mut rec))?;
+            rec.finish()?;
+            eps
+        }
+        None => evaluate::<std::io::Cursor<Vec<u8>>>(&mut env, &guidance, args.episodes, args.seed, None)?,
+    };
+    let title = format!(
+        "Baseline Dubins guidance, {:?} env, wind 0–{} ft/min, spawn radius {} km, seed {}",
+        args.variant, args.wind_fpm, args.spawn_radius_km, args.seed
+    );
+    Ok(MetricsTable { title, episodes })
+}
