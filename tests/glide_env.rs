@@ -1,0 +1,225 @@
+//! The glide guidance environments: interface contract, determinism, bad input, curriculum
+//! settings, vectorised stepping, recording, and the classical baseline's performance.
+
+use glidepath_actor::demo::{evaluate, run_demo, DemoArgs};
+use glidepath_actor::env::{
+    Env, EnvError, GlideConfig, GlideEnv, GlideSettings, GlideVariant, Interval, Outcome, Space, VecEnv,
+};
+use glidepath_actor::guidance::DubinsGuidance;
+use glidepath_actor::record::{EpisodeRecorder, EPISODE_TOPIC, LOCATION_TOPIC, STEP_TOPIC};
+
+fn env(variant: GlideVariant) -> GlideEnv {
+    GlideEnv::new(GlideConfig { variant, ..GlideConfig::default() }).expect("valid config")
+}
+
+#[test]
+fn spaces_match_paper_004() {
+    for (variant, obs, act) in [(GlideVariant::Default, 13, 1), (GlideVariant::Wind, 16, 1), (GlideVariant::TwoActions, 17, 2)] {
+        let mut e = env(variant);
+        assert_eq!(e.observation_space().flat_dim(), obs);
+        assert_eq!(*e.action_space(), Space::uniform_box(act, -1.0, 1.0));
+        assert_eq!(e.reset(Some(1), None).unwrap().len(), obs);
+    }
+}
+
+#[test]
+fn same_seed_same_episode_different_seed_different_episode() {
+    let run = |seed| {
+        let mut e = env(GlideVariant::Wind);
+        let settings = GlideSettings { turbulence_w20_kt: 15.0, ..GlideSettings::paper_phase(4) };
+        let mut obs = vec![e.reset(Some(seed), Some(&settings)).unwrap()];
+        for k in 0..200 {
+            let a = [((k as f32) * 0.01).sin()];
+            match e.step(&a) {
+                Ok(s) => obs.push(s.obs),
+                Err(EnvError::NeedsReset) => break,
+                Err(err) => panic!("{err}"),
+            }
+        }
+        obs
+    };
+    assert_eq!(run(42), run(42));
+    assert_ne!(run(42)[0], run(43)[0]);
+}
+
+#[test]
+fn initial_state_follows_the_settings() {
+    let mut e = env(GlideVariant::Wind);
+    let settings = GlideSettings {
+        spawn_radius_km: 1.5,
+        wind_speed_fpm: Interval::new(3000.0, 3000.0),
+        initial_altitude_ft: Interval::new(2500.0, 3500.0),
+        ..GlideSettings::default()
+    };
+    for seed in 0..50 {
+        let obs = e.reset(Some(seed), Some(&settings)).unwrap();
+        let horizontal_km = (obs[3].powi(2) + obs[4].powi(2)).sqrt();
+        assert!(horizontal_km <= 1.5 + 1e-4, "target within the spawn radius: {horizontal_km}");
+        assert!((2500.0..=3500.0).contains(&obs[7]), "height {} ft", obs[7]);
+        // Wind from the east or the west at 3000 ft/min = 50 ft/s, across a north runway.
+        assert!(obs[13].abs() < 1e-3 && (obs[14].abs() - 50.0).abs() < 1e-3, "wind {:?}", &obs[13..15]);
+        assert!((obs[10] - 65.0 * 1.6878 * 1.046).abs() < 3.0, "TAS at best glide: {} ft/s", obs[10]);
+    }
+}
+
+#[test]
+fn bad_actions_and_settings_are_clear_errors() {
+    let mut e = env(GlideVariant::Default);
+    assert_eq!(e.step(&[0.0]), Err(EnvError::NeedsReset));
+    e.reset(Some(0), None).unwrap();
+    for (a, needle) in [(vec![1.5f32], "outside"), (vec![f32::NAN], "not finite"), (vec![0.0, 0.0], "expected 1")] {
+        let err = e.step(&a).unwrap_err().to_string();
+        assert!(err.contains(needle), "{err}");
+    }
+    assert!(e.step(&[0.0]).is_ok(), "a refused action leaves the episode usable");
+
+    let bad = [
+        (GlideSettings { spawn_radius_km: -1.0, ..Default::default() }, "spawn_radius_km"),
+        (GlideSettings { wind_speed_fpm: Interval::new(600.0, 300.0), ..Default::default() }, "wind_speed_fpm"),
+        (GlideSettings { initial_altitude_ft: Interval::new(3500.0, 2500.0), ..Default::default() }, "initial_altitude_ft"),
+        (GlideSettings { wind_from_deg: vec![], ..Default::default() }, "wind_from_deg"),
+        (GlideSettings { turbulence_w20_kt: f64::NAN, ..Default::default() }, "turbulence_w20_kt"),
+    ];
+    for (s, field) in bad {
+        let err = e.set_settings(s.clone()).unwrap_err().to_string();
+        assert!(err.contains(field) && err.contains("invalid environment setting"), "{err}");
+        assert!(e.reset(None, Some(&s)).is_err());
+    }
+    assert_eq!(e.settings(), &GlideSettings::default(), "refused settings change nothing");
+    let cfg = GlideConfig { agent_hz: 0.0, ..GlideConfig::default() };
+    assert!(GlideEnv::new(cfg).err().unwrap().to_string().contains("agent_hz"));
+}
+
+#[test]
+fn curriculum_settings_change_between_episodes_without_rebuilding() {
+    let mut e = env(GlideVariant::Default);
+    let near = |e: &mut GlideEnv, seed| {
+        let o = e.reset(Some(seed), None).unwrap();
+        (o[3].powi(2) + o[4].powi(2)).sqrt()
+    };
+    let d0: f32 = (0..40).map(|s| near(&mut e, s)).fold(0.0, f32::max);
+    e.set_settings(GlideSettings::paper_phase(3)).unwrap();
+    let d3: f32 = (0..40).map(|s| near(&mut e, s)).fold(0.0, f32::max);
+    assert!(d0 <= 0.5 + 1e-4 && d3 > 1.0, "max spawn distance {d0} km then {d3} km");
+}
+
+#[test]
+fn runway_heading_only_rotates_the_frame() {
+    let fly = |heading_deg: f64| {
+        let mut e = GlideEnv::new(GlideConfig { runway_heading_deg: heading_deg, ..GlideConfig::default() }).unwrap();
+        let mut obs = e.reset(Some(5), None).unwrap();
+        for k in 0..150 {
+            obs = e.step(&[(k as f32 * 0.02).cos() * 0.5]).unwrap().obs;
+        }
+        obs
+    };
+    let (a, b) = (fly(0.0), fly(137.0));
+    for (i, (x, y)) in a.iter().zip(&b).enumerate() {
+        assert!((x - y).abs() < 1e-3 * x.abs().max(1.0), "obs {i}: {x} vs {y}");
+    }
+}
+
+#[test]
+fn vectorised_runner_steps_a_batch_and_autoresets() {
+    let envs = (0..4).map(|_| env(GlideVariant::Default)).collect();
+    let mut venv = VecEnv::new(envs).unwrap();
+    let obs = venv.reset(Some(10)).unwrap();
+    assert_eq!(obs.len(), 4 * 13);
+    // The batch equals four single environments seeded 10..14.
+    let mut single = env(GlideVariant::Default);
+    assert_eq!(&obs[13..26], single.reset(Some(11), None).unwrap().as_slice());
+    let mut finished = 0;
+    for _ in 0..2000 {
+        let s = venv.step(&[0.0, 0.5, -0.5, 1.0]).unwrap();
+        for i in 0..4 {
+            if s.terminated[i] || s.truncated[i] {
+                finished += 1;
+                assert!(s.infos[i].metrics.is_some() && s.final_obs[i].is_some());
+                assert!((s.obs[i * 13 + 7] - 2500.0) > -1e-3, "row {i} restarted at its initial height");
+            }
+        }
+        if finished >= 4 {
+            break;
+        }
+    }
+    assert!(finished >= 4, "every glide ends within 400 s");
+    assert!(venv.step(&[0.0; 3]).unwrap_err().to_string().contains("expected 4"));
+}
+
+#[test]
+fn terminal_rewards_follow_section_5_12() {
+    let mut e = env(GlideVariant::Default);
+    e.reset(Some(3), None).unwrap();
+    // Circle at full left bank until the ground: never at target.
+    let m = loop {
+        let s = e.step(&[-1.0]).unwrap();
+        if let Some(m) = s.info.metrics {
+            break m;
+        }
+    };
+    assert_eq!(m.outcome, Outcome::GroundContact);
+    assert!(!m.at_target && m.distance_km > 0.1);
+    assert!(m.time_s > 150.0 && m.time_s < 300.0, "a 2500–3500 ft glide lasts 3–5 minutes: {}", m.time_s);
+}
+
+/// The classical baseline must solve the calm task: measured 100 % at-target and 0.2°
+/// heading error over 100 episodes (see BENCHMARKS.md for the demo figures). Over 30
+/// episodes the thresholds leave room for a few failures.
+#[test]
+fn baseline_guidance_reaches_the_target_in_calm_air() {
+    for variant in [GlideVariant::Default, GlideVariant::TwoActions] {
+        let args = DemoArgs {
+            variant, episodes: 30, wind_fpm: 0.0, spawn_radius_km: 2.0, turbulence_kt: 0.0, seed: 100, physics_hz: 120.0, mcap: None,
+        };
+        let t = run_demo(&args).unwrap();
+        assert!(t.at_target_rate() >= 0.9, "{variant:?}: {t}");
+        assert!(t.heading_error_deg().0 < 5.0, "{variant:?}: {t}");
+    }
+}
+
+#[test]
+fn baseline_guidance_copes_with_paper_wind() {
+    let args = DemoArgs {
+        variant: GlideVariant::Wind, episodes: 30, wind_fpm: 3000.0, spawn_radius_km: 2.0, turbulence_kt: 0.0, seed: 200,
+        physics_hz: 120.0, mcap: None,
+    };
+    let t = run_demo(&args).unwrap();
+    // Paper 004 Table 8 (learned TD3, 0–3000 ft/min): 15 % at-target. Measured for the
+    // baseline: 76 % over 100 episodes, seed 0.
+    assert!(t.at_target_rate() >= 0.5, "{t}");
+}
+
+#[test]
+fn episodes_record_to_mcap_and_read_back() {
+    let mut e = env(GlideVariant::Wind);
+    e.set_settings(GlideSettings::paper_phase(2)).unwrap();
+    let mut buf = std::io::Cursor::new(Vec::new());
+    let mut rec = EpisodeRecorder::new(&mut buf).unwrap();
+    let eps = evaluate(&mut e, &DubinsGuidance::default(), 2, 9, Some(&mut rec)).unwrap();
+    rec.finish().unwrap();
+    let bytes = buf.into_inner();
+    let (mut steps, mut fixes, mut episodes, mut last_time) = (0, 0, Vec::new(), 0);
+    for msg in mcap::MessageStream::new(&bytes).unwrap() {
+        let msg = msg.unwrap();
+        assert!(msg.log_time >= last_time || msg.channel.topic == EPISODE_TOPIC, "one timeline");
+        last_time = last_time.max(msg.log_time);
+        let v: serde_json::Value = serde_json::from_slice(&msg.data).unwrap();
+        match msg.channel.topic.as_str() {
+            STEP_TOPIC => {
+                steps += 1;
+                assert!(v["lat_deg"].is_number() && v["wind_east_mps"].is_number() && v["action"].is_array());
+            }
+            LOCATION_TOPIC => {
+                fixes += 1;
+                assert_eq!(msg.channel.schema.as_ref().unwrap().name, "foxglove.LocationFix");
+            }
+            EPISODE_TOPIC => episodes.push(v),
+            t => panic!("unexpected topic {t}"),
+        }
+    }
+    assert_eq!(episodes.len(), 2);
+    assert_eq!(steps, fixes);
+    let expected_steps: f64 = eps.iter().map(|m| (m.time_s * 5.0).ceil() + 1.0).sum();
+    assert!((steps as f64 - expected_steps).abs() <= 2.0, "{steps} steps vs {expected_steps}");
+    assert_eq!(episodes[1]["at_target"].as_bool(), Some(eps[1].at_target));
+}
