@@ -580,7 +580,8 @@ impl Env for GlideEnv {
             outcome = Some(Outcome::TimeLimit);
         }
         let g = self.geometry();
-        let obs = self.observe(&g)?;
+        // A non-finite state cannot be stepped further: end the episode with the error.
+        let obs = self.observe(&g).inspect_err(|_| self.done = true)?;
         let on_track = self.on_track(&g);
         let mut reward = self.dense_reward(&g, on_track);
         if let Some(o) = outcome {

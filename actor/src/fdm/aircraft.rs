@@ -305,4 +305,28 @@ mod tests {
         let e = Aircraft::from_file("/nonexistent/ac.toml").unwrap_err().to_string();
         assert!(e.contains("/nonexistent/ac.toml"), "{e}");
     }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig { cases: 512, ..Default::default() })]
+
+        /// Any corruption of the shipped file is either refused with an error or loads
+        /// into a physically valid aircraft; it never panics.
+        #[test]
+        fn corrupted_files_never_panic(pos in 0usize..C172P_TOML.len(), len in 0usize..40, junk in "[ -~\\n]{0,12}") {
+            let mut text = C172P_TOML.as_bytes().to_vec();
+            let end = (pos + len).min(text.len());
+            text.splice(pos..end, junk.bytes());
+            if let Ok(s) = String::from_utf8(text) {
+                if let Ok(ac) = Aircraft::from_toml_str(&s) {
+                    proptest::prop_assert!(ac.mass_kg > 0.0 && ac.wing_area_m2 > 0.0);
+                    proptest::prop_assert!(ac.inertia_inv.iter().all(|v| v.is_finite()));
+                }
+            }
+        }
+
+        #[test]
+        fn arbitrary_text_never_panics(text in "\\PC{0,400}") {
+            let _ = Aircraft::from_toml_str(&text);
+        }
+    }
 }
