@@ -223,3 +223,42 @@ fn episodes_record_to_mcap_and_read_back() {
     assert!((steps as f64 - expected_steps).abs() <= 2.0, "{steps} steps vs {expected_steps}");
     assert_eq!(episodes[1]["at_target"].as_bool(), Some(eps[1].at_target));
 }
+
+/// Arriving at the target from Area 1 aligned with the runway earns 9 + r_b (Eq. 7) on top
+/// of the on-track dense reward.
+#[test]
+fn an_aligned_arrival_earns_the_target_bonus() {
+    let mut e = env(GlideVariant::Default);
+    let g = DubinsGuidance::default();
+    e.reset(Some(1), None).unwrap();
+    let last = loop {
+        let s = e.step(&g.act(&e)).unwrap();
+        if s.info.metrics.is_some() {
+            break s;
+        }
+    };
+    let m = last.info.metrics.unwrap();
+    assert!(m.at_target && last.info.area == 1 && m.heading_error_deg < 2.0, "{m:?}");
+    assert!(last.reward > 9.0 && last.reward < 12.0, "final reward {}", last.reward);
+}
+
+/// Random in-space actions under severe turbulence and the strongest paper wind never
+/// produce a non-finite observation or reward.
+#[test]
+fn random_actions_in_severe_weather_stay_finite() {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(77);
+    let mut e = env(GlideVariant::TwoActions);
+    let settings = GlideSettings { turbulence_w20_kt: 45.0, ..GlideSettings::paper_phase(4) };
+    for ep in 0..3 {
+        e.reset(Some(ep), Some(&settings)).unwrap();
+        loop {
+            let a = [rng.random_range(-1.0..=1.0), rng.random_range(-1.0..=1.0)];
+            let s = e.step(&a).unwrap();
+            assert!(s.obs.iter().all(|v| v.is_finite()) && s.reward.is_finite());
+            if s.terminated || s.truncated {
+                break;
+            }
+        }
+    }
+}

@@ -296,6 +296,14 @@ struct Previous {
     distance_km: f64,
 }
 
+/// Area (§5.3) and the cross and vertical track errors (m) of a runway-frame position.
+/// Eq. 1: in Area 1 the line is the extended centreline (along x), in Area 2 the
+/// perpendicular through the target (along y). Eq. 2: perpendicular distance to the
+/// approach-slope line rising back from the target at `slope`, zero in Area 2 (§5.12.2).
+pub fn track_errors(x: f64, y: f64, h: f64, slope: f64) -> (u8, f64, f64) {
+    if x <= 0.0 { (1, y, h * slope.cos() + x * slope.sin()) } else { (2, x, 0.0) }
+}
+
 pub struct GlideEnv {
     config: GlideConfig,
     aircraft: Arc<Aircraft>,
@@ -411,12 +419,7 @@ impl GlideEnv {
         let psi_r = self.runway_heading();
         let (x, y) = ned_to_runway(fs.pos_ned.x, fs.pos_ned.y, psi_r);
         let h = fs.height_m;
-        let area = if x <= 0.0 { 1 } else { 2 };
-        let gamma = self.config.approach_slope_deg.to_radians();
-        // Eq. 1 with the line's direction γ: Area 1 → the extended centreline (direction
-        // along x), Area 2 → the perpendicular line through the target (direction along y).
-        // Eq. 2: distance to the slope line rising back from the target at γ.
-        let (cross, vertical) = if area == 1 { (y, h * gamma.cos() + x * gamma.sin()) } else { (x, 0.0) };
+        let (area, cross, vertical) = track_errors(x, y, h, self.config.approach_slope_deg.to_radians());
         RunwayGeometry {
             x_m: x,
             y_m: y,
@@ -608,5 +611,30 @@ impl Env for GlideEnv {
             truncated: outcome == Some(Outcome::TimeLimit),
             info: GlideInfo { area: g.area, on_track, heading_cmd_rad: self.heading_cmd_rad, metrics },
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn track_errors_follow_eq_1_and_2() {
+        let slope = 4f64.to_radians();
+        // On the 4° slope 2 km out, 50 m right of the centreline.
+        let (area, cross, vertical) = track_errors(-2000.0, 50.0, 2000.0 * slope.tan(), slope);
+        assert_eq!(area, 1);
+        assert!((cross - 50.0).abs() < 1e-12 && vertical.abs() < 1e-9);
+        // 100 m above that point: perpendicular distance 100·cos 4°.
+        let (_, _, vertical) = track_errors(-2000.0, 0.0, 2000.0 * slope.tan() + 100.0, slope);
+        assert!((vertical - 100.0 * slope.cos()).abs() < 1e-9);
+        // Beyond the target: distance to the perpendicular line, no vertical error.
+        assert_eq!(track_errors(300.0, -40.0, 500.0, slope), (2, 300.0, 0.0));
+    }
+
+    #[test]
+    fn runway_frame_rotates_with_the_runway() {
+        let (x, y) = ned_to_runway(0.0, 100.0, 90f64.to_radians());
+        assert!((x - 100.0).abs() < 1e-9 && y.abs() < 1e-9, "east is 'along' for runway 090");
     }
 }
