@@ -88,20 +88,26 @@ fn aerodynamics_off_conserves_energy_and_quaternion_norm() {
     assert!((e1 - e0).abs() / e0 < 1e-9, "energy drift {:.3e}", (e1 - e0) / e0);
 }
 
-/// A coordinated steady turn at bank φ and true airspeed V turns at g·tanφ/V.
+/// A coordinated steady turn at bank φ and true airspeed V turns at g·tanφ/V; the
+/// autopilot's bank limit is a setting (default 20°).
 #[test]
 fn steady_turn_rate_is_g_tan_phi_over_v() {
-    let (mut sim, mut ap, _) = glide_sim(WindConfig::calm(), 0.0, SimConfig::default());
-    // Command a heading that stays 90° ahead: the autopilot banks to its 20° limit.
-    let track = fly(&mut sim, &mut ap, |fs| fs.heading_rad + 1.5708, 60.0);
-    let last = &track[track.len() - 1];
-    let prev = &track[track.len() - 121];
-    let rate = wrap_pi(last.heading_rad - prev.heading_rad) / 1.0;
-    let phi = last.roll_rad;
-    let expected = G0 * phi.tan() / last.air.airspeed_mps * last.pitch_rad.cos();
-    assert!((phi.to_degrees() - 20.0).abs() < 1.0, "bank {:.2}°", phi.to_degrees());
-    assert!((rate - expected).abs() / expected < 0.03, "turn rate {rate:.4} vs g·tanφ/V {expected:.4}");
-    assert!(last.air.beta_rad.abs() < 0.02, "turn is coordinated: β = {:.4}", last.air.beta_rad);
+    for bank_limit_deg in [20.0, 30.0] {
+        let (mut sim, _, trim) = glide_sim(WindConfig::calm(), 0.0, SimConfig::default());
+        let cfg = AutopilotConfig { bank_limit_deg, ..AutopilotConfig::default() };
+        let mut ap = Autopilot::new(cfg, &trim);
+        // Command a heading that stays 90° ahead: the autopilot banks to its limit.
+        let track = fly(&mut sim, &mut ap, |fs| fs.heading_rad + 1.5708, 60.0);
+        let last = &track[track.len() - 1];
+        let prev = &track[track.len() - 121];
+        let rate = wrap_pi(last.heading_rad - prev.heading_rad) / 1.0;
+        let phi = last.roll_rad;
+        let expected = G0 * phi.tan() / last.air.airspeed_mps * last.pitch_rad.cos();
+        assert!((phi.to_degrees() - bank_limit_deg).abs() < 1.0, "bank {:.2}° for limit {bank_limit_deg}°", phi.to_degrees());
+        assert!((rate - expected).abs() / expected < 0.03, "turn rate {rate:.4} vs g·tanφ/V {expected:.4}");
+        assert!(last.air.beta_rad.abs() < 0.02, "turn is coordinated: β = {:.4}", last.air.beta_rad);
+        assert!((last.cas_mps / KT_TO_MPS - 65.0).abs() < 1.5, "airspeed held in the turn");
+    }
 }
 
 /// The same air-relative flight in a steady wind drifts by exactly wind × time.

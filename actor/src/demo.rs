@@ -28,7 +28,7 @@ pub enum DemoError {
     Env(#[from] EnvError),
     #[error(transparent)]
     Record(#[from] RecordError),
-    #[error("cannot create {path}: {source}")]
+    #[error("cannot create {path}")]
     Io { path: String, source: std::io::Error },
     #[error("episodes must be at least 1")]
     NoEpisodes,

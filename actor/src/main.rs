@@ -17,6 +17,7 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Fly N episodes of the classical baseline guidance and print paper 004's metrics table.
+    #[command(allow_negative_numbers = true)]
     Demo {
         #[arg(long, value_enum, default_value = "default")]
         variant: glidepath_actor::env::GlideVariant,

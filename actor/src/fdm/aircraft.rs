@@ -13,7 +13,7 @@ pub const C172P_TOML: &str = include_str!("../../data/c172p.toml");
 
 #[derive(Debug, thiserror::Error)]
 pub enum AircraftError {
-    #[error("cannot read aircraft file {path}: {source}")]
+    #[error("cannot read aircraft file {path}")]
     Io { path: String, source: std::io::Error },
     #[error("aircraft file is not valid TOML for an aircraft: {0}")]
     Parse(#[from] toml::de::Error),
