@@ -37,8 +37,8 @@ fn fly(sim: &mut Simulation, ap: &mut Autopilot, heading_cmd: impl Fn(&FlightSta
 }
 
 /// Published reference: Cessna 172P POH, §3 Emergency Procedures (best glide 65 KIAS,
-/// flaps up) and §5 Figure 5-11 "Maximum Glide" (≈ 1.5 NM per 1000 ft, i.e. 9.1:1,
-/// propeller windmilling, zero wind). Sink rate follows: 65 KIAS ≈ 110 ft/s TAS at
+/// flaps up) and the §5 "Maximum Glide" chart (≈ 1.5 NM per 1000 ft of height, i.e.
+/// 9.1:1, propeller windmilling, zero wind) — the "about 9:1" the foundation issue names. Sink rate follows: 65 KIAS ≈ 110 ft/s TAS at
 /// 3000 ft / 9.1 ≈ 12 ft/s ≈ 720 ft/min. Tolerance ±12 % on the ratio and ±15 % on the sink
 /// rate: the JSBSim coefficients reproduce the POH within that, not better.
 #[test]
