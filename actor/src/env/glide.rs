@@ -383,9 +383,6 @@ impl GlideEnv {
     pub fn flight_state(&self) -> FlightState {
         self.sim.flight_state()
     }
-    pub fn controls(&self) -> Controls {
-        self.sim.controls()
-    }
     /// The still-air glide trim the episode started in.
     pub fn trim(&self) -> &GlideTrim {
         &self.trim

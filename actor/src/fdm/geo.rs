@@ -39,9 +39,6 @@ impl NedOrigin {
         }
     }
 
-    pub fn origin(&self) -> Geodetic {
-        self.origin
-    }
 
     pub fn to_geodetic(&self, north_m: f64, east_m: f64, down_m: f64) -> Geodetic {
         Geodetic {

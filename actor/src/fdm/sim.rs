@@ -108,9 +108,6 @@ impl Simulation {
     pub fn wind(&self) -> &WindConfig {
         &self.wind
     }
-    pub fn controls(&self) -> Controls {
-        self.controls
-    }
     pub fn dt(&self) -> f64 {
         1.0 / self.config.rate_hz
     }

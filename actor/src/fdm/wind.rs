@@ -10,7 +10,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
-use super::units::{FT_TO_M, KT_TO_MPS, M_TO_FT};
+use super::units::{FT_TO_M, M_TO_FT};
 
 /// Wind as an input to a simulation.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -45,18 +45,6 @@ impl WindConfig {
 pub struct TurbulenceConfig {
     pub w20_mps: f64,
     pub seed: u64,
-}
-
-impl TurbulenceConfig {
-    pub fn light(seed: u64) -> Self {
-        Self { w20_mps: 15.0 * KT_TO_MPS, seed }
-    }
-    pub fn moderate(seed: u64) -> Self {
-        Self { w20_mps: 30.0 * KT_TO_MPS, seed }
-    }
-    pub fn severe(seed: u64) -> Self {
-        Self { w20_mps: 45.0 * KT_TO_MPS, seed }
-    }
 }
 
 /// Scale lengths (m) and intensities (m/s) of the three linear gust components.
