@@ -1,3 +1,20 @@
-//! PPO, recurrent PPO, TD3/DDPG, AIRL and GAIL.
+//! Glidepath learner: every learning algorithm of the papers, written so that the same
+//! code runs in one process (tests, debugging) and behind the service's transport.
 //!
-//! Empty until the learning-core issue (issue 3); nothing here is used yet.
+//! - [`nn`]: networks on burn's `flex` backend, action distributions, gradient clipping.
+//! - [`networks`]: the actor-critic, recurrent actor-critic, deterministic actor and critics.
+//! - [`normalize`]: running observation normalisation and reward scaling.
+//! - [`rollout`]: on-policy rollouts and GAE.
+//! - [`ppo`]: PPO.
+//! - [`eval`]: deterministic evaluation.
+
+pub mod error;
+pub mod eval;
+pub mod networks;
+pub mod nn;
+pub mod normalize;
+pub mod ppo;
+pub mod rollout;
+pub mod schedule;
+
+pub use error::{ConfigError, TrainError};

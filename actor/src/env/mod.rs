@@ -1,10 +1,13 @@
 //! The environment interface (in the spirit of Gymnasium), its spaces, the glide guidance
-//! environments of paper 004, and the vectorised runner.
+//! environments of paper 004, Gymnasium's classic-control reference tasks, and the
+//! vectorised runner.
 
+pub mod classic;
 pub mod glide;
 pub mod space;
 pub mod vector;
 
+pub use classic::{CartPole, Pendulum};
 pub use glide::{EpisodeMetrics, GlideConfig, GlideEnv, GlideInfo, GlideSettings, GlideVariant, Interval, Outcome, RunwayGeometry};
 pub use space::Space;
 pub use vector::{VecEnv, VecStep};

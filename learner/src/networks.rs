@@ -1,0 +1,271 @@
+//! The policy and value networks of the algorithms, each with a serialisable config from
+//! which a checkpoint rebuilds it.
+
+use burn::module::{Module, Param};
+use glidepath_actor::env::Space;
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::error::TrainError;
+use crate::nn::{Activation, Categorical, DiagGaussian, Device, Init, LstmCell, LstmState, Mlp, MlpConfig, Tensor, vector};
+
+/// What the actor network outputs.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ActionHead {
+    /// Logits of a categorical distribution over `n` actions.
+    Categorical { n: usize },
+    /// The mean of a diagonal Gaussian with a learned, state-independent log-std; samples
+    /// are clipped to the box before they reach the environment (SB3's PPO).
+    Gaussian { low: Vec<f32>, high: Vec<f32> },
+}
+
+impl ActionHead {
+    pub fn for_space(space: &Space, algorithm: &'static str) -> Result<Self, TrainError> {
+        match space {
+            Space::Discrete { n } => Ok(ActionHead::Categorical { n: *n as usize }),
+            Space::Box { low, high } if low.iter().chain(high).all(|v| v.is_finite()) => {
+                Ok(ActionHead::Gaussian { low: low.clone(), high: high.clone() })
+            }
+            other => Err(TrainError::UnsupportedSpace { which: "action", space: other.to_string(), algorithm }),
+        }
+    }
+
+    /// Width of the actor's output layer.
+    pub fn outputs(&self) -> usize {
+        match self {
+            ActionHead::Categorical { n } => *n,
+            ActionHead::Gaussian { low, .. } => low.len(),
+        }
+    }
+
+    /// Draw (or, if `deterministic`, pick the mode of) one action from one row of actor
+    /// output; `log_std` is the Gaussian head's (empty for categorical).
+    pub fn sample(&self, out: &[f32], log_std: &[f32], deterministic: bool, rng: &mut impl Rng) -> SampledAction {
+        match self {
+            ActionHead::Categorical { .. } => {
+                let i = if deterministic { Categorical::mode(out) } else { Categorical::sample(out, rng) };
+                SampledAction { action: vec![i as f32], env_action: vec![i as f32], log_prob: Categorical::log_prob_of(out, i) }
+            }
+            ActionHead::Gaussian { low, high } => {
+                let action = if deterministic { out.to_vec() } else { DiagGaussian::sample(out, log_std, rng) };
+                let log_prob = DiagGaussian::log_prob_of(out, log_std, &action);
+                let env_action = action.iter().zip(low.iter().zip(high)).map(|(a, (l, h))| a.clamp(*l, *h)).collect();
+                SampledAction { action, env_action, log_prob }
+            }
+        }
+    }
+
+    /// Values per action as the environment takes it.
+    pub fn action_dim(&self) -> usize {
+        match self {
+            ActionHead::Categorical { .. } => 1,
+            ActionHead::Gaussian { low, .. } => low.len(),
+        }
+    }
+}
+
+/// One action drawn by a stochastic policy.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SampledAction {
+    /// As drawn: what the log-probability refers to and what training stores.
+    pub action: Vec<f32>,
+    /// Clipped to the action space: what the environment receives.
+    pub env_action: Vec<f32>,
+    pub log_prob: f32,
+}
+
+/// Separate actor and critic MLPs (SB3's `MlpPolicy` with `net_arch=dict(pi=…, vf=…)`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ActorCriticConfig {
+    pub obs_dim: usize,
+    pub head: ActionHead,
+    pub pi: Vec<usize>,
+    pub vf: Vec<usize>,
+    pub activation: Activation,
+    /// Orthogonal init (√2 hidden, 0.01 policy head, 1 value head) as SB3 and CleanRL do.
+    pub ortho_init: bool,
+    pub log_std_init: f32,
+}
+
+#[derive(Module, Debug)]
+pub struct ActorCritic {
+    pub actor: Mlp,
+    pub critic: Mlp,
+    /// Present for Gaussian heads.
+    pub log_std: Option<Param<Tensor<1>>>,
+}
+
+fn inits(ortho: bool, head_gain: f32) -> (Init, Init) {
+    if ortho {
+        (Init::Orthogonal { gain: std::f32::consts::SQRT_2 }, Init::Orthogonal { gain: head_gain })
+    } else {
+        (Init::TorchDefault, Init::TorchDefault)
+    }
+}
+
+impl ActorCriticConfig {
+    pub fn init(&self, device: &Device, rng: &mut impl Rng) -> ActorCritic {
+        let (hidden, pi_head) = inits(self.ortho_init, 0.01);
+        let (_, vf_head) = inits(self.ortho_init, 1.0);
+        let actor = MlpConfig::new(self.obs_dim, &self.pi, self.head.outputs(), self.activation).with_init(hidden, pi_head).init(device, rng);
+        let critic = MlpConfig::new(self.obs_dim, &self.vf, 1, self.activation).with_init(hidden, vf_head).init(device, rng);
+        let log_std = match &self.head {
+            ActionHead::Gaussian { low, .. } => Some(Param::from_tensor(vector(&vec![self.log_std_init; low.len()], device))),
+            ActionHead::Categorical { .. } => None,
+        };
+        ActorCritic { actor, critic, log_std }
+    }
+}
+
+impl ActorCritic {
+    /// Actor output (logits or mean) `[batch, outputs]` and value `[batch]`.
+    pub fn forward(&self, obs: Tensor<2>) -> (Tensor<2>, Tensor<1>) {
+        let [b, _] = obs.dims();
+        (self.actor.forward(obs.clone()), self.critic.forward(obs).reshape([b]))
+    }
+
+    pub fn device(&self) -> Device {
+        self.actor.layers[0].weight.device()
+    }
+}
+
+/// The "MlpLstm" policy of paper 000 (sb3-contrib's `MlpLstmPolicy` with
+/// `net_arch=[128, 128]`, `lstm_hidden_size=256`): an LSTM over the observation whose
+/// output feeds separate actor and critic MLPs; the critic has its own LSTM
+/// (sb3-contrib's default `shared_lstm=False, enable_critic_lstm=True`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RecurrentActorCriticConfig {
+    pub obs_dim: usize,
+    pub head: ActionHead,
+    pub lstm_hidden: usize,
+    pub pi: Vec<usize>,
+    pub vf: Vec<usize>,
+    pub activation: Activation,
+    pub ortho_init: bool,
+    pub log_std_init: f32,
+}
+
+#[derive(Module, Debug)]
+pub struct RecurrentActorCritic {
+    pub actor_lstm: LstmCell,
+    pub critic_lstm: LstmCell,
+    pub actor: Mlp,
+    pub critic: Mlp,
+    pub log_std: Option<Param<Tensor<1>>>,
+}
+
+/// The recurrent state of a batch of environments: one LSTM state for the actor, one for
+/// the critic.
+#[derive(Clone, Debug)]
+pub struct RecurrentState {
+    pub actor: LstmState,
+    pub critic: LstmState,
+}
+
+impl RecurrentActorCriticConfig {
+    pub fn init(&self, device: &Device, rng: &mut impl Rng) -> RecurrentActorCritic {
+        let (hidden, pi_head) = inits(self.ortho_init, 0.01);
+        let (_, vf_head) = inits(self.ortho_init, 1.0);
+        let h = self.lstm_hidden;
+        RecurrentActorCritic {
+            actor_lstm: LstmCell::init(self.obs_dim, h, device, rng),
+            critic_lstm: LstmCell::init(self.obs_dim, h, device, rng),
+            actor: MlpConfig::new(h, &self.pi, self.head.outputs(), self.activation).with_init(hidden, pi_head).init(device, rng),
+            critic: MlpConfig::new(h, &self.vf, 1, self.activation).with_init(hidden, vf_head).init(device, rng),
+            log_std: match &self.head {
+                ActionHead::Gaussian { low, .. } => Some(Param::from_tensor(vector(&vec![self.log_std_init; low.len()], device))),
+                ActionHead::Categorical { .. } => None,
+            },
+        }
+    }
+}
+
+impl RecurrentActorCritic {
+    pub fn initial_state(&self, batch: usize) -> RecurrentState {
+        let (h, dev) = (self.actor_lstm.hidden_size, self.device());
+        RecurrentState { actor: LstmState::zeros(batch, h, &dev), critic: LstmState::zeros(batch, h, &dev) }
+    }
+
+    /// One time step for a batch: actor output, value, and the next state. `episode_start`
+    /// (`[batch]`, 1.0 at the first step of an episode) clears the state first.
+    pub fn step(&self, obs: Tensor<2>, state: RecurrentState, episode_start: Tensor<1>) -> (Tensor<2>, Tensor<1>, RecurrentState) {
+        let [b, _] = obs.dims();
+        let actor = self.actor_lstm.step(obs.clone(), state.actor, episode_start.clone());
+        let critic = self.critic_lstm.step(obs, state.critic, episode_start);
+        let out = self.actor.forward(actor.hidden.clone());
+        let value = self.critic.forward(critic.hidden.clone()).reshape([b]);
+        (out, value, RecurrentState { actor, critic })
+    }
+
+    pub fn device(&self) -> Device {
+        self.actor.layers[0].weight.device()
+    }
+}
+
+/// TD3/DDPG's deterministic actor: an MLP with tanh output scaled to the action box.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DeterministicActorConfig {
+    pub obs_dim: usize,
+    pub low: Vec<f32>,
+    pub high: Vec<f32>,
+    pub hidden: Vec<usize>,
+    pub activation: Activation,
+}
+
+#[derive(Module, Debug)]
+pub struct DeterministicActor {
+    pub net: Mlp,
+}
+
+impl DeterministicActorConfig {
+    pub fn init(&self, device: &Device, rng: &mut impl Rng) -> DeterministicActor {
+        DeterministicActor { net: MlpConfig::new(self.obs_dim, &self.hidden, self.low.len(), self.activation).init(device, rng) }
+    }
+}
+
+impl DeterministicActor {
+    /// Actions in the normalised box [−1, 1]^d; the caller rescales to the environment's.
+    pub fn forward(&self, obs: Tensor<2>) -> Tensor<2> {
+        burn::tensor::activation::tanh(self.net.forward(obs))
+    }
+
+    pub fn device(&self) -> Device {
+        self.net.layers[0].weight.device()
+    }
+}
+
+/// Q(s, a) networks: one, or two for TD3's clipped double-Q.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CriticConfig {
+    pub obs_dim: usize,
+    pub act_dim: usize,
+    pub hidden: Vec<usize>,
+    pub activation: Activation,
+    pub twin: bool,
+}
+
+#[derive(Module, Debug)]
+pub struct Critic {
+    pub q: Vec<Mlp>,
+}
+
+impl CriticConfig {
+    pub fn init(&self, device: &Device, rng: &mut impl Rng) -> Critic {
+        let n = if self.twin { 2 } else { 1 };
+        Critic { q: (0..n).map(|_| MlpConfig::new(self.obs_dim + self.act_dim, &self.hidden, 1, self.activation).init(device, rng)).collect() }
+    }
+}
+
+impl Critic {
+    /// Each Q network's estimate, `[batch]`, for normalised actions.
+    pub fn forward(&self, obs: Tensor<2>, action: Tensor<2>) -> Vec<Tensor<1>> {
+        let [b, _] = obs.dims();
+        let x = Tensor::cat(vec![obs, action], 1);
+        self.q.iter().map(|q| q.forward(x.clone()).reshape([b])).collect()
+    }
+}

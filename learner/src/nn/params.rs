@@ -1,0 +1,130 @@
+//! Named access to a module's parameters: export for checkpoints, import with shape
+//! checks, and Polyak averaging of target networks.
+//!
+//! A parameter's name is its module path joined by dots (`actor.layers.0.weight`), the
+//! same names burn's own stores use.
+
+use std::collections::BTreeMap;
+
+use burn::module::{Module, ModuleMapper, ModuleVisitor, Param, ParamId};
+
+use super::{Tensor, TensorData};
+
+/// One parameter's values, row-major, with its shape.
+#[derive(Clone, Debug, PartialEq)]
+pub struct NamedTensor {
+    pub shape: Vec<usize>,
+    pub values: Vec<f32>,
+}
+
+/// Every float parameter of `module`, by name.
+pub fn export<M: Module>(module: &M) -> BTreeMap<String, NamedTensor> {
+    struct Collect(BTreeMap<String, NamedTensor>);
+    impl ModuleVisitor for Collect {
+        fn visit_float_with_path<const D: usize>(&mut self, path: &[String], _id: ParamId, tensor: &Tensor<D>) {
+            let shape = tensor.dims().to_vec();
+            let values = super::values(tensor.clone());
+            self.0.insert(path.join("."), NamedTensor { shape, values });
+        }
+    }
+    let mut c = Collect(BTreeMap::new());
+    module.visit(&mut c);
+    c.0
+}
+
+/// Why `tensors` cannot be loaded into a module, naming the parameter.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum ImportError {
+    #[error("parameter `{0}` is missing from the checkpoint")]
+    Missing(String),
+    #[error("parameter `{name}` has shape {found:?} in the checkpoint but the network expects {expected:?}")]
+    Shape { name: String, expected: Vec<usize>, found: Vec<usize> },
+    #[error("the checkpoint has parameter `{0}`, which this network does not have")]
+    Unexpected(String),
+}
+
+/// Tracks the module path while a mapper walks the tree.
+#[derive(Default)]
+struct PathStack(Vec<String>);
+
+impl PathStack {
+    fn name(&self) -> String {
+        self.0.join(".")
+    }
+}
+
+/// Replace every parameter of `module` with the tensor of the same name; shapes must match
+/// exactly and every name must be used.
+pub fn import<M: Module>(module: M, tensors: &BTreeMap<String, NamedTensor>) -> Result<M, ImportError> {
+    check(&export(&module), tensors)?;
+    struct Assign<'a> {
+        path: PathStack,
+        tensors: &'a BTreeMap<String, NamedTensor>,
+    }
+    impl ModuleMapper for Assign<'_> {
+        fn enter_module(&mut self, name: &str, _container: &str) {
+            self.path.0.push(name.to_string());
+        }
+        fn exit_module(&mut self, _name: &str, _container: &str) {
+            self.path.0.pop();
+        }
+        fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
+            let src = &self.tensors[&self.path.name()];
+            param.map(|old| {
+                let t = Tensor::<D>::from_data(TensorData::new(src.values.clone(), old.dims()), &old.device());
+                if old.is_require_grad() { t.require_grad() } else { t }
+            })
+        }
+    }
+    Ok(module.map(&mut Assign { path: PathStack::default(), tensors }))
+}
+
+fn check(expected: &BTreeMap<String, NamedTensor>, found: &BTreeMap<String, NamedTensor>) -> Result<(), ImportError> {
+    for (name, e) in expected {
+        let f = found.get(name).ok_or_else(|| ImportError::Missing(name.clone()))?;
+        if f.shape != e.shape || f.values.len() != e.values.len() {
+            return Err(ImportError::Shape { name: name.clone(), expected: e.shape.clone(), found: f.shape.clone() });
+        }
+    }
+    if let Some(extra) = found.keys().find(|k| !expected.contains_key(*k)) {
+        return Err(ImportError::Unexpected(extra.clone()));
+    }
+    Ok(())
+}
+
+/// `target ← τ·online + (1 − τ)·target` for every parameter (soft target update).
+/// Both modules must have the same structure.
+pub fn polyak<M: Module>(target: M, online: &M, tau: f32) -> M {
+    struct Blend {
+        path: PathStack,
+        online: BTreeMap<String, Tensor<1>>,
+        tau: f32,
+    }
+    impl ModuleMapper for Blend {
+        fn enter_module(&mut self, name: &str, _container: &str) {
+            self.path.0.push(name.to_string());
+        }
+        fn exit_module(&mut self, _name: &str, _container: &str) {
+            self.path.0.pop();
+        }
+        fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
+            let online = self.online.remove(&self.path.name()).expect("target and online networks share a structure");
+            let tau = self.tau;
+            param.map(|old| {
+                let dims = old.dims();
+                let o = online.to_device(&old.device()).reshape(dims);
+                old.mul_scalar(1.0 - tau).add(o.mul_scalar(tau))
+            })
+        }
+    }
+    struct Flat(BTreeMap<String, Tensor<1>>);
+    impl ModuleVisitor for Flat {
+        fn visit_float_with_path<const D: usize>(&mut self, path: &[String], _id: ParamId, tensor: &Tensor<D>) {
+            let n = tensor.shape().num_elements();
+            self.0.insert(path.join("."), tensor.clone().detach().reshape([n]));
+        }
+    }
+    let mut flat = Flat(BTreeMap::new());
+    online.visit(&mut flat);
+    target.map(&mut Blend { path: PathStack::default(), online: flat.0, tau })
+}

@@ -1,0 +1,428 @@
+//! Proximal Policy Optimization (Schulman et al. 2017, arXiv:1707.06347) with the
+//! details of Stable-Baselines3's implementation, whose published results are the check:
+//! clipped surrogate, GAE(λ), optional value clipping, entropy bonus, per-minibatch
+//! advantage normalisation, minibatch epochs, target-KL early stop, global-norm gradient
+//! clipping, linear schedules; categorical and Gaussian actions.
+//!
+//! The actor side ([`Ppo::collect`]) and the learner side ([`Ppo::update`]) are separate
+//! steps so that the service can run them in different processes.
+
+use burn::module::Module;
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use glidepath_actor::env::{Env, Space, VecEnv};
+use rand::SeedableRng;
+use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{ConfigError, TrainError, check};
+use crate::networks::{ActionHead, ActorCritic, ActorCriticConfig};
+use crate::nn::{Activation, Categorical, DiagGaussian, clip_grad_norm, int_vector, matrix, scalar, train_device, values, vector};
+use crate::normalize::{ObsNormalizer, RewardScaler};
+use crate::rollout::{Rollout, explained_variance};
+use crate::schedule::Schedule;
+
+/// Hyper-parameters; `Default` is SB3's `PPO` defaults.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PpoConfig {
+    pub n_envs: usize,
+    /// Steps per environment per rollout.
+    pub n_steps: usize,
+    /// Minibatch size.
+    pub batch_size: usize,
+    pub n_epochs: usize,
+    pub gamma: f32,
+    pub gae_lambda: f32,
+    pub clip_range: f32,
+    pub clip_range_schedule: Schedule,
+    /// Clip the value update around the old value by this much (SB3's `clip_range_vf`).
+    pub clip_range_vf: Option<f32>,
+    pub ent_coef: f32,
+    pub vf_coef: f32,
+    pub max_grad_norm: f32,
+    /// Stop the epoch loop when the approximate KL exceeds 1.5 × this (SB3's rule).
+    pub target_kl: Option<f32>,
+    pub learning_rate: f64,
+    pub lr_schedule: Schedule,
+    pub normalize_advantage: bool,
+    pub normalize_obs: bool,
+    pub normalize_reward: bool,
+    pub pi: Vec<usize>,
+    pub vf: Vec<usize>,
+    pub activation: Activation,
+    pub ortho_init: bool,
+    pub log_std_init: f32,
+    /// SB3 sets Adam's ε to 1e-5 for PPO.
+    pub adam_eps: f32,
+}
+
+impl Default for PpoConfig {
+    fn default() -> Self {
+        Self {
+            n_envs: 1,
+            n_steps: 2048,
+            batch_size: 64,
+            n_epochs: 10,
+            gamma: 0.99,
+            gae_lambda: 0.95,
+            clip_range: 0.2,
+            clip_range_schedule: Schedule::Constant,
+            clip_range_vf: None,
+            ent_coef: 0.0,
+            vf_coef: 0.5,
+            max_grad_norm: 0.5,
+            target_kl: None,
+            learning_rate: 3e-4,
+            lr_schedule: Schedule::Constant,
+            normalize_advantage: true,
+            normalize_obs: false,
+            normalize_reward: false,
+            pi: vec![64, 64],
+            vf: vec![64, 64],
+            activation: Activation::Tanh,
+            ortho_init: true,
+            log_std_init: 0.0,
+            adam_eps: 1e-5,
+        }
+    }
+}
+
+impl PpoConfig {
+    /// rl-baselines3-zoo's tuned `CartPole-v1` hyper-parameters (hyperparams/ppo.yml),
+    /// which reach 500 in 100 k steps.
+    pub fn cartpole() -> Self {
+        Self {
+            n_envs: 8,
+            n_steps: 32,
+            batch_size: 256,
+            gae_lambda: 0.8,
+            gamma: 0.98,
+            n_epochs: 20,
+            ent_coef: 0.0,
+            learning_rate: 1e-3,
+            lr_schedule: Schedule::Linear,
+            clip_range: 0.2,
+            clip_range_schedule: Schedule::Linear,
+            ..Self::default()
+        }
+    }
+
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        check::at_least_one("n_envs", self.n_envs)?;
+        check::at_least_one("n_steps", self.n_steps)?;
+        check::at_least_one("batch_size", self.batch_size)?;
+        check::at_least_one("n_epochs", self.n_epochs)?;
+        if self.batch_size > self.n_envs * self.n_steps {
+            return Err(ConfigError::new(
+                "batch_size",
+                format!("{} is larger than the rollout (n_envs × n_steps = {})", self.batch_size, self.n_envs * self.n_steps),
+            ));
+        }
+        check::discount("gamma", self.gamma as f64)?;
+        check::unit("gae_lambda", self.gae_lambda as f64)?;
+        check::positive("clip_range", self.clip_range as f64)?;
+        if let Some(v) = self.clip_range_vf {
+            check::positive("clip_range_vf", v as f64)?;
+        }
+        check::non_negative("ent_coef", self.ent_coef as f64)?;
+        check::non_negative("vf_coef", self.vf_coef as f64)?;
+        check::positive("max_grad_norm", self.max_grad_norm as f64)?;
+        if let Some(v) = self.target_kl {
+            check::positive("target_kl", v as f64)?;
+        }
+        check::positive("learning_rate", self.learning_rate)?;
+        check::widths("pi", &self.pi)?;
+        check::widths("vf", &self.vf)?;
+        check::positive("adam_eps", self.adam_eps as f64)?;
+        if !self.log_std_init.is_finite() {
+            return Err(ConfigError::new("log_std_init", "must be finite"));
+        }
+        Ok(())
+    }
+}
+
+/// What one update did, for logging.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct PpoStats {
+    pub update: u64,
+    pub timesteps: u64,
+    pub policy_loss: f32,
+    pub value_loss: f32,
+    pub entropy: f32,
+    pub approx_kl: f32,
+    pub clip_fraction: f32,
+    pub grad_norm: f32,
+    pub explained_variance: f64,
+    pub learning_rate: f64,
+    /// Epochs run before the target-KL stop (or all of them).
+    pub epochs: usize,
+    /// Mean undiscounted return of the episodes that ended in the rollout, if any.
+    pub episode_return: Option<f64>,
+}
+
+/// Where each environment is between rollouts.
+struct Cursor {
+    obs: Vec<f32>,
+    episode_starts: Vec<f32>,
+    returns: Vec<f64>,
+    lengths: Vec<u32>,
+}
+
+pub struct Ppo {
+    pub config: PpoConfig,
+    pub net: ActorCriticConfig,
+    pub model: ActorCritic,
+    optimizer: ModuleOptimizer,
+    pub obs_norm: Option<ObsNormalizer>,
+    reward_scaler: Option<RewardScaler>,
+    rng: ChaCha8Rng,
+    cursor: Option<Cursor>,
+    pub timesteps: u64,
+    pub updates: u64,
+    /// Total steps training is scheduled for (drives the linear schedules).
+    pub total_timesteps: u64,
+}
+
+impl Ppo {
+    pub fn new(config: PpoConfig, obs_space: &Space, act_space: &Space, seed: u64) -> Result<Self, TrainError> {
+        config.validate()?;
+        let head = ActionHead::for_space(act_space, "PPO")?;
+        let obs_dim = match obs_space {
+            Space::Box { low, .. } => low.len(),
+            other => return Err(TrainError::UnsupportedSpace { which: "observation", space: other.to_string(), algorithm: "PPO" }),
+        };
+        let net = ActorCriticConfig {
+            obs_dim,
+            head,
+            pi: config.pi.clone(),
+            vf: config.vf.clone(),
+            activation: config.activation,
+            ortho_init: config.ortho_init,
+            log_std_init: config.log_std_init,
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let model = net.init(&train_device(), &mut rng);
+        let optimizer = AdamConfig::new().with_epsilon(config.adam_eps).init();
+        Ok(Self {
+            obs_norm: config.normalize_obs.then(|| ObsNormalizer::new(obs_dim)),
+            reward_scaler: config.normalize_reward.then(|| RewardScaler::new(config.n_envs, config.gamma as f64)),
+            config,
+            net,
+            model,
+            optimizer,
+            rng,
+            cursor: None,
+            timesteps: 0,
+            updates: 0,
+            total_timesteps: 1,
+        })
+    }
+
+    fn progress_remaining(&self) -> f64 {
+        1.0 - self.timesteps as f64 / self.total_timesteps.max(1) as f64
+    }
+
+    /// Run the current policy for `n_steps` in every environment (the actor's job).
+    /// `env` must have `n_envs` environments; it is reset with `seed` on the first call.
+    pub fn collect<E: Env>(&mut self, env: &mut VecEnv<E>, seed: u64) -> Result<Rollout, TrainError> {
+        let (n, obs_dim, head) = (self.config.n_envs, self.net.obs_dim, self.net.head.clone());
+        if env.num_envs() != n {
+            return Err(ConfigError::new("n_envs", format!("is {n} but the vectorised environment has {}", env.num_envs())).into());
+        }
+        let policy = self.model.valid();
+        let device = policy.device();
+        let log_std: Vec<f32> = policy.log_std.as_ref().map(|p| values(p.val())).unwrap_or_default();
+        let mut cursor = match self.cursor.take() {
+            Some(c) => c,
+            None => Cursor { obs: env.reset(Some(seed))?, episode_starts: vec![1.0; n], returns: vec![0.0; n], lengths: vec![0; n] },
+        };
+        let mut r = Rollout { n_envs: n, obs_dim, act_dim: head.action_dim(), ..Rollout::default() };
+        let gamma = self.config.gamma;
+        for _ in 0..self.config.n_steps {
+            let mut obs = cursor.obs.clone();
+            if let Some(norm) = &mut self.obs_norm {
+                norm.stats.update(&obs);
+                norm.normalize(&mut obs);
+            }
+            let (out, value) = policy.forward(matrix(&obs, n, obs_dim, &device));
+            let (out, value) = (values(out), values(value));
+            let mut env_actions = Vec::with_capacity(n * head.action_dim());
+            for e in 0..n {
+                let row = &out[e * head.outputs()..(e + 1) * head.outputs()];
+                let s = head.sample(row, &log_std, false, &mut self.rng);
+                r.actions.extend(&s.action);
+                r.log_probs.push(s.log_prob);
+                env_actions.extend(s.env_action);
+            }
+            let step = env.step(&env_actions)?;
+            let mut rewards: Vec<f32> = step.rewards.iter().map(|r| *r as f32).collect();
+            let dones: Vec<bool> = step.terminated.iter().zip(&step.truncated).map(|(a, b)| *a || *b).collect();
+            for e in 0..n {
+                cursor.returns[e] += step.rewards[e];
+                cursor.lengths[e] += 1;
+                if dones[e] {
+                    r.episode_returns.push(cursor.returns[e]);
+                    r.episode_lengths.push(cursor.lengths[e]);
+                    cursor.returns[e] = 0.0;
+                    cursor.lengths[e] = 0;
+                }
+            }
+            if let Some(scaler) = &mut self.reward_scaler {
+                scaler.scale(&mut rewards, &dones);
+            }
+            // A time-limit cut is not a terminal state: bootstrap from the value of the
+            // final observation.
+            for e in 0..n {
+                if step.truncated[e] && !step.terminated[e] {
+                    if let Some(final_obs) = &step.final_obs[e] {
+                        let mut o = final_obs.clone();
+                        if let Some(norm) = &self.obs_norm {
+                            norm.normalize(&mut o);
+                        }
+                        let (_, v) = policy.forward(matrix(&o, 1, obs_dim, &device));
+                        rewards[e] += gamma * scalar(v);
+                    }
+                }
+            }
+            r.obs.extend(obs);
+            r.values.extend(value);
+            r.rewards.extend(rewards);
+            r.episode_starts.extend(&cursor.episode_starts);
+            r.dones.extend(&dones);
+            cursor.episode_starts = dones.iter().map(|d| if *d { 1.0 } else { 0.0 }).collect();
+            cursor.obs = step.obs;
+        }
+        let mut last = cursor.obs.clone();
+        if let Some(norm) = &self.obs_norm {
+            norm.normalize(&mut last);
+        }
+        r.last_values = values(policy.forward(matrix(&last, n, obs_dim, &device)).1);
+        self.cursor = Some(cursor);
+        self.timesteps += (n * self.config.n_steps) as u64;
+        Ok(r)
+    }
+
+    /// One PPO update from a rollout (the learner's job).
+    pub fn update(&mut self, rollout: &Rollout) -> Result<PpoStats, TrainError> {
+        let c = self.config.clone();
+        let (advantages, returns) = rollout.advantages(c.gamma, c.gae_lambda);
+        let progress = self.progress_remaining();
+        let lr = c.lr_schedule.value(c.learning_rate, progress);
+        let clip = c.clip_range_schedule.value(c.clip_range as f64, progress) as f32;
+        let (obs_dim, act_dim, total) = (rollout.obs_dim, rollout.act_dim, rollout.len());
+        let device = train_device();
+        let mut indices: Vec<usize> = (0..total).collect();
+        let mut stats = PpoStats { update: self.updates + 1, learning_rate: lr, ..PpoStats::default() };
+        let (mut pg_sum, mut vf_sum, mut ent_sum, mut kl_sum, mut cf_sum, mut count) = (0.0, 0.0, 0.0, 0.0, 0.0, 0usize);
+        'epochs: for epoch in 0..c.n_epochs {
+            indices.shuffle(&mut self.rng);
+            for batch in indices.chunks(c.batch_size) {
+                let b = batch.len();
+                let gather = |src: &[f32], width: usize| -> Vec<f32> { batch.iter().flat_map(|i| src[i * width..(i + 1) * width].iter().copied()).collect() };
+                let mut adv = gather(&advantages, 1);
+                // Normalising a single sample would zero it; SB3 skips that case too.
+                if c.normalize_advantage && b > 1 {
+                    let mean = adv.iter().sum::<f32>() / b as f32;
+                    let std = (adv.iter().map(|a| (a - mean).powi(2)).sum::<f32>() / (b - 1) as f32).sqrt();
+                    adv.iter_mut().for_each(|a| *a = (*a - mean) / (std + 1e-8));
+                }
+                let (out, value) = self.model.forward(matrix(&gather(&rollout.obs, obs_dim), b, obs_dim, &device));
+                let actions = gather(&rollout.actions, act_dim);
+                let (log_prob, entropy) = match &self.net.head {
+                    ActionHead::Categorical { .. } => {
+                        let d = Categorical::from_logits(out);
+                        let a: Vec<i64> = actions.iter().map(|a| *a as i64).collect();
+                        (d.log_prob(int_vector(&a, &device)), d.entropy())
+                    }
+                    ActionHead::Gaussian { .. } => {
+                        let log_std = self.model.log_std.as_ref().expect("Gaussian heads have a log-std").val();
+                        let d = DiagGaussian::with_shared_log_std(out, log_std);
+                        (d.log_prob(matrix(&actions, b, act_dim, &device)), d.entropy())
+                    }
+                };
+                let log_ratio = log_prob - vector(&gather(&rollout.log_probs, 1), &device);
+                let ratio = log_ratio.clone().exp();
+                let adv = vector(&adv, &device);
+                // Clipped surrogate: the pessimistic bound of the unclipped and clipped objective.
+                let policy_loss = (adv.clone().mul(ratio.clone()).neg()).max_pair(adv.mul(ratio.clone().clamp(1.0 - clip, 1.0 + clip)).neg()).mean();
+                let returns_b = vector(&gather(&returns, 1), &device);
+                let value_pred = match c.clip_range_vf {
+                    Some(cv) => {
+                        let old = vector(&gather(&rollout.values, 1), &device);
+                        old.clone() + (value - old).clamp(-cv, cv)
+                    }
+                    None => value,
+                };
+                let value_loss = (returns_b - value_pred).square().mean();
+                let entropy = entropy.mean();
+                let loss = policy_loss.clone() + value_loss.clone().mul_scalar(c.vf_coef) - entropy.clone().mul_scalar(c.ent_coef);
+
+                // Approximate KL (Schulman's k3 estimator), measured before the step as SB3 does.
+                let ratio_d = ratio.detach();
+                let approx_kl = scalar((ratio_d.clone() - 1.0 - log_ratio.detach()).mean());
+                let clip_fraction = scalar(ratio_d.sub_scalar(1.0).abs().greater_elem(clip).float().mean());
+                if let Some(target) = c.target_kl
+                    && approx_kl > 1.5 * target
+                {
+                    stats.epochs = epoch;
+                    break 'epochs;
+                }
+                let loss_value = scalar(loss.clone().detach());
+                if !loss_value.is_finite() {
+                    return Err(TrainError::NonFinite { what: "PPO loss", value: loss_value, update: stats.update });
+                }
+                let grads = GradientsParams::from_grads(loss.backward(), &self.model);
+                let (grads, norm) = clip_grad_norm(&self.model, grads, c.max_grad_norm);
+                if !norm.is_finite() {
+                    return Err(TrainError::NonFinite { what: "PPO gradient norm", value: norm, update: stats.update });
+                }
+                self.model = self.optimizer.step(lr, self.model.clone(), grads);
+                pg_sum += scalar(policy_loss.detach());
+                vf_sum += scalar(value_loss.detach());
+                ent_sum += scalar(entropy.detach());
+                kl_sum += approx_kl;
+                cf_sum += clip_fraction;
+                stats.grad_norm = norm;
+                count += 1;
+            }
+            stats.epochs = epoch + 1;
+        }
+        let k = count.max(1) as f32;
+        stats.policy_loss = pg_sum / k;
+        stats.value_loss = vf_sum / k;
+        stats.entropy = ent_sum / k;
+        stats.approx_kl = kl_sum / k;
+        stats.clip_fraction = cf_sum / k;
+        stats.explained_variance = explained_variance(&rollout.values, &returns);
+        stats.timesteps = self.timesteps;
+        stats.episode_return =
+            (!rollout.episode_returns.is_empty()).then(|| rollout.episode_returns.iter().sum::<f64>() / rollout.episode_returns.len() as f64);
+        self.updates += 1;
+        Ok(stats)
+    }
+
+    /// Collect and update until `total_timesteps`, calling `on_update` after each update.
+    pub fn learn<E: Env>(&mut self, env: &mut VecEnv<E>, total_timesteps: u64, seed: u64, mut on_update: impl FnMut(&Self, &PpoStats)) -> Result<(), TrainError> {
+        self.total_timesteps = total_timesteps;
+        while self.timesteps < total_timesteps {
+            let rollout = self.collect(env, seed)?;
+            let stats = self.update(&rollout)?;
+            on_update(self, &stats);
+        }
+        Ok(())
+    }
+
+    /// The deterministic action for one observation (raw, un-normalised).
+    pub fn predict(&self, obs: &[f32]) -> Vec<f32> {
+        let policy = self.model.valid();
+        let mut o = obs.to_vec();
+        if let Some(norm) = &self.obs_norm {
+            norm.normalize(&mut o);
+        }
+        let out = values(policy.actor.forward(matrix(&o, 1, self.net.obs_dim, &policy.device())));
+        let log_std: Vec<f32> = policy.log_std.as_ref().map(|p| values(p.val())).unwrap_or_default();
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        self.net.head.sample(&out, &log_std, true, &mut rng).env_action
+    }
+}
