@@ -22,6 +22,8 @@ pub enum TrainError {
     Config(#[from] ConfigError),
     #[error("environment failed")]
     Env(#[from] EnvError),
+    #[error("replay buffer refused")]
+    Replay(#[from] glidepath_replay::ReplayError),
     /// Training stops before the bad update is applied, so the model (and any checkpoint
     /// saved from it) is the last good one.
     #[error("{what} became non-finite ({value}) at update {update}; training stopped before applying it")]

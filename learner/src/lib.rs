@@ -6,6 +6,7 @@
 //! - [`normalize`]: running observation normalisation and reward scaling.
 //! - [`rollout`]: on-policy rollouts and GAE.
 //! - [`ppo`]: PPO.
+//! - [`td3`]: TD3 and DDPG.
 //! - [`eval`]: deterministic evaluation.
 
 pub mod error;
@@ -16,5 +17,6 @@ pub mod normalize;
 pub mod ppo;
 pub mod rollout;
 pub mod schedule;
+pub mod td3;
 
 pub use error::{ConfigError, TrainError};

@@ -6,7 +6,7 @@
 
 use std::collections::BTreeMap;
 
-use burn::module::{Module, ModuleMapper, ModuleVisitor, Param, ParamId};
+use burn::module::{Module, ModuleMapper, ModuleVisitor, Param};
 
 use super::{Tensor, TensorData};
 
@@ -19,17 +19,23 @@ pub struct NamedTensor {
 
 /// Every float parameter of `module`, by name.
 pub fn export<M: Module>(module: &M) -> BTreeMap<String, NamedTensor> {
-    struct Collect(BTreeMap<String, NamedTensor>);
+    struct Collect(PathStack, BTreeMap<String, NamedTensor>);
     impl ModuleVisitor for Collect {
-        fn visit_float_with_path<const D: usize>(&mut self, path: &[String], _id: ParamId, tensor: &Tensor<D>) {
+        fn enter_module(&mut self, name: &str, _container: &str) {
+            self.0.0.push(name.to_string());
+        }
+        fn exit_module(&mut self, _name: &str, _container: &str) {
+            self.0.0.pop();
+        }
+        fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+            let tensor = param.val();
             let shape = tensor.dims().to_vec();
-            let values = super::values(tensor.clone());
-            self.0.insert(path.join("."), NamedTensor { shape, values });
+            self.1.insert(self.0.name(), NamedTensor { shape, values: super::values(tensor) });
         }
     }
-    let mut c = Collect(BTreeMap::new());
+    let mut c = Collect(PathStack::default(), BTreeMap::new());
     module.visit(&mut c);
-    c.0
+    c.1
 }
 
 /// Why `tensors` cannot be loaded into a module, naming the parameter.
@@ -117,14 +123,55 @@ pub fn polyak<M: Module>(target: M, online: &M, tau: f32) -> M {
             })
         }
     }
-    struct Flat(BTreeMap<String, Tensor<1>>);
+    struct Flat(PathStack, BTreeMap<String, Tensor<1>>);
     impl ModuleVisitor for Flat {
-        fn visit_float_with_path<const D: usize>(&mut self, path: &[String], _id: ParamId, tensor: &Tensor<D>) {
+        fn enter_module(&mut self, name: &str, _container: &str) {
+            self.0.0.push(name.to_string());
+        }
+        fn exit_module(&mut self, _name: &str, _container: &str) {
+            self.0.0.pop();
+        }
+        fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+            let tensor = param.val();
             let n = tensor.shape().num_elements();
-            self.0.insert(path.join("."), tensor.clone().detach().reshape([n]));
+            self.1.insert(self.0.name(), tensor.detach().reshape([n]));
         }
     }
-    let mut flat = Flat(BTreeMap::new());
+    let mut flat = Flat(PathStack::default(), BTreeMap::new());
     online.visit(&mut flat);
-    target.map(&mut Blend { path: PathStack::default(), online: flat.0, tau })
+    target.map(&mut Blend { path: PathStack::default(), online: flat.1, tau })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::nn::{Activation, MlpConfig, infer_device, matrix, values};
+    use rand::SeedableRng;
+
+    #[test]
+    fn export_import_and_polyak_by_name() {
+        let dev = infer_device();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+        let cfg = MlpConfig::new(3, &[5], 2, Activation::Tanh);
+        let (a, b) = (cfg.init(&dev, &mut rng), cfg.init(&dev, &mut rng));
+        let names: Vec<String> = export(&a).into_keys().collect();
+        assert_eq!(names, ["layers.0.bias", "layers.0.weight", "layers.1.bias", "layers.1.weight"]);
+        let x = matrix(&[0.1, 0.2, 0.3], 1, 3, &dev);
+        let copied = import(b, &export(&a)).unwrap();
+        assert_eq!(values(copied.forward(x.clone())), values(a.forward(x)));
+        // τ = 1 copies, τ = 0 keeps.
+        let c = cfg.init(&dev, &mut rng);
+        let same = polyak(c.clone(), &a, 1.0);
+        assert_eq!(export(&same), export(&a));
+        let kept = polyak(c.clone(), &a, 0.0);
+        assert_eq!(export(&kept), export(&c));
+        let half = export(&polyak(c.clone(), &a, 0.5));
+        let (ea, ec) = (export(&a), export(&c));
+        let w = &half["layers.0.weight"].values;
+        assert!((w[0] - 0.5 * (ea["layers.0.weight"].values[0] + ec["layers.0.weight"].values[0])).abs() < 1e-6);
+        // Wrong shapes are named.
+        let other = MlpConfig::new(4, &[5], 2, Activation::Tanh).init(&dev, &mut rng);
+        let err = import(other, &export(&a)).unwrap_err();
+        assert_eq!(err, ImportError::Shape { name: "layers.0.weight".into(), expected: vec![4, 5], found: vec![3, 5] });
+    }
 }

@@ -1,0 +1,447 @@
+//! TD3 (Fujimoto et al. 2018, arXiv:1802.09477), with DDPG (Lillicrap et al. 2016) as a
+//! configuration of it: twin Q on/off, policy delay, target-policy smoothing on/off,
+//! Gaussian or Ornstein–Uhlenbeck exploration, soft target updates, uniform or
+//! prioritized replay with optional n-step returns.
+//!
+//! Actions are stored and learned in the normalised box [−1, 1]^d (tanh actor output);
+//! [`Td3::to_env_action`] maps them to the environment's bounds.
+
+use burn::module::{Module, ModuleVisitor, Param};
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use glidepath_actor::env::{Env, Space, VecEnv};
+use glidepath_replay::{NStep, Priority, ReplayBuffer, Transition};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{ConfigError, TrainError, check};
+use crate::networks::{Critic, CriticConfig, DeterministicActor, DeterministicActorConfig};
+use crate::nn::params::polyak;
+use crate::nn::{Activation, Tensor, infer_device, matrix, scalar, train_device, values, vector};
+
+/// Exploration noise added to the actor's action while collecting.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "type", deny_unknown_fields)]
+pub enum Exploration {
+    /// N(0, std²) in the normalised action box (SB3's `NormalActionNoise`).
+    Gaussian { std: f32 },
+    /// x ← x + θ(−x) + σ·N(0, 1); noise = scale · x · (high − low), RLlib's
+    /// `OrnsteinUhlenbeckNoise` (here on the normalised box, whose width is 2).
+    OrnsteinUhlenbeck { theta: f32, sigma: f32, scale: f32 },
+}
+
+/// Hyper-parameters; `Default` is Stable-Baselines3's `TD3` defaults.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Td3Config {
+    pub n_envs: usize,
+    pub buffer_size: usize,
+    /// Steps of uniformly random actions before the actor acts and training starts.
+    pub learning_starts: usize,
+    pub batch_size: usize,
+    pub tau: f32,
+    pub gamma: f32,
+    pub actor_lr: f64,
+    pub critic_lr: f64,
+    /// Environment steps (per environment) between training rounds.
+    pub train_freq: usize,
+    /// Gradient steps per training round.
+    pub gradient_steps: usize,
+    /// Critic updates per actor (and target) update; 1 is DDPG.
+    pub policy_delay: usize,
+    /// Clipped double-Q (min of two critics); `false` is DDPG's single critic.
+    pub twin_q: bool,
+    /// Target-policy smoothing: clipped Gaussian noise on the target action.
+    pub smooth_target_policy: bool,
+    pub target_noise: f32,
+    pub target_noise_clip: f32,
+    pub exploration: Exploration,
+    pub actor_hidden: Vec<usize>,
+    pub critic_hidden: Vec<usize>,
+    pub activation: Activation,
+    /// Proportional prioritized replay; `None` is uniform.
+    pub prioritized_replay: Option<Priority>,
+    /// β reaches `final_beta` after this many steps (RLlib's annealing).
+    pub beta_annealing_timesteps: usize,
+    pub final_beta: f64,
+    pub n_step: usize,
+    /// L2 penalty on the non-bias weights of actor and critic, ½·l2·Σw² (RLlib's `l2_reg`).
+    pub l2_reg: f32,
+    pub adam_eps: f32,
+}
+
+impl Default for Td3Config {
+    fn default() -> Self {
+        Self {
+            n_envs: 1,
+            buffer_size: 1_000_000,
+            learning_starts: 100,
+            batch_size: 256,
+            tau: 0.005,
+            gamma: 0.99,
+            actor_lr: 1e-3,
+            critic_lr: 1e-3,
+            train_freq: 1,
+            gradient_steps: 1,
+            policy_delay: 2,
+            twin_q: true,
+            smooth_target_policy: true,
+            target_noise: 0.2,
+            target_noise_clip: 0.5,
+            exploration: Exploration::Gaussian { std: 0.1 },
+            actor_hidden: vec![400, 300],
+            critic_hidden: vec![400, 300],
+            activation: Activation::Relu,
+            prioritized_replay: None,
+            beta_annealing_timesteps: 0,
+            final_beta: 1.0,
+            n_step: 1,
+            l2_reg: 0.0,
+            adam_eps: 1e-8,
+        }
+    }
+}
+
+impl Td3Config {
+    /// rl-baselines3-zoo's `Pendulum-v1` TD3 hyper-parameters (hyperparams/td3.yml):
+    /// −152 ± 90 at 20 k steps in its benchmark.
+    pub fn pendulum() -> Self {
+        Self { gamma: 0.98, buffer_size: 200_000, learning_starts: 10_000, exploration: Exploration::Gaussian { std: 0.1 }, ..Self::default() }
+    }
+
+    /// rl-baselines3-zoo's `Pendulum-v1` DDPG hyper-parameters (hyperparams/ddpg.yml): TD3
+    /// with one critic, no policy delay and no target smoothing.
+    pub fn ddpg_pendulum() -> Self {
+        Self { policy_delay: 1, twin_q: false, smooth_target_policy: false, ..Self::pendulum() }
+    }
+
+    /// The RLlib TD3 settings of paper 004, Appendix 1 (DDPG-like: `twin_q` False,
+    /// `policy_delay` 1, no smoothing; OU exploration; prioritized replay α 0.6, β 0.4
+    /// held constant; τ 0.002; L2 1e-6; 1500 random steps; batch 256; buffer 50 000).
+    pub fn paper_004() -> Self {
+        Self {
+            buffer_size: 50_000,
+            learning_starts: 1500,
+            batch_size: 256,
+            tau: 0.002,
+            gamma: 0.99,
+            actor_lr: 1e-3,
+            critic_lr: 1e-3,
+            policy_delay: 1,
+            twin_q: false,
+            smooth_target_policy: false,
+            target_noise: 0.2,
+            target_noise_clip: 0.5,
+            exploration: Exploration::OrnsteinUhlenbeck { theta: 0.15, sigma: 0.2, scale: 0.1 },
+            prioritized_replay: Some(Priority { alpha: 0.6, beta_start: 0.4, epsilon: 1e-6 }),
+            beta_annealing_timesteps: 20_000,
+            final_beta: 0.4,
+            l2_reg: 1e-6,
+            ..Self::default()
+        }
+    }
+
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        check::at_least_one("n_envs", self.n_envs)?;
+        check::at_least_one("buffer_size", self.buffer_size)?;
+        check::at_least_one("batch_size", self.batch_size)?;
+        if self.batch_size > self.buffer_size {
+            return Err(ConfigError::new("batch_size", format!("{} is larger than buffer_size {}", self.batch_size, self.buffer_size)));
+        }
+        check::unit("tau", self.tau as f64)?;
+        check::discount("gamma", self.gamma as f64)?;
+        check::positive("actor_lr", self.actor_lr)?;
+        check::positive("critic_lr", self.critic_lr)?;
+        check::at_least_one("train_freq", self.train_freq)?;
+        check::at_least_one("policy_delay", self.policy_delay)?;
+        check::at_least_one("n_step", self.n_step)?;
+        check::non_negative("target_noise", self.target_noise as f64)?;
+        check::non_negative("target_noise_clip", self.target_noise_clip as f64)?;
+        check::non_negative("l2_reg", self.l2_reg as f64)?;
+        check::unit("final_beta", self.final_beta)?;
+        check::widths("actor_hidden", &self.actor_hidden)?;
+        check::widths("critic_hidden", &self.critic_hidden)?;
+        check::positive("adam_eps", self.adam_eps as f64)?;
+        match self.exploration {
+            Exploration::Gaussian { std } => check::non_negative("exploration.std", std as f64)?,
+            Exploration::OrnsteinUhlenbeck { theta, sigma, scale } => {
+                check::unit("exploration.theta", theta as f64)?;
+                check::non_negative("exploration.sigma", sigma as f64)?;
+                check::non_negative("exploration.scale", scale as f64)?;
+            }
+        }
+        Ok(())
+    }
+}
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct Td3Stats {
+    pub timesteps: u64,
+    pub gradient_steps: u64,
+    pub critic_loss: f32,
+    pub actor_loss: f32,
+    pub mean_q: f32,
+    /// Returns of the episodes finished since the last stats.
+    pub episode_returns: Vec<f64>,
+}
+
+pub struct Td3 {
+    pub config: Td3Config,
+    pub actor_net: DeterministicActorConfig,
+    pub critic_net: CriticConfig,
+    pub actor: DeterministicActor,
+    pub critic: Critic,
+    actor_target: DeterministicActor,
+    critic_target: Critic,
+    actor_optim: ModuleOptimizer,
+    critic_optim: ModuleOptimizer,
+    pub buffer: ReplayBuffer,
+    nstep: Vec<NStep>,
+    ou_state: Vec<f32>,
+    rng: ChaCha8Rng,
+    pub timesteps: u64,
+    pub gradient_steps: u64,
+}
+
+impl Td3 {
+    pub fn new(config: Td3Config, obs_space: &Space, act_space: &Space, seed: u64) -> Result<Self, TrainError> {
+        config.validate()?;
+        let (low, high) = match act_space {
+            Space::Box { low, high } if low.iter().chain(high).all(|v| v.is_finite()) => (low.clone(), high.clone()),
+            other => return Err(TrainError::UnsupportedSpace { which: "action", space: other.to_string(), algorithm: "TD3" }),
+        };
+        let obs_dim = match obs_space {
+            Space::Box { low, .. } => low.len(),
+            other => return Err(TrainError::UnsupportedSpace { which: "observation", space: other.to_string(), algorithm: "TD3" }),
+        };
+        let act_dim = low.len();
+        let actor_net = DeterministicActorConfig { obs_dim, low, high, hidden: config.actor_hidden.clone(), activation: config.activation };
+        let critic_net = CriticConfig { obs_dim, act_dim, hidden: config.critic_hidden.clone(), activation: config.activation, twin: config.twin_q };
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let device = train_device();
+        let actor = actor_net.init(&device, &mut rng);
+        let critic = critic_net.init(&device, &mut rng);
+        let buffer = match config.prioritized_replay {
+            Some(p) => ReplayBuffer::prioritized(config.buffer_size, obs_dim, act_dim, p),
+            None => ReplayBuffer::uniform(config.buffer_size, obs_dim, act_dim),
+        }
+        .map_err(|e| ConfigError::new("prioritized_replay", e.to_string()))?;
+        let adam = AdamConfig::new().with_epsilon(config.adam_eps);
+        Ok(Self {
+            actor_target: actor.valid(),
+            critic_target: critic.valid(),
+            actor_optim: adam.init(),
+            critic_optim: adam.init(),
+            nstep: (0..config.n_envs).map(|_| NStep::new(config.n_step, config.gamma)).collect(),
+            ou_state: vec![0.0; config.n_envs * act_dim],
+            config,
+            actor_net,
+            critic_net,
+            actor,
+            critic,
+            buffer,
+            rng,
+            timesteps: 0,
+            gradient_steps: 0,
+        })
+    }
+
+    fn act_dim(&self) -> usize {
+        self.actor_net.low.len()
+    }
+
+    /// Map a normalised action in [−1, 1]^d to the environment's box.
+    pub fn to_env_action(&self, a: &[f32]) -> Vec<f32> {
+        a.iter().zip(self.actor_net.low.iter().zip(&self.actor_net.high)).map(|(a, (l, h))| l + (a.clamp(-1.0, 1.0) + 1.0) * 0.5 * (h - l)).collect()
+    }
+
+    /// The actor's normalised actions for a batch of observations (no exploration).
+    pub fn policy_actions(&self, obs: &[f32]) -> Vec<f32> {
+        let actor = self.actor.valid();
+        let n = obs.len() / self.actor_net.obs_dim;
+        values(actor.forward(matrix(obs, n, self.actor_net.obs_dim, &actor.device())))
+    }
+
+    /// Normalised actions to explore with: uniform before `learning_starts`, then the
+    /// actor's plus exploration noise.
+    fn explore(&mut self, obs: &[f32]) -> Vec<f32> {
+        let d = self.act_dim();
+        if (self.timesteps as usize) < self.config.learning_starts {
+            return (0..obs.len() / self.actor_net.obs_dim * d).map(|_| self.rng.random_range(-1.0..=1.0)).collect();
+        }
+        let mut a = self.policy_actions(obs);
+        for (i, v) in a.iter_mut().enumerate() {
+            let e: f32 = StandardNormal.sample(&mut self.rng);
+            let noise = match self.config.exploration {
+                Exploration::Gaussian { std } => std * e,
+                Exploration::OrnsteinUhlenbeck { theta, sigma, scale } => {
+                    let x = &mut self.ou_state[i];
+                    *x += theta * -*x + sigma * e;
+                    scale * *x * 2.0
+                }
+            };
+            *v = (*v + noise).clamp(-1.0, 1.0);
+        }
+        a
+    }
+
+    fn beta(&self) -> f64 {
+        let Some(p) = self.config.prioritized_replay else { return 1.0 };
+        let span = self.config.beta_annealing_timesteps.max(1) as f64;
+        let f = (self.timesteps as f64 / span).min(1.0);
+        p.beta_start + (self.config.final_beta - p.beta_start) * f
+    }
+
+    /// One gradient step of the critic and, every `policy_delay` steps, of the actor and
+    /// the targets.
+    pub fn train_step(&mut self) -> Result<(f32, Option<f32>, f32), TrainError> {
+        let c = &self.config;
+        let (o, d, b) = (self.actor_net.obs_dim, self.act_dim(), c.batch_size);
+        let batch = self.buffer.sample(b, self.beta(), &mut self.rng)?;
+        let step = self.gradient_steps + 1;
+
+        // Target: y = r + γ^k (1 − done) · min_j Q'_j(s', clip(μ'(s') + ε)).
+        let inf = infer_device();
+        let next_obs = matrix(&batch.next_obs, b, o, &inf);
+        let mut next_a = values(self.actor_target.forward(next_obs.clone()));
+        if c.smooth_target_policy {
+            for v in &mut next_a {
+                let e: f32 = StandardNormal.sample(&mut self.rng);
+                *v = (*v + (c.target_noise * e).clamp(-c.target_noise_clip, c.target_noise_clip)).clamp(-1.0, 1.0);
+            }
+        }
+        let q_next = self.critic_target.forward(next_obs, matrix(&next_a, b, d, &inf));
+        let q_next = q_next.into_iter().reduce(|a, b| a.min_pair(b)).expect("at least one critic");
+        let q_next = values(q_next);
+        let y: Vec<f32> = (0..b).map(|i| batch.rewards[i] + batch.discounts[i] * (1.0 - batch.terminated[i]) * q_next[i]).collect();
+
+        let dev = train_device();
+        let obs = matrix(&batch.obs, b, o, &dev);
+        let actions = matrix(&batch.actions, b, d, &dev);
+        let y = vector(&y, &dev);
+        let weights = vector(&batch.weights, &dev);
+        let qs = self.critic.forward(obs.clone(), actions);
+        let td = qs[0].clone().detach() - y.clone().detach();
+        let mut critic_loss = qs.into_iter().map(|q| (q - y.clone()).square().mul(weights.clone()).mean()).reduce(|a, b| a + b).expect("at least one critic");
+        if c.l2_reg > 0.0 {
+            critic_loss = critic_loss + l2_penalty(&self.critic).mul_scalar(0.5 * c.l2_reg);
+        }
+        let critic_value = scalar(critic_loss.clone().detach());
+        if !critic_value.is_finite() {
+            return Err(TrainError::NonFinite { what: "critic loss", value: critic_value, update: step });
+        }
+        let grads = GradientsParams::from_grads(critic_loss.backward(), &self.critic);
+        self.critic = self.critic_optim.step(c.critic_lr, self.critic.clone(), grads);
+        let td = values(td);
+        self.buffer.update_priorities(&batch.indices, &td)?;
+        let y = values(y.detach());
+        let mean_q = td.iter().zip(&y).map(|(t, y)| t + y).sum::<f32>() / b as f32;
+
+        let mut actor_value = None;
+        if step % c.policy_delay as u64 == 0 {
+            // Deterministic policy gradient through the first critic.
+            let q = self.critic.forward(obs.clone(), self.actor.forward(obs)).swap_remove(0);
+            let mut actor_loss = q.mean().neg();
+            if c.l2_reg > 0.0 {
+                actor_loss = actor_loss + l2_penalty(&self.actor).mul_scalar(0.5 * c.l2_reg);
+            }
+            let v = scalar(actor_loss.clone().detach());
+            if !v.is_finite() {
+                return Err(TrainError::NonFinite { what: "actor loss", value: v, update: step });
+            }
+            // Only the actor's parameters are stepped; the critic's gradients are dropped.
+            let grads = GradientsParams::from_grads(actor_loss.backward(), &self.actor);
+            self.actor = self.actor_optim.step(c.actor_lr, self.actor.clone(), grads);
+            self.actor_target = polyak(self.actor_target.clone(), &self.actor.valid(), c.tau);
+            self.critic_target = polyak(self.critic_target.clone(), &self.critic.valid(), c.tau);
+            actor_value = Some(v);
+        }
+        self.gradient_steps = step;
+        Ok((critic_value, actor_value, mean_q))
+    }
+
+    /// Collect and train until `total_timesteps` environment steps (summed over
+    /// environments); `on_episodes` receives stats whenever episodes finish.
+    pub fn learn<E: Env>(&mut self, env: &mut VecEnv<E>, total_timesteps: u64, seed: u64, mut on_episodes: impl FnMut(&Self, &Td3Stats)) -> Result<(), TrainError> {
+        let n = self.config.n_envs;
+        if env.num_envs() != n {
+            return Err(ConfigError::new("n_envs", format!("is {n} but the vectorised environment has {}", env.num_envs())).into());
+        }
+        let (o, d) = (self.actor_net.obs_dim, self.act_dim());
+        let mut obs = env.reset(Some(seed))?;
+        let mut returns = vec![0.0; n];
+        let mut stats = Td3Stats::default();
+        let mut since_train = 0;
+        while self.timesteps < total_timesteps {
+            let actions = self.explore(&obs);
+            let env_actions: Vec<f32> = actions.chunks(d).flat_map(|a| self.to_env_action(a)).collect();
+            let step = env.step(&env_actions)?;
+            for e in 0..n {
+                returns[e] += step.rewards[e];
+                let done = step.terminated[e] || step.truncated[e];
+                // A truncated episode's next state is its real last observation, and it bootstraps.
+                let next = step.final_obs[e].clone().unwrap_or_else(|| step.obs[e * o..(e + 1) * o].to_vec());
+                let t = Transition {
+                    obs: obs[e * o..(e + 1) * o].to_vec(),
+                    action: actions[e * d..(e + 1) * d].to_vec(),
+                    reward: step.rewards[e] as f32,
+                    next_obs: next,
+                    terminated: step.terminated[e],
+                    discount: self.config.gamma,
+                };
+                for t in self.nstep[e].push(t, done) {
+                    self.buffer.push(&t)?;
+                }
+                if done {
+                    stats.episode_returns.push(returns[e]);
+                    returns[e] = 0.0;
+                    self.ou_state[e * d..(e + 1) * d].fill(0.0);
+                }
+            }
+            obs = step.obs;
+            self.timesteps += n as u64;
+            since_train += 1;
+            if self.timesteps as usize >= self.config.learning_starts && since_train >= self.config.train_freq && self.buffer.len() >= self.config.batch_size {
+                since_train = 0;
+                for _ in 0..self.config.gradient_steps {
+                    let (cl, al, q) = self.train_step()?;
+                    stats.critic_loss = cl;
+                    stats.actor_loss = al.unwrap_or(stats.actor_loss);
+                    stats.mean_q = q;
+                }
+            }
+            if !stats.episode_returns.is_empty() {
+                stats.timesteps = self.timesteps;
+                stats.gradient_steps = self.gradient_steps;
+                on_episodes(self, &stats);
+                stats.episode_returns.clear();
+            }
+        }
+        Ok(())
+    }
+
+    /// The deterministic environment action for one observation.
+    pub fn predict(&self, obs: &[f32]) -> Vec<f32> {
+        self.to_env_action(&self.policy_actions(obs))
+    }
+}
+
+/// Σ w² over a module's weight matrices (biases, the 1-D parameters, excluded as RLlib does).
+fn l2_penalty<M: Module>(module: &M) -> Tensor<1> {
+    struct Sum(Option<Tensor<1>>);
+    impl ModuleVisitor for Sum {
+        fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+            if D >= 2 {
+                let s = param.val().square().sum();
+                self.0 = Some(match self.0.take() {
+                    Some(t) => t + s,
+                    None => s,
+                });
+            }
+        }
+    }
+    let mut s = Sum(None);
+    module.visit(&mut s);
+    s.0.unwrap_or_else(|| Tensor::zeros([1], &train_device()))
+}
