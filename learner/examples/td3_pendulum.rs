@@ -18,7 +18,10 @@ fn main() {
     })
     .unwrap();
     let el = t0.elapsed().as_secs_f64();
+    let policy = algo.policy().unwrap();
+    let mut st = policy.initial_state();
+    let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0);
     let mut e = Pendulum::new();
-    let r = evaluate(&mut e, 10, 1000, |o, _| algo.predict(o)).unwrap();
+    let r = evaluate(&mut e, 10, 1000, |o, _| policy.act(o, &mut st, false, true, &mut rng).unwrap()).unwrap();
     println!("seed {seed} eval {:.1} ± {:.1} in {el:.1}s ({:.0} steps/s)", r.mean, r.std, steps as f64 / el);
 }

@@ -8,7 +8,9 @@
 //! - [`ppo`]: PPO.
 //! - [`td3`]: TD3 and DDPG.
 //! - [`eval`]: deterministic evaluation.
+//! - [`checkpoint`]: the checkpoint format and [`Policy`], the inference API of actors.
 
+pub mod checkpoint;
 pub mod error;
 pub mod eval;
 pub mod networks;
@@ -19,4 +21,5 @@ pub mod rollout;
 pub mod schedule;
 pub mod td3;
 
+pub use checkpoint::{Policy, PolicyState};
 pub use error::{ConfigError, TrainError};

@@ -268,4 +268,10 @@ impl Critic {
         let x = Tensor::cat(vec![obs, action], 1);
         self.q.iter().map(|q| q.forward(x.clone()).reshape([b])).collect()
     }
+
+    /// The first Q network's estimate only (what the actor is trained against).
+    pub fn q1(&self, obs: Tensor<2>, action: Tensor<2>) -> Tensor<1> {
+        let [b, _] = obs.dims();
+        self.q[0].forward(Tensor::cat(vec![obs, action], 1)).reshape([b])
+    }
 }

@@ -15,9 +15,10 @@ use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+use crate::checkpoint::{CheckpointError, NetworkSpec, Policy};
 use crate::error::{ConfigError, TrainError, check};
 use crate::networks::{ActionHead, ActorCritic, ActorCriticConfig};
-use crate::nn::{Activation, Categorical, DiagGaussian, clip_grad_norm, int_vector, matrix, scalar, train_device, values, vector};
+use crate::nn::{Activation, Categorical, DiagGaussian, Tensor, clip_grad_norm, int_vector, matrix, scalar, train_device, values, vector};
 use crate::normalize::{ObsNormalizer, RewardScaler};
 use crate::rollout::{Rollout, explained_variance};
 use crate::schedule::Schedule;
@@ -142,6 +143,16 @@ impl PpoConfig {
     }
 }
 
+/// PPO's clipped surrogate loss, −E[min(ρ·A, clip(ρ, 1 − ε, 1 + ε)·A)] with
+/// ρ = exp(log π − log π_old): the pessimistic bound, so moving the ratio beyond the clip
+/// range in the direction the advantage favours earns nothing (zero gradient).
+pub fn clipped_surrogate(log_prob: Tensor<1>, old_log_prob: Tensor<1>, advantages: Tensor<1>, clip: f32) -> Tensor<1> {
+    let ratio = (log_prob - old_log_prob).exp();
+    let unclipped = advantages.clone().mul(ratio.clone()).neg();
+    let clipped = advantages.mul(ratio.clamp(1.0 - clip, 1.0 + clip)).neg();
+    unclipped.max_pair(clipped).mean()
+}
+
 /// What one update did, for logging.
 #[derive(Clone, Debug, Default, PartialEq, Serialize)]
 pub struct PpoStats {
@@ -171,6 +182,8 @@ struct Cursor {
 
 pub struct Ppo {
     pub config: PpoConfig,
+    observation_space: Space,
+    action_space: Space,
     pub net: ActorCriticConfig,
     pub model: ActorCritic,
     optimizer: ModuleOptimizer,
@@ -207,6 +220,8 @@ impl Ppo {
         Ok(Self {
             obs_norm: config.normalize_obs.then(|| ObsNormalizer::new(obs_dim)),
             reward_scaler: config.normalize_reward.then(|| RewardScaler::new(config.n_envs, config.gamma as f64)),
+            observation_space: obs_space.clone(),
+            action_space: act_space.clone(),
             config,
             net,
             model,
@@ -341,11 +356,9 @@ impl Ppo {
                         (d.log_prob(matrix(&actions, b, act_dim, &device)), d.entropy())
                     }
                 };
-                let log_ratio = log_prob - vector(&gather(&rollout.log_probs, 1), &device);
+                let log_ratio = log_prob.clone() - vector(&gather(&rollout.log_probs, 1), &device);
                 let ratio = log_ratio.clone().exp();
-                let adv = vector(&adv, &device);
-                // Clipped surrogate: the pessimistic bound of the unclipped and clipped objective.
-                let policy_loss = (adv.clone().mul(ratio.clone()).neg()).max_pair(adv.mul(ratio.clone().clamp(1.0 - clip, 1.0 + clip)).neg()).mean();
+                let policy_loss = clipped_surrogate(log_prob, vector(&gather(&rollout.log_probs, 1), &device), vector(&adv, &device), clip);
                 let returns_b = vector(&gather(&returns, 1), &device);
                 let value_pred = match c.clip_range_vf {
                     Some(cv) => {
@@ -413,16 +426,39 @@ impl Ppo {
         Ok(())
     }
 
-    /// The deterministic action for one observation (raw, un-normalised).
-    pub fn predict(&self, obs: &[f32]) -> Vec<f32> {
-        let policy = self.model.valid();
-        let mut o = obs.to_vec();
-        if let Some(norm) = &self.obs_norm {
-            norm.normalize(&mut o);
+    /// The current policy, as an actor would load it from a checkpoint.
+    pub fn policy(&self) -> Result<Policy, CheckpointError> {
+        let meta = Policy::meta("ppo", &self.observation_space, &self.action_space, NetworkSpec::ActorCritic(self.net.clone()), self.obs_norm.clone(), self.timesteps, self.updates);
+        Policy::from_module(meta, &self.model.valid())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::nn::values;
+
+    #[test]
+    fn clipped_loss_and_its_gradient() {
+        let dev = train_device();
+        // Ratios e^0.1 ≈ 1.105 (inside ε = 0.2), e^0.5 ≈ 1.65 (above), e^−0.5 ≈ 0.61 (below).
+        let old = [0.0f32, 0.0, 0.0, 0.0];
+        let new = [0.1f32, 0.5, 0.5, -0.5];
+        let adv = [1.0f32, 1.0, -1.0, -1.0];
+        let lp = vector(&new, &dev).require_grad();
+        let loss = clipped_surrogate(lp.clone(), vector(&old, &dev), vector(&adv, &dev), 0.2);
+        let r: Vec<f32> = new.iter().map(|x| x.exp()).collect();
+        // Per sample: inside → −A·ρ; ρ above 1+ε with A > 0 → −A·(1+ε) (clipped, flat);
+        // ρ above with A < 0 → −A·ρ (unclipped is the pessimistic one); ρ below 1−ε with
+        // A < 0 → −A·(1−ε) (clipped, flat).
+        let expected = (-r[0] - 1.2 + r[2] + 0.8) / 4.0;
+        assert!((values(loss.clone())[0] - expected).abs() < 1e-6);
+        let grads = loss.backward();
+        let g = values(lp.grad(&grads).expect("log-prob has a gradient"));
+        // d/dlogp of −A·ρ/4 is −A·ρ/4; the clipped samples get none.
+        let want = [-r[0] / 4.0, 0.0, r[2] / 4.0, 0.0];
+        for (a, b) in g.iter().zip(want) {
+            assert!((a - b).abs() < 1e-6, "{g:?} vs {want:?}");
         }
-        let out = values(policy.actor.forward(matrix(&o, 1, self.net.obs_dim, &policy.device())));
-        let log_std: Vec<f32> = policy.log_std.as_ref().map(|p| values(p.val())).unwrap_or_default();
-        let mut rng = ChaCha8Rng::seed_from_u64(0);
-        self.net.head.sample(&out, &log_std, true, &mut rng).env_action
     }
 }

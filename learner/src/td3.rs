@@ -15,6 +15,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
+use crate::checkpoint::{CheckpointError, NetworkSpec, Policy};
 use crate::error::{ConfigError, TrainError, check};
 use crate::networks::{Critic, CriticConfig, DeterministicActor, DeterministicActorConfig};
 use crate::nn::params::polyak;
@@ -188,6 +189,8 @@ pub struct Td3Stats {
 
 pub struct Td3 {
     pub config: Td3Config,
+    observation_space: Space,
+    action_space: Space,
     pub actor_net: DeterministicActorConfig,
     pub critic_net: CriticConfig,
     pub actor: DeterministicActor,
@@ -235,6 +238,8 @@ impl Td3 {
             critic_optim: adam.init(),
             nstep: (0..config.n_envs).map(|_| NStep::new(config.n_step, config.gamma)).collect(),
             ou_state: vec![0.0; config.n_envs * act_dim],
+            observation_space: obs_space.clone(),
+            action_space: act_space.clone(),
             config,
             actor_net,
             critic_net,
@@ -341,7 +346,7 @@ impl Td3 {
         let mut actor_value = None;
         if step % c.policy_delay as u64 == 0 {
             // Deterministic policy gradient through the first critic.
-            let q = self.critic.forward(obs.clone(), self.actor.forward(obs)).swap_remove(0);
+            let q = self.critic.q1(obs.clone(), self.actor.forward(obs));
             let mut actor_loss = q.mean().neg();
             if c.l2_reg > 0.0 {
                 actor_loss = actor_loss + l2_penalty(&self.actor).mul_scalar(0.5 * c.l2_reg);
@@ -421,9 +426,11 @@ impl Td3 {
         Ok(())
     }
 
-    /// The deterministic environment action for one observation.
-    pub fn predict(&self, obs: &[f32]) -> Vec<f32> {
-        self.to_env_action(&self.policy_actions(obs))
+    /// The current deterministic policy, as an actor would load it from a checkpoint.
+    pub fn policy(&self) -> Result<Policy, CheckpointError> {
+        let spec = NetworkSpec::DeterministicActor(self.actor_net.clone());
+        let meta = Policy::meta(if self.config.twin_q { "td3" } else { "ddpg" }, &self.observation_space, &self.action_space, spec, None, self.timesteps, self.gradient_steps);
+        Policy::from_module(meta, &self.actor.valid())
     }
 }
 

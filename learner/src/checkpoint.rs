@@ -1,0 +1,265 @@
+//! Checkpoints and the inference API actors use.
+//!
+//! A checkpoint is a directory with two files:
+//! - `weights.safetensors`: every network parameter as an f32 tensor named by its module
+//!   path (`actor.layers.0.weight`);
+//! - `metadata.toml`: algorithm, spaces, network shapes, observation normaliser, training
+//!   step, policy version, and the SHA-256 of the weights file, which ties the two
+//!   together so that a torn or tampered write is refused at load.
+//!
+//! TOML rather than JSON because spaces may have infinite bounds, which JSON cannot hold.
+
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+
+use burn::module::Module;
+use glidepath_actor::env::Space;
+use rand::{Rng, SeedableRng};
+use safetensors::tensor::{Dtype, SafeTensors, TensorView};
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+
+use crate::networks::{
+    ActorCritic, ActorCriticConfig, DeterministicActor, DeterministicActorConfig, RecurrentActorCritic, RecurrentActorCriticConfig,
+    RecurrentState,
+};
+use crate::nn::params::{ImportError, NamedTensor, export, import};
+use crate::nn::{infer_device, matrix, values, vector};
+use crate::normalize::ObsNormalizer;
+
+pub const WEIGHTS_FILE: &str = "weights.safetensors";
+pub const METADATA_FILE: &str = "metadata.toml";
+/// Bumped when the layout changes incompatibly.
+pub const FORMAT_VERSION: u32 = 1;
+
+#[derive(Debug, thiserror::Error)]
+pub enum CheckpointError {
+    #[error("cannot read or write {path}")]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("{path} is not a valid checkpoint metadata file: {reason}")]
+    Metadata { path: PathBuf, reason: String },
+    #[error("{path} is not a valid safetensors file: {reason}")]
+    Weights { path: PathBuf, reason: String },
+    #[error("the weights file's SHA-256 is {found}, the metadata expects {expected}: the checkpoint is corrupted or was written partially")]
+    HashMismatch { expected: String, found: String },
+    #[error("checkpoint format {found} is not supported (this build reads format {FORMAT_VERSION})")]
+    Format { found: u32 },
+    #[error("the checkpoint does not fit the network its metadata describes")]
+    Shape(#[from] ImportError),
+    #[error("the checkpoint's {which} space is {found}, the caller expects {expected}")]
+    SpaceMismatch { which: &'static str, expected: String, found: String },
+}
+
+/// The network a checkpoint holds, with the shapes needed to rebuild it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "kind", content = "config")]
+pub enum NetworkSpec {
+    ActorCritic(ActorCriticConfig),
+    RecurrentActorCritic(RecurrentActorCriticConfig),
+    DeterministicActor(DeterministicActorConfig),
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CheckpointMeta {
+    pub format: u32,
+    pub algorithm: String,
+    pub observation_space: Space,
+    pub action_space: Space,
+    pub network: NetworkSpec,
+    pub obs_normalizer: Option<ObsNormalizer>,
+    pub training_step: u64,
+    pub policy_version: u64,
+    /// Lower-case hex SHA-256 of `weights.safetensors`.
+    pub weights_sha256: String,
+}
+
+/// The inference network, on the inference device.
+enum Net {
+    ActorCritic(ActorCritic),
+    Recurrent(RecurrentActorCritic),
+    Deterministic(DeterministicActor),
+}
+
+/// What a policy carries between steps of one environment: the LSTM state for recurrent
+/// policies, nothing otherwise.
+#[derive(Clone, Debug, Default)]
+pub struct PolicyState(Option<RecurrentState>);
+
+/// A trained policy ready to act: `Policy::load(dir)?.act(obs, &mut state, …)`.
+pub struct Policy {
+    pub meta: CheckpointMeta,
+    net: Net,
+    log_std: Vec<f32>,
+}
+
+impl Policy {
+    /// Wrap networks an algorithm trained (moved to the inference device).
+    fn from_parts(meta: CheckpointMeta, tensors: &BTreeMap<String, NamedTensor>) -> Result<Self, CheckpointError> {
+        let dev = infer_device();
+        // Weights are imported into a freshly built network, so a checkpoint is only ever
+        // read into a network of exactly the shape its metadata declares.
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+        let net = match &meta.network {
+            NetworkSpec::ActorCritic(c) => Net::ActorCritic(import(c.init(&dev, &mut rng), tensors)?),
+            NetworkSpec::RecurrentActorCritic(c) => Net::Recurrent(import(c.init(&dev, &mut rng), tensors)?),
+            NetworkSpec::DeterministicActor(c) => Net::Deterministic(import(c.init(&dev, &mut rng), tensors)?),
+        };
+        let log_std = tensors.get("log_std").map(|t| t.values.clone()).unwrap_or_default();
+        Ok(Self { meta, net, log_std })
+    }
+
+    /// Build from the network an algorithm trains; `meta.weights_sha256` is filled in.
+    pub(crate) fn from_module<M: Module>(mut meta: CheckpointMeta, module: &M) -> Result<Self, CheckpointError> {
+        let tensors = export(module);
+        meta.weights_sha256 = sha256_hex(&encode_weights(&tensors)?);
+        Self::from_parts(meta, &tensors)
+    }
+
+    /// Metadata for a freshly trained policy (the hash is filled in when it is built).
+    pub(crate) fn meta(algorithm: &str, observation_space: &Space, action_space: &Space, network: NetworkSpec, obs_normalizer: Option<ObsNormalizer>, training_step: u64, policy_version: u64) -> CheckpointMeta {
+        CheckpointMeta {
+            format: FORMAT_VERSION,
+            algorithm: algorithm.to_string(),
+            observation_space: observation_space.clone(),
+            action_space: action_space.clone(),
+            network,
+            obs_normalizer,
+            training_step,
+            policy_version,
+            weights_sha256: String::new(),
+        }
+    }
+
+    fn tensors(&self) -> BTreeMap<String, NamedTensor> {
+        match &self.net {
+            Net::ActorCritic(m) => export(m),
+            Net::Recurrent(m) => export(m),
+            Net::Deterministic(m) => export(m),
+        }
+    }
+
+    /// Write the checkpoint into `dir` (created if missing). Each file is written to a
+    /// temporary name and renamed, so a reader never sees half a file; the hash in the
+    /// metadata catches a weights file from another save.
+    pub fn save(&self, dir: &Path) -> Result<(), CheckpointError> {
+        std::fs::create_dir_all(dir).map_err(|source| CheckpointError::Io { path: dir.to_path_buf(), source })?;
+        let bytes = encode_weights(&self.tensors())?;
+        let mut meta = self.meta.clone();
+        meta.weights_sha256 = sha256_hex(&bytes);
+        let text = toml::to_string(&meta).map_err(|e| CheckpointError::Metadata { path: dir.join(METADATA_FILE), reason: e.to_string() })?;
+        write_atomic(&dir.join(WEIGHTS_FILE), &bytes)?;
+        write_atomic(&dir.join(METADATA_FILE), text.as_bytes())
+    }
+
+    /// Read a checkpoint, verifying format, hash and every tensor's shape.
+    pub fn load(dir: &Path) -> Result<Self, CheckpointError> {
+        let meta_path = dir.join(METADATA_FILE);
+        let text = std::fs::read_to_string(&meta_path).map_err(|source| CheckpointError::Io { path: meta_path.clone(), source })?;
+        let meta: CheckpointMeta = toml::from_str(&text).map_err(|e| CheckpointError::Metadata { path: meta_path.clone(), reason: e.to_string() })?;
+        if meta.format != FORMAT_VERSION {
+            return Err(CheckpointError::Format { found: meta.format });
+        }
+        let weights_path = dir.join(WEIGHTS_FILE);
+        let bytes = std::fs::read(&weights_path).map_err(|source| CheckpointError::Io { path: weights_path.clone(), source })?;
+        let found = sha256_hex(&bytes);
+        if found != meta.weights_sha256 {
+            return Err(CheckpointError::HashMismatch { expected: meta.weights_sha256.clone(), found });
+        }
+        let tensors = decode_weights(&bytes).map_err(|reason| CheckpointError::Weights { path: weights_path, reason })?;
+        Self::from_parts(meta, &tensors)
+    }
+
+    /// Refuse a policy whose spaces differ from the environment's.
+    pub fn check_spaces(&self, observation: &Space, action: &Space) -> Result<(), CheckpointError> {
+        for (which, expected, found) in [("observation", observation, &self.meta.observation_space), ("action", action, &self.meta.action_space)] {
+            if expected != found {
+                return Err(CheckpointError::SpaceMismatch { which, expected: expected.to_string(), found: found.to_string() });
+            }
+        }
+        Ok(())
+    }
+
+    /// A fresh per-environment state (zero LSTM state for recurrent policies).
+    pub fn initial_state(&self) -> PolicyState {
+        match &self.net {
+            Net::Recurrent(m) => PolicyState(Some(m.initial_state(1))),
+            _ => PolicyState(None),
+        }
+    }
+
+    /// The action for one raw observation. `episode_start` clears a recurrent state;
+    /// `deterministic` takes the distribution's mode (evaluation) instead of sampling.
+    /// The observation must be finite and of the checkpoint's observation size.
+    pub fn act(&self, obs: &[f32], state: &mut PolicyState, episode_start: bool, deterministic: bool, rng: &mut impl Rng) -> Result<Vec<f32>, CheckpointError> {
+        let dim = self.meta.observation_space.flat_dim();
+        if obs.len() != dim || obs.iter().any(|v| !v.is_finite()) {
+            return Err(CheckpointError::SpaceMismatch {
+                which: "observation",
+                expected: self.meta.observation_space.to_string(),
+                found: format!("{} values{}", obs.len(), if obs.iter().any(|v| !v.is_finite()) { " with non-finite entries" } else { "" }),
+            });
+        }
+        let mut o = obs.to_vec();
+        if let Some(norm) = &self.meta.obs_normalizer {
+            norm.normalize(&mut o);
+        }
+        let dev = infer_device();
+        let x = matrix(&o, 1, dim, &dev);
+        Ok(match (&self.net, &self.meta.network) {
+            (Net::ActorCritic(m), NetworkSpec::ActorCritic(c)) => c.head.sample(&values(m.actor.forward(x)), &self.log_std, deterministic, rng).env_action,
+            (Net::Recurrent(m), NetworkSpec::RecurrentActorCritic(c)) => {
+                let s = state.0.take().unwrap_or_else(|| m.initial_state(1));
+                let start = vector(&[if episode_start { 1.0 } else { 0.0 }], &dev);
+                let (out, _, next) = m.step(x, s, start);
+                state.0 = Some(next);
+                c.head.sample(&values(out), &self.log_std, deterministic, rng).env_action
+            }
+            (Net::Deterministic(m), NetworkSpec::DeterministicActor(c)) => {
+                let a = values(m.forward(x));
+                a.iter().zip(c.low.iter().zip(&c.high)).map(|(a, (l, h))| l + (a + 1.0) * 0.5 * (h - l)).collect()
+            }
+            _ => unreachable!("the network is built from the metadata's spec"),
+        })
+    }
+}
+
+fn sha256_hex(bytes: &[u8]) -> String {
+    Sha256::digest(bytes).iter().map(|b| format!("{b:02x}")).collect()
+}
+
+fn encode_weights(tensors: &BTreeMap<String, NamedTensor>) -> Result<Vec<u8>, CheckpointError> {
+    let raw: Vec<(String, Vec<usize>, Vec<u8>)> =
+        tensors.iter().map(|(name, t)| (name.clone(), t.shape.clone(), t.values.iter().flat_map(|v| v.to_le_bytes()).collect())).collect();
+    let views = raw
+        .iter()
+        .map(|(name, shape, data)| TensorView::new(Dtype::F32, shape.clone(), data).map(|v| (name.clone(), v)))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| CheckpointError::Weights { path: PathBuf::from(WEIGHTS_FILE), reason: e.to_string() })?;
+    let info = HashMap::from([("format".to_string(), "glidepath".to_string())]);
+    safetensors::serialize(views, Some(info)).map_err(|e| CheckpointError::Weights { path: PathBuf::from(WEIGHTS_FILE), reason: e.to_string() })
+}
+
+/// Parse a safetensors file of f32 tensors; any other dtype or a malformed file is refused.
+pub fn decode_weights(bytes: &[u8]) -> Result<BTreeMap<String, NamedTensor>, String> {
+    let st = SafeTensors::deserialize(bytes).map_err(|e| e.to_string())?;
+    let mut out = BTreeMap::new();
+    for (name, view) in st.tensors() {
+        if view.dtype() != Dtype::F32 {
+            return Err(format!("tensor `{name}` has dtype {:?}; checkpoints hold f32", view.dtype()));
+        }
+        let values: Vec<f32> = view.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
+        if let Some(i) = values.iter().position(|v| !v.is_finite()) {
+            return Err(format!("tensor `{name}` holds a non-finite value at element {i}"));
+        }
+        out.insert(name, NamedTensor { shape: view.shape().to_vec(), values });
+    }
+    Ok(out)
+}
+
+fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), CheckpointError> {
+    let tmp = path.with_extension("tmp");
+    let io = |source| CheckpointError::Io { path: path.to_path_buf(), source };
+    std::fs::write(&tmp, bytes).map_err(io)?;
+    std::fs::rename(&tmp, path).map_err(io)
+}
