@@ -1,0 +1,179 @@
+//! Learning-core checks that run in the README test command: checkpoints, bad input,
+//! NaN handling, and one-seed versions of the published-result gates (the full
+//! multi-seed verification is `glidepath-learner verify`).
+
+use std::path::PathBuf;
+
+use glidepath_actor::env::{CartPole, Env, EnvError, Pendulum, Space, Step, VecEnv};
+use glidepath_learner::checkpoint::{CheckpointError, METADATA_FILE, WEIGHTS_FILE};
+use glidepath_learner::error::parse_toml;
+use glidepath_learner::eval::evaluate;
+use glidepath_learner::ppo::{Ppo, PpoConfig};
+use glidepath_learner::td3::{Td3, Td3Config};
+use glidepath_learner::{Policy, TrainError};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("glidepath-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+fn cartpole_ppo(seed: u64) -> (Ppo, VecEnv<CartPole>) {
+    let cfg = PpoConfig::cartpole();
+    let env = VecEnv::new((0..cfg.n_envs).map(|_| CartPole::new()).collect()).unwrap();
+    let probe = CartPole::new();
+    (Ppo::new(cfg, probe.observation_space(), probe.action_space(), seed).unwrap(), env)
+}
+
+#[test]
+fn ppo_solves_cartpole_within_100k_steps() {
+    // rl-zoo3 reports 500 at 100 k steps for these hyper-parameters; the gate is 475.
+    let (mut ppo, mut env) = cartpole_ppo(0);
+    ppo.learn(&mut env, 100_000, 0, |_, _| {}).unwrap();
+    let policy = ppo.policy().unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    let mut state = policy.initial_state();
+    let eval = evaluate(&mut CartPole::new(), 10, 10_000, |o, _| policy.act(o, &mut state, false, true, &mut rng).unwrap()).unwrap();
+    assert!(eval.mean >= 475.0, "PPO CartPole-v1 deterministic return {:.1} < 475", eval.mean);
+}
+
+#[test]
+fn td3_solves_pendulum_within_20k_steps() {
+    // rl-zoo3: −152 ± 90 at 20 k steps; the gate is −200.
+    let probe = Pendulum::new();
+    let mut td3 = Td3::new(Td3Config::pendulum(), probe.observation_space(), probe.action_space(), 0).unwrap();
+    let mut env = VecEnv::new(vec![Pendulum::new()]).unwrap();
+    td3.learn(&mut env, 20_000, 0, |_, _| {}).unwrap();
+    let policy = td3.policy().unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    let mut state = policy.initial_state();
+    let eval = evaluate(&mut Pendulum::new(), 10, 10_000, |o, _| policy.act(o, &mut state, false, true, &mut rng).unwrap()).unwrap();
+    assert!(eval.mean >= -200.0, "TD3 Pendulum-v1 deterministic return {:.1} < −200", eval.mean);
+}
+
+#[test]
+fn checkpoint_round_trip_and_refusals() {
+    let (mut ppo, mut env) = cartpole_ppo(3);
+    ppo.total_timesteps = 10_000;
+    let rollout = ppo.collect(&mut env, 3).unwrap();
+    ppo.update(&rollout).unwrap();
+    let policy = ppo.policy().unwrap();
+    let dir = scratch("ckpt");
+    policy.save(&dir).unwrap();
+    let loaded = Policy::load(&dir).unwrap();
+    assert_eq!(loaded.meta, Policy::load(&dir).unwrap().meta);
+    assert_eq!(loaded.meta.algorithm, "ppo");
+    assert_eq!(loaded.meta.training_step, 256);
+    // Same actions as the in-memory policy on the same observations and random stream.
+    let (mut r1, mut r2) = (ChaCha8Rng::seed_from_u64(1), ChaCha8Rng::seed_from_u64(1));
+    let (mut s1, mut s2) = (policy.initial_state(), loaded.initial_state());
+    for i in 0..50 {
+        let obs = [0.01 * i as f32, -0.02, 0.03, 0.1 * (i as f32).sin()];
+        assert_eq!(policy.act(&obs, &mut s1, false, false, &mut r1).unwrap(), loaded.act(&obs, &mut s2, false, false, &mut r2).unwrap());
+    }
+    let probe = CartPole::new();
+    loaded.check_spaces(probe.observation_space(), probe.action_space()).unwrap();
+    assert!(matches!(
+        loaded.check_spaces(&Space::uniform_box(3, -1.0, 1.0), probe.action_space()),
+        Err(CheckpointError::SpaceMismatch { which: "observation", .. })
+    ));
+    assert!(loaded.act(&[0.0; 3], &mut s2, false, true, &mut r2).is_err(), "wrong observation size is refused");
+    assert!(loaded.act(&[f32::NAN, 0.0, 0.0, 0.0], &mut s2, false, true, &mut r2).is_err(), "NaN observation is refused");
+
+    // A flipped byte in the weights: the hash catches it.
+    let weights = std::fs::read(dir.join(WEIGHTS_FILE)).unwrap();
+    let mut bad = weights.clone();
+    let last = bad.len() - 1;
+    bad[last] ^= 0x40;
+    std::fs::write(dir.join(WEIGHTS_FILE), &bad).unwrap();
+    assert!(matches!(Policy::load(&dir), Err(CheckpointError::HashMismatch { .. })));
+    std::fs::write(dir.join(WEIGHTS_FILE), &weights).unwrap();
+
+    // Metadata describing another network shape: the offending tensor is named.
+    let meta = std::fs::read_to_string(dir.join(METADATA_FILE)).unwrap();
+    std::fs::write(dir.join(METADATA_FILE), meta.replacen("pi = [64, 64]", "pi = [32, 64]", 1)).unwrap();
+    let err = Policy::load(&dir).err().expect("a wrong-shape checkpoint is refused");
+    let msg = format!("{err}: {}", std::error::Error::source(&err).map(|s| s.to_string()).unwrap_or_default());
+    assert!(msg.contains("actor.layers.0"), "{msg}");
+
+    // Truncated metadata.
+    std::fs::write(dir.join(METADATA_FILE), &meta[..meta.len() / 2]).unwrap();
+    assert!(matches!(Policy::load(&dir), Err(CheckpointError::Metadata { .. })));
+    std::fs::write(dir.join(METADATA_FILE), &meta).unwrap();
+    Policy::load(&dir).unwrap();
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn bad_configs_name_the_key() {
+    let err = parse_toml::<PpoConfig>("learning_rat = 0.1").unwrap_err();
+    assert_eq!(err.key, "learning_rat");
+    let cfg: PpoConfig = parse_toml("learning_rate = -0.1").unwrap();
+    assert_eq!(cfg.validate().unwrap_err().key, "learning_rate");
+    let cfg: PpoConfig = parse_toml("n_envs = 2\nn_steps = 16\nbatch_size = 64").unwrap();
+    assert_eq!(cfg.validate().unwrap_err().key, "batch_size");
+    let cfg: Td3Config = parse_toml("gamma = 1.5").unwrap();
+    assert_eq!(cfg.validate().unwrap_err().key, "gamma");
+    let cfg: Td3Config = parse_toml("buffer_size = 100\nbatch_size = 256").unwrap();
+    assert_eq!(cfg.validate().unwrap_err().key, "batch_size");
+    let cfg: Td3Config = parse_toml("[exploration]\ntype = \"ornstein_uhlenbeck\"\ntheta = 0.15\nsigma = -1.0\nscale = 0.1").unwrap();
+    assert_eq!(cfg.validate().unwrap_err().key, "exploration.sigma");
+    let probe = Pendulum::new();
+    assert!(Ppo::new(PpoConfig { gamma: 0.0, ..PpoConfig::default() }, probe.observation_space(), probe.action_space(), 0).is_err());
+}
+
+/// CartPole whose reward turns NaN after `after` steps: a broken simulator.
+struct PoisonedCartPole {
+    inner: CartPole,
+    steps: u32,
+    after: u32,
+}
+
+impl Env for PoisonedCartPole {
+    type Options = ();
+    type Info = ();
+    fn observation_space(&self) -> &Space {
+        self.inner.observation_space()
+    }
+    fn action_space(&self) -> &Space {
+        self.inner.action_space()
+    }
+    fn reset(&mut self, seed: Option<u64>, options: Option<&()>) -> Result<Vec<f32>, EnvError> {
+        self.inner.reset(seed, options)
+    }
+    fn step(&mut self, action: &[f32]) -> Result<Step<()>, EnvError> {
+        self.steps += 1;
+        let mut s = self.inner.step(action)?;
+        if self.steps > self.after {
+            s.reward = f64::NAN;
+        }
+        Ok(s)
+    }
+}
+
+#[test]
+fn nan_stops_training_and_keeps_the_last_good_policy() {
+    let cfg = PpoConfig::cartpole();
+    let mut env = VecEnv::new((0..cfg.n_envs).map(|_| PoisonedCartPole { inner: CartPole::new(), steps: 0, after: 64 }).collect()).unwrap();
+    let probe = CartPole::new();
+    let mut ppo = Ppo::new(cfg, probe.observation_space(), probe.action_space(), 0).unwrap();
+    let dir = scratch("nan");
+    let mut saved = 0;
+    let err = ppo
+        .learn(&mut env, 10_000, 0, |p, _| {
+            p.policy().unwrap().save(&dir).unwrap();
+            saved += 1;
+        })
+        .unwrap_err();
+    assert!(matches!(err, TrainError::NonFinite { .. }), "{err}");
+    assert!(err.to_string().contains("non-finite"), "{err}");
+    assert!(saved >= 1, "updates before the poisoned rollout succeed");
+    let good = Policy::load(&dir).unwrap();
+    assert_eq!(good.meta.policy_version, saved);
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    let a = good.act(&[0.0; 4], &mut good.initial_state(), false, true, &mut rng).unwrap();
+    assert!(a[0] == 0.0 || a[0] == 1.0);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
