@@ -6,6 +6,7 @@
 //! - [`normalize`]: running observation normalisation and reward scaling.
 //! - [`rollout`]: on-policy rollouts and GAE.
 //! - [`ppo`]: PPO.
+//! - [`recurrent_ppo`]: PPO with an LSTM policy.
 //! - [`td3`]: TD3 and DDPG.
 //! - [`eval`]: deterministic evaluation.
 //! - [`checkpoint`]: the checkpoint format and [`Policy`], the inference API of actors.
@@ -17,6 +18,7 @@ pub mod networks;
 pub mod nn;
 pub mod normalize;
 pub mod ppo;
+pub mod recurrent_ppo;
 pub mod rollout;
 pub mod schedule;
 pub mod td3;

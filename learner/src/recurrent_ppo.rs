@@ -1,0 +1,471 @@
+//! Recurrent PPO: PPO with an LSTM policy, as sb3-contrib's `RecurrentPPO` does it.
+//!
+//! - The LSTM state is carried across steps and cleared at episode starts.
+//! - Updates replay the rollout as sequences: each environment's steps are cut at episode
+//!   starts and every `bptt_len` steps (truncated back-propagation through time); every
+//!   sequence starts from the LSTM state recorded when it was collected.
+//! - Sequences are padded to the longest in their minibatch; padded steps are masked out
+//!   of every loss term and statistic.
+//!
+//! Everything else (clipped surrogate, GAE, value clipping, entropy, target KL, gradient
+//! clipping, schedules) is PPO's, from [`crate::ppo`].
+
+use burn::module::Module;
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use glidepath_actor::env::{Env, Space, VecEnv};
+use rand::SeedableRng;
+use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::checkpoint::{CheckpointError, NetworkSpec, Policy};
+use crate::error::{ConfigError, TrainError, check};
+use crate::networks::{ActionHead, RecurrentActorCriticConfig, RecurrentActorCritic, RecurrentState};
+use crate::nn::{Activation, Categorical, DiagGaussian, LstmState, Tensor, clip_grad_norm, int_vector, matrix, scalar, train_device, values, vector};
+use crate::normalize::ObsNormalizer;
+use crate::ppo::{PpoConfig, PpoStats};
+use crate::rollout::{Rollout, explained_variance};
+use crate::schedule::Schedule;
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RecurrentPpoConfig {
+    /// The PPO hyper-parameters; `pi`, `vf` and `activation` shape the MLPs after the LSTM.
+    pub ppo: PpoConfig,
+    pub lstm_hidden_size: usize,
+    /// Longest sequence gradients flow through; 0 keeps whole in-rollout episode segments.
+    pub bptt_len: usize,
+}
+
+impl Default for RecurrentPpoConfig {
+    /// sb3-contrib's `RecurrentPPO` defaults (PPO's, with a 256-unit LSTM).
+    fn default() -> Self {
+        Self { ppo: PpoConfig { n_steps: 128, ..PpoConfig::default() }, lstm_hidden_size: 256, bptt_len: 0 }
+    }
+}
+
+impl RecurrentPpoConfig {
+    /// Paper 000, Table 3 (R-PPO column), with its "MlpLstm" network: two 128-unit layers
+    /// and a 256-unit LSTM.
+    pub fn paper_000() -> Self {
+        Self {
+            ppo: PpoConfig {
+                learning_rate: 3e-4,
+                n_steps: 2048,
+                batch_size: 64,
+                n_epochs: 10,
+                gamma: 0.99,
+                gae_lambda: 0.95,
+                target_kl: Some(0.03),
+                ent_coef: 0.01,
+                max_grad_norm: 0.5,
+                pi: vec![128, 128],
+                vf: vec![128, 128],
+                ..PpoConfig::default()
+            },
+            lstm_hidden_size: 256,
+            bptt_len: 0,
+        }
+    }
+
+    /// rl-baselines3-zoo's `CartPoleNoVel-v1` `ppo_lstm` hyper-parameters
+    /// (hyperparams/ppo_lstm.yml): 500 at 100 k steps in the zoo's published agent.
+    pub fn cartpole_no_velocity() -> Self {
+        Self {
+            ppo: PpoConfig {
+                n_envs: 8,
+                n_steps: 32,
+                batch_size: 256,
+                gae_lambda: 0.8,
+                gamma: 0.98,
+                n_epochs: 20,
+                ent_coef: 0.0,
+                learning_rate: 1e-3,
+                lr_schedule: Schedule::Linear,
+                clip_range: 0.2,
+                clip_range_schedule: Schedule::Linear,
+                normalize_obs: true,
+                ortho_init: false,
+                activation: Activation::Relu,
+                pi: vec![64],
+                vf: vec![64],
+                ..PpoConfig::default()
+            },
+            lstm_hidden_size: 64,
+            bptt_len: 0,
+        }
+    }
+
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        self.ppo.validate().map_err(|e| ConfigError::new(format!("ppo.{}", e.key), e.reason))?;
+        check::at_least_one("lstm_hidden_size", self.lstm_hidden_size)
+    }
+}
+
+/// A rollout plus the LSTM states each step was taken from.
+pub struct RecurrentRollout {
+    pub rollout: Rollout,
+    /// Per entry (time-major, like the rollout): actor h, actor c, critic h, critic c.
+    states: [Vec<f32>; 4],
+}
+
+/// One training sequence: environment `env`, steps `start .. start + len` of the rollout.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Sequence {
+    env: usize,
+    start: usize,
+    len: usize,
+}
+
+/// Cut each environment's steps at episode starts and every `bptt_len` steps.
+fn sequences(episode_starts: &[f32], n_envs: usize, bptt_len: usize) -> Vec<Sequence> {
+    let steps = episode_starts.len() / n_envs;
+    let mut out = Vec::new();
+    for env in 0..n_envs {
+        let mut start = 0;
+        for t in 1..=steps {
+            let cut = t == steps || episode_starts[t * n_envs + env] == 1.0 || (bptt_len > 0 && t - start == bptt_len);
+            if cut {
+                out.push(Sequence { env, start, len: t - start });
+                start = t;
+            }
+        }
+    }
+    out
+}
+
+struct Cursor {
+    obs: Vec<f32>,
+    episode_starts: Vec<f32>,
+    state: RecurrentState,
+    returns: Vec<f64>,
+    lengths: Vec<u32>,
+}
+
+pub struct RecurrentPpo {
+    pub config: RecurrentPpoConfig,
+    observation_space: Space,
+    action_space: Space,
+    pub net: RecurrentActorCriticConfig,
+    pub model: RecurrentActorCritic,
+    optimizer: ModuleOptimizer,
+    pub obs_norm: Option<ObsNormalizer>,
+    rng: ChaCha8Rng,
+    cursor: Option<Cursor>,
+    pub timesteps: u64,
+    pub updates: u64,
+    pub total_timesteps: u64,
+}
+
+fn state_rows(s: &LstmState) -> (Vec<f32>, Vec<f32>) {
+    (values(s.hidden.clone()), values(s.cell.clone()))
+}
+
+impl RecurrentPpo {
+    pub fn new(config: RecurrentPpoConfig, obs_space: &Space, act_space: &Space, seed: u64) -> Result<Self, TrainError> {
+        config.validate()?;
+        let head = ActionHead::for_space(act_space, "recurrent PPO")?;
+        let obs_dim = match obs_space {
+            Space::Box { low, .. } => low.len(),
+            other => return Err(TrainError::UnsupportedSpace { which: "observation", space: other.to_string(), algorithm: "recurrent PPO" }),
+        };
+        let p = &config.ppo;
+        let net = RecurrentActorCriticConfig {
+            obs_dim,
+            head,
+            lstm_hidden: config.lstm_hidden_size,
+            pi: p.pi.clone(),
+            vf: p.vf.clone(),
+            activation: p.activation,
+            ortho_init: p.ortho_init,
+            log_std_init: p.log_std_init,
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let model = net.init(&train_device(), &mut rng);
+        Ok(Self {
+            optimizer: AdamConfig::new().with_epsilon(p.adam_eps).init(),
+            obs_norm: p.normalize_obs.then(|| ObsNormalizer::new(obs_dim)),
+            observation_space: obs_space.clone(),
+            action_space: act_space.clone(),
+            config,
+            net,
+            model,
+            rng,
+            cursor: None,
+            timesteps: 0,
+            updates: 0,
+            total_timesteps: 1,
+        })
+    }
+
+    /// Run the policy for `n_steps` in every environment, carrying the LSTM state.
+    pub fn collect<E: Env>(&mut self, env: &mut VecEnv<E>, seed: u64) -> Result<RecurrentRollout, TrainError> {
+        let p = self.config.ppo.clone();
+        let (n, obs_dim, head) = (p.n_envs, self.net.obs_dim, self.net.head.clone());
+        if env.num_envs() != n {
+            return Err(ConfigError::new("ppo.n_envs", format!("is {n} but the vectorised environment has {}", env.num_envs())).into());
+        }
+        let policy = self.model.valid();
+        let device = policy.device();
+        let log_std: Vec<f32> = policy.log_std.as_ref().map(|p| values(p.val())).unwrap_or_default();
+        let mut cursor = match self.cursor.take() {
+            Some(c) => c,
+            None => Cursor {
+                obs: env.reset(Some(seed))?,
+                episode_starts: vec![1.0; n],
+                state: policy.initial_state(n),
+                returns: vec![0.0; n],
+                lengths: vec![0; n],
+            },
+        };
+        let mut r = Rollout { n_envs: n, obs_dim, act_dim: head.action_dim(), ..Rollout::default() };
+        let mut states: [Vec<f32>; 4] = Default::default();
+        for _ in 0..p.n_steps {
+            let mut obs = cursor.obs.clone();
+            if let Some(norm) = &mut self.obs_norm {
+                norm.stats.update(&obs);
+                norm.normalize(&mut obs);
+            }
+            let (ah, ac) = state_rows(&cursor.state.actor);
+            let (ch, cc) = state_rows(&cursor.state.critic);
+            for (dst, src) in states.iter_mut().zip([ah, ac, ch, cc]) {
+                dst.extend(src);
+            }
+            let starts = vector(&cursor.episode_starts, &device);
+            let (out, value, next_state) = policy.step(matrix(&obs, n, obs_dim, &device), cursor.state.clone(), starts);
+            let (out, value) = (values(out), values(value));
+            let mut env_actions = Vec::with_capacity(n * head.action_dim());
+            for e in 0..n {
+                let s = head.sample(&out[e * head.outputs()..(e + 1) * head.outputs()], &log_std, false, &mut self.rng);
+                r.actions.extend(&s.action);
+                r.log_probs.push(s.log_prob);
+                env_actions.extend(s.env_action);
+            }
+            let step = env.step(&env_actions)?;
+            let mut rewards: Vec<f32> = step.rewards.iter().map(|r| *r as f32).collect();
+            let dones: Vec<bool> = step.terminated.iter().zip(&step.truncated).map(|(a, b)| *a || *b).collect();
+            for e in 0..n {
+                cursor.returns[e] += step.rewards[e];
+                cursor.lengths[e] += 1;
+                if dones[e] {
+                    r.episode_returns.push(cursor.returns[e]);
+                    r.episode_lengths.push(cursor.lengths[e]);
+                    cursor.returns[e] = 0.0;
+                    cursor.lengths[e] = 0;
+                }
+            }
+            // Time-limit cuts bootstrap from V(final observation) under the state the
+            // episode reached.
+            if (0..n).any(|e| step.truncated[e] && !step.terminated[e]) {
+                let mut last = step.obs.clone();
+                for e in 0..n {
+                    if let Some(f) = &step.final_obs[e] {
+                        last[e * obs_dim..(e + 1) * obs_dim].copy_from_slice(f);
+                    }
+                }
+                if let Some(norm) = &self.obs_norm {
+                    norm.normalize(&mut last);
+                }
+                let (_, v, _) = policy.step(matrix(&last, n, obs_dim, &device), next_state.clone(), vector(&vec![0.0; n], &device));
+                let v = values(v);
+                for e in 0..n {
+                    if step.truncated[e] && !step.terminated[e] {
+                        rewards[e] += p.gamma * v[e];
+                    }
+                }
+            }
+            r.obs.extend(obs);
+            r.values.extend(value);
+            r.rewards.extend(rewards);
+            r.episode_starts.extend(&cursor.episode_starts);
+            r.dones.extend(&dones);
+            cursor.episode_starts = dones.iter().map(|d| if *d { 1.0 } else { 0.0 }).collect();
+            cursor.obs = step.obs;
+            cursor.state = next_state;
+        }
+        let mut last = cursor.obs.clone();
+        if let Some(norm) = &self.obs_norm {
+            norm.normalize(&mut last);
+        }
+        let starts = vector(&cursor.episode_starts, &device);
+        r.last_values = values(policy.step(matrix(&last, n, obs_dim, &device), cursor.state.clone(), starts).1);
+        self.cursor = Some(cursor);
+        self.timesteps += (n * p.n_steps) as u64;
+        Ok(RecurrentRollout { rollout: r, states })
+    }
+
+    /// One recurrent-PPO update.
+    pub fn update(&mut self, data: &RecurrentRollout) -> Result<PpoStats, TrainError> {
+        let p = self.config.ppo.clone();
+        let r = &data.rollout;
+        let (advantages, returns) = r.advantages(p.gamma, p.gae_lambda);
+        let progress = 1.0 - self.timesteps as f64 / self.total_timesteps.max(1) as f64;
+        let lr = p.lr_schedule.value(p.learning_rate, progress);
+        let clip = p.clip_range_schedule.value(p.clip_range as f64, progress) as f32;
+        let (n, obs_dim, act_dim, h) = (r.n_envs, r.obs_dim, r.act_dim, self.net.lstm_hidden);
+        let device = train_device();
+        let mut seqs = sequences(&r.episode_starts, n, self.config.bptt_len);
+        let mut stats = PpoStats { update: self.updates + 1, learning_rate: lr, ..PpoStats::default() };
+        let (mut pg_sum, mut vf_sum, mut ent_sum, mut kl_sum, mut cf_sum, mut count) = (0.0, 0.0, 0.0, 0.0, 0.0, 0usize);
+        'epochs: for epoch in 0..p.n_epochs {
+            seqs.shuffle(&mut self.rng);
+            // Minibatches of whole sequences holding about `batch_size` steps each.
+            let mut batches: Vec<Vec<Sequence>> = vec![Vec::new()];
+            let mut filled = 0;
+            for s in &seqs {
+                if filled >= p.batch_size {
+                    batches.push(Vec::new());
+                    filled = 0;
+                }
+                batches.last_mut().expect("non-empty").push(*s);
+                filled += s.len;
+            }
+            for batch in &batches {
+                let s_count = batch.len();
+                let max_len = batch.iter().map(|s| s.len).max().unwrap_or(0);
+                let entry = |s: &Sequence, t: usize| (s.start + t) * n + s.env;
+                // Initial states of every sequence, as collected.
+                let init = |k: usize| -> Tensor<2> {
+                    let rows: Vec<f32> = batch.iter().flat_map(|s| data.states[k][entry(s, 0) * h..(entry(s, 0) + 1) * h].iter().copied()).collect();
+                    matrix(&rows, s_count, h, &device)
+                };
+                let mut state = RecurrentState {
+                    actor: LstmState { hidden: init(0), cell: init(1) },
+                    critic: LstmState { hidden: init(2), cell: init(3) },
+                };
+                let (mut outs, mut vals) = (Vec::with_capacity(max_len), Vec::with_capacity(max_len));
+                // Time-major flattened targets; padded steps carry mask 0.
+                let (mut mask, mut acts, mut old_lp, mut adv, mut ret, mut old_v) = (vec![], vec![], vec![], vec![], vec![], vec![]);
+                for t in 0..max_len {
+                    let mut obs = Vec::with_capacity(s_count * obs_dim);
+                    let mut starts = Vec::with_capacity(s_count);
+                    for s in batch {
+                        let live = t < s.len;
+                        let i = entry(s, t.min(s.len - 1));
+                        obs.extend_from_slice(&r.obs[i * obs_dim..(i + 1) * obs_dim]);
+                        // Only a sequence's first step can be an episode start (sequences are
+                        // cut there); the stored state already precedes it.
+                        starts.push(if t == 0 { r.episode_starts[i] } else { 0.0 });
+                        mask.push(if live { 1.0 } else { 0.0 });
+                        acts.extend_from_slice(&r.actions[i * act_dim..(i + 1) * act_dim]);
+                        old_lp.push(r.log_probs[i]);
+                        adv.push(advantages[i]);
+                        ret.push(returns[i]);
+                        old_v.push(r.values[i]);
+                    }
+                    let (out, v, next) = self.model.step(matrix(&obs, s_count, obs_dim, &device), state, vector(&starts, &device));
+                    outs.push(out);
+                    vals.push(v);
+                    state = next;
+                }
+                let total = mask.iter().sum::<f32>();
+                if p.normalize_advantage && total > 1.0 {
+                    let mean = adv.iter().zip(&mask).map(|(a, m)| a * m).sum::<f32>() / total;
+                    let var = adv.iter().zip(&mask).map(|(a, m)| m * (a - mean).powi(2)).sum::<f32>() / (total - 1.0);
+                    adv.iter_mut().for_each(|a| *a = (*a - mean) / (var.sqrt() + 1e-8));
+                }
+                let rows = max_len * s_count;
+                let out = Tensor::cat(outs, 0);
+                let value = Tensor::cat(vals, 0);
+                let (log_prob, entropy) = match &self.net.head {
+                    ActionHead::Categorical { .. } => {
+                        let d = Categorical::from_logits(out);
+                        let a: Vec<i64> = acts.iter().map(|a| *a as i64).collect();
+                        (d.log_prob(int_vector(&a, &device)), d.entropy())
+                    }
+                    ActionHead::Gaussian { .. } => {
+                        let log_std = self.model.log_std.as_ref().expect("Gaussian heads have a log-std").val();
+                        let d = DiagGaussian::with_shared_log_std(out, log_std);
+                        (d.log_prob(matrix(&acts, rows, act_dim, &device)), d.entropy())
+                    }
+                };
+                let m = vector(&mask, &device);
+                let masked_mean = |x: Tensor<1>| x.mul(m.clone()).sum().div_scalar(total);
+                let log_ratio = log_prob - vector(&old_lp, &device);
+                let ratio = log_ratio.clone().exp();
+                let adv_t = vector(&adv, &device);
+                let policy_loss =
+                    masked_mean(adv_t.clone().mul(ratio.clone()).neg().max_pair(adv_t.mul(ratio.clone().clamp(1.0 - clip, 1.0 + clip)).neg()));
+                let value_pred = match p.clip_range_vf {
+                    Some(cv) => {
+                        let old = vector(&old_v, &device);
+                        old.clone() + (value - old).clamp(-cv, cv)
+                    }
+                    None => value,
+                };
+                let value_loss = masked_mean((vector(&ret, &device) - value_pred).square());
+                let entropy = masked_mean(entropy);
+                let loss = policy_loss.clone() + value_loss.clone().mul_scalar(p.vf_coef) - entropy.clone().mul_scalar(p.ent_coef);
+                let approx_kl = scalar(masked_mean(ratio.clone().detach() - 1.0 - log_ratio.detach()));
+                let clip_fraction = scalar(masked_mean(ratio.detach().sub_scalar(1.0).abs().greater_elem(clip).float()));
+                if let Some(target) = p.target_kl
+                    && approx_kl > 1.5 * target
+                {
+                    stats.epochs = epoch;
+                    break 'epochs;
+                }
+                let loss_value = scalar(loss.clone().detach());
+                if !loss_value.is_finite() {
+                    return Err(TrainError::NonFinite { what: "recurrent PPO loss", value: loss_value, update: stats.update });
+                }
+                let grads = GradientsParams::from_grads(loss.backward(), &self.model);
+                let (grads, norm) = clip_grad_norm(&self.model, grads, p.max_grad_norm);
+                if !norm.is_finite() {
+                    return Err(TrainError::NonFinite { what: "recurrent PPO gradient norm", value: norm, update: stats.update });
+                }
+                self.model = self.optimizer.step(lr, self.model.clone(), grads);
+                pg_sum += scalar(policy_loss.detach());
+                vf_sum += scalar(value_loss.detach());
+                ent_sum += scalar(entropy.detach());
+                kl_sum += approx_kl;
+                cf_sum += clip_fraction;
+                stats.grad_norm = norm;
+                count += 1;
+            }
+            stats.epochs = epoch + 1;
+        }
+        let k = count.max(1) as f32;
+        stats.policy_loss = pg_sum / k;
+        stats.value_loss = vf_sum / k;
+        stats.entropy = ent_sum / k;
+        stats.approx_kl = kl_sum / k;
+        stats.clip_fraction = cf_sum / k;
+        stats.explained_variance = explained_variance(&r.values, &returns);
+        stats.timesteps = self.timesteps;
+        stats.episode_return = (!r.episode_returns.is_empty()).then(|| r.episode_returns.iter().sum::<f64>() / r.episode_returns.len() as f64);
+        self.updates += 1;
+        Ok(stats)
+    }
+
+    pub fn learn<E: Env>(&mut self, env: &mut VecEnv<E>, total_timesteps: u64, seed: u64, mut on_update: impl FnMut(&Self, &PpoStats)) -> Result<(), TrainError> {
+        self.total_timesteps = total_timesteps;
+        while self.timesteps < total_timesteps {
+            let data = self.collect(env, seed)?;
+            let stats = self.update(&data)?;
+            on_update(self, &stats);
+        }
+        Ok(())
+    }
+
+    pub fn policy(&self) -> Result<Policy, CheckpointError> {
+        let spec = NetworkSpec::RecurrentActorCritic(self.net.clone());
+        let meta = Policy::meta("recurrent_ppo", &self.observation_space, &self.action_space, spec, self.obs_norm.clone(), self.timesteps, self.updates);
+        Policy::from_module(meta, &self.model.valid())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sequences_cut_at_episode_starts_and_bptt_length() {
+        // Two environments, five steps; env 0 starts an episode at t = 2, env 1 never.
+        let starts = [1.0, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+        let s = sequences(&starts, 2, 0);
+        assert_eq!(s, vec![Sequence { env: 0, start: 0, len: 2 }, Sequence { env: 0, start: 2, len: 3 }, Sequence { env: 1, start: 0, len: 5 }]);
+        let s = sequences(&starts, 2, 2);
+        assert_eq!(s.iter().filter(|q| q.env == 1).map(|q| q.len).collect::<Vec<_>>(), vec![2, 2, 1]);
+        assert_eq!(s.iter().map(|q| q.len).sum::<usize>(), 10, "every step is in exactly one sequence");
+    }
+}
