@@ -288,6 +288,7 @@ impl Ppo {
             }
             // A time-limit cut is not a terminal state: bootstrap from the value of the
             // final observation.
+            let mut bootstrap = vec![0.0; n];
             for e in 0..n {
                 if step.truncated[e] && !step.terminated[e] {
                     if let Some(final_obs) = &step.final_obs[e] {
@@ -296,10 +297,15 @@ impl Ppo {
                             norm.normalize(&mut o);
                         }
                         let (_, v) = policy.forward(matrix(&o, 1, obs_dim, &device));
-                        rewards[e] += gamma * scalar(v);
+                        bootstrap[e] = gamma * scalar(v);
                     }
                 }
             }
+            r.env_obs.extend(&cursor.obs);
+            for e in 0..n {
+                r.next_obs.extend(step.final_obs[e].as_deref().unwrap_or(&step.obs[e * obs_dim..(e + 1) * obs_dim]));
+            }
+            r.bootstrap.extend(bootstrap);
             r.obs.extend(obs);
             r.values.extend(value);
             r.rewards.extend(rewards);

@@ -22,7 +22,7 @@ use crate::checkpoint::{CheckpointError, NetworkSpec, Policy};
 use crate::error::{ConfigError, TrainError, check};
 use crate::networks::{ActionHead, RecurrentActorCriticConfig, RecurrentActorCritic, RecurrentState};
 use crate::nn::{Activation, Categorical, DiagGaussian, LstmState, Tensor, clip_grad_norm, int_vector, matrix, scalar, train_device, values, vector};
-use crate::normalize::ObsNormalizer;
+use crate::normalize::{ObsNormalizer, RewardScaler};
 use crate::ppo::{PpoConfig, PpoStats};
 use crate::rollout::{Rollout, explained_variance};
 use crate::schedule::Schedule;
@@ -150,6 +150,7 @@ pub struct RecurrentPpo {
     pub model: RecurrentActorCritic,
     optimizer: ModuleOptimizer,
     pub obs_norm: Option<ObsNormalizer>,
+    reward_scaler: Option<RewardScaler>,
     rng: ChaCha8Rng,
     cursor: Option<Cursor>,
     pub timesteps: u64,
@@ -185,6 +186,7 @@ impl RecurrentPpo {
         Ok(Self {
             optimizer: AdamConfig::new().with_epsilon(p.adam_eps).init(),
             obs_norm: p.normalize_obs.then(|| ObsNormalizer::new(obs_dim)),
+            reward_scaler: p.normalize_reward.then(|| RewardScaler::new(p.n_envs, p.gamma as f64)),
             observation_space: obs_space.clone(),
             action_space: act_space.clone(),
             config,
@@ -244,6 +246,9 @@ impl RecurrentPpo {
             let step = env.step(&env_actions)?;
             let mut rewards: Vec<f32> = step.rewards.iter().map(|r| *r as f32).collect();
             let dones: Vec<bool> = step.terminated.iter().zip(&step.truncated).map(|(a, b)| *a || *b).collect();
+            if let Some(scaler) = &mut self.reward_scaler {
+                scaler.scale(&mut rewards, &dones);
+            }
             for e in 0..n {
                 cursor.returns[e] += step.rewards[e];
                 cursor.lengths[e] += 1;
@@ -256,6 +261,7 @@ impl RecurrentPpo {
             }
             // Time-limit cuts bootstrap from V(final observation) under the state the
             // episode reached.
+            let mut bootstrap = vec![0.0; n];
             if (0..n).any(|e| step.truncated[e] && !step.terminated[e]) {
                 let mut last = step.obs.clone();
                 for e in 0..n {
@@ -270,10 +276,15 @@ impl RecurrentPpo {
                 let v = values(v);
                 for e in 0..n {
                     if step.truncated[e] && !step.terminated[e] {
-                        rewards[e] += p.gamma * v[e];
+                        bootstrap[e] = p.gamma * v[e];
                     }
                 }
             }
+            r.env_obs.extend(&cursor.obs);
+            for e in 0..n {
+                r.next_obs.extend(step.final_obs[e].as_deref().unwrap_or(&step.obs[e * obs_dim..(e + 1) * obs_dim]));
+            }
+            r.bootstrap.extend(bootstrap);
             r.obs.extend(obs);
             r.values.extend(value);
             r.rewards.extend(rewards);

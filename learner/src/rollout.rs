@@ -14,9 +14,15 @@ pub struct Rollout {
     pub actions: Vec<f32>,
     pub log_probs: Vec<f32>,
     pub values: Vec<f32>,
-    /// Rewards; where a time limit cut the episode, γ·V(final observation) is already added,
-    /// so the cut is not mistaken for a terminal state (SB3's treatment of truncation).
+    /// The environment's observations (before normalisation) and the observation each
+    /// step led to (the episode's last one where it ended), for discriminators.
+    pub env_obs: Vec<f32>,
+    pub next_obs: Vec<f32>,
+    /// Rewards the learner optimises: the environment's, or a learned reward written over them.
     pub rewards: Vec<f32>,
+    /// γ·V(final observation) where a time limit cut the episode, else 0: added to the
+    /// reward so the cut is not mistaken for a terminal state (SB3's treatment of truncation).
+    pub bootstrap: Vec<f32>,
     /// 1.0 where the step is the first of an episode.
     pub episode_starts: Vec<f32>,
     /// The step ended its episode (terminated or truncated).
@@ -43,7 +49,8 @@ impl Rollout {
 
     /// Advantages and returns (advantage + value) by GAE(λ).
     pub fn advantages(&self, gamma: f32, lambda: f32) -> (Vec<f32>, Vec<f32>) {
-        gae(&self.rewards, &self.values, &self.dones, &self.last_values, self.n_envs, gamma, lambda)
+        let rewards: Vec<f32> = self.rewards.iter().zip(&self.bootstrap).map(|(r, b)| r + b).collect();
+        gae(&rewards, &self.values, &self.dones, &self.last_values, self.n_envs, gamma, lambda)
     }
 }
 
