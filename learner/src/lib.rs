@@ -6,12 +6,16 @@
 //! - [`normalize`]: running observation normalisation and reward scaling.
 //! - [`rollout`]: on-policy rollouts and GAE.
 //! - [`ppo`]: PPO.
+//! - [`adversarial`]: GAIL and AIRL with a PPO generator.
 //! - [`recurrent_ppo`]: PPO with an LSTM policy.
 //! - [`td3`]: TD3 and DDPG.
+//! - [`demonstrations`]: expert transitions and their MCAP files.
 //! - [`eval`]: deterministic evaluation.
 //! - [`checkpoint`]: the checkpoint format and [`Policy`], the inference API of actors.
 
+pub mod adversarial;
 pub mod checkpoint;
+pub mod demonstrations;
 pub mod error;
 pub mod eval;
 pub mod networks;

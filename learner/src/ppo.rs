@@ -311,6 +311,7 @@ impl Ppo {
             r.rewards.extend(rewards);
             r.episode_starts.extend(&cursor.episode_starts);
             r.dones.extend(&dones);
+            r.terminated.extend(&step.terminated);
             cursor.episode_starts = dones.iter().map(|d| if *d { 1.0 } else { 0.0 }).collect();
             cursor.obs = step.obs;
         }
@@ -430,6 +431,27 @@ impl Ppo {
             on_update(self, &stats);
         }
         Ok(())
+    }
+
+    /// log π(a|s) under the current policy for raw observations and actions as stored in
+    /// rollouts (what AIRL's discriminator needs for expert transitions).
+    pub fn log_probs(&self, obs: &[f32], actions: &[f32]) -> Vec<f32> {
+        let policy = self.model.valid();
+        let (d, a) = (self.net.obs_dim, self.net.head.action_dim());
+        let rows = obs.len() / d;
+        let mut o = obs.to_vec();
+        if let Some(norm) = &self.obs_norm {
+            norm.normalize(&mut o);
+        }
+        let out = values(policy.actor.forward(matrix(&o, rows, d, &policy.device())));
+        let k = self.net.head.outputs();
+        let log_std: Vec<f32> = policy.log_std.as_ref().map(|p| values(p.val())).unwrap_or_default();
+        (0..rows)
+            .map(|i| match &self.net.head {
+                ActionHead::Categorical { .. } => Categorical::log_prob_of(&out[i * k..(i + 1) * k], actions[i] as usize),
+                ActionHead::Gaussian { .. } => DiagGaussian::log_prob_of(&out[i * k..(i + 1) * k], &log_std, &actions[i * a..(i + 1) * a]),
+            })
+            .collect()
     }
 
     /// The current policy, as an actor would load it from a checkpoint.

@@ -290,6 +290,7 @@ impl RecurrentPpo {
             r.rewards.extend(rewards);
             r.episode_starts.extend(&cursor.episode_starts);
             r.dones.extend(&dones);
+            r.terminated.extend(&step.terminated);
             cursor.episode_starts = dones.iter().map(|d| if *d { 1.0 } else { 0.0 }).collect();
             cursor.obs = step.obs;
             cursor.state = next_state;

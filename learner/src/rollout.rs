@@ -27,6 +27,8 @@ pub struct Rollout {
     pub episode_starts: Vec<f32>,
     /// The step ended its episode (terminated or truncated).
     pub dones: Vec<bool>,
+    /// The step reached a terminal state (not a time-limit cut).
+    pub terminated: Vec<bool>,
     /// V of the observation after the last step, per environment.
     pub last_values: Vec<f32>,
     /// Undiscounted returns and lengths of the episodes that ended in this rollout.

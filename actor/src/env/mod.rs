@@ -6,11 +6,13 @@ pub mod classic;
 pub mod glide;
 pub mod space;
 pub mod vector;
+pub mod wrappers;
 
 pub use classic::{CartPole, Pendulum};
 pub use glide::{EpisodeMetrics, GlideConfig, GlideEnv, GlideInfo, GlideSettings, GlideVariant, Interval, Outcome, RunwayGeometry};
 pub use space::Space;
 pub use vector::{VecEnv, VecStep};
+pub use wrappers::WithoutReward;
 
 /// Errors an environment reports instead of producing garbage.
 #[derive(Debug, thiserror::Error, PartialEq)]

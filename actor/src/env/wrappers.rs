@@ -1,0 +1,27 @@
+//! Environment wrappers.
+
+use super::{Env, EnvError, Space, Step};
+
+/// Hides the task's reward (always 0): imitation learners train on this, so that reaching
+/// the expert's return proves they never read the true reward.
+pub struct WithoutReward<E>(pub E);
+
+impl<E: Env> Env for WithoutReward<E> {
+    type Options = E::Options;
+    type Info = E::Info;
+
+    fn observation_space(&self) -> &Space {
+        self.0.observation_space()
+    }
+    fn action_space(&self) -> &Space {
+        self.0.action_space()
+    }
+    fn reset(&mut self, seed: Option<u64>, options: Option<&E::Options>) -> Result<Vec<f32>, EnvError> {
+        self.0.reset(seed, options)
+    }
+    fn step(&mut self, action: &[f32]) -> Result<Step<E::Info>, EnvError> {
+        let mut s = self.0.step(action)?;
+        s.reward = 0.0;
+        Ok(s)
+    }
+}

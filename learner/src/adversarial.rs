@@ -1,0 +1,395 @@
+//! Adversarial imitation: GAIL (Ho & Ermon 2016) and AIRL (Fu, Luo & Levine 2018), with
+//! a PPO generator, as papers 000 and 001 use them.
+//!
+//! One round:
+//! 1. the generator collects a rollout (its environment's reward is discarded);
+//! 2. the discriminator takes `disc_updates_per_round` Adam steps on equal-sized batches of
+//!    expert and generated transitions, with binary cross-entropy (expert = 1);
+//! 3. the rollout's rewards are replaced by the learned reward, and PPO updates on it.
+//!
+//! Discriminators, with d the logit that a transition is the expert's:
+//! - GAIL: d = D_ω(s, a). Paper 001 writes D for the probability of the *policy's* data,
+//!   maximises E_π[log D] + E_exp[log(1 − D)] and rewards −log D; with our D = 1 − D_001,
+//!   that reward is −log(1 − σ(d)) = softplus(d).
+//! - AIRL: f(s, a, s') = g(s, a) + γ·(1 − terminal)·h(s') − h(s), D = e^f / (e^f + π(a|s)),
+//!   so d = f − log π(a|s), and the generator's reward is log D − log(1 − D) = f − log π.
+//!   With a state-only g, g recovers the reward up to a constant (Fu et al. §5).
+//!
+//! Inputs are normalised by running statistics of expert and generated observations
+//! (paper 000 §6). The environment's reward is never read: the rollout's rewards are
+//! overwritten before the update, and the tests train on an environment whose reward is 0.
+
+use burn::module::Module;
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::tensor::activation::softplus;
+use glidepath_actor::env::{Env, Space, VecEnv};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::demonstrations::Demonstrations;
+use crate::error::{ConfigError, TrainError, check};
+use crate::networks::ActionHead;
+use crate::nn::{Activation, Device, Mlp, MlpConfig, Tensor, infer_device, matrix, scalar, train_device, values, vector};
+use crate::normalize::ObsNormalizer;
+use crate::ppo::{Ppo, PpoConfig, PpoStats};
+use crate::rollout::Rollout;
+use crate::schedule::Schedule;
+
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "type", deny_unknown_fields)]
+pub enum Adversary {
+    Gail,
+    /// `state_only`: g(s) instead of g(s, a), the disentangled reward of Fu et al.
+    Airl { state_only: bool },
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AdversarialConfig {
+    pub adversary: Adversary,
+    /// Hidden widths of g (and of h for AIRL).
+    pub hidden: Vec<usize>,
+    pub activation: Activation,
+    pub disc_lr: f64,
+    /// Expert transitions per discriminator step (and as many generated ones).
+    pub disc_batch_size: usize,
+    pub disc_updates_per_round: usize,
+    pub normalize_inputs: bool,
+    pub generator: PpoConfig,
+}
+
+impl Default for AdversarialConfig {
+    fn default() -> Self {
+        Self::paper_000_airl()
+    }
+}
+
+impl AdversarialConfig {
+    /// Paper 000 §6 and Table 3 (AIRL column): 256-128-64 Leaky-ReLU discriminator over
+    /// normalised inputs, 2 discriminator updates per round, PPO generator with lr 3e-4,
+    /// n_steps 2048, batch 64, 5 epochs, γ 0.995, λ 0.97, target KL 0.02, entropy 0.01,
+    /// gradient norm 0.5.
+    pub fn paper_000_airl() -> Self {
+        Self {
+            adversary: Adversary::Airl { state_only: false },
+            hidden: vec![256, 128, 64],
+            activation: Activation::LeakyRelu,
+            disc_lr: 3e-4,
+            disc_batch_size: 64,
+            disc_updates_per_round: 2,
+            normalize_inputs: true,
+            generator: PpoConfig {
+                learning_rate: 3e-4,
+                n_steps: 2048,
+                batch_size: 64,
+                n_epochs: 5,
+                gamma: 0.995,
+                gae_lambda: 0.97,
+                target_kl: Some(0.02),
+                ent_coef: 0.01,
+                max_grad_norm: 0.5,
+                ..PpoConfig::default()
+            },
+        }
+    }
+
+    /// Paper 001 Table 2: [100, 100] discriminator, 30 discriminator iterations with
+    /// minibatch 2048 and lr 3e-4; 2048 steps per iteration, γ 0.99, GAE 0.98, [64, 64]
+    /// tanh policy. (The paper's generator is TRPO; ours is PPO with its clip defaults.)
+    pub fn paper_001(adversary: Adversary) -> Self {
+        Self {
+            adversary,
+            hidden: vec![100, 100],
+            activation: Activation::Tanh,
+            disc_lr: 3e-4,
+            disc_batch_size: 2048,
+            disc_updates_per_round: 30,
+            normalize_inputs: true,
+            generator: PpoConfig { n_steps: 2048, batch_size: 64, n_epochs: 10, gamma: 0.99, gae_lambda: 0.98, max_grad_norm: 0.5, ..PpoConfig::default() },
+        }
+    }
+
+    /// CartPole-v1: rl-zoo's PPO settings for the generator, a small discriminator taking
+    /// one step per 256-transition round.
+    pub fn cartpole(adversary: Adversary) -> Self {
+        Self {
+            adversary,
+            hidden: vec![64, 64],
+            activation: Activation::Tanh,
+            disc_lr: 3e-4,
+            disc_batch_size: 256,
+            disc_updates_per_round: 1,
+            normalize_inputs: true,
+            generator: PpoConfig::cartpole(),
+        }
+    }
+
+    /// Pendulum-v1: rl-zoo's PPO Pendulum settings (without gSDE) for the generator.
+    pub fn pendulum(adversary: Adversary) -> Self {
+        Self {
+            adversary,
+            hidden: vec![64, 64],
+            activation: Activation::Tanh,
+            disc_lr: 3e-4,
+            disc_batch_size: 512,
+            disc_updates_per_round: 4,
+            normalize_inputs: true,
+            generator: PpoConfig {
+                n_envs: 4,
+                n_steps: 1024,
+                gae_lambda: 0.95,
+                gamma: 0.9,
+                n_epochs: 10,
+                ent_coef: 0.0,
+                learning_rate: 1e-3,
+                clip_range: 0.2,
+                batch_size: 64,
+                lr_schedule: Schedule::Constant,
+                ..PpoConfig::default()
+            },
+        }
+    }
+
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        self.generator.validate().map_err(|e| ConfigError::new(format!("generator.{}", e.key), e.reason))?;
+        check::widths("hidden", &self.hidden)?;
+        check::positive("disc_lr", self.disc_lr)?;
+        check::at_least_one("disc_batch_size", self.disc_batch_size)?;
+        check::at_least_one("disc_updates_per_round", self.disc_updates_per_round)
+    }
+}
+
+/// g(s, a) (or g(s)) and, for AIRL, the shaping potential h(s).
+#[derive(Module, Debug)]
+pub struct RewardNet {
+    pub g: Mlp,
+    pub h: Option<Mlp>,
+}
+
+/// Transitions as the discriminator sees them, row-major and raw.
+struct Transitions<'a> {
+    obs: &'a [f32],
+    actions: &'a [f32],
+    next_obs: &'a [f32],
+    terminated: Vec<f32>,
+    /// log π(a|s) of the generator (AIRL only).
+    log_pi: Vec<f32>,
+}
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct AdversarialStats {
+    pub round: u64,
+    pub disc_loss: f32,
+    /// Fraction of expert transitions the discriminator calls expert.
+    pub expert_accuracy: f32,
+    /// Fraction of generated transitions it calls generated.
+    pub generator_accuracy: f32,
+    pub mean_learned_reward: f32,
+    pub generator: PpoStats,
+}
+
+pub struct AdversarialTrainer {
+    pub config: AdversarialConfig,
+    pub generator: Ppo,
+    pub reward_net: RewardNet,
+    optimizer: ModuleOptimizer,
+    head: ActionHead,
+    pub input_norm: ObsNormalizer,
+    expert: Demonstrations,
+    rng: ChaCha8Rng,
+    pub rounds: u64,
+}
+
+impl AdversarialTrainer {
+    pub fn new(config: AdversarialConfig, obs_space: &Space, act_space: &Space, expert: Demonstrations, seed: u64) -> Result<Self, TrainError> {
+        config.validate()?;
+        let head = ActionHead::for_space(act_space, "adversarial imitation")?;
+        let obs_dim = obs_space.flat_dim();
+        if expert.obs_dim != obs_dim || expert.act_dim != head.action_dim() {
+            return Err(ConfigError::new(
+                "demonstrations",
+                format!("have observation/action sizes {}/{}, the environment {}/{}", expert.obs_dim, expert.act_dim, obs_dim, head.action_dim()),
+            )
+            .into());
+        }
+        if expert.len() < config.disc_batch_size {
+            return Err(ConfigError::new("disc_batch_size", format!("{} is larger than the {} expert transitions", config.disc_batch_size, expert.len())).into());
+        }
+        let generator = Ppo::new(config.generator.clone(), obs_space, act_space, seed)?;
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_d15c);
+        let device = train_device();
+        // One-hot discrete actions have `n` inputs; continuous ones their dimension.
+        let g_in = if matches!(config.adversary, Adversary::Airl { state_only: true }) { obs_dim } else { obs_dim + head.outputs() };
+        let mlp = |input: usize, rng: &mut ChaCha8Rng| MlpConfig::new(input, &config.hidden, 1, config.activation).init(&device, rng);
+        let reward_net = RewardNet {
+            g: mlp(g_in, &mut rng),
+            h: matches!(config.adversary, Adversary::Airl { .. }).then(|| mlp(obs_dim, &mut rng)),
+        };
+        Ok(Self {
+            optimizer: AdamConfig::new().init(),
+            input_norm: ObsNormalizer::new(obs_dim),
+            head,
+            generator,
+            reward_net,
+            expert,
+            rng,
+            rounds: 0,
+            config,
+        })
+    }
+
+    /// Discriminator input for g: normalised observation, then the action (one-hot for
+    /// discrete actions, clipped to the box for continuous ones) unless g is state-only.
+    fn g_input(&self, obs: &[f32], actions: &[f32], rows: usize) -> (Vec<f32>, usize) {
+        let d = self.input_norm.stats.dim();
+        let mut o = obs.to_vec();
+        if self.config.normalize_inputs {
+            self.input_norm.normalize(&mut o);
+        }
+        if matches!(self.config.adversary, Adversary::Airl { state_only: true }) {
+            return (o, d);
+        }
+        let (width, mut out) = (d + self.head.outputs(), Vec::with_capacity(rows * (d + self.head.outputs())));
+        for i in 0..rows {
+            out.extend_from_slice(&o[i * d..(i + 1) * d]);
+            match &self.head {
+                ActionHead::Categorical { n } => out.extend((0..*n).map(|k| if actions[i] as usize == k { 1.0 } else { 0.0 })),
+                ActionHead::Gaussian { low, high } => {
+                    let a = &actions[i * low.len()..(i + 1) * low.len()];
+                    out.extend(a.iter().zip(low.iter().zip(high)).map(|(a, (l, h))| a.clamp(*l, *h)))
+                }
+            }
+        }
+        (out, width)
+    }
+
+    fn normalized(&self, obs: &[f32]) -> Vec<f32> {
+        let mut o = obs.to_vec();
+        if self.config.normalize_inputs {
+            self.input_norm.normalize(&mut o);
+        }
+        o
+    }
+
+    /// The discriminator's expert logit d for each transition, and f (AIRL) or g (GAIL).
+    fn logits(&self, net: &RewardNet, t: &Transitions, device: &Device) -> (Tensor<1>, Tensor<1>) {
+        let d = self.input_norm.stats.dim();
+        let rows = t.obs.len() / d;
+        let (gx, width) = self.g_input(t.obs, t.actions, rows);
+        let g = net.g.forward(matrix(&gx, rows, width, device)).reshape([rows]);
+        match (&net.h, self.config.adversary) {
+            (Some(h), Adversary::Airl { .. }) => {
+                let gamma = self.config.generator.gamma;
+                let hs = h.forward(matrix(&self.normalized(t.obs), rows, d, device)).reshape([rows]);
+                let hn = h.forward(matrix(&self.normalized(t.next_obs), rows, d, device)).reshape([rows]);
+                let live: Vec<f32> = t.terminated.iter().map(|x| gamma * (1.0 - x)).collect();
+                let f = g + hn.mul(vector(&live, device)) - hs;
+                (f.clone() - vector(&t.log_pi, device), f)
+            }
+            _ => (g.clone(), g),
+        }
+    }
+
+    /// The reward the generator is trained on, for rollout transitions.
+    fn learned_reward(&self, r: &Rollout) -> Vec<f32> {
+        let net = self.reward_net.valid();
+        let t = Transitions {
+            obs: &r.env_obs,
+            actions: &r.actions,
+            next_obs: &r.next_obs,
+            terminated: r.terminated.iter().map(|x| if *x { 1.0 } else { 0.0 }).collect(),
+            log_pi: r.log_probs.clone(),
+        };
+        let (logit, _) = self.logits(&net, &t, &infer_device());
+        match self.config.adversary {
+            Adversary::Gail => values(softplus(logit, 1.0)),
+            Adversary::Airl { .. } => values(logit),
+        }
+    }
+
+    /// AIRL's g for observations (state-only g) or observation-action pairs: the
+    /// recovered reward, for heat maps and correlation with the true reward.
+    pub fn recovered_reward(&self, obs: &[f32], actions: &[f32]) -> Vec<f32> {
+        let net = self.reward_net.valid();
+        let rows = obs.len() / self.input_norm.stats.dim();
+        let (gx, width) = self.g_input(obs, actions, rows);
+        values(net.g.forward(matrix(&gx, rows, width, &infer_device())))
+    }
+
+    /// Discriminator steps on expert data and the rollout; returns loss and accuracies.
+    fn train_discriminator(&mut self, r: &Rollout) -> Result<(f32, f32, f32), TrainError> {
+        let (d, a) = (self.input_norm.stats.dim(), self.head.action_dim());
+        if self.config.normalize_inputs {
+            self.input_norm.stats.update(&r.env_obs);
+            self.input_norm.stats.update(&self.expert.obs);
+        }
+        let device = train_device();
+        let b = self.config.disc_batch_size;
+        let (mut loss_sum, mut acc_e, mut acc_g) = (0.0, 0.0, 0.0);
+        for _ in 0..self.config.disc_updates_per_round {
+            let pick = |n: usize, rng: &mut ChaCha8Rng| -> Vec<usize> { (0..b).map(|_| rng.random_range(0..n)).collect() };
+            let ei = pick(self.expert.len(), &mut self.rng);
+            let gi = pick(r.len(), &mut self.rng);
+            let rows = |src: &[f32], w: usize, idx: &[usize]| -> Vec<f32> { idx.iter().flat_map(|i| src[i * w..(i + 1) * w].iter().copied()).collect() };
+            let e_obs = rows(&self.expert.obs, d, &ei);
+            let e_act = rows(&self.expert.actions, a, &ei);
+            let e_next = rows(&self.expert.next_obs, d, &ei);
+            let g_obs = rows(&r.env_obs, d, &gi);
+            let g_act = rows(&r.actions, a, &gi);
+            let g_next = rows(&r.next_obs, d, &gi);
+            let airl = matches!(self.config.adversary, Adversary::Airl { .. });
+            let expert = Transitions {
+                obs: &e_obs,
+                actions: &e_act,
+                next_obs: &e_next,
+                terminated: ei.iter().map(|i| if self.expert.terminated[*i] { 1.0 } else { 0.0 }).collect(),
+                log_pi: if airl { self.generator.log_probs(&e_obs, &e_act) } else { vec![] },
+            };
+            let generated = Transitions {
+                obs: &g_obs,
+                actions: &g_act,
+                next_obs: &g_next,
+                terminated: gi.iter().map(|i| if r.terminated[*i] { 1.0 } else { 0.0 }).collect(),
+                log_pi: gi.iter().map(|i| r.log_probs[*i]).collect(),
+            };
+            let (le, _) = self.logits(&self.reward_net, &expert, &device);
+            let (lg, _) = self.logits(&self.reward_net, &generated, &device);
+            // BCE with logits, expert = 1: −log σ(d_E) − log(1 − σ(d_G)) = softplus(−d_E) + softplus(d_G).
+            let loss = softplus(le.clone().neg(), 1.0).mean() + softplus(lg.clone(), 1.0).mean();
+            let v = scalar(loss.clone().detach());
+            if !v.is_finite() {
+                return Err(TrainError::NonFinite { what: "discriminator loss", value: v, update: self.rounds + 1 });
+            }
+            let grads = GradientsParams::from_grads(loss.backward(), &self.reward_net);
+            self.reward_net = self.optimizer.step(self.config.disc_lr, self.reward_net.clone(), grads);
+            loss_sum += v;
+            acc_e += values(le.detach()).iter().filter(|x| **x > 0.0).count() as f32 / b as f32;
+            acc_g += values(lg.detach()).iter().filter(|x| **x < 0.0).count() as f32 / b as f32;
+        }
+        let k = self.config.disc_updates_per_round as f32;
+        Ok((loss_sum / k, acc_e / k, acc_g / k))
+    }
+
+    /// One round: collect, train the discriminator, relabel, update the generator.
+    pub fn round<E: Env>(&mut self, env: &mut VecEnv<E>, seed: u64) -> Result<AdversarialStats, TrainError> {
+        let mut rollout = self.generator.collect(env, seed)?;
+        let (disc_loss, expert_accuracy, generator_accuracy) = self.train_discriminator(&rollout)?;
+        // From here on the environment's reward is gone.
+        rollout.rewards = self.learned_reward(&rollout);
+        rollout.episode_returns.clear();
+        let mean_learned_reward = rollout.rewards.iter().sum::<f32>() / rollout.len() as f32;
+        let generator = self.generator.update(&rollout)?;
+        self.rounds += 1;
+        Ok(AdversarialStats { round: self.rounds, disc_loss, expert_accuracy, generator_accuracy, mean_learned_reward, generator })
+    }
+
+    pub fn learn<E: Env>(&mut self, env: &mut VecEnv<E>, total_timesteps: u64, seed: u64, mut on_round: impl FnMut(&Self, &AdversarialStats)) -> Result<(), TrainError> {
+        self.generator.total_timesteps = total_timesteps;
+        while self.generator.timesteps < total_timesteps {
+            let stats = self.round(env, seed)?;
+            on_round(self, &stats);
+        }
+        Ok(())
+    }
+}
