@@ -12,7 +12,8 @@
 //!   maximises E_π[log D] + E_exp[log(1 − D)] and rewards −log D; with our D = 1 − D_001,
 //!   that reward is −log(1 − σ(d)) = softplus(d).
 //! - AIRL: f(s, a, s') = g(s, a) + γ·(1 − terminal)·h(s') − h(s), D = e^f / (e^f + π(a|s)),
-//!   so d = f − log π(a|s), and the generator's reward is log D − log(1 − D) = f − log π.
+//!   so d = f − log π(a|s), and the generator's reward is log D − log(1 − D) = f − log π
+//!   (or −log(1 − D) where episodes end early: [`AirlReward`]).
 //!   With a state-only g, g recovers the reward up to a constant (Fu et al. §5).
 //!
 //! Inputs are normalised by running statistics of expert and generated observations
@@ -44,10 +45,23 @@ pub enum Adversary {
     Airl { state_only: bool },
 }
 
+/// How AIRL's discriminator becomes the generator's reward.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AirlReward {
+    /// log D − log(1 − D) = f − log π (Fu et al.): zero-mean at equilibrium, which leaves
+    /// no incentive to stay alive where episodes can end early.
+    LogitRatio,
+    /// −log(1 − D) = softplus(f − log π): always positive, so surviving is rewarded — the
+    /// choice for tasks with early termination such as CartPole.
+    SurvivalBonus,
+}
+
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct AdversarialConfig {
     pub adversary: Adversary,
+    pub airl_reward: AirlReward,
     /// Hidden widths of g (and of h for AIRL).
     pub hidden: Vec<usize>,
     pub activation: Activation,
@@ -73,6 +87,7 @@ impl AdversarialConfig {
     pub fn paper_000_airl() -> Self {
         Self {
             adversary: Adversary::Airl { state_only: false },
+            airl_reward: AirlReward::LogitRatio,
             hidden: vec![256, 128, 64],
             activation: Activation::LeakyRelu,
             disc_lr: 3e-4,
@@ -100,6 +115,7 @@ impl AdversarialConfig {
     pub fn paper_001(adversary: Adversary) -> Self {
         Self {
             adversary,
+            airl_reward: AirlReward::LogitRatio,
             hidden: vec![100, 100],
             activation: Activation::Tanh,
             disc_lr: 3e-4,
@@ -111,10 +127,12 @@ impl AdversarialConfig {
     }
 
     /// CartPole-v1: rl-zoo's PPO settings for the generator, a small discriminator taking
-    /// one step per 256-transition round.
+    /// one step per 256-transition round; AIRL's reward with a survival bonus, since
+    /// CartPole's episodes end early.
     pub fn cartpole(adversary: Adversary) -> Self {
         Self {
             adversary,
+            airl_reward: AirlReward::SurvivalBonus,
             hidden: vec![64, 64],
             activation: Activation::Tanh,
             disc_lr: 3e-4,
@@ -129,6 +147,7 @@ impl AdversarialConfig {
     pub fn pendulum(adversary: Adversary) -> Self {
         Self {
             adversary,
+            airl_reward: AirlReward::LogitRatio,
             hidden: vec![64, 64],
             activation: Activation::Tanh,
             disc_lr: 3e-4,
@@ -303,8 +322,8 @@ impl AdversarialTrainer {
         };
         let (logit, _) = self.logits(&net, &t, &infer_device());
         match self.config.adversary {
-            Adversary::Gail => values(softplus(logit, 1.0)),
-            Adversary::Airl { .. } => values(logit),
+            Adversary::Airl { .. } if self.config.airl_reward == AirlReward::LogitRatio => values(logit),
+            _ => values(softplus(logit, 1.0)),
         }
     }
 

@@ -10,7 +10,8 @@
 //! - [`recurrent_ppo`]: PPO with an LSTM policy.
 //! - [`td3`]: TD3 and DDPG.
 //! - [`demonstrations`]: expert transitions and their MCAP files.
-//! - [`eval`]: deterministic evaluation.
+//! - [`eval`]: deterministic evaluation and rank correlation.
+//! - [`plots`]: learning curves and heat maps for reports.
 //! - [`checkpoint`]: the checkpoint format and [`Policy`], the inference API of actors.
 
 pub mod adversarial;
@@ -21,6 +22,7 @@ pub mod eval;
 pub mod networks;
 pub mod nn;
 pub mod normalize;
+pub mod plots;
 pub mod ppo;
 pub mod recurrent_ppo;
 pub mod rollout;
