@@ -9,6 +9,7 @@
 //! - [`adversarial`]: GAIL and AIRL with a PPO generator.
 //! - [`recurrent_ppo`]: PPO with an LSTM policy.
 //! - [`td3`]: TD3 and DDPG.
+//! - [`verify`]: the multi-seed verification against published results.
 //! - [`demonstrations`]: expert transitions and their MCAP files.
 //! - [`eval`]: deterministic evaluation and rank correlation.
 //! - [`plots`]: learning curves and heat maps for reports.
@@ -28,6 +29,13 @@ pub mod recurrent_ppo;
 pub mod rollout;
 pub mod schedule;
 pub mod td3;
+pub mod verify;
 
 pub use checkpoint::{Policy, PolicyState};
 pub use error::{ConfigError, TrainError};
+
+/// Fix the number of threads burn's CPU backend computes with (its rayon pool). Call once,
+/// before any network is built; actors sharing cores should pass 1.
+pub fn set_threads(threads: usize) -> Result<(), rayon::ThreadPoolBuildError> {
+    rayon::ThreadPoolBuilder::new().num_threads(threads).build_global()
+}
