@@ -5,11 +5,14 @@
 use std::path::PathBuf;
 
 use glidepath_actor::env::{CartPole, Env, EnvError, Pendulum, Space, Step, VecEnv};
+use glidepath_learner::adversarial::{AdversarialConfig, Adversary};
 use glidepath_learner::checkpoint::{CheckpointError, METADATA_FILE, WEIGHTS_FILE};
+use glidepath_learner::demonstrations::Demonstrations;
 use glidepath_learner::error::parse_toml;
 use glidepath_learner::eval::evaluate;
 use glidepath_learner::ppo::{Ppo, PpoConfig};
 use glidepath_learner::td3::{Td3, Td3Config};
+use glidepath_learner::verify::{policy_return, run_imitation, run_recurrent_ppo};
 use glidepath_learner::{Policy, TrainError};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -51,6 +54,28 @@ fn td3_solves_pendulum_within_20k_steps() {
     let mut state = policy.initial_state();
     let eval = evaluate(&mut Pendulum::new(), 10, 10_000, |o, _| policy.act(o, &mut state, false, true, &mut rng).unwrap()).unwrap();
     assert!(eval.mean >= -200.0, "TD3 Pendulum-v1 deterministic return {:.1} < −200", eval.mean);
+}
+
+#[test]
+fn recurrent_ppo_solves_velocity_masked_cartpole() {
+    // sb3-contrib's own gate: ≥ 450 within 50 k; the issue's: ≥ 450 within 100 k.
+    let run = run_recurrent_ppo(0, 100_000, 450.0);
+    assert!(run.final_return >= 450.0, "recurrent PPO on masked CartPole: {:.1} < 450", run.final_return);
+}
+
+#[test]
+fn gail_imitates_the_cartpole_expert_without_its_reward() {
+    let (mut ppo, mut env) = cartpole_ppo(0);
+    ppo.learn(&mut env, 100_000, 0, |_, _| {}).unwrap();
+    let expert = ppo.policy().unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    let mut state = expert.initial_state();
+    let (demos, returns) = Demonstrations::record(&mut CartPole::new(), 10, 500, |o, _| expert.act(o, &mut state, false, true, &mut rng).unwrap()).unwrap();
+    let expert_return = returns.iter().sum::<f64>() / 10.0;
+    // The generator's environment reports reward 0 (WithoutReward); only evaluation sees the task's.
+    let (run, trainer) = run_imitation(0, AdversarialConfig::cartpole(Adversary::Gail), &demos, CartPole::new, 200_000, 0.9 * expert_return);
+    assert!(run.final_return >= 0.9 * expert_return, "GAIL {:.1} < 90 % of the expert's {expert_return:.1}", run.final_return);
+    assert_eq!(run.final_return, policy_return(&mut CartPole::new(), &trainer.generator.policy().unwrap(), 10));
 }
 
 #[test]

@@ -1,0 +1,108 @@
+//! Learner update throughput and replay memory.
+//!
+//! `cargo bench -p glidepath-learner --bench updates` — medians of 5 rounds of:
+//! - a PPO gradient step (forward, clipped loss, backward, global-norm clip, Adam) on the
+//!   CartPole network (64-64 tanh) at minibatch 64 and 256, in samples per second;
+//! - a TD3 update (critic step + delayed actor step + Polyak targets, [400, 300] ReLU) at
+//!   batch 256 on Pendulum, in samples per second;
+//! - bytes per stored transition of the replay buffer (uniform and prioritized).
+//!
+//! Threads: burn's pool is fixed to `GLIDEPATH_THREADS` (default 1) so figures compare
+//! with single-threaded torch.
+
+use std::time::Instant;
+
+use glidepath_actor::env::{CartPole, Env, GlideConfig, GlideEnv, Pendulum};
+use glidepath_learner::ppo::{Ppo, PpoConfig};
+use glidepath_learner::rollout::Rollout;
+use glidepath_learner::td3::{Td3, Td3Config};
+use glidepath_replay::{Priority, ReplayBuffer, Transition};
+use rand::{Rng, SeedableRng};
+
+const ROUNDS: usize = 5;
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// A synthetic CartPole rollout of `n` steps with plausible values.
+fn rollout(n: usize) -> Rollout {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+    let obs: Vec<f32> = (0..n * 4).map(|_| rng.random_range(-0.2..0.2)).collect();
+    Rollout {
+        n_envs: 1,
+        obs_dim: 4,
+        act_dim: 1,
+        env_obs: obs.clone(),
+        next_obs: obs.clone(),
+        obs,
+        actions: (0..n).map(|_| rng.random_range(0..2) as f32).collect(),
+        log_probs: vec![-std::f32::consts::LN_2; n],
+        values: (0..n).map(|_| rng.random_range(0.0..10.0)).collect(),
+        rewards: vec![1.0; n],
+        bootstrap: vec![0.0; n],
+        episode_starts: vec![0.0; n],
+        dones: vec![false; n],
+        terminated: vec![false; n],
+        last_values: vec![5.0],
+        episode_returns: vec![],
+        episode_lengths: vec![],
+    }
+}
+
+fn ppo_samples_per_s(batch: usize, steps: usize) -> f64 {
+    let probe = CartPole::new();
+    // One epoch over a rollout of `batch` samples: exactly one gradient step per update.
+    let cfg = PpoConfig { n_envs: 1, n_steps: batch, batch_size: batch, n_epochs: 1, ..PpoConfig::cartpole() };
+    let mut ppo = Ppo::new(cfg, probe.observation_space(), probe.action_space(), 0).expect("config");
+    ppo.total_timesteps = u64::MAX;
+    let r = rollout(batch);
+    ppo.update(&r).expect("warm-up");
+    let t0 = Instant::now();
+    for _ in 0..steps {
+        ppo.update(&r).expect("update");
+    }
+    (steps * batch) as f64 / t0.elapsed().as_secs_f64()
+}
+
+fn td3_samples_per_s(steps: usize) -> f64 {
+    let probe = Pendulum::new();
+    let mut td3 = Td3::new(Td3Config::pendulum(), probe.observation_space(), probe.action_space(), 0).expect("config");
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    for _ in 0..2048 {
+        let o: Vec<f32> = (0..3).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let t = Transition { next_obs: o.clone(), obs: o, action: vec![rng.random_range(-1.0..1.0)], reward: -1.0, terminated: false, discount: 0.98 };
+        td3.buffer.push(&t).expect("push");
+    }
+    for _ in 0..5 {
+        td3.train_step().expect("warm-up");
+    }
+    let t0 = Instant::now();
+    for _ in 0..steps {
+        td3.train_step().expect("train");
+    }
+    (steps * 256) as f64 / t0.elapsed().as_secs_f64()
+}
+
+fn main() {
+    let threads: usize = std::env::var("GLIDEPATH_THREADS").ok().and_then(|v| v.parse().ok()).unwrap_or(1);
+    glidepath_learner::set_threads(threads).expect("thread pool");
+    println!("learner update throughput, {threads} thread(s), median of {ROUNDS} rounds");
+    let (mut p64, mut p256, mut td3) = (vec![], vec![], vec![]);
+    for _ in 0..ROUNDS {
+        p64.push(ppo_samples_per_s(64, 200));
+        p256.push(ppo_samples_per_s(256, 100));
+        td3.push(td3_samples_per_s(40));
+    }
+    println!("PPO minibatch 64 (CartPole 64-64 tanh):   {:>10.0} samples/s", median(p64));
+    println!("PPO minibatch 256 (CartPole 64-64 tanh):  {:>10.0} samples/s", median(p256));
+    println!("TD3 batch 256 ([400, 300] ReLU, Pendulum):{:>10.0} samples/s", median(td3));
+    let glide = GlideEnv::new(GlideConfig::default()).expect("env");
+    let (o, a) = (glide.observation_space().flat_dim(), glide.action_space().flat_dim());
+    for (name, obs, act) in [("Pendulum", 3, 1), ("GlideEnv Default", o, a)] {
+        let uniform = ReplayBuffer::uniform(50_000, obs, act).expect("buffer");
+        let per = ReplayBuffer::prioritized(50_000, obs, act, Priority::default()).expect("buffer");
+        println!("replay bytes/transition, {name} (obs {obs}, act {act}): uniform {:.1}, prioritized {:.1}", uniform.bytes_per_transition(), per.bytes_per_transition());
+    }
+}
