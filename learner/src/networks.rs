@@ -200,6 +200,30 @@ impl RecurrentActorCritic {
         (out, value, RecurrentState { actor, critic })
     }
 
+    /// A whole batch of sequences, time-major: `obs` is `[T·S, obs_dim]` (row t·S + s is
+    /// step t of sequence s), `episode_start` `[T·S]`. Returns actor outputs and values for
+    /// every row. Inputs are projected and heads applied in one product each; only the
+    /// recurrence runs step by step — the same function as stepping [`step`](Self::step).
+    pub fn sequence(&self, obs: Tensor<2>, steps: usize, state: RecurrentState, episode_start: Tensor<1>) -> (Tensor<2>, Tensor<1>) {
+        let [rows, _] = obs.dims();
+        let s = rows / steps;
+        let (xa, xc) = (self.actor_lstm.input.forward(obs.clone()), self.critic_lstm.input.forward(obs));
+        let g = xa.dims()[1];
+        let (mut actor, mut critic) = (state.actor, state.critic);
+        let (mut ha, mut hc) = (Vec::with_capacity(steps), Vec::with_capacity(steps));
+        for t in 0..steps {
+            let rows = t * s..(t + 1) * s;
+            let start = episode_start.clone().slice([rows.clone()]);
+            actor = self.actor_lstm.step_projected(xa.clone().slice([rows.clone(), 0..g]), actor, start.clone());
+            critic = self.critic_lstm.step_projected(xc.clone().slice([rows, 0..g]), critic, start);
+            ha.push(actor.hidden.clone());
+            hc.push(critic.hidden.clone());
+        }
+        let out = self.actor.forward(Tensor::cat(ha, 0));
+        let value = self.critic.forward(Tensor::cat(hc, 0)).reshape([rows]);
+        (out, value)
+    }
+
     pub fn device(&self) -> Device {
         self.actor.layers[0].weight.device()
     }
@@ -273,5 +297,46 @@ impl Critic {
     pub fn q1(&self, obs: Tensor<2>, action: Tensor<2>) -> Tensor<1> {
         let [b, _] = obs.dims();
         self.q[0].forward(Tensor::cat(vec![obs, action], 1)).reshape([b])
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::nn::{infer_device, matrix, values};
+    use rand::SeedableRng;
+
+    #[test]
+    fn sequence_equals_stepping_with_resets() {
+        let dev = infer_device();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        let cfg = RecurrentActorCriticConfig {
+            obs_dim: 3,
+            head: ActionHead::Categorical { n: 2 },
+            lstm_hidden: 8,
+            pi: vec![16],
+            vf: vec![16],
+            activation: Activation::Tanh,
+            ortho_init: true,
+            log_std_init: 0.0,
+        };
+        let net = cfg.init(&dev, &mut rng);
+        let (t, s) = (4, 2);
+        let obs: Vec<f32> = (0..t * s * 3).map(|i| ((i * 7 % 11) as f32 - 5.0) * 0.2).collect();
+        // Sequence 1 starts a new episode at step 2.
+        let starts = [1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0];
+        let (out, value) = net.sequence(matrix(&obs, t * s, 3, &dev), t, net.initial_state(s), vector(&starts, &dev));
+        let (out, value) = (values(out), values(value));
+        let mut state = net.initial_state(s);
+        for k in 0..t {
+            let (o, v, next) = net.step(matrix(&obs[k * s * 3..(k + 1) * s * 3], s, 3, &dev), state, vector(&starts[k * s..(k + 1) * s], &dev));
+            for (a, b) in values(o).iter().zip(&out[k * s * 2..(k + 1) * s * 2]) {
+                assert!((a - b).abs() < 1e-5);
+            }
+            for (a, b) in values(v).iter().zip(&value[k * s..(k + 1) * s]) {
+                assert!((a - b).abs() < 1e-5);
+            }
+            state = next;
+        }
     }
 }

@@ -341,16 +341,14 @@ impl RecurrentPpo {
                     let rows: Vec<f32> = batch.iter().flat_map(|s| data.states[k][entry(s, 0) * h..(entry(s, 0) + 1) * h].iter().copied()).collect();
                     matrix(&rows, s_count, h, &device)
                 };
-                let mut state = RecurrentState {
+                let state = RecurrentState {
                     actor: LstmState { hidden: init(0), cell: init(1) },
                     critic: LstmState { hidden: init(2), cell: init(3) },
                 };
-                let (mut outs, mut vals) = (Vec::with_capacity(max_len), Vec::with_capacity(max_len));
-                // Time-major flattened targets; padded steps carry mask 0.
+                // Time-major flattened inputs and targets; padded steps carry mask 0.
+                let (mut obs, mut starts) = (Vec::with_capacity(max_len * s_count * obs_dim), Vec::with_capacity(max_len * s_count));
                 let (mut mask, mut acts, mut old_lp, mut adv, mut ret, mut old_v) = (vec![], vec![], vec![], vec![], vec![], vec![]);
                 for t in 0..max_len {
-                    let mut obs = Vec::with_capacity(s_count * obs_dim);
-                    let mut starts = Vec::with_capacity(s_count);
                     for s in batch {
                         let live = t < s.len;
                         let i = entry(s, t.min(s.len - 1));
@@ -365,11 +363,8 @@ impl RecurrentPpo {
                         ret.push(returns[i]);
                         old_v.push(r.values[i]);
                     }
-                    let (out, v, next) = self.model.step(matrix(&obs, s_count, obs_dim, &device), state, vector(&starts, &device));
-                    outs.push(out);
-                    vals.push(v);
-                    state = next;
                 }
+                let (out, value) = self.model.sequence(matrix(&obs, max_len * s_count, obs_dim, &device), max_len, state, vector(&starts, &device));
                 let total = mask.iter().sum::<f32>();
                 if p.normalize_advantage && total > 1.0 {
                     let mean = adv.iter().zip(&mask).map(|(a, m)| a * m).sum::<f32>() / total;
@@ -377,8 +372,6 @@ impl RecurrentPpo {
                     adv.iter_mut().for_each(|a| *a = (*a - mean) / (var.sqrt() + 1e-8));
                 }
                 let rows = max_len * s_count;
-                let out = Tensor::cat(outs, 0);
-                let value = Tensor::cat(vals, 0);
                 let (log_prob, entropy) = match &self.net.head {
                     ActionHead::Categorical { .. } => {
                         let d = Categorical::from_logits(out);

@@ -49,11 +49,17 @@ impl LstmCell {
     /// One step. `episode_start` (`[batch]`, 1.0 where a new episode begins) zeroes the
     /// state of those rows before it is used, so no memory leaks across episodes.
     pub fn step(&self, x: Tensor<2>, state: LstmState, episode_start: Tensor<1>) -> LstmState {
-        let [b, _] = x.dims();
+        self.step_projected(self.input.forward(x), state, episode_start)
+    }
+
+    /// [`step`](Self::step) with the input already projected to the gates (`x·W + b`),
+    /// so a sequence can project all its inputs in one matrix product.
+    pub fn step_projected(&self, input_gates: Tensor<2>, state: LstmState, episode_start: Tensor<1>) -> LstmState {
+        let [b, _] = input_gates.dims();
         let h = self.hidden_size;
         let keep = episode_start.neg().add_scalar(1.0).reshape([b, 1]);
         let (hidden, cell) = (state.hidden.mul(keep.clone()), state.cell.mul(keep));
-        let gates = self.input.forward(x) + self.recurrent.forward(hidden);
+        let gates = input_gates + self.recurrent.forward(hidden);
         let i = activation::sigmoid(gates.clone().slice([0..b, 0..h]));
         let f = activation::sigmoid(gates.clone().slice([0..b, h..2 * h]));
         let g = activation::tanh(gates.clone().slice([0..b, 2 * h..3 * h]));
