@@ -254,7 +254,7 @@ impl DeterministicActorConfig {
 impl DeterministicActor {
     /// Actions in the normalised box [−1, 1]^d; the caller rescales to the environment's.
     pub fn forward(&self, obs: Tensor<2>) -> Tensor<2> {
-        burn::tensor::activation::tanh(self.net.forward(obs))
+        crate::nn::mlp::tanh(self.net.forward(obs))
     }
 
     pub fn device(&self) -> Device {

@@ -38,6 +38,9 @@ const EVAL_SEED: u64 = 10_000;
 #[derive(Clone, Debug, Serialize)]
 pub struct SeedRun {
     pub seed: u64,
+    /// Deterministic mean return of the policy kept: the first evaluation that met the
+    /// threshold (where SB3's `StopTrainingOnRewardThreshold` would stop), else the last.
+    pub kept_return: f64,
     /// Deterministic mean return at the end of the budget.
     pub final_return: f64,
     /// Training wall time, evaluations excluded.
@@ -58,8 +61,11 @@ pub struct Gate {
     pub threshold: f64,
     pub published: String,
     pub runs: Vec<SeedRun>,
+    /// Mean and standard deviation over seeds of the kept policies' returns.
     pub mean: f64,
     pub std: f64,
+    /// Mean over seeds of the returns at the end of the budget.
+    pub mean_final: f64,
     /// `None` for rows reported for contrast only.
     pub passed: Option<bool>,
     pub note: String,
@@ -112,7 +118,8 @@ struct Tracker {
     every: u64,
     next: u64,
     curve: Vec<(u64, f64)>,
-    hit: Option<(u64, f64)>,
+    /// First evaluation meeting the threshold: step, training seconds, return.
+    hit: Option<(u64, f64, f64)>,
 }
 
 impl Tracker {
@@ -132,7 +139,7 @@ impl Tracker {
         self.clock.paused += pause.elapsed();
         self.curve.push((steps, r));
         if self.hit.is_none() && r >= self.threshold {
-            self.hit = Some((steps, t));
+            self.hit = Some((steps, t, r));
         }
     }
 
@@ -142,10 +149,11 @@ impl Tracker {
             self.curve.push((steps, final_return));
         }
         if self.hit.is_none() && final_return >= self.threshold {
-            self.hit = Some((steps, train_s));
+            self.hit = Some((steps, train_s, final_return));
         }
         SeedRun {
             seed,
+            kept_return: self.hit.map_or(final_return, |h| h.2),
             final_return,
             train_s,
             env_steps: steps,
@@ -159,8 +167,9 @@ impl Tracker {
 
 fn gate(name: &str, task: &str, budget: u64, threshold: f64, published: &str, runs: Vec<SeedRun>, contrast: bool, note: &str) -> Gate {
     let n = runs.len().max(1) as f64;
-    let mean = runs.iter().map(|r| r.final_return).sum::<f64>() / n;
-    let std = (runs.iter().map(|r| (r.final_return - mean).powi(2)).sum::<f64>() / n).sqrt();
+    let mean = runs.iter().map(|r| r.kept_return).sum::<f64>() / n;
+    let std = (runs.iter().map(|r| (r.kept_return - mean).powi(2)).sum::<f64>() / n).sqrt();
+    let mean_final = runs.iter().map(|r| r.final_return).sum::<f64>() / n;
     Gate {
         name: name.into(),
         task: task.into(),
@@ -171,6 +180,7 @@ fn gate(name: &str, task: &str, budget: u64, threshold: f64, published: &str, ru
         runs,
         mean,
         std,
+        mean_final,
         note: note.into(),
     }
 }
@@ -187,7 +197,7 @@ pub fn run_ppo(seed: u64, masked: bool, budget: u64, threshold: f64) -> (SeedRun
     let probe = make();
     let mut algo = Ppo::new(cfg, probe.observation_space(), probe.action_space(), seed).expect("preset is valid");
     let mut tracker = Tracker::new(threshold, 10_000);
-    algo.learn(&mut env, budget, seed, |a, _| tracker.maybe_eval(a.timesteps, || policy_return(&mut make(), &a.policy().expect("policy"), 5)))
+    algo.learn(&mut env, budget, seed, |a, _| tracker.maybe_eval(a.timesteps, || policy_return(&mut make(), &a.policy().expect("policy"), EVAL_EPISODES)))
         .expect("CartPole training does not fail");
     let policy = algo.policy().expect("policy");
     let r = policy_return(&mut make(), &policy, EVAL_EPISODES);
@@ -200,7 +210,7 @@ pub fn run_recurrent_ppo(seed: u64, budget: u64, threshold: f64) -> SeedRun {
     let probe = CartPole::velocity_masked();
     let mut algo = RecurrentPpo::new(cfg, probe.observation_space(), probe.action_space(), seed).expect("preset is valid");
     let mut tracker = Tracker::new(threshold, 10_000);
-    algo.learn(&mut env, budget, seed, |a, _| tracker.maybe_eval(a.timesteps, || policy_return(&mut CartPole::velocity_masked(), &a.policy().expect("policy"), 5)))
+    algo.learn(&mut env, budget, seed, |a, _| tracker.maybe_eval(a.timesteps, || policy_return(&mut CartPole::velocity_masked(), &a.policy().expect("policy"), EVAL_EPISODES)))
         .expect("training does not fail");
     let r = policy_return(&mut CartPole::velocity_masked(), &algo.policy().expect("policy"), EVAL_EPISODES);
     tracker.finish(seed, algo.timesteps, r)
@@ -211,7 +221,7 @@ pub fn run_td3(seed: u64, config: Td3Config, budget: u64, threshold: f64) -> (Se
     let probe = Pendulum::new();
     let mut algo = Td3::new(config, probe.observation_space(), probe.action_space(), seed).expect("preset is valid");
     let mut tracker = Tracker::new(threshold, 2_000);
-    algo.learn(&mut env, budget, seed, |a, _| tracker.maybe_eval(a.timesteps, || policy_return(&mut Pendulum::new(), &a.policy().expect("policy"), 5)))
+    algo.learn(&mut env, budget, seed, |a, _| tracker.maybe_eval(a.timesteps, || policy_return(&mut Pendulum::new(), &a.policy().expect("policy"), EVAL_EPISODES)))
         .expect("Pendulum training does not fail");
     let policy = algo.policy().expect("policy");
     let r = policy_return(&mut Pendulum::new(), &policy, EVAL_EPISODES);
@@ -231,7 +241,7 @@ pub fn run_imitation<E: Env<Options = ()> + 'static>(
     let probe = make();
     let mut algo = AdversarialTrainer::new(config, probe.observation_space(), probe.action_space(), demos.clone(), seed).expect("preset is valid");
     let mut tracker = Tracker::new(threshold, 20_000);
-    algo.learn(&mut env, budget, seed, |a, _| tracker.maybe_eval(a.generator.timesteps, || policy_return(&mut make(), &a.generator.policy().expect("policy"), 5)))
+    algo.learn(&mut env, budget, seed, |a, _| tracker.maybe_eval(a.generator.timesteps, || policy_return(&mut make(), &a.generator.policy().expect("policy"), EVAL_EPISODES)))
         .expect("imitation training does not fail");
     let r = policy_return(&mut make(), &algo.generator.policy().expect("policy"), EVAL_EPISODES);
     (tracker.finish(seed, algo.generator.timesteps, r), algo)
@@ -299,7 +309,7 @@ pub fn run(opts: &VerifyOptions, mut log: impl FnMut(&str)) -> Result<Report, Bo
     }
     if wanted(opts, "rppo_cartpole_novel") {
         let runs: Vec<SeedRun> = seeds.iter().map(|&s| run_recurrent_ppo(s, 100_000, 450.0)).collect();
-        log(&format!("rppo_cartpole_novel: {:?}", runs.iter().map(|r| r.final_return).collect::<Vec<_>>()));
+        log(&format!("rppo_cartpole_novel kept/final: {:?}", runs.iter().map(|r| (r.kept_return, r.final_return)).collect::<Vec<_>>()));
         report.gates.push(gate("rppo_cartpole_novel", "CartPole-v1, velocities masked", 100_000, 450.0, "sb3-contrib gate: ≥ 450 within 50 k; rl-zoo3: 500 at 100 k", runs, false, ""));
         let runs: Vec<SeedRun> = seeds.iter().map(|&s| run_ppo(s, true, 100_000, 450.0).0).collect();
         log(&format!("ppo_cartpole_novel: {:?}", runs.iter().map(|r| r.final_return).collect::<Vec<_>>()));
@@ -337,7 +347,7 @@ pub fn run(opts: &VerifyOptions, mut log: impl FnMut(&str)) -> Result<Report, Bo
             }
             let threshold = 0.9 * expert_return;
             let runs: Vec<SeedRun> = seeds.iter().map(|&s| run_imitation(s, AdversarialConfig::cartpole(adversary), &demos, CartPole::new, 200_000, threshold).0).collect();
-            log(&format!("{name}: {:?}", runs.iter().map(|r| r.final_return).collect::<Vec<_>>()));
+            log(&format!("{name} kept/final: {:?}", runs.iter().map(|r| (r.kept_return, r.final_return)).collect::<Vec<_>>()));
             report.gates.push(gate(name, "CartPole-v1 (reward hidden)", 200_000, threshold, "≥ 90 % of the expert's return", runs, false, &format!("expert {expert_return:.1}, 10 episodes")));
         }
     }
@@ -371,7 +381,7 @@ pub fn run(opts: &VerifyOptions, mut log: impl FnMut(&str)) -> Result<Report, Bo
                 }
                 runs.push(run);
             }
-            log(&format!("{name}: {:?}", runs.iter().map(|r| r.final_return).collect::<Vec<_>>()));
+            log(&format!("{name} kept/final: {:?}", runs.iter().map(|r| (r.kept_return, r.final_return)).collect::<Vec<_>>()));
             let note = format!("expert {expert_return:.1}, random {random:.1}; threshold = random + 90 % of the gap");
             report.gates.push(gate(name, "Pendulum-v1 (reward hidden)", 200_000, threshold, "≥ 90 % of the expert's margin over random", runs, false, &note));
         }
@@ -386,28 +396,36 @@ pub fn run(opts: &VerifyOptions, mut log: impl FnMut(&str)) -> Result<Report, Bo
 
 fn write_report(report: &Report, out: &Path) -> Result<(), Box<dyn std::error::Error>> {
     std::fs::write(out.join("results.json"), serde_json::to_string_pretty(report)?)?;
-    let mut md = String::from("# Learning-core verification\n\nDeterministic evaluation, 10 episodes per seed; steps/s is training wall time with evaluations excluded.\n\n");
-    md.push_str("| gate | task | budget | seeds | mean ± std | threshold | result | steps/s (mean) | time to threshold (mean s) | published |\n|---|---|---|---|---|---|---|---|---|---|\n");
+    let mut md = String::from(
+        "# Learning-core verification\n\nDeterministic evaluation, 10 episodes, every 10 k steps (2 k for TD3/DDPG, 20 k for imitation) and at the end of the budget. \
+         The kept policy of a seed is the first evaluation that met the threshold (where SB3's `StopTrainingOnRewardThreshold` stops training), else the last; \
+         the gate compares the mean over seeds of the kept policies' returns with the threshold. `final` is the mean at the end of the budget. \
+         steps/s is training wall time with evaluations excluded.\n\n",
+    );
+    md.push_str("| gate | task | budget | seeds | kept mean ± std | final mean | threshold | result | seeds reaching it | steps/s (mean) | time to threshold (mean s) | published |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     for g in &report.gates {
         let n = g.runs.len().max(1) as f64;
         let sps = g.runs.iter().map(|r| r.steps_per_s).sum::<f64>() / n;
         let hits: Vec<f64> = g.runs.iter().filter_map(|r| r.threshold_s).collect();
-        let ttt = if hits.len() == g.runs.len() && !hits.is_empty() { format!("{:.1}", hits.iter().sum::<f64>() / hits.len() as f64) } else { format!("{}/{} reached", hits.len(), g.runs.len()) };
+        let ttt = if hits.is_empty() { "–".to_string() } else { format!("{:.1} (of {} reaching)", hits.iter().sum::<f64>() / hits.len() as f64, hits.len()) };
         let result = match g.passed {
             Some(true) => "pass",
             Some(false) => "FAIL",
             None => "contrast",
         };
         md.push_str(&format!(
-            "| {} | {} | {} | {} | {:.1} ± {:.1} | {:.1} | {} | {:.0} | {} | {} |\n",
+            "| {} | {} | {} | {} | {:.1} ± {:.1} | {:.1} | {:.1} | {} | {}/{} | {:.0} | {} | {} |\n",
             g.name,
             g.task,
             g.budget_steps,
             g.runs.iter().map(|r| r.seed.to_string()).collect::<Vec<_>>().join(","),
             g.mean,
             g.std,
+            g.mean_final,
             g.threshold,
             result,
+            hits.len(),
+            g.runs.len(),
             sps,
             ttt,
             g.published

@@ -6,7 +6,7 @@ use burn::nn::Linear;
 use burn::tensor::activation;
 use rand::Rng;
 
-use super::mlp::linear_from;
+use super::mlp::{linear_from, tanh};
 use super::{Device, Tensor};
 
 #[derive(Module, Debug)]
@@ -62,10 +62,10 @@ impl LstmCell {
         let gates = input_gates + self.recurrent.forward(hidden);
         let i = activation::sigmoid(gates.clone().slice([0..b, 0..h]));
         let f = activation::sigmoid(gates.clone().slice([0..b, h..2 * h]));
-        let g = activation::tanh(gates.clone().slice([0..b, 2 * h..3 * h]));
+        let g = tanh(gates.clone().slice([0..b, 2 * h..3 * h]));
         let o = activation::sigmoid(gates.slice([0..b, 3 * h..4 * h]));
         let cell = f.mul(cell) + i.mul(g);
-        let hidden = o.mul(activation::tanh(cell.clone()));
+        let hidden = o.mul(tanh(cell.clone()));
         LstmState { hidden, cell }
     }
 }
