@@ -93,4 +93,36 @@ mod tests {
         assert_eq!(&a[..8], &f[..8]);
         assert!(a[8..].iter().zip(&f[8..]).any(|(p, q)| (p - q).abs() > 1e-4));
     }
+
+    #[test]
+    fn gradients_match_finite_differences() {
+        use crate::nn::params::{export, import};
+        use crate::nn::train_device;
+        use burn::module::Module;
+        let dev = train_device();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
+        let cell = LstmCell::init(2, 3, &dev, &mut rng);
+        let x = [0.7f32, -0.4, 0.2, 0.9];
+        // Loss: sum of the hidden state after three steps of a batch of two.
+        let loss_of = |c: &LstmCell| {
+            let mut s = LstmState::zeros(2, 3, &dev);
+            for _ in 0..3 {
+                s = c.step(matrix(&x, 2, 2, &dev), s, vector(&[0.0, 0.0], &dev));
+            }
+            s.hidden.sum()
+        };
+        let grads = loss_of(&cell).backward();
+        let analytic = values(cell.recurrent.weight.val().grad(&grads).expect("weight has a gradient"));
+        let base = export(&cell.valid());
+        let eps = 1e-2f32;
+        for k in [0usize, 5, 17, 30] {
+            let probe = |delta: f32| {
+                let mut t = base.clone();
+                t.get_mut("recurrent.weight").expect("named").values[k] += delta;
+                crate::nn::scalar(loss_of(&import(LstmCell::init(2, 3, &dev, &mut rand_chacha::ChaCha8Rng::seed_from_u64(9)), &t).expect("same shape")))
+            };
+            let numeric = (probe(eps) - probe(-eps)) / (2.0 * eps);
+            assert!((numeric - analytic[k]).abs() < 2e-3 + 1e-2 * analytic[k].abs(), "dW[{k}]: numeric {numeric}, analytic {}", analytic[k]);
+        }
+    }
 }
