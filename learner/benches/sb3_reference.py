@@ -17,8 +17,42 @@ import torch
 from stable_baselines3 import PPO, TD3, DDPG
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.evaluation import evaluate_policy
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.noise import NormalActionNoise
 from stable_baselines3.common.vec_env import VecNormalize
+
+
+class ThresholdClock(BaseCallback):
+    """Evaluates deterministically every `every` steps (10 episodes, as Glidepath's verify
+    does), excluding evaluation time from the training clock, and records the first
+    training time and step at which the mean return met `threshold`."""
+
+    def __init__(self, eval_env, every, threshold, recurrent=False):
+        super().__init__()
+        self.eval_env, self.every, self.threshold, self.recurrent = eval_env, every, threshold, recurrent
+        self.next = every
+        self.paused = 0.0
+        self.start = None
+        self.hit = None
+
+    def _on_training_start(self):
+        self.start = time.perf_counter()
+
+    def _on_step(self):
+        if self.num_timesteps >= self.next:
+            self.next = self.num_timesteps + self.every
+            t = time.perf_counter() - self.start - self.paused
+            p0 = time.perf_counter()
+            if self.recurrent:
+                self.eval_env.obs_rms = self.model.env.obs_rms
+            mean, _ = evaluate_policy(self.model, self.eval_env, n_eval_episodes=10, deterministic=True)
+            self.paused += time.perf_counter() - p0
+            if self.hit is None and mean >= self.threshold:
+                self.hit = (self.num_timesteps, t)
+        return True
+
+    def train_s(self):
+        return time.perf_counter() - self.start - self.paused
 
 
 def lin(v):
@@ -101,16 +135,22 @@ def main():
         print(json.dumps({"algo": a.algo, "steps": a.steps, "threads": torch.get_num_threads(), "wall_s": wall,
                           "steps_per_s": a.steps / wall, "final_return": float(mean)}))
         return
-    t0 = time.perf_counter()
-    model.learn(a.steps)
-    wall = time.perf_counter() - t0
     if a.algo == "rppo":
-        model.env.training = False
-        mean, _ = evaluate_policy(model, model.env, n_eval_episodes=10, deterministic=True)
+        eval_env = VecNormalize(make_vec_env("CartPole-v1", n_envs=1, seed=a.seed + 10_000, wrapper_class=NoVelocity), norm_reward=False, training=False)
+        clock = ThresholdClock(eval_env, 10_000, 450.0, recurrent=True)
+    elif a.algo == "ppo":
+        clock = ThresholdClock(eval_env, 10_000, 475.0)
     else:
-        mean, _ = evaluate_policy(model, eval_env, n_eval_episodes=10, deterministic=True)
+        clock = ThresholdClock(eval_env, 2_000, -200.0)
+    model.learn(a.steps, callback=clock)
+    wall = clock.train_s()
+    if a.algo == "rppo":
+        eval_env.obs_rms = model.env.obs_rms
+    mean, _ = evaluate_policy(model, eval_env, n_eval_episodes=10, deterministic=True)
     print(json.dumps({"algo": a.algo, "steps": a.steps, "threads": torch.get_num_threads(), "wall_s": wall,
-                      "steps_per_s": a.steps / wall, "final_return": float(mean)}))
+                      "steps_per_s": a.steps / wall, "final_return": float(mean),
+                      "threshold_step": clock.hit[0] if clock.hit else None,
+                      "threshold_s": clock.hit[1] if clock.hit else None}))
 
 
 if __name__ == "__main__":
