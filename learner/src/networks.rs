@@ -7,7 +7,7 @@ use rand::Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::error::TrainError;
-use crate::nn::{Activation, Categorical, DiagGaussian, Device, Init, LstmCell, LstmState, Mlp, MlpConfig, Tensor, vector};
+use crate::nn::{Activation, Categorical, DiagGaussian, Device, Init, int_vector, matrix, LstmCell, LstmState, Mlp, MlpConfig, Tensor, vector};
 
 /// What the actor network outputs.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -52,6 +52,24 @@ impl ActionHead {
                 let log_prob = DiagGaussian::log_prob_of(out, log_std, &action);
                 let env_action = action.iter().zip(low.iter().zip(high)).map(|(a, (l, h))| a.clamp(*l, *h)).collect();
                 SampledAction { action, env_action, log_prob }
+            }
+        }
+    }
+
+    /// Differentiable log π(a|s) and entropy per row of actor output, for actions as
+    /// stored in rollouts (`log_std` is the Gaussian head's parameter).
+    pub fn log_prob_entropy(&self, out: Tensor<2>, log_std: Option<Tensor<1>>, actions: &[f32]) -> (Tensor<1>, Tensor<1>) {
+        let device = out.device();
+        match self {
+            ActionHead::Categorical { .. } => {
+                let d = Categorical::from_logits(out);
+                let a: Vec<i64> = actions.iter().map(|a| *a as i64).collect();
+                (d.log_prob(int_vector(&a, &device)), d.entropy())
+            }
+            ActionHead::Gaussian { low, .. } => {
+                let rows = actions.len() / low.len();
+                let d = DiagGaussian::with_shared_log_std(out, log_std.expect("Gaussian heads have a log-std"));
+                (d.log_prob(matrix(actions, rows, low.len(), &device)), d.entropy())
             }
         }
     }

@@ -18,7 +18,7 @@ use serde::{Deserialize, Serialize};
 use crate::checkpoint::{CheckpointError, NetworkSpec, Policy};
 use crate::error::{ConfigError, TrainError, check};
 use crate::networks::{ActionHead, ActorCritic, ActorCriticConfig};
-use crate::nn::{Activation, Categorical, DiagGaussian, Tensor, clip_grad_norm, int_vector, matrix, scalar, train_device, values, vector};
+use crate::nn::{Activation, Categorical, DiagGaussian, Tensor, clip_grad_norm, matrix, scalar, train_device, values, vector};
 use crate::normalize::{ObsNormalizer, RewardScaler};
 use crate::rollout::{Rollout, explained_variance};
 use crate::schedule::Schedule;
@@ -143,14 +143,127 @@ impl PpoConfig {
     }
 }
 
-/// PPO's clipped surrogate loss, −E[min(ρ·A, clip(ρ, 1 − ε, 1 + ε)·A)] with
+/// PPO's clipped surrogate loss per sample, −min(ρ·A, clip(ρ, 1 − ε, 1 + ε)·A) with
 /// ρ = exp(log π − log π_old): the pessimistic bound, so moving the ratio beyond the clip
 /// range in the direction the advantage favours earns nothing (zero gradient).
 pub fn clipped_surrogate(log_prob: Tensor<1>, old_log_prob: Tensor<1>, advantages: Tensor<1>, clip: f32) -> Tensor<1> {
     let ratio = (log_prob - old_log_prob).exp();
     let unclipped = advantages.clone().mul(ratio.clone()).neg();
     let clipped = advantages.mul(ratio.clamp(1.0 - clip, 1.0 + clip)).neg();
-    unclipped.max_pair(clipped).mean()
+    unclipped.max_pair(clipped)
+}
+
+/// One minibatch of PPO (plain or recurrent): the new policy's log-probabilities,
+/// entropies and values (`[rows]`, differentiable) and the rollout's targets. `mask`
+/// weights rows (0 for the padding of recurrent minibatches); `None` counts every row.
+pub(crate) struct Minibatch {
+    pub log_prob: Tensor<1>,
+    pub entropy: Tensor<1>,
+    pub value: Tensor<1>,
+    pub old_log_prob: Vec<f32>,
+    pub old_value: Vec<f32>,
+    pub returns: Vec<f32>,
+    pub advantages: Vec<f32>,
+    pub mask: Option<Vec<f32>>,
+}
+
+#[derive(PartialEq)]
+pub(crate) enum KlStop {
+    Continue,
+    Stop,
+}
+
+/// Sums of the per-minibatch statistics of one update.
+#[derive(Default)]
+pub(crate) struct Accumulator {
+    policy: f32,
+    value: f32,
+    entropy: f32,
+    kl: f32,
+    clip_fraction: f32,
+    grad_norm: f32,
+    count: usize,
+}
+
+impl Accumulator {
+    pub fn write(&self, stats: &mut PpoStats) {
+        let k = self.count.max(1) as f32;
+        stats.policy_loss = self.policy / k;
+        stats.value_loss = self.value / k;
+        stats.entropy = self.entropy / k;
+        stats.approx_kl = self.kl / k;
+        stats.clip_fraction = self.clip_fraction / k;
+        stats.grad_norm = self.grad_norm;
+    }
+}
+
+/// The PPO objective on one minibatch and one optimiser step, shared by PPO and recurrent
+/// PPO: advantage normalisation, clipped surrogate, optional value clipping, entropy
+/// bonus, target-KL check (before the step, as SB3), NaN refusal, global-norm clipping.
+pub(crate) fn optimize_minibatch<M: Module>(
+    model: &mut M,
+    optimizer: &mut ModuleOptimizer,
+    mut mb: Minibatch,
+    c: &PpoConfig,
+    clip: f32,
+    lr: f64,
+    acc: &mut Accumulator,
+    update: u64,
+) -> Result<KlStop, TrainError> {
+    let device = mb.log_prob.device();
+    let rows = mb.advantages.len();
+    let mask = mb.mask.take().unwrap_or_else(|| vec![1.0; rows]);
+    let total: f32 = mask.iter().sum();
+    // Normalising a single sample would zero it; SB3 skips that case too.
+    if c.normalize_advantage && total > 1.0 {
+        let mean = mb.advantages.iter().zip(&mask).map(|(a, m)| a * m).sum::<f32>() / total;
+        let var = mb.advantages.iter().zip(&mask).map(|(a, m)| m * (a - mean).powi(2)).sum::<f32>() / (total - 1.0);
+        mb.advantages.iter_mut().for_each(|a| *a = (*a - mean) / (var.sqrt() + 1e-8));
+    }
+    let m = vector(&mask, &device);
+    let masked_mean = |x: Tensor<1>| x.mul(m.clone()).sum().div_scalar(total.max(1.0));
+    let old_log_prob = vector(&mb.old_log_prob, &device);
+    let log_ratio = mb.log_prob.clone() - old_log_prob.clone();
+    let policy_loss = masked_mean(clipped_surrogate(mb.log_prob, old_log_prob, vector(&mb.advantages, &device), clip));
+    let value_pred = match c.clip_range_vf {
+        Some(cv) => {
+            let old = vector(&mb.old_value, &device);
+            old.clone() + (mb.value - old).clamp(-cv, cv)
+        }
+        None => mb.value,
+    };
+    let value_loss = masked_mean((vector(&mb.returns, &device) - value_pred).square());
+    let entropy = masked_mean(mb.entropy);
+    let loss = policy_loss.clone() + value_loss.clone().mul_scalar(c.vf_coef) - entropy.clone().mul_scalar(c.ent_coef);
+
+    // Approximate KL (Schulman's k3 estimator) and clip fraction, before the step.
+    let log_ratio = log_ratio.detach();
+    let ratio = log_ratio.clone().exp();
+    let approx_kl = scalar(masked_mean(ratio.clone() - 1.0 - log_ratio));
+    let clip_fraction = scalar(masked_mean(ratio.sub_scalar(1.0).abs().greater_elem(clip).float()));
+    if let Some(target) = c.target_kl
+        && approx_kl > 1.5 * target
+    {
+        return Ok(KlStop::Stop);
+    }
+    let loss_value = scalar(loss.clone().detach());
+    if !loss_value.is_finite() {
+        return Err(TrainError::NonFinite { what: "PPO loss", value: loss_value, update });
+    }
+    let grads = GradientsParams::from_grads(loss.backward(), &*model);
+    let (grads, norm) = clip_grad_norm(&*model, grads, c.max_grad_norm);
+    if !norm.is_finite() {
+        return Err(TrainError::NonFinite { what: "PPO gradient norm", value: norm, update });
+    }
+    *model = optimizer.step(lr, model.clone(), grads);
+    acc.policy += scalar(policy_loss.detach());
+    acc.value += scalar(value_loss.detach());
+    acc.entropy += scalar(entropy.detach());
+    acc.kl += approx_kl;
+    acc.clip_fraction += clip_fraction;
+    acc.grad_norm = norm;
+    acc.count += 1;
+    Ok(KlStop::Continue)
 }
 
 /// What one update did, for logging.
@@ -336,84 +449,34 @@ impl Ppo {
         let device = train_device();
         let mut indices: Vec<usize> = (0..total).collect();
         let mut stats = PpoStats { update: self.updates + 1, learning_rate: lr, ..PpoStats::default() };
-        let (mut pg_sum, mut vf_sum, mut ent_sum, mut kl_sum, mut cf_sum, mut count) = (0.0, 0.0, 0.0, 0.0, 0.0, 0usize);
+        let mut acc = Accumulator::default();
         'epochs: for epoch in 0..c.n_epochs {
             indices.shuffle(&mut self.rng);
             for batch in indices.chunks(c.batch_size) {
                 let b = batch.len();
                 let gather = |src: &[f32], width: usize| -> Vec<f32> { batch.iter().flat_map(|i| src[i * width..(i + 1) * width].iter().copied()).collect() };
-                let mut adv = gather(&advantages, 1);
-                // Normalising a single sample would zero it; SB3 skips that case too.
-                if c.normalize_advantage && b > 1 {
-                    let mean = adv.iter().sum::<f32>() / b as f32;
-                    let std = (adv.iter().map(|a| (a - mean).powi(2)).sum::<f32>() / (b - 1) as f32).sqrt();
-                    adv.iter_mut().for_each(|a| *a = (*a - mean) / (std + 1e-8));
-                }
                 let (out, value) = self.model.forward(matrix(&gather(&rollout.obs, obs_dim), b, obs_dim, &device));
                 let actions = gather(&rollout.actions, act_dim);
-                let (log_prob, entropy) = match &self.net.head {
-                    ActionHead::Categorical { .. } => {
-                        let d = Categorical::from_logits(out);
-                        let a: Vec<i64> = actions.iter().map(|a| *a as i64).collect();
-                        (d.log_prob(int_vector(&a, &device)), d.entropy())
-                    }
-                    ActionHead::Gaussian { .. } => {
-                        let log_std = self.model.log_std.as_ref().expect("Gaussian heads have a log-std").val();
-                        let d = DiagGaussian::with_shared_log_std(out, log_std);
-                        (d.log_prob(matrix(&actions, b, act_dim, &device)), d.entropy())
-                    }
+                let log_std = self.model.log_std.as_ref().map(|p| p.val());
+                let (log_prob, entropy) = self.net.head.log_prob_entropy(out, log_std, &actions);
+                let mb = Minibatch {
+                    log_prob,
+                    entropy,
+                    value,
+                    old_log_prob: gather(&rollout.log_probs, 1),
+                    old_value: gather(&rollout.values, 1),
+                    returns: gather(&returns, 1),
+                    advantages: gather(&advantages, 1),
+                    mask: None,
                 };
-                let log_ratio = log_prob.clone() - vector(&gather(&rollout.log_probs, 1), &device);
-                let ratio = log_ratio.clone().exp();
-                let policy_loss = clipped_surrogate(log_prob, vector(&gather(&rollout.log_probs, 1), &device), vector(&adv, &device), clip);
-                let returns_b = vector(&gather(&returns, 1), &device);
-                let value_pred = match c.clip_range_vf {
-                    Some(cv) => {
-                        let old = vector(&gather(&rollout.values, 1), &device);
-                        old.clone() + (value - old).clamp(-cv, cv)
-                    }
-                    None => value,
-                };
-                let value_loss = (returns_b - value_pred).square().mean();
-                let entropy = entropy.mean();
-                let loss = policy_loss.clone() + value_loss.clone().mul_scalar(c.vf_coef) - entropy.clone().mul_scalar(c.ent_coef);
-
-                // Approximate KL (Schulman's k3 estimator), measured before the step as SB3 does.
-                let ratio_d = ratio.detach();
-                let approx_kl = scalar((ratio_d.clone() - 1.0 - log_ratio.detach()).mean());
-                let clip_fraction = scalar(ratio_d.sub_scalar(1.0).abs().greater_elem(clip).float().mean());
-                if let Some(target) = c.target_kl
-                    && approx_kl > 1.5 * target
-                {
+                if optimize_minibatch(&mut self.model, &mut self.optimizer, mb, &c, clip, lr, &mut acc, stats.update)? == KlStop::Stop {
                     stats.epochs = epoch;
                     break 'epochs;
                 }
-                let loss_value = scalar(loss.clone().detach());
-                if !loss_value.is_finite() {
-                    return Err(TrainError::NonFinite { what: "PPO loss", value: loss_value, update: stats.update });
-                }
-                let grads = GradientsParams::from_grads(loss.backward(), &self.model);
-                let (grads, norm) = clip_grad_norm(&self.model, grads, c.max_grad_norm);
-                if !norm.is_finite() {
-                    return Err(TrainError::NonFinite { what: "PPO gradient norm", value: norm, update: stats.update });
-                }
-                self.model = self.optimizer.step(lr, self.model.clone(), grads);
-                pg_sum += scalar(policy_loss.detach());
-                vf_sum += scalar(value_loss.detach());
-                ent_sum += scalar(entropy.detach());
-                kl_sum += approx_kl;
-                cf_sum += clip_fraction;
-                stats.grad_norm = norm;
-                count += 1;
             }
             stats.epochs = epoch + 1;
         }
-        let k = count.max(1) as f32;
-        stats.policy_loss = pg_sum / k;
-        stats.value_loss = vf_sum / k;
-        stats.entropy = ent_sum / k;
-        stats.approx_kl = kl_sum / k;
-        stats.clip_fraction = cf_sum / k;
+        acc.write(&mut stats);
         stats.explained_variance = explained_variance(&rollout.values, &returns);
         stats.timesteps = self.timesteps;
         stats.episode_return =
@@ -474,7 +537,7 @@ mod tests {
         let new = [0.1f32, 0.5, 0.5, -0.5];
         let adv = [1.0f32, 1.0, -1.0, -1.0];
         let lp = vector(&new, &dev).require_grad();
-        let loss = clipped_surrogate(lp.clone(), vector(&old, &dev), vector(&adv, &dev), 0.2);
+        let loss = clipped_surrogate(lp.clone(), vector(&old, &dev), vector(&adv, &dev), 0.2).mean();
         let r: Vec<f32> = new.iter().map(|x| x.exp()).collect();
         // Per sample: inside → −A·ρ; ρ above 1+ε with A > 0 → −A·(1+ε) (clipped, flat);
         // ρ above with A < 0 → −A·ρ (unclipped is the pessimistic one); ρ below 1−ε with

@@ -11,7 +11,7 @@
 //! clipping, schedules) is PPO's, from [`crate::ppo`].
 
 use burn::module::Module;
-use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::optim::{AdamConfig, ModuleOptimizer};
 use glidepath_actor::env::{Env, Space, VecEnv};
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
@@ -21,9 +21,9 @@ use serde::{Deserialize, Serialize};
 use crate::checkpoint::{CheckpointError, NetworkSpec, Policy};
 use crate::error::{ConfigError, TrainError, check};
 use crate::networks::{ActionHead, RecurrentActorCriticConfig, RecurrentActorCritic, RecurrentState};
-use crate::nn::{Activation, Categorical, DiagGaussian, LstmState, Tensor, clip_grad_norm, int_vector, matrix, scalar, train_device, values, vector};
+use crate::nn::{Activation, LstmState, Tensor, matrix, train_device, values, vector};
 use crate::normalize::{ObsNormalizer, RewardScaler};
-use crate::ppo::{PpoConfig, PpoStats};
+use crate::ppo::{Accumulator, KlStop, Minibatch, PpoConfig, PpoStats, optimize_minibatch};
 use crate::rollout::{Rollout, explained_variance};
 use crate::schedule::Schedule;
 
@@ -318,7 +318,7 @@ impl RecurrentPpo {
         let device = train_device();
         let mut seqs = sequences(&r.episode_starts, n, self.config.bptt_len);
         let mut stats = PpoStats { update: self.updates + 1, learning_rate: lr, ..PpoStats::default() };
-        let (mut pg_sum, mut vf_sum, mut ent_sum, mut kl_sum, mut cf_sum, mut count) = (0.0, 0.0, 0.0, 0.0, 0.0, 0usize);
+        let mut acc = Accumulator::default();
         'epochs: for epoch in 0..p.n_epochs {
             seqs.shuffle(&mut self.rng);
             // Minibatches of whole sequences holding about `batch_size` steps each.
@@ -365,76 +365,17 @@ impl RecurrentPpo {
                     }
                 }
                 let (out, value) = self.model.sequence(matrix(&obs, max_len * s_count, obs_dim, &device), max_len, state, vector(&starts, &device));
-                let total = mask.iter().sum::<f32>();
-                if p.normalize_advantage && total > 1.0 {
-                    let mean = adv.iter().zip(&mask).map(|(a, m)| a * m).sum::<f32>() / total;
-                    let var = adv.iter().zip(&mask).map(|(a, m)| m * (a - mean).powi(2)).sum::<f32>() / (total - 1.0);
-                    adv.iter_mut().for_each(|a| *a = (*a - mean) / (var.sqrt() + 1e-8));
-                }
-                let rows = max_len * s_count;
-                let (log_prob, entropy) = match &self.net.head {
-                    ActionHead::Categorical { .. } => {
-                        let d = Categorical::from_logits(out);
-                        let a: Vec<i64> = acts.iter().map(|a| *a as i64).collect();
-                        (d.log_prob(int_vector(&a, &device)), d.entropy())
-                    }
-                    ActionHead::Gaussian { .. } => {
-                        let log_std = self.model.log_std.as_ref().expect("Gaussian heads have a log-std").val();
-                        let d = DiagGaussian::with_shared_log_std(out, log_std);
-                        (d.log_prob(matrix(&acts, rows, act_dim, &device)), d.entropy())
-                    }
-                };
-                let m = vector(&mask, &device);
-                let masked_mean = |x: Tensor<1>| x.mul(m.clone()).sum().div_scalar(total);
-                let log_ratio = log_prob - vector(&old_lp, &device);
-                let ratio = log_ratio.clone().exp();
-                let adv_t = vector(&adv, &device);
-                let policy_loss =
-                    masked_mean(adv_t.clone().mul(ratio.clone()).neg().max_pair(adv_t.mul(ratio.clone().clamp(1.0 - clip, 1.0 + clip)).neg()));
-                let value_pred = match p.clip_range_vf {
-                    Some(cv) => {
-                        let old = vector(&old_v, &device);
-                        old.clone() + (value - old).clamp(-cv, cv)
-                    }
-                    None => value,
-                };
-                let value_loss = masked_mean((vector(&ret, &device) - value_pred).square());
-                let entropy = masked_mean(entropy);
-                let loss = policy_loss.clone() + value_loss.clone().mul_scalar(p.vf_coef) - entropy.clone().mul_scalar(p.ent_coef);
-                let approx_kl = scalar(masked_mean(ratio.clone().detach() - 1.0 - log_ratio.detach()));
-                let clip_fraction = scalar(masked_mean(ratio.detach().sub_scalar(1.0).abs().greater_elem(clip).float()));
-                if let Some(target) = p.target_kl
-                    && approx_kl > 1.5 * target
-                {
+                let log_std = self.model.log_std.as_ref().map(|p| p.val());
+                let (log_prob, entropy) = self.net.head.log_prob_entropy(out, log_std, &acts);
+                let mb = Minibatch { log_prob, entropy, value, old_log_prob: old_lp, old_value: old_v, returns: ret, advantages: adv, mask: Some(mask) };
+                if optimize_minibatch(&mut self.model, &mut self.optimizer, mb, &p, clip, lr, &mut acc, stats.update)? == KlStop::Stop {
                     stats.epochs = epoch;
                     break 'epochs;
                 }
-                let loss_value = scalar(loss.clone().detach());
-                if !loss_value.is_finite() {
-                    return Err(TrainError::NonFinite { what: "recurrent PPO loss", value: loss_value, update: stats.update });
-                }
-                let grads = GradientsParams::from_grads(loss.backward(), &self.model);
-                let (grads, norm) = clip_grad_norm(&self.model, grads, p.max_grad_norm);
-                if !norm.is_finite() {
-                    return Err(TrainError::NonFinite { what: "recurrent PPO gradient norm", value: norm, update: stats.update });
-                }
-                self.model = self.optimizer.step(lr, self.model.clone(), grads);
-                pg_sum += scalar(policy_loss.detach());
-                vf_sum += scalar(value_loss.detach());
-                ent_sum += scalar(entropy.detach());
-                kl_sum += approx_kl;
-                cf_sum += clip_fraction;
-                stats.grad_norm = norm;
-                count += 1;
             }
             stats.epochs = epoch + 1;
         }
-        let k = count.max(1) as f32;
-        stats.policy_loss = pg_sum / k;
-        stats.value_loss = vf_sum / k;
-        stats.entropy = ent_sum / k;
-        stats.approx_kl = kl_sum / k;
-        stats.clip_fraction = cf_sum / k;
+        acc.write(&mut stats);
         stats.explained_variance = explained_variance(&r.values, &returns);
         stats.timesteps = self.timesteps;
         stats.episode_return = (!r.episode_returns.is_empty()).then(|| r.episode_returns.iter().sum::<f64>() / r.episode_returns.len() as f64);
