@@ -8,8 +8,12 @@
 //! - bytes per stored transition of the replay buffer (uniform and prioritized).
 //!
 //! Threads: burn's pool is fixed to `GLIDEPATH_THREADS` (default 1) so figures compare
-//! with single-threaded torch.
+//! with single-threaded torch. The peer — the same steps in PyTorch through
+//! Stable-Baselines3's policy classes — is timed by `torch_updates.py` beside this file
+//! in the same run when `GLIDEPATH_SB3_PYTHON` names a Python that has SB3; the ratio
+//! column is Glidepath ÷ peer.
 
+use std::process::Command;
 use std::time::Instant;
 
 use glidepath_actor::env::{CartPole, Env, GlideConfig, GlideEnv, Pendulum};
@@ -85,6 +89,17 @@ fn td3_samples_per_s(steps: usize) -> f64 {
     (steps * 256) as f64 / t0.elapsed().as_secs_f64()
 }
 
+/// The same updates in PyTorch (SB3's policies), at the same thread count.
+fn torch_peer(threads: usize) -> Result<serde_json::Value, String> {
+    let python = std::env::var("GLIDEPATH_SB3_PYTHON").map_err(|_| "peer not run (set GLIDEPATH_SB3_PYTHON)".to_string())?;
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/benches/torch_updates.py");
+    let out = Command::new(&python).args([script, "--threads", &threads.to_string()]).output().map_err(|e| format!("cannot run {python}: {e}"))?;
+    if !out.status.success() {
+        return Err(format!("peer failed: {}", String::from_utf8_lossy(&out.stderr).lines().last().unwrap_or("")));
+    }
+    serde_json::from_str(String::from_utf8_lossy(&out.stdout).lines().last().unwrap_or("")).map_err(|e| format!("bad peer output: {e}"))
+}
+
 fn main() {
     let threads: usize = std::env::var("GLIDEPATH_THREADS").ok().and_then(|v| v.parse().ok()).unwrap_or(1);
     glidepath_learner::set_threads(threads).expect("thread pool");
@@ -95,9 +110,15 @@ fn main() {
         p256.push(ppo_samples_per_s(256, 100));
         td3.push(td3_samples_per_s(40));
     }
-    println!("PPO minibatch 64 (CartPole 64-64 tanh):   {:>10.0} samples/s", median(p64));
-    println!("PPO minibatch 256 (CartPole 64-64 tanh):  {:>10.0} samples/s", median(p256));
-    println!("TD3 batch 256 ([400, 300] ReLU, Pendulum):{:>10.0} samples/s", median(td3));
+    let peer = torch_peer(threads);
+    let ratio = |ours: f64, key: &str| match &peer {
+        Ok(v) => v[key].as_f64().map_or("peer lacks it".to_string(), |p| format!("torch {p:.0} samples/s → {:.1}×", ours / p)),
+        Err(e) => e.clone(),
+    };
+    let (p64, p256, td3) = (median(p64), median(p256), median(td3));
+    println!("PPO minibatch 64 (CartPole 64-64 tanh):    {p64:>9.0} samples/s | {}", ratio(p64, "ppo64"));
+    println!("PPO minibatch 256 (CartPole 64-64 tanh):   {p256:>9.0} samples/s | {}", ratio(p256, "ppo256"));
+    println!("TD3 batch 256 ([400, 300] ReLU, Pendulum): {td3:>9.0} samples/s | {}", ratio(td3, "td3"));
     let glide = GlideEnv::new(GlideConfig::default()).expect("env");
     let (o, a) = (glide.observation_space().flat_dim(), glide.action_space().flat_dim());
     for (name, obs, act) in [("Pendulum", 3, 1), ("GlideEnv Default", o, a)] {
