@@ -84,8 +84,10 @@ fn gail_imitates_the_cartpole_expert_without_its_reward() {
     let (demos, returns) = Demonstrations::record(&mut CartPole::new(), 10, 500, |o, _| expert.act(o, &mut state, false, true, &mut rng).unwrap()).unwrap();
     let expert_return = returns.iter().sum::<f64>() / 10.0;
     // The generator's environment reports reward 0 (WithoutReward); only evaluation sees the task's.
+    // As in `verify`, the policy kept is the first evaluation meeting the threshold (SB3's
+    // stop-on-threshold), else the last.
     let (run, trainer) = run_imitation(0, AdversarialConfig::cartpole(Adversary::Gail), &demos, CartPole::new, 200_000, 0.9 * expert_return);
-    assert!(run.final_return >= 0.9 * expert_return, "GAIL {:.1} < 90 % of the expert's {expert_return:.1}", run.final_return);
+    assert!(run.kept_return >= 0.9 * expert_return, "GAIL {:.1} < 90 % of the expert's {expert_return:.1}", run.kept_return);
     assert_eq!(run.final_return, policy_return(&mut CartPole::new(), &trainer.generator.policy().unwrap(), 10));
 }
 
