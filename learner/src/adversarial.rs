@@ -55,6 +55,9 @@ pub enum AirlReward {
     /// −log(1 − D) = softplus(f − log π): always positive, so surviving is rewarded — the
     /// choice for tasks with early termination such as CartPole.
     SurvivalBonus,
+    /// f(s, a, s') alone, without the policy's −log π: with actions clipped to a box,
+    /// −log π rewards widening the Gaussian without changing what the environment receives.
+    Shaped,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -144,10 +147,12 @@ impl AdversarialConfig {
     }
 
     /// Pendulum-v1: rl-zoo's PPO Pendulum settings (without gSDE) for the generator.
+    /// AIRL's generator takes f alone: with f − log π it widened its (clipped) Gaussian
+    /// and learned to spin the pendulum (return ≈ −1600 on all 3 seeds, measured).
     pub fn pendulum(adversary: Adversary) -> Self {
         Self {
             adversary,
-            airl_reward: AirlReward::LogitRatio,
+            airl_reward: AirlReward::Shaped,
             hidden: vec![64, 64],
             activation: Activation::Tanh,
             disc_lr: 3e-4,
@@ -320,9 +325,10 @@ impl AdversarialTrainer {
             terminated: r.terminated.iter().map(|x| if *x { 1.0 } else { 0.0 }).collect(),
             log_pi: r.log_probs.clone(),
         };
-        let (logit, _) = self.logits(&net, &t, &infer_device());
-        match self.config.adversary {
-            Adversary::Airl { .. } if self.config.airl_reward == AirlReward::LogitRatio => values(logit),
+        let (logit, f) = self.logits(&net, &t, &infer_device());
+        match (self.config.adversary, self.config.airl_reward) {
+            (Adversary::Airl { .. }, AirlReward::LogitRatio) => values(logit),
+            (Adversary::Airl { .. }, AirlReward::Shaped) => values(f),
             _ => values(softplus(logit, 1.0)),
         }
     }

@@ -297,7 +297,9 @@ pub fn run(opts: &VerifyOptions, mut log: impl FnMut(&str)) -> Result<Report, Bo
     let mut cartpole_expert = None;
     if wanted(opts, "ppo_cartpole") || cartpole_imitation {
         let mut runs = vec![];
-        for &s in seeds {
+        // Only the expert (first seed) is needed when the PPO gate itself is not asked for.
+        let gate_seeds = if wanted(opts, "ppo_cartpole") { &seeds[..] } else { &seeds[..1] };
+        for &s in gate_seeds {
             let (run, policy) = run_ppo(s, false, 100_000, 475.0);
             log(&format!("ppo_cartpole seed {s}: {:.1} in {:.1} s", run.final_return, run.train_s));
             if cartpole_expert.is_none() {
@@ -305,7 +307,9 @@ pub fn run(opts: &VerifyOptions, mut log: impl FnMut(&str)) -> Result<Report, Bo
             }
             runs.push(run);
         }
-        report.gates.push(gate("ppo_cartpole", "CartPole-v1", 100_000, 475.0, "rl-zoo3 PPO: 500 at 100 k", runs, false, ""));
+        if wanted(opts, "ppo_cartpole") {
+            report.gates.push(gate("ppo_cartpole", "CartPole-v1", 100_000, 475.0, "rl-zoo3 PPO: 500 at 100 k", runs, false, ""));
+        }
     }
     if wanted(opts, "rppo_cartpole_novel") {
         let runs: Vec<SeedRun> = seeds.iter().map(|&s| run_recurrent_ppo(s, 100_000, 450.0)).collect();
@@ -318,7 +322,8 @@ pub fn run(opts: &VerifyOptions, mut log: impl FnMut(&str)) -> Result<Report, Bo
     let mut pendulum_expert = None;
     if wanted(opts, "td3_pendulum") || pendulum_imitation {
         let mut runs = vec![];
-        for &s in seeds {
+        let gate_seeds = if wanted(opts, "td3_pendulum") { &seeds[..] } else { &seeds[..1] };
+        for &s in gate_seeds {
             let (run, policy) = run_td3(s, Td3Config::pendulum(), 20_000, -200.0);
             log(&format!("td3_pendulum seed {s}: {:.1} in {:.1} s", run.final_return, run.train_s));
             if pendulum_expert.is_none() {
@@ -326,7 +331,9 @@ pub fn run(opts: &VerifyOptions, mut log: impl FnMut(&str)) -> Result<Report, Bo
             }
             runs.push(run);
         }
-        report.gates.push(gate("td3_pendulum", "Pendulum-v1", 20_000, -200.0, "rl-zoo3 TD3: −152 ± 90 at 20 k", runs, false, ""));
+        if wanted(opts, "td3_pendulum") {
+            report.gates.push(gate("td3_pendulum", "Pendulum-v1", 20_000, -200.0, "rl-zoo3 TD3: −152 ± 90 at 20 k", runs, false, ""));
+        }
     }
     if wanted(opts, "ddpg_pendulum") {
         let runs: Vec<SeedRun> = seeds.iter().map(|&s| run_td3(s, Td3Config::ddpg_pendulum(), 20_000, -200.0).0).collect();
