@@ -63,8 +63,8 @@ fn recurrent_ppo_uses_memory_on_velocity_masked_cartpole() {
     // `glidepath-learner verify`; this quick check is the ablation on one seed: broken
     // state carrying, resets or sequence replay would bring recurrent PPO down to the
     // memoryless level.
-    let recurrent = run_recurrent_ppo(0, 100_000, 450.0);
-    let (memoryless, _) = run_ppo(0, true, 100_000, 450.0);
+    let recurrent = run_recurrent_ppo(0, 100_000, 450.0).unwrap();
+    let (memoryless, _) = run_ppo(0, true, 100_000, 450.0).unwrap();
     assert!(memoryless.final_return < 100.0, "plain PPO on masked CartPole: {:.1}", memoryless.final_return);
     assert!(
         recurrent.kept_return >= 200.0 && recurrent.kept_return >= 4.0 * memoryless.final_return,
@@ -86,7 +86,7 @@ fn gail_imitates_the_cartpole_expert_without_its_reward() {
     // The generator's environment reports reward 0 (WithoutReward); only evaluation sees the task's.
     // As in `verify`, the policy kept is the first evaluation meeting the threshold (SB3's
     // stop-on-threshold), else the last.
-    let (run, trainer) = run_imitation(0, AdversarialConfig::cartpole(Adversary::Gail), &demos, CartPole::new, 200_000, 0.9 * expert_return);
+    let (run, trainer) = run_imitation(0, AdversarialConfig::cartpole(Adversary::Gail), &demos, CartPole::new, 200_000, 0.9 * expert_return).unwrap();
     assert!(run.kept_return >= 0.9 * expert_return, "GAIL {:.1} < 90 % of the expert's {expert_return:.1}", run.kept_return);
     assert_eq!(run.final_return, policy_return(&mut CartPole::new(), &trainer.generator.policy().unwrap(), 10));
 }

@@ -72,15 +72,15 @@ fn main() {
     println!("Glidepath with {threads} compute thread(s); seed 0; references: torch threads as listed (0 = default).\n");
     println!("| task | steps | Glidepath steps/s | Glidepath return | Glidepath s to threshold | reference | ref steps/s | ref return | ref s to threshold | steps/s ratio |");
     println!("|---|---|---|---|---|---|---|---|---|---|");
-    let (ppo, expert) = run_ppo(0, false, 100_000, 475.0);
+    let (ppo, expert) = run_ppo(0, false, 100_000, 475.0).expect("PPO training");
     row("PPO CartPole-v1", &ppo, "ppo", 100_000, &[1, 0]);
-    let (td3, _) = run_td3(0, Td3Config::pendulum(), 20_000, -200.0);
+    let (td3, _) = run_td3(0, Td3Config::pendulum(), 20_000, -200.0).expect("TD3 training");
     row("TD3 Pendulum-v1", &td3, "td3", 20_000, &[1, 0]);
-    let rppo = run_recurrent_ppo(0, 100_000, 450.0);
+    let rppo = run_recurrent_ppo(0, 100_000, 450.0).expect("recurrent PPO training");
     row("Recurrent PPO CartPole-v1 no velocity", &rppo, "rppo", 100_000, &[0]);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
     let mut state = expert.initial_state();
     let (demos, _) = Demonstrations::record(&mut CartPole::new(), 10, 500, |o, _| expert.act(o, &mut state, false, true, &mut rng).expect("expert")).expect("demos");
-    let (airl, _) = run_imitation(0, AdversarialConfig::cartpole(Adversary::Airl { state_only: false }), &demos, CartPole::new, 200_000, 450.0);
+    let (airl, _) = run_imitation(0, AdversarialConfig::cartpole(Adversary::Airl { state_only: false }), &demos, CartPole::new, 200_000, 450.0).expect("AIRL training");
     row("AIRL CartPole-v1", &airl, "airl", 200_000, &[0]);
 }

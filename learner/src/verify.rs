@@ -25,6 +25,7 @@ use serde::Serialize;
 use crate::adversarial::{AdversarialConfig, AdversarialTrainer, Adversary};
 use crate::checkpoint::Policy;
 use crate::demonstrations::Demonstrations;
+use crate::error::TrainError;
 use crate::eval::{evaluate, spearman};
 use crate::plots;
 use crate::ppo::{Ppo, PpoConfig};
@@ -190,42 +191,39 @@ fn vec_env<E: Env>(n: usize, make: impl Fn() -> E) -> VecEnv<E> {
 }
 
 /// PPO on CartPole (or its velocity-masked variant); returns the run and the policy.
-pub fn run_ppo(seed: u64, masked: bool, budget: u64, threshold: f64) -> (SeedRun, Policy) {
+pub fn run_ppo(seed: u64, masked: bool, budget: u64, threshold: f64) -> Result<(SeedRun, Policy), TrainError> {
     let make = move || if masked { CartPole::velocity_masked() } else { CartPole::new() };
     let cfg = PpoConfig::cartpole();
     let mut env = vec_env(cfg.n_envs, make);
     let probe = make();
-    let mut algo = Ppo::new(cfg, probe.observation_space(), probe.action_space(), seed).expect("preset is valid");
+    let mut algo = Ppo::new(cfg, probe.observation_space(), probe.action_space(), seed)?;
     let mut tracker = Tracker::new(threshold, 10_000);
-    algo.learn(&mut env, budget, seed, |a, _| tracker.maybe_eval(a.timesteps, || policy_return(&mut make(), &a.policy().expect("policy"), EVAL_EPISODES)))
-        .expect("CartPole training does not fail");
+    algo.learn(&mut env, budget, seed, |a, _| tracker.maybe_eval(a.timesteps, || policy_return(&mut make(), &a.policy().expect("policy"), EVAL_EPISODES)))?;
     let policy = algo.policy().expect("policy");
     let r = policy_return(&mut make(), &policy, EVAL_EPISODES);
-    (tracker.finish(seed, algo.timesteps, r), policy)
+    Ok((tracker.finish(seed, algo.timesteps, r), policy))
 }
 
-pub fn run_recurrent_ppo(seed: u64, budget: u64, threshold: f64) -> SeedRun {
+pub fn run_recurrent_ppo(seed: u64, budget: u64, threshold: f64) -> Result<SeedRun, TrainError> {
     let cfg = RecurrentPpoConfig::cartpole_no_velocity();
     let mut env = vec_env(cfg.ppo.n_envs, CartPole::velocity_masked);
     let probe = CartPole::velocity_masked();
-    let mut algo = RecurrentPpo::new(cfg, probe.observation_space(), probe.action_space(), seed).expect("preset is valid");
+    let mut algo = RecurrentPpo::new(cfg, probe.observation_space(), probe.action_space(), seed)?;
     let mut tracker = Tracker::new(threshold, 10_000);
-    algo.learn(&mut env, budget, seed, |a, _| tracker.maybe_eval(a.timesteps, || policy_return(&mut CartPole::velocity_masked(), &a.policy().expect("policy"), EVAL_EPISODES)))
-        .expect("training does not fail");
+    algo.learn(&mut env, budget, seed, |a, _| tracker.maybe_eval(a.timesteps, || policy_return(&mut CartPole::velocity_masked(), &a.policy().expect("policy"), EVAL_EPISODES)))?;
     let r = policy_return(&mut CartPole::velocity_masked(), &algo.policy().expect("policy"), EVAL_EPISODES);
-    tracker.finish(seed, algo.timesteps, r)
+    Ok(tracker.finish(seed, algo.timesteps, r))
 }
 
-pub fn run_td3(seed: u64, config: Td3Config, budget: u64, threshold: f64) -> (SeedRun, Policy) {
+pub fn run_td3(seed: u64, config: Td3Config, budget: u64, threshold: f64) -> Result<(SeedRun, Policy), TrainError> {
     let mut env = vec_env(1, Pendulum::new);
     let probe = Pendulum::new();
-    let mut algo = Td3::new(config, probe.observation_space(), probe.action_space(), seed).expect("preset is valid");
+    let mut algo = Td3::new(config, probe.observation_space(), probe.action_space(), seed)?;
     let mut tracker = Tracker::new(threshold, 2_000);
-    algo.learn(&mut env, budget, seed, |a, _| tracker.maybe_eval(a.timesteps, || policy_return(&mut Pendulum::new(), &a.policy().expect("policy"), EVAL_EPISODES)))
-        .expect("Pendulum training does not fail");
+    algo.learn(&mut env, budget, seed, |a, _| tracker.maybe_eval(a.timesteps, || policy_return(&mut Pendulum::new(), &a.policy().expect("policy"), EVAL_EPISODES)))?;
     let policy = algo.policy().expect("policy");
     let r = policy_return(&mut Pendulum::new(), &policy, EVAL_EPISODES);
-    (tracker.finish(seed, algo.timesteps, r), policy)
+    Ok((tracker.finish(seed, algo.timesteps, r), policy))
 }
 
 /// GAIL or AIRL on a reward-free copy of the task; the evaluation uses the true reward.
@@ -236,15 +234,14 @@ pub fn run_imitation<E: Env<Options = ()> + 'static>(
     make: fn() -> E,
     budget: u64,
     threshold: f64,
-) -> (SeedRun, AdversarialTrainer) {
+) -> Result<(SeedRun, AdversarialTrainer), TrainError> {
     let mut env = vec_env(config.generator.n_envs, || WithoutReward(make()));
     let probe = make();
-    let mut algo = AdversarialTrainer::new(config, probe.observation_space(), probe.action_space(), demos.clone(), seed).expect("preset is valid");
+    let mut algo = AdversarialTrainer::new(config, probe.observation_space(), probe.action_space(), demos.clone(), seed)?;
     let mut tracker = Tracker::new(threshold, 20_000);
-    algo.learn(&mut env, budget, seed, |a, _| tracker.maybe_eval(a.generator.timesteps, || policy_return(&mut make(), &a.generator.policy().expect("policy"), EVAL_EPISODES)))
-        .expect("imitation training does not fail");
+    algo.learn(&mut env, budget, seed, |a, _| tracker.maybe_eval(a.generator.timesteps, || policy_return(&mut make(), &a.generator.policy().expect("policy"), EVAL_EPISODES)))?;
     let r = policy_return(&mut make(), &algo.generator.policy().expect("policy"), EVAL_EPISODES);
-    (tracker.finish(seed, algo.generator.timesteps, r), algo)
+    Ok((tracker.finish(seed, algo.generator.timesteps, r), algo))
 }
 
 /// Mean return of uniformly random actions on Pendulum, over the evaluation episodes.
@@ -300,7 +297,7 @@ pub fn run(opts: &VerifyOptions, mut log: impl FnMut(&str)) -> Result<Report, Bo
         // Only the expert (first seed) is needed when the PPO gate itself is not asked for.
         let gate_seeds = if wanted(opts, "ppo_cartpole") { &seeds[..] } else { &seeds[..1] };
         for &s in gate_seeds {
-            let (run, policy) = run_ppo(s, false, 100_000, 475.0);
+            let (run, policy) = run_ppo(s, false, 100_000, 475.0)?;
             log(&format!("ppo_cartpole seed {s}: {:.1} in {:.1} s", run.final_return, run.train_s));
             if cartpole_expert.is_none() {
                 cartpole_expert = Some(policy);
@@ -312,10 +309,10 @@ pub fn run(opts: &VerifyOptions, mut log: impl FnMut(&str)) -> Result<Report, Bo
         }
     }
     if wanted(opts, "rppo_cartpole_novel") {
-        let runs: Vec<SeedRun> = seeds.iter().map(|&s| run_recurrent_ppo(s, 100_000, 450.0)).collect();
+        let runs: Vec<SeedRun> = seeds.iter().map(|&s| run_recurrent_ppo(s, 100_000, 450.0)).collect::<Result<_, _>>()?;
         log(&format!("rppo_cartpole_novel kept/final: {:?}", runs.iter().map(|r| (r.kept_return, r.final_return)).collect::<Vec<_>>()));
         report.gates.push(gate("rppo_cartpole_novel", "CartPole-v1, velocities masked", 100_000, 450.0, "sb3-contrib gate: ≥ 450 within 50 k; rl-zoo3: 500 at 100 k", runs, false, ""));
-        let runs: Vec<SeedRun> = seeds.iter().map(|&s| run_ppo(s, true, 100_000, 450.0).0).collect();
+        let runs: Vec<SeedRun> = seeds.iter().map(|&s| run_ppo(s, true, 100_000, 450.0).map(|r| r.0)).collect::<Result<_, _>>()?;
         log(&format!("ppo_cartpole_novel: {:?}", runs.iter().map(|r| r.final_return).collect::<Vec<_>>()));
         report.gates.push(gate("ppo_cartpole_novel", "CartPole-v1, velocities masked", 100_000, 450.0, "plain PPO without memory: expected far below", runs, true, "contrast row"));
     }
@@ -324,7 +321,7 @@ pub fn run(opts: &VerifyOptions, mut log: impl FnMut(&str)) -> Result<Report, Bo
         let mut runs = vec![];
         let gate_seeds = if wanted(opts, "td3_pendulum") { &seeds[..] } else { &seeds[..1] };
         for &s in gate_seeds {
-            let (run, policy) = run_td3(s, Td3Config::pendulum(), 20_000, -200.0);
+            let (run, policy) = run_td3(s, Td3Config::pendulum(), 20_000, -200.0)?;
             log(&format!("td3_pendulum seed {s}: {:.1} in {:.1} s", run.final_return, run.train_s));
             if pendulum_expert.is_none() {
                 pendulum_expert = Some(policy);
@@ -336,7 +333,7 @@ pub fn run(opts: &VerifyOptions, mut log: impl FnMut(&str)) -> Result<Report, Bo
         }
     }
     if wanted(opts, "ddpg_pendulum") {
-        let runs: Vec<SeedRun> = seeds.iter().map(|&s| run_td3(s, Td3Config::ddpg_pendulum(), 20_000, -200.0).0).collect();
+        let runs: Vec<SeedRun> = seeds.iter().map(|&s| run_td3(s, Td3Config::ddpg_pendulum(), 20_000, -200.0).map(|r| r.0)).collect::<Result<_, _>>()?;
         log(&format!("ddpg_pendulum: {:?}", runs.iter().map(|r| r.final_return).collect::<Vec<_>>()));
         report.gates.push(gate("ddpg_pendulum", "Pendulum-v1", 20_000, -200.0, "rl-zoo3 DDPG preset (same budget)", runs, false, ""));
     }
@@ -353,7 +350,10 @@ pub fn run(opts: &VerifyOptions, mut log: impl FnMut(&str)) -> Result<Report, Bo
                 continue;
             }
             let threshold = 0.9 * expert_return;
-            let runs: Vec<SeedRun> = seeds.iter().map(|&s| run_imitation(s, AdversarialConfig::cartpole(adversary), &demos, CartPole::new, 200_000, threshold).0).collect();
+            let runs: Vec<SeedRun> = seeds
+                .iter()
+                .map(|&s| run_imitation(s, AdversarialConfig::cartpole(adversary), &demos, CartPole::new, 200_000, threshold).map(|r| r.0))
+                .collect::<Result<_, _>>()?;
             log(&format!("{name} kept/final: {:?}", runs.iter().map(|r| (r.kept_return, r.final_return)).collect::<Vec<_>>()));
             report.gates.push(gate(name, "CartPole-v1 (reward hidden)", 200_000, threshold, "≥ 90 % of the expert's return", runs, false, &format!("expert {expert_return:.1}, 10 episodes")));
         }
@@ -375,7 +375,7 @@ pub fn run(opts: &VerifyOptions, mut log: impl FnMut(&str)) -> Result<Report, Bo
             }
             let mut runs = vec![];
             for &s in seeds {
-                let (run, trainer) = run_imitation(s, AdversarialConfig::pendulum(adversary), &demos, Pendulum::new, 200_000, threshold);
+                let (run, trainer) = run_imitation(s, AdversarialConfig::pendulum(adversary), &demos, Pendulum::new, 200_000, threshold)?;
                 if name == "airl_pendulum" {
                     let (rho, hm, tm) = reward_recovery(&trainer, &opts.out, s)?;
                     log(&format!("airl_pendulum seed {s}: Spearman {rho:.3}"));
