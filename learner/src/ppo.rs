@@ -20,7 +20,7 @@ use crate::error::{ConfigError, TrainError, check};
 use crate::networks::{ActionHead, ActorCritic, ActorCriticConfig};
 use crate::nn::{Activation, Categorical, DiagGaussian, Tensor, clip_grad_norm, matrix, scalar, train_device, values, vector};
 use crate::normalize::{ObsNormalizer, RewardScaler};
-use crate::rollout::{Rollout, explained_variance};
+use crate::rollout::{EpisodeCursor, PolicyStep, Rollout, explained_variance, observe_for_training, sample_actions, training_rewards, truncated_final_obs};
 use crate::schedule::Schedule;
 
 /// Hyper-parameters; `Default` is SB3's `PPO` defaults.
@@ -285,14 +285,6 @@ pub struct PpoStats {
     pub episode_return: Option<f64>,
 }
 
-/// Where each environment is between rollouts.
-struct Cursor {
-    obs: Vec<f32>,
-    episode_starts: Vec<f32>,
-    returns: Vec<f64>,
-    lengths: Vec<u32>,
-}
-
 pub struct Ppo {
     pub config: PpoConfig,
     observation_space: Space,
@@ -303,7 +295,7 @@ pub struct Ppo {
     pub obs_norm: Option<ObsNormalizer>,
     reward_scaler: Option<RewardScaler>,
     rng: ChaCha8Rng,
-    cursor: Option<Cursor>,
+    cursor: Option<EpisodeCursor>,
     pub timesteps: u64,
     pub updates: u64,
     /// Total steps training is scheduled for (drives the linear schedules).
@@ -363,70 +355,26 @@ impl Ppo {
         let log_std: Vec<f32> = policy.log_std.as_ref().map(|p| values(p.val())).unwrap_or_default();
         let mut cursor = match self.cursor.take() {
             Some(c) => c,
-            None => Cursor { obs: env.reset(Some(seed))?, episode_starts: vec![1.0; n], returns: vec![0.0; n], lengths: vec![0; n] },
+            None => EpisodeCursor::new(env.reset(Some(seed))?, n),
         };
         let mut r = Rollout { n_envs: n, obs_dim, act_dim: head.action_dim(), ..Rollout::default() };
-        let gamma = self.config.gamma;
         for _ in 0..self.config.n_steps {
-            let mut obs = cursor.obs.clone();
-            if let Some(norm) = &mut self.obs_norm {
-                norm.stats.update(&obs);
-                norm.normalize(&mut obs);
-            }
+            let obs = observe_for_training(&mut self.obs_norm, &cursor.obs);
             let (out, value) = policy.forward(matrix(&obs, n, obs_dim, &device));
             let (out, value) = (values(out), values(value));
-            let mut env_actions = Vec::with_capacity(n * head.action_dim());
-            for e in 0..n {
-                let row = &out[e * head.outputs()..(e + 1) * head.outputs()];
-                let s = head.sample(row, &log_std, false, &mut self.rng);
-                r.actions.extend(&s.action);
-                r.log_probs.push(s.log_prob);
-                env_actions.extend(s.env_action);
-            }
-            let step = env.step(&env_actions)?;
-            let mut rewards: Vec<f32> = step.rewards.iter().map(|r| *r as f32).collect();
-            let dones: Vec<bool> = step.terminated.iter().zip(&step.truncated).map(|(a, b)| *a || *b).collect();
-            for e in 0..n {
-                cursor.returns[e] += step.rewards[e];
-                cursor.lengths[e] += 1;
-                if dones[e] {
-                    r.episode_returns.push(cursor.returns[e]);
-                    r.episode_lengths.push(cursor.lengths[e]);
-                    cursor.returns[e] = 0.0;
-                    cursor.lengths[e] = 0;
-                }
-            }
-            if let Some(scaler) = &mut self.reward_scaler {
-                scaler.scale(&mut rewards, &dones);
-            }
-            // A time-limit cut is not a terminal state: bootstrap from the value of the
-            // final observation.
+            let step = env.step(&sample_actions(&mut r, &head, &out, &log_std, &mut self.rng))?;
+            let rewards = training_rewards(&mut self.reward_scaler, &step);
             let mut bootstrap = vec![0.0; n];
-            for e in 0..n {
-                if step.truncated[e] && !step.terminated[e] {
-                    if let Some(final_obs) = &step.final_obs[e] {
-                        let mut o = final_obs.clone();
-                        if let Some(norm) = &self.obs_norm {
-                            norm.normalize(&mut o);
-                        }
-                        let (_, v) = policy.forward(matrix(&o, 1, obs_dim, &device));
-                        bootstrap[e] = gamma * scalar(v);
-                    }
+            if let Some((mut last, cut)) = truncated_final_obs(&step, obs_dim) {
+                if let Some(norm) = &self.obs_norm {
+                    norm.normalize(&mut last);
+                }
+                let v = values(policy.forward(matrix(&last, n, obs_dim, &device)).1);
+                for e in (0..n).filter(|e| cut[*e]) {
+                    bootstrap[e] = self.config.gamma * v[e];
                 }
             }
-            r.env_obs.extend(&cursor.obs);
-            for e in 0..n {
-                r.next_obs.extend(step.final_obs[e].as_deref().unwrap_or(&step.obs[e * obs_dim..(e + 1) * obs_dim]));
-            }
-            r.bootstrap.extend(bootstrap);
-            r.obs.extend(obs);
-            r.values.extend(value);
-            r.rewards.extend(rewards);
-            r.episode_starts.extend(&cursor.episode_starts);
-            r.dones.extend(&dones);
-            r.terminated.extend(&step.terminated);
-            cursor.episode_starts = dones.iter().map(|d| if *d { 1.0 } else { 0.0 }).collect();
-            cursor.obs = step.obs;
+            cursor.advance(&mut r, step, PolicyStep { obs, values: value, rewards, bootstrap });
         }
         let mut last = cursor.obs.clone();
         if let Some(norm) = &self.obs_norm {
@@ -479,8 +427,7 @@ impl Ppo {
         acc.write(&mut stats);
         stats.explained_variance = explained_variance(&rollout.values, &returns);
         stats.timesteps = self.timesteps;
-        stats.episode_return =
-            (!rollout.episode_returns.is_empty()).then(|| rollout.episode_returns.iter().sum::<f64>() / rollout.episode_returns.len() as f64);
+        stats.episode_return = rollout.mean_episode_return();
         self.updates += 1;
         Ok(stats)
     }

@@ -24,7 +24,7 @@ use crate::networks::{ActionHead, RecurrentActorCriticConfig, RecurrentActorCrit
 use crate::nn::{Activation, LstmState, Tensor, matrix, train_device, values, vector};
 use crate::normalize::{ObsNormalizer, RewardScaler};
 use crate::ppo::{Accumulator, KlStop, Minibatch, PpoConfig, PpoStats, optimize_minibatch};
-use crate::rollout::{Rollout, explained_variance};
+use crate::rollout::{EpisodeCursor, PolicyStep, Rollout, explained_variance, observe_for_training, sample_actions, training_rewards, truncated_final_obs};
 use crate::schedule::Schedule;
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -70,6 +70,8 @@ impl RecurrentPpoConfig {
 
     /// rl-baselines3-zoo's `CartPoleNoVel-v1` `ppo_lstm` hyper-parameters
     /// (hyperparams/ppo_lstm.yml): 500 at 100 k steps in the zoo's published agent.
+    /// The zoo's `normalize: true` wraps the env in `VecNormalize`, which scales rewards
+    /// as well as observations (with the algorithm's γ).
     pub fn cartpole_no_velocity() -> Self {
         Self {
             ppo: PpoConfig {
@@ -85,6 +87,7 @@ impl RecurrentPpoConfig {
                 clip_range: 0.2,
                 clip_range_schedule: Schedule::Linear,
                 normalize_obs: true,
+                normalize_reward: true,
                 ortho_init: false,
                 activation: Activation::Relu,
                 pi: vec![64],
@@ -135,11 +138,8 @@ fn sequences(episode_starts: &[f32], n_envs: usize, bptt_len: usize) -> Vec<Sequ
 }
 
 struct Cursor {
-    obs: Vec<f32>,
-    episode_starts: Vec<f32>,
+    episodes: EpisodeCursor,
     state: RecurrentState,
-    returns: Vec<f64>,
-    lengths: Vec<u32>,
 }
 
 pub struct RecurrentPpo {
@@ -212,94 +212,43 @@ impl RecurrentPpo {
         let log_std: Vec<f32> = policy.log_std.as_ref().map(|p| values(p.val())).unwrap_or_default();
         let mut cursor = match self.cursor.take() {
             Some(c) => c,
-            None => Cursor {
-                obs: env.reset(Some(seed))?,
-                episode_starts: vec![1.0; n],
-                state: policy.initial_state(n),
-                returns: vec![0.0; n],
-                lengths: vec![0; n],
-            },
+            None => Cursor { episodes: EpisodeCursor::new(env.reset(Some(seed))?, n), state: policy.initial_state(n) },
         };
         let mut r = Rollout { n_envs: n, obs_dim, act_dim: head.action_dim(), ..Rollout::default() };
         let mut states: [Vec<f32>; 4] = Default::default();
         for _ in 0..p.n_steps {
-            let mut obs = cursor.obs.clone();
-            if let Some(norm) = &mut self.obs_norm {
-                norm.stats.update(&obs);
-                norm.normalize(&mut obs);
-            }
+            let obs = observe_for_training(&mut self.obs_norm, &cursor.episodes.obs);
             let (ah, ac) = state_rows(&cursor.state.actor);
             let (ch, cc) = state_rows(&cursor.state.critic);
             for (dst, src) in states.iter_mut().zip([ah, ac, ch, cc]) {
                 dst.extend(src);
             }
-            let starts = vector(&cursor.episode_starts, &device);
+            let starts = vector(&cursor.episodes.episode_starts, &device);
             let (out, value, next_state) = policy.step(matrix(&obs, n, obs_dim, &device), cursor.state.clone(), starts);
             let (out, value) = (values(out), values(value));
-            let mut env_actions = Vec::with_capacity(n * head.action_dim());
-            for e in 0..n {
-                let s = head.sample(&out[e * head.outputs()..(e + 1) * head.outputs()], &log_std, false, &mut self.rng);
-                r.actions.extend(&s.action);
-                r.log_probs.push(s.log_prob);
-                env_actions.extend(s.env_action);
-            }
-            let step = env.step(&env_actions)?;
-            let mut rewards: Vec<f32> = step.rewards.iter().map(|r| *r as f32).collect();
-            let dones: Vec<bool> = step.terminated.iter().zip(&step.truncated).map(|(a, b)| *a || *b).collect();
-            if let Some(scaler) = &mut self.reward_scaler {
-                scaler.scale(&mut rewards, &dones);
-            }
-            for e in 0..n {
-                cursor.returns[e] += step.rewards[e];
-                cursor.lengths[e] += 1;
-                if dones[e] {
-                    r.episode_returns.push(cursor.returns[e]);
-                    r.episode_lengths.push(cursor.lengths[e]);
-                    cursor.returns[e] = 0.0;
-                    cursor.lengths[e] = 0;
-                }
-            }
+            let step = env.step(&sample_actions(&mut r, &head, &out, &log_std, &mut self.rng))?;
+            let rewards = training_rewards(&mut self.reward_scaler, &step);
             // Time-limit cuts bootstrap from V(final observation) under the state the
             // episode reached.
             let mut bootstrap = vec![0.0; n];
-            if (0..n).any(|e| step.truncated[e] && !step.terminated[e]) {
-                let mut last = step.obs.clone();
-                for e in 0..n {
-                    if let Some(f) = &step.final_obs[e] {
-                        last[e * obs_dim..(e + 1) * obs_dim].copy_from_slice(f);
-                    }
-                }
+            if let Some((mut last, cut)) = truncated_final_obs(&step, obs_dim) {
                 if let Some(norm) = &self.obs_norm {
                     norm.normalize(&mut last);
                 }
                 let (_, v, _) = policy.step(matrix(&last, n, obs_dim, &device), next_state.clone(), vector(&vec![0.0; n], &device));
                 let v = values(v);
-                for e in 0..n {
-                    if step.truncated[e] && !step.terminated[e] {
-                        bootstrap[e] = p.gamma * v[e];
-                    }
+                for e in (0..n).filter(|e| cut[*e]) {
+                    bootstrap[e] = p.gamma * v[e];
                 }
             }
-            r.env_obs.extend(&cursor.obs);
-            for e in 0..n {
-                r.next_obs.extend(step.final_obs[e].as_deref().unwrap_or(&step.obs[e * obs_dim..(e + 1) * obs_dim]));
-            }
-            r.bootstrap.extend(bootstrap);
-            r.obs.extend(obs);
-            r.values.extend(value);
-            r.rewards.extend(rewards);
-            r.episode_starts.extend(&cursor.episode_starts);
-            r.dones.extend(&dones);
-            r.terminated.extend(&step.terminated);
-            cursor.episode_starts = dones.iter().map(|d| if *d { 1.0 } else { 0.0 }).collect();
-            cursor.obs = step.obs;
+            cursor.episodes.advance(&mut r, step, PolicyStep { obs, values: value, rewards, bootstrap });
             cursor.state = next_state;
         }
-        let mut last = cursor.obs.clone();
+        let mut last = cursor.episodes.obs.clone();
         if let Some(norm) = &self.obs_norm {
             norm.normalize(&mut last);
         }
-        let starts = vector(&cursor.episode_starts, &device);
+        let starts = vector(&cursor.episodes.episode_starts, &device);
         r.last_values = values(policy.step(matrix(&last, n, obs_dim, &device), cursor.state.clone(), starts).1);
         self.cursor = Some(cursor);
         self.timesteps += (n * p.n_steps) as u64;
@@ -378,7 +327,7 @@ impl RecurrentPpo {
         acc.write(&mut stats);
         stats.explained_variance = explained_variance(&r.values, &returns);
         stats.timesteps = self.timesteps;
-        stats.episode_return = (!r.episode_returns.is_empty()).then(|| r.episode_returns.iter().sum::<f64>() / r.episode_returns.len() as f64);
+        stats.episode_return = r.mean_episode_return();
         self.updates += 1;
         Ok(stats)
     }
