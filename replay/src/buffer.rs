@@ -19,6 +19,24 @@ pub struct Transition {
     pub discount: f32,
 }
 
+impl Transition {
+    pub fn as_ref(&self) -> TransitionRef<'_> {
+        TransitionRef { obs: &self.obs, action: &self.action, reward: self.reward, next_obs: &self.next_obs, terminated: self.terminated, discount: self.discount }
+    }
+}
+
+/// A [`Transition`] borrowed from wherever it lies (a decoded batch), for storing without
+/// a copy into owned vectors first.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TransitionRef<'a> {
+    pub obs: &'a [f32],
+    pub action: &'a [f32],
+    pub reward: f32,
+    pub next_obs: &'a [f32],
+    pub terminated: bool,
+    pub discount: f32,
+}
+
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum ReplayError {
     #[error("transition field `{field}` has {got} values, the buffer stores {expected}")]
@@ -160,6 +178,11 @@ impl ReplayBuffer {
     /// Store a transition, overwriting the oldest when full. Malformed transitions are
     /// refused and leave the buffer unchanged.
     pub fn push(&mut self, t: &Transition) -> Result<(), ReplayError> {
+        self.push_ref(t.as_ref())
+    }
+
+    /// [`ReplayBuffer::push`] from borrowed slices.
+    pub fn push_ref(&mut self, t: TransitionRef<'_>) -> Result<(), ReplayError> {
         let check = |field, got: usize, expected| if got == expected { Ok(()) } else { Err(ReplayError::Shape { field, expected, got }) };
         check("obs", t.obs.len(), self.obs_dim)?;
         check("next_obs", t.next_obs.len(), self.obs_dim)?;
@@ -176,9 +199,9 @@ impl ReplayBuffer {
             }
         }
         let i = self.next;
-        self.obs[i * self.obs_dim..(i + 1) * self.obs_dim].copy_from_slice(&t.obs);
-        self.next_obs[i * self.obs_dim..(i + 1) * self.obs_dim].copy_from_slice(&t.next_obs);
-        self.actions[i * self.act_dim..(i + 1) * self.act_dim].copy_from_slice(&t.action);
+        self.obs[i * self.obs_dim..(i + 1) * self.obs_dim].copy_from_slice(t.obs);
+        self.next_obs[i * self.obs_dim..(i + 1) * self.obs_dim].copy_from_slice(t.next_obs);
+        self.actions[i * self.act_dim..(i + 1) * self.act_dim].copy_from_slice(t.action);
         self.rewards[i] = t.reward;
         self.terminated[i] = t.terminated;
         self.discounts[i] = t.discount;
