@@ -188,6 +188,37 @@ impl Policy {
         }
     }
 
+    /// The deterministic actor's actions in its normalised box [−1, 1]^d for `n` raw
+    /// observations (row-major): what TD3/DDPG actors explore around and store. Refused
+    /// for other networks and for observations of the wrong size or with non-finite values.
+    pub fn normalized_actions(&self, obs: &[f32]) -> Result<Vec<f32>, CheckpointError> {
+        let dim = self.meta.observation_space.flat_dim();
+        if dim == 0 || obs.len() % dim != 0 || obs.iter().any(|v| !v.is_finite()) {
+            return Err(CheckpointError::SpaceMismatch {
+                which: "observation",
+                expected: format!("rows of {}", self.meta.observation_space),
+                found: format!("{} values{}", obs.len(), if obs.iter().any(|v| !v.is_finite()) { " with non-finite entries" } else { "" }),
+            });
+        }
+        let Net::Deterministic(m) = &self.net else {
+            return Err(CheckpointError::SpaceMismatch { which: "network", expected: "a deterministic actor (TD3/DDPG)".into(), found: self.meta.algorithm.clone() });
+        };
+        let mut o = obs.to_vec();
+        if let Some(norm) = &self.meta.obs_normalizer {
+            norm.normalize(&mut o);
+        }
+        Ok(values(m.forward(matrix(&o, obs.len() / dim, dim, &infer_device()))))
+    }
+
+    /// Map a deterministic actor's normalised action to the environment's box (identity
+    /// for other networks, whose actions are already the environment's).
+    pub fn to_env_action(&self, a: &[f32]) -> Vec<f32> {
+        match &self.meta.network {
+            NetworkSpec::DeterministicActor(c) => a.iter().zip(c.low.iter().zip(&c.high)).map(|(a, (l, h))| l + (a.clamp(-1.0, 1.0) + 1.0) * 0.5 * (h - l)).collect(),
+            _ => a.to_vec(),
+        }
+    }
+
     /// The action for one raw observation. `episode_start` clears a recurrent state;
     /// `deterministic` takes the distribution's mode (evaluation) instead of sampling.
     /// The observation must be finite and of the checkpoint's observation size.
@@ -215,10 +246,7 @@ impl Policy {
                 state.0 = Some(next);
                 c.head.sample(&values(out), &self.log_std, deterministic, rng).env_action
             }
-            (Net::Deterministic(m), NetworkSpec::DeterministicActor(c)) => {
-                let a = values(m.forward(x));
-                a.iter().zip(c.low.iter().zip(&c.high)).map(|(a, (l, h))| l + (a + 1.0) * 0.5 * (h - l)).collect()
-            }
+            (Net::Deterministic(m), NetworkSpec::DeterministicActor(_)) => self.to_env_action(&values(m.forward(x))),
             _ => unreachable!("the network is built from the metadata's spec"),
         })
     }

@@ -30,6 +30,8 @@ pub enum TrainError {
     NonFinite { what: &'static str, value: f32, update: u64 },
     #[error("the environment's {which} space {space} is not supported by {algorithm}")]
     UnsupportedSpace { which: &'static str, space: String, algorithm: &'static str },
+    #[error("the policy cannot act here")]
+    Checkpoint(#[from] crate::checkpoint::CheckpointError),
 }
 
 /// Checks shared by the algorithms' `validate` methods.

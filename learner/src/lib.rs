@@ -9,12 +9,15 @@
 //! - [`adversarial`]: GAIL and AIRL with a PPO generator.
 //! - [`recurrent_ppo`]: PPO with an LSTM policy.
 //! - [`td3`]: TD3 and DDPG.
+//! - [`acting`]: the actor side of TD3/DDPG for actor processes (batches for the transport).
+//! - [`trainer`]: the learner side of a TD3/DDPG job: replay service in, policies out.
 //! - [`verify`]: the multi-seed verification against published results.
 //! - [`demonstrations`]: expert transitions and their MCAP files.
 //! - [`eval`]: deterministic evaluation and rank correlation.
 //! - [`plots`]: learning curves and heat maps for reports.
 //! - [`checkpoint`]: the checkpoint format and [`Policy`], the inference API of actors.
 
+pub mod acting;
 pub mod adversarial;
 pub mod checkpoint;
 pub mod demonstrations;
@@ -29,6 +32,7 @@ pub mod recurrent_ppo;
 pub mod rollout;
 pub mod schedule;
 pub mod td3;
+pub mod trainer;
 pub mod verify;
 
 pub use checkpoint::{Policy, PolicyState};

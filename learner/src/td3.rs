@@ -9,7 +9,7 @@
 use burn::module::{Module, ModuleVisitor, Param};
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use glidepath_actor::env::{Env, Space, VecEnv};
-use glidepath_replay::{NStep, Priority, ReplayBuffer, Transition};
+use glidepath_replay::{Batch, NStep, Priority, ReplayBuffer, Transition};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
@@ -30,6 +30,69 @@ pub enum Exploration {
     /// x ← x + θ(−x) + σ·N(0, 1); noise = scale · x · (high − low), RLlib's
     /// `OrnsteinUhlenbeckNoise` (here on the normalised box, whose width is 2).
     OrnsteinUhlenbeck { theta: f32, sigma: f32, scale: f32 },
+}
+
+/// The actor side of TD3: the actions to explore with. The same code runs in
+/// [`Td3::learn`] and in an actor process acting with a loaded [`Policy`].
+#[derive(Clone, Debug)]
+pub struct Explorer {
+    exploration: Exploration,
+    /// Steps (summed over environments) of uniformly random actions before the actor acts.
+    random_steps: u64,
+    act_dim: usize,
+    ou_state: Vec<f32>,
+    steps: u64,
+}
+
+impl Explorer {
+    pub fn new(config: &Td3Config, n_envs: usize, act_dim: usize) -> Self {
+        Self { exploration: config.exploration, random_steps: config.learning_starts as u64, act_dim, ou_state: vec![0.0; n_envs * act_dim], steps: 0 }
+    }
+
+    /// Normalised actions for one step of every environment: uniform in [−1, 1] for the
+    /// first `learning_starts` steps, then `policy()` (the actor's actions) plus noise.
+    pub fn actions(&mut self, rng: &mut impl Rng, policy: impl FnOnce() -> Vec<f32>) -> Vec<f32> {
+        let n = self.ou_state.len() / self.act_dim.max(1);
+        let random = self.steps < self.random_steps;
+        self.steps += n as u64;
+        if random {
+            return (0..n * self.act_dim).map(|_| rng.random_range(-1.0..=1.0)).collect();
+        }
+        let mut a = policy();
+        for (i, v) in a.iter_mut().enumerate() {
+            let e: f32 = StandardNormal.sample(rng);
+            let noise = match self.exploration {
+                Exploration::Gaussian { std } => std * e,
+                Exploration::OrnsteinUhlenbeck { theta, sigma, scale } => {
+                    let x = &mut self.ou_state[i];
+                    *x += theta * -*x + sigma * e;
+                    scale * *x * 2.0
+                }
+            };
+            *v = (*v + noise).clamp(-1.0, 1.0);
+        }
+        a
+    }
+
+    /// Whether the next actions are the uniform warm-up ones (no policy involved).
+    pub fn in_warm_up(&self) -> bool {
+        self.steps < self.random_steps
+    }
+
+    /// Environment `env` started a new episode: its Ornstein–Uhlenbeck state restarts at 0.
+    pub fn episode_ended(&mut self, env: usize) {
+        let d = self.act_dim;
+        self.ou_state[env * d..(env + 1) * d].fill(0.0);
+    }
+}
+
+/// What one gradient step measured.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Td3Step {
+    pub critic_loss: f32,
+    /// Set on the steps that updated the actor (every `policy_delay`).
+    pub actor_loss: Option<f32>,
+    pub mean_q: f32,
 }
 
 /// Hyper-parameters; `Default` is Stable-Baselines3's `TD3` defaults.
@@ -201,7 +264,7 @@ pub struct Td3 {
     critic_optim: ModuleOptimizer,
     pub buffer: ReplayBuffer,
     nstep: Vec<NStep>,
-    ou_state: Vec<f32>,
+    explorer: Explorer,
     rng: ChaCha8Rng,
     pub timesteps: u64,
     pub gradient_steps: u64,
@@ -237,7 +300,7 @@ impl Td3 {
             actor_optim: adam.init(),
             critic_optim: adam.init(),
             nstep: (0..config.n_envs).map(|_| NStep::new(config.n_step, config.gamma)).collect(),
-            ou_state: vec![0.0; config.n_envs * act_dim],
+            explorer: Explorer::new(&config, config.n_envs, act_dim),
             observation_space: obs_space.clone(),
             action_space: act_space.clone(),
             config,
@@ -263,47 +326,38 @@ impl Td3 {
 
     /// The actor's normalised actions for a batch of observations (no exploration).
     pub fn policy_actions(&self, obs: &[f32]) -> Vec<f32> {
-        let actor = self.actor.valid();
-        let n = obs.len() / self.actor_net.obs_dim;
-        values(actor.forward(matrix(obs, n, self.actor_net.obs_dim, &actor.device())))
+        actor_actions(&self.actor, self.actor_net.obs_dim, obs)
     }
 
-    /// Normalised actions to explore with: uniform before `learning_starts`, then the
-    /// actor's plus exploration noise.
-    fn explore(&mut self, obs: &[f32]) -> Vec<f32> {
-        let d = self.act_dim();
-        if (self.timesteps as usize) < self.config.learning_starts {
-            return (0..obs.len() / self.actor_net.obs_dim * d).map(|_| self.rng.random_range(-1.0..=1.0)).collect();
-        }
-        let mut a = self.policy_actions(obs);
-        for (i, v) in a.iter_mut().enumerate() {
-            let e: f32 = StandardNormal.sample(&mut self.rng);
-            let noise = match self.config.exploration {
-                Exploration::Gaussian { std } => std * e,
-                Exploration::OrnsteinUhlenbeck { theta, sigma, scale } => {
-                    let x = &mut self.ou_state[i];
-                    *x += theta * -*x + sigma * e;
-                    scale * *x * 2.0
-                }
-            };
-            *v = (*v + noise).clamp(-1.0, 1.0);
-        }
-        a
+    /// The random stream of sampling and target smoothing (a trainer sampling another
+    /// replay draws from it too, so a seed fixes the whole run).
+    pub(crate) fn rng(&mut self) -> &mut ChaCha8Rng {
+        &mut self.rng
     }
 
-    fn beta(&self) -> f64 {
+    /// The importance-sampling exponent at the current step (prioritized replay).
+    pub fn beta(&self) -> f64 {
         let Some(p) = self.config.prioritized_replay else { return 1.0 };
         let span = self.config.beta_annealing_timesteps.max(1) as f64;
         let f = (self.timesteps as f64 / span).min(1.0);
         p.beta_start + (self.config.final_beta - p.beta_start) * f
     }
 
+    /// One gradient step on a minibatch of the in-process buffer, whose priorities are
+    /// then updated from the TD errors.
+    pub fn train_step(&mut self) -> Result<Td3Step, TrainError> {
+        let batch = self.buffer.sample(self.config.batch_size, self.beta(), &mut self.rng)?;
+        let (step, td) = self.train_on(&batch)?;
+        self.buffer.update_priorities(&batch.indices, &td)?;
+        Ok(step)
+    }
+
     /// One gradient step of the critic and, every `policy_delay` steps, of the actor and
-    /// the targets.
-    pub fn train_step(&mut self) -> Result<(f32, Option<f32>, f32), TrainError> {
+    /// the targets, on `batch` (from any replay: in-process or the replay service).
+    /// Returns the step's figures and the TD errors, for priority updates.
+    pub fn train_on(&mut self, batch: &Batch) -> Result<(Td3Step, Vec<f32>), TrainError> {
         let c = &self.config;
-        let (o, d, b) = (self.actor_net.obs_dim, self.act_dim(), c.batch_size);
-        let batch = self.buffer.sample(b, self.beta(), &mut self.rng)?;
+        let (o, d, b) = (self.actor_net.obs_dim, self.act_dim(), batch.rewards.len());
         let step = self.gradient_steps + 1;
 
         // Target: y = r + γ^k (1 − done) · min_j Q'_j(s', clip(μ'(s') + ε)).
@@ -339,7 +393,6 @@ impl Td3 {
         let grads = GradientsParams::from_grads(critic_loss.backward(), &self.critic);
         self.critic = self.critic_optim.step(c.critic_lr, self.critic.clone(), grads);
         let td = values(td);
-        self.buffer.update_priorities(&batch.indices, &td)?;
         let y = values(y.detach());
         let mean_q = td.iter().zip(&y).map(|(t, y)| t + y).sum::<f32>() / b as f32;
 
@@ -363,7 +416,7 @@ impl Td3 {
             actor_value = Some(v);
         }
         self.gradient_steps = step;
-        Ok((critic_value, actor_value, mean_q))
+        Ok((Td3Step { critic_loss: critic_value, actor_loss: actor_value, mean_q }, td))
     }
 
     /// Collect and train until `total_timesteps` environment steps (summed over
@@ -379,7 +432,8 @@ impl Td3 {
         let mut stats = Td3Stats::default();
         let mut since_train = 0;
         while self.timesteps < total_timesteps {
-            let actions = self.explore(&obs);
+            let Self { explorer, rng, actor, actor_net, .. } = self;
+            let actions = explorer.actions(rng, || actor_actions(actor, actor_net.obs_dim, &obs));
             let env_actions: Vec<f32> = actions.chunks(d).flat_map(|a| self.to_env_action(a)).collect();
             let step = env.step(&env_actions)?;
             for e in 0..n {
@@ -401,7 +455,7 @@ impl Td3 {
                 if done {
                     stats.episode_returns.push(returns[e]);
                     returns[e] = 0.0;
-                    self.ou_state[e * d..(e + 1) * d].fill(0.0);
+                    self.explorer.episode_ended(e);
                 }
             }
             obs = step.obs;
@@ -410,10 +464,10 @@ impl Td3 {
             if self.timesteps as usize >= self.config.learning_starts && since_train >= self.config.train_freq && self.buffer.len() >= self.config.batch_size {
                 since_train = 0;
                 for _ in 0..self.config.gradient_steps {
-                    let (cl, al, q) = self.train_step()?;
-                    stats.critic_loss = cl;
-                    stats.actor_loss = al.unwrap_or(stats.actor_loss);
-                    stats.mean_q = q;
+                    let step = self.train_step()?;
+                    stats.critic_loss = step.critic_loss;
+                    stats.actor_loss = step.actor_loss.unwrap_or(stats.actor_loss);
+                    stats.mean_q = step.mean_q;
                 }
             }
             if !stats.episode_returns.is_empty() {
@@ -432,6 +486,11 @@ impl Td3 {
         let meta = Policy::meta(if self.config.twin_q { "td3" } else { "ddpg" }, &self.observation_space, &self.action_space, spec, None, self.timesteps, self.gradient_steps);
         Policy::from_module(meta, &self.actor.valid())
     }
+}
+
+fn actor_actions(actor: &DeterministicActor, obs_dim: usize, obs: &[f32]) -> Vec<f32> {
+    let actor = actor.valid();
+    values(actor.forward(matrix(obs, obs.len() / obs_dim, obs_dim, &actor.device())))
 }
 
 /// Σ w² over a module's weight matrices (biases, the 1-D parameters, excluded as RLlib does).

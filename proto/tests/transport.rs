@@ -99,6 +99,9 @@ fn no_receiver_is_a_clear_error(t: TransportConfig) {
 fn receive_times_out_empty(t: TransportConfig) {
     let mut rx = t.receiver(&job(t.name())).expect("receiver");
     let start = Instant::now();
+    assert_eq!(rx.receive(Duration::ZERO, &mut |_| panic!("no frame was sent")).expect("receive"), 0);
+    assert!(start.elapsed() < Duration::from_secs(1), "a zero timeout must not block");
+    let start = Instant::now();
     assert_eq!(rx.receive(Duration::from_millis(50), &mut |_| panic!("no frame was sent")).expect("receive"), 0);
     assert!(start.elapsed() >= Duration::from_millis(40), "receive returned before its timeout");
 }

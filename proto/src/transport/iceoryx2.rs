@@ -166,7 +166,8 @@ impl FrameReceiver for Iceoryx2Receiver {
             self.node.try_cleanup_dead_nodes();
             self.last_cleanup = Instant::now();
         }
-        self.listener.timed_wait(|_| {}, timeout).map_err(|e| TransportError::Receive { transport: NAME, detail: format!("{e:?}") })?;
+        let waited = if timeout.is_zero() { self.listener.try_wait(|_| {}) } else { self.listener.timed_wait(|_| {}, timeout) };
+        waited.map_err(|e| TransportError::Receive { transport: NAME, detail: format!("{e:?}") })?;
         self.drain(on_frame)
     }
 }

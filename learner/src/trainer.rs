@@ -1,0 +1,134 @@
+//! The learner side of a TD3/DDPG job behind the transport: frames from the actors go
+//! into the [`ReplayService`]; gradient steps run at the configuration's replay ratio;
+//! every `publish_every` gradient steps a new [`Policy`] is published with the next
+//! policy version. The gradient step itself is [`Td3::train_on`], the same code the
+//! in-process [`Td3::learn`] runs.
+//!
+//! Replay ratio: in-process TD3 takes `gradient_steps` steps every `train_freq` steps of
+//! `n_envs` environments. Here the trainer takes at most
+//! `gradient_steps / (train_freq · n_envs)` gradient steps per transition received after
+//! `learning_starts`, and waits for transitions when it is ahead. Actors are not slowed
+//! when the learner falls behind: the ratio reached is reported ([`TrainerStats`]).
+
+use std::time::{Duration, Instant};
+
+use glidepath_proto::transport::{FrameReceiver, TransportError};
+use glidepath_proto::v1::EpisodeSummary;
+use glidepath_proto::wire::{Limits, Rejection};
+use glidepath_replay::{Ingested, ReplayService, Storage};
+
+use crate::checkpoint::Policy;
+use crate::error::{ConfigError, TrainError};
+use crate::td3::Td3;
+
+#[derive(Debug, thiserror::Error)]
+pub enum TrainerError {
+    #[error(transparent)]
+    Train(#[from] TrainError),
+    #[error("transport failed")]
+    Transport(#[from] TransportError),
+}
+
+/// What the trainer has done so far.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct TrainerStats {
+    pub transitions: u64,
+    pub gradient_steps: u64,
+    pub policy_version: u64,
+    /// Gradient steps per transition received after `learning_starts`.
+    pub replay_ratio: f64,
+}
+
+/// What one [`Td3Trainer::run_for`] produced.
+#[derive(Default)]
+pub struct TrainerTick {
+    /// Newly published policies, oldest first.
+    pub published: Vec<Policy>,
+    pub episodes: Vec<EpisodeSummary>,
+    /// Frames refused, with why (the replay ledger counts them too).
+    pub rejected: Vec<Rejection>,
+}
+
+pub struct Td3Trainer {
+    pub td3: Td3,
+    pub replay: ReplayService,
+    receiver: Box<dyn FrameReceiver>,
+    publish_every: u64,
+    version: u64,
+    target_ratio: f64,
+}
+
+impl Td3Trainer {
+    /// `first_version` is the version of the policy the actors start with; published
+    /// versions count up from it, so a restarted learner never reuses one.
+    pub fn new(td3: Td3, receiver: Box<dyn FrameReceiver>, publish_every: u64, first_version: u64) -> Result<Self, TrainError> {
+        let c = &td3.config;
+        if c.n_step != 1 {
+            return Err(ConfigError::new("n_step", "must be 1 when training through the replay service (n-step returns are assembled in-process only)").into());
+        }
+        if publish_every == 0 {
+            return Err(ConfigError::new("publish_every", "must be at least 1").into());
+        }
+        let storage = Storage::OffPolicy { capacity: c.buffer_size, priority: c.prioritized_replay, gamma: c.gamma };
+        let (obs_dim, act_dim) = (td3.actor_net.obs_dim, td3.actor_net.low.len());
+        let replay = ReplayService::new(&storage, obs_dim, act_dim, Limits::default()).map_err(TrainError::Replay)?;
+        let target_ratio = c.gradient_steps as f64 / (c.train_freq * c.n_envs) as f64;
+        Ok(Self { td3, replay, receiver, publish_every, version: first_version, target_ratio })
+    }
+
+    pub fn stats(&self) -> TrainerStats {
+        let transitions = self.replay.ledger().received;
+        let after_start = transitions.saturating_sub(self.td3.config.learning_starts as u64).max(1);
+        TrainerStats {
+            transitions,
+            gradient_steps: self.td3.gradient_steps,
+            policy_version: self.version,
+            replay_ratio: self.td3.gradient_steps as f64 / after_start as f64,
+        }
+    }
+
+    /// The policy to hand to actors now, tagged with the current version.
+    pub fn current_policy(&self) -> Result<Policy, TrainError> {
+        let mut p = self.td3.policy()?;
+        p.meta.policy_version = self.version;
+        Ok(p)
+    }
+
+    fn gradient_steps_allowed(&self) -> u64 {
+        let c = &self.td3.config;
+        let received = self.replay.ledger().received;
+        if received < c.learning_starts as u64 || self.replay.len() < c.batch_size {
+            return 0;
+        }
+        let due = ((received - c.learning_starts as u64) as f64 * self.target_ratio).floor() as u64;
+        due.saturating_sub(self.td3.gradient_steps)
+    }
+
+    /// Receive and train for about `budget` of wall time.
+    pub fn run_for(&mut self, budget: Duration) -> Result<TrainerTick, TrainerError> {
+        let start = Instant::now();
+        let mut tick = TrainerTick::default();
+        while start.elapsed() < budget {
+            // Block for frames only when there is no training to do.
+            let wait = if self.gradient_steps_allowed() > 0 { Duration::ZERO } else { Duration::from_millis(20) };
+            let replay = &mut self.replay;
+            self.receiver.receive(wait, &mut |frame| match replay.ingest(frame) {
+                Ingested::Transitions(_) => {}
+                Ingested::Episode(e) => tick.episodes.push(e),
+                Ingested::Rejected(r) => tick.rejected.push(r),
+            })?;
+            self.td3.timesteps = self.replay.ledger().received;
+            // Train in short bursts so frames keep being drained between them.
+            for _ in 0..self.gradient_steps_allowed().min(8) {
+                let batch = self.replay.sample(self.td3.config.batch_size, self.td3.beta(), self.td3.rng()).map_err(TrainError::Replay)?;
+                let (_, td) = self.td3.train_on(&batch)?;
+                self.replay.update_priorities(&batch.indices, &td).map_err(TrainError::Replay)?;
+                if self.td3.gradient_steps % self.publish_every == 0 {
+                    self.version += 1;
+                    tick.published.push(self.current_policy()?);
+                }
+            }
+        }
+        Ok(tick)
+    }
+}
