@@ -92,6 +92,30 @@ fn gail_imitates_the_cartpole_expert_without_its_reward() {
 }
 
 #[test]
+fn checkpoint_bundles_round_trip_and_refuse_corruption() {
+    let td3 = Td3::new(Td3Config { actor_hidden: vec![32], critic_hidden: vec![32], ..Td3Config::pendulum() }, Pendulum::new().observation_space(), Pendulum::new().action_space(), 5).unwrap();
+    let policy = td3.policy().unwrap();
+    let bundle = policy.to_bundle().unwrap();
+    let back = Policy::from_bundle(&bundle).unwrap();
+    assert_eq!(back.meta, policy.meta);
+    let obs: Vec<f32> = (0..30).map(|i| (i as f32 * 0.37).sin()).collect();
+    assert_eq!(back.normalized_actions(&obs).unwrap(), policy.normalized_actions(&obs).unwrap());
+    // The bundle is what a directory checkpoint holds, so the two forms agree.
+    let dir = scratch("bundle");
+    back.save(&dir).unwrap();
+    assert_eq!(Policy::load(&dir).unwrap().to_bundle().unwrap(), bundle);
+    std::fs::remove_dir_all(&dir).unwrap();
+    // A flipped bit in the last weight: refused by the weights hash.
+    let mut bad = bundle.clone();
+    let last = bad.len() - 1;
+    bad[last] ^= 0x01;
+    assert!(matches!(Policy::from_bundle(&bad), Err(CheckpointError::HashMismatch { .. })));
+    // Truncated, or not a bundle at all: refused with a reason.
+    assert!(Policy::from_bundle(&bundle[..bundle.len() / 2]).is_err());
+    assert!(Policy::from_bundle(b"not a checkpoint").is_err());
+}
+
+#[test]
 fn checkpoint_round_trip_and_refusals() {
     let (mut ppo, mut env) = cartpole_ppo(3);
     ppo.total_timesteps = 10_000;

@@ -100,7 +100,8 @@ def main():
         eval_env = gym.make("Pendulum-v1")
     elif a.algo == "rppo":
         from sb3_contrib import RecurrentPPO
-        env = VecNormalize(make_vec_env("CartPole-v1", n_envs=8, seed=a.seed, wrapper_class=NoVelocity), norm_reward=False)
+        # rl-zoo's `normalize: true`: VecNormalize of observations and rewards, with the algorithm's γ.
+        env = VecNormalize(make_vec_env("CartPole-v1", n_envs=8, seed=a.seed, wrapper_class=NoVelocity), gamma=0.98)
         model = RecurrentPPO("MlpLstmPolicy", env, n_steps=32, batch_size=256, gae_lambda=0.8, gamma=0.98,
                              n_epochs=20, ent_coef=0.0, learning_rate=lin(1e-3), clip_range=lin(0.2),
                              policy_kwargs=dict(ortho_init=False, activation_fn=torch.nn.ReLU, lstm_hidden_size=64,

@@ -8,6 +8,11 @@
 //!   together so that a torn or tampered write is refused at load.
 //!
 //! TOML rather than JSON because spaces may have infinite bounds, which JSON cannot hold.
+//!
+//! Over the network a checkpoint travels as one byte string, its *bundle*
+//! ([`Policy::to_bundle`]): the weights file with the metadata TOML embedded in the
+//! safetensors header under `glidepath.metadata`. The receiver checks the bundle's
+//! SHA-256 against what the server announced, then the weights hash inside.
 
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
@@ -152,6 +157,36 @@ impl Policy {
         write_atomic(&dir.join(METADATA_FILE), text.as_bytes())
     }
 
+    /// The checkpoint as one byte string (see the module documentation).
+    pub fn to_bundle(&self) -> Result<Vec<u8>, CheckpointError> {
+        let tensors = self.tensors();
+        let mut meta = self.meta.clone();
+        meta.weights_sha256 = sha256_hex(&encode_weights(&tensors)?);
+        let text = toml::to_string(&meta).map_err(|e| CheckpointError::Metadata { path: PathBuf::from(BUNDLE_METADATA_KEY), reason: e.to_string() })?;
+        encode_tensors(&tensors, Some(text))
+    }
+
+    /// Read a bundle, verifying format, the weights hash and every tensor's shape.
+    pub fn from_bundle(bytes: &[u8]) -> Result<Self, CheckpointError> {
+        let where_ = || PathBuf::from(BUNDLE_METADATA_KEY);
+        let (_, header) = SafeTensors::read_metadata(bytes).map_err(|e| CheckpointError::Weights { path: where_(), reason: e.to_string() })?;
+        let text = header
+            .metadata()
+            .as_ref()
+            .and_then(|m| m.get(BUNDLE_METADATA_KEY))
+            .ok_or_else(|| CheckpointError::Metadata { path: where_(), reason: "the bundle carries no metadata".into() })?;
+        let meta: CheckpointMeta = toml::from_str(text).map_err(|e| CheckpointError::Metadata { path: where_(), reason: e.to_string() })?;
+        if meta.format != FORMAT_VERSION {
+            return Err(CheckpointError::Format { found: meta.format });
+        }
+        let tensors = decode_weights(bytes).map_err(|reason| CheckpointError::Weights { path: where_(), reason })?;
+        let found = sha256_hex(&encode_weights(&tensors)?);
+        if found != meta.weights_sha256 {
+            return Err(CheckpointError::HashMismatch { expected: meta.weights_sha256.clone(), found });
+        }
+        Self::from_parts(meta, &tensors)
+    }
+
     /// Read a checkpoint, verifying format, hash and every tensor's shape.
     pub fn load(dir: &Path) -> Result<Self, CheckpointError> {
         let meta_path = dir.join(METADATA_FILE);
@@ -256,7 +291,18 @@ fn sha256_hex(bytes: &[u8]) -> String {
     Sha256::digest(bytes).iter().map(|b| format!("{b:02x}")).collect()
 }
 
+const BUNDLE_METADATA_KEY: &str = "glidepath.metadata";
+
+/// SHA-256 of `bytes` as lower-case hex: the content hash of weights files and bundles.
+pub fn content_hash(bytes: &[u8]) -> String {
+    sha256_hex(bytes)
+}
+
 fn encode_weights(tensors: &BTreeMap<String, NamedTensor>) -> Result<Vec<u8>, CheckpointError> {
+    encode_tensors(tensors, None)
+}
+
+fn encode_tensors(tensors: &BTreeMap<String, NamedTensor>, metadata: Option<String>) -> Result<Vec<u8>, CheckpointError> {
     let raw: Vec<(String, Vec<usize>, Vec<u8>)> =
         tensors.iter().map(|(name, t)| (name.clone(), t.shape.clone(), t.values.iter().flat_map(|v| v.to_le_bytes()).collect())).collect();
     let views = raw
@@ -264,7 +310,10 @@ fn encode_weights(tensors: &BTreeMap<String, NamedTensor>) -> Result<Vec<u8>, Ch
         .map(|(name, shape, data)| TensorView::new(Dtype::F32, shape.clone(), data).map(|v| (name.clone(), v)))
         .collect::<Result<Vec<_>, _>>()
         .map_err(|e| CheckpointError::Weights { path: PathBuf::from(WEIGHTS_FILE), reason: e.to_string() })?;
-    let info = HashMap::from([("format".to_string(), "glidepath".to_string())]);
+    let mut info = HashMap::from([("format".to_string(), "glidepath".to_string())]);
+    if let Some(m) = metadata {
+        info.insert(BUNDLE_METADATA_KEY.to_string(), m);
+    }
     safetensors::serialize(views, Some(info)).map_err(|e| CheckpointError::Weights { path: PathBuf::from(WEIGHTS_FILE), reason: e.to_string() })
 }
 

@@ -85,7 +85,7 @@ pub struct Iceoryx2Sender {
     publisher: iceoryx2::port::publisher::Publisher<Service, [u8], ()>,
     notifier: iceoryx2::port::notifier::Notifier<Service>,
     send_timeout: Duration,
-    services: Services,
+    _services: Services,
     _node: Node<Service>,
 }
 
@@ -105,23 +105,27 @@ impl Iceoryx2Sender {
             .create()
             .map_err(|e| setup("creating the publisher")(format!("{e:?}")))?;
         let notifier = services.ready.notifier_builder().create().map_err(|e| setup("creating the notifier")(format!("{e:?}")))?;
-        Ok(Self { publisher, notifier, send_timeout: timeout, services, _node: node })
+        Ok(Self { publisher, notifier, send_timeout: timeout, _services: services, _node: node })
     }
 }
 
 impl FrameSender for Iceoryx2Sender {
     fn send(&mut self, frame: &[u8]) -> Result<(), TransportError> {
         let fail = |detail: String| TransportError::Send { transport: NAME, bytes: frame.len(), detail };
-        // A sample sent while no subscriber exists reaches no one.
+        // A sample sent before the publisher is connected to the receiver reaches no one
+        // (`send` returns 0 deliveries): send again until it is delivered or time is up.
         let started = Instant::now();
-        while self.services.frames.dynamic_config().number_of_subscribers() == 0 {
+        loop {
+            let sample = self.publisher.loan_slice_uninit(frame.len()).map_err(|e| fail(format!("loaning shared memory: {e:?}")))?;
+            let delivered = sample.write_from_slice(frame).send().map_err(|e| fail(format!("{e:?}")))?;
+            if delivered > 0 {
+                break;
+            }
             if started.elapsed() >= self.send_timeout {
                 return Err(TransportError::NoReceiver { transport: NAME, waited_ms: started.elapsed().as_millis() as u64 });
             }
-            std::thread::sleep(Duration::from_millis(5));
+            std::thread::sleep(Duration::from_millis(1));
         }
-        let sample = self.publisher.loan_slice_uninit(frame.len()).map_err(|e| fail(format!("loaning shared memory: {e:?}")))?;
-        sample.write_from_slice(frame).send().map_err(|e| fail(format!("{e:?}")))?;
         self.notifier.notify().map_err(|e| fail(format!("notifying: {e:?}")))?;
         Ok(())
     }

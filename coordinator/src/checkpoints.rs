@@ -1,0 +1,215 @@
+//! The checkpoint service (gRPC `glidepath.v1.Checkpoints`) and its client.
+//!
+//! - `Latest`: the newest version's info (version, SHA-256 of its bundle, size, step).
+//! - `Fetch`: a version's bundle in 64 KiB chunks, the first carrying its info; gRPC's
+//!   default 4 MiB message limit never applies, whatever the policy's size.
+//! - `Watch`: a stream that announces every version published after the one given, so
+//!   actors switch as soon as a policy exists instead of polling.
+//!
+//! The client refuses a bundle whose size or SHA-256 differs from the announced info,
+//! then `Policy::from_bundle` checks the weights hash and shapes: a corrupted transfer
+//! never replaces the policy an actor has.
+
+use std::pin::Pin;
+use std::time::Duration;
+use std::sync::{Arc, Mutex, PoisonError};
+
+use glidepath_learner::Policy;
+use glidepath_learner::checkpoint::{CheckpointError, content_hash};
+use glidepath_proto::v1::checkpoints_client::CheckpointsClient;
+use glidepath_proto::v1::checkpoints_server::{Checkpoints, CheckpointsServer};
+use glidepath_proto::v1::{CheckpointChunk, CheckpointInfo, FetchRequest, LatestRequest, WatchRequest};
+use tokio::sync::watch;
+use tokio_stream::Stream;
+use tokio_stream::StreamExt;
+use tokio_stream::wrappers::{TcpListenerStream, WatchStream};
+use tonic::transport::{Channel, Endpoint};
+use tonic::{Request, Response, Status};
+
+use crate::store::{CheckpointStore, StoreError};
+
+pub const CHUNK_BYTES: usize = 64 << 10;
+
+/// The store behind the service, and the announcements of new versions. Cloned handles
+/// share both; the learner's side publishes through [`CheckpointHub::publish`].
+#[derive(Clone)]
+pub struct CheckpointHub {
+    store: Arc<Mutex<CheckpointStore>>,
+    announce: watch::Sender<Option<CheckpointInfo>>,
+}
+
+impl CheckpointHub {
+    pub fn new(store: CheckpointStore) -> Self {
+        let latest = store.latest().cloned();
+        Self { store: Arc::new(Mutex::new(store)), announce: watch::channel(latest).0 }
+    }
+
+    /// Store `policy` and announce it to every watcher.
+    pub fn publish(&self, policy: &Policy) -> Result<CheckpointInfo, StoreError> {
+        let info = self.store.lock().unwrap_or_else(PoisonError::into_inner).publish(policy)?;
+        self.announce.send_replace(Some(info.clone()));
+        Ok(info)
+    }
+
+    pub fn latest(&self) -> Option<CheckpointInfo> {
+        self.announce.borrow().clone()
+    }
+
+    fn bundle(&self, version: u64) -> Result<(CheckpointInfo, Vec<u8>), StoreError> {
+        self.store.lock().unwrap_or_else(PoisonError::into_inner).bundle(version)
+    }
+
+    /// The gRPC service over this hub, for a `tonic` server.
+    pub fn service(&self) -> CheckpointsServer<CheckpointService> {
+        CheckpointsServer::new(CheckpointService { hub: self.clone() })
+    }
+}
+
+pub struct CheckpointService {
+    hub: CheckpointHub,
+}
+
+type Streamed<T> = Pin<Box<dyn Stream<Item = Result<T, Status>> + Send>>;
+
+#[tonic::async_trait]
+impl Checkpoints for CheckpointService {
+    async fn latest(&self, _: Request<LatestRequest>) -> Result<Response<CheckpointInfo>, Status> {
+        self.hub.latest().map(Response::new).ok_or_else(|| Status::not_found("no checkpoint has been published yet"))
+    }
+
+    type FetchStream = Streamed<CheckpointChunk>;
+
+    async fn fetch(&self, request: Request<FetchRequest>) -> Result<Response<Self::FetchStream>, Status> {
+        let version = request.into_inner().version;
+        let hub = self.hub.clone();
+        let (info, bytes) = tokio::task::spawn_blocking(move || hub.bundle(version))
+            .await
+            .map_err(|e| Status::internal(format!("reading checkpoint {version}: {e}")))?
+            .map_err(|e| match e {
+                StoreError::NotFound(_) => Status::not_found(e.to_string()),
+                other => Status::internal(other.to_string()),
+            })?;
+        let chunks: Vec<Result<CheckpointChunk, Status>> = bytes
+            .chunks(CHUNK_BYTES)
+            .enumerate()
+            .map(|(i, data)| Ok(CheckpointChunk { info: (i == 0).then(|| info.clone()), offset: (i * CHUNK_BYTES) as u64, data: data.to_vec() }))
+            .collect();
+        Ok(Response::new(Box::pin(tokio_stream::iter(chunks))))
+    }
+
+    type WatchStream = Streamed<CheckpointInfo>;
+
+    async fn watch(&self, request: Request<WatchRequest>) -> Result<Response<Self::WatchStream>, Status> {
+        let after = request.into_inner().after_version;
+        let stream = WatchStream::new(self.hub.announce.subscribe()).filter_map(move |info| info.filter(|i| i.version > after).map(Ok));
+        Ok(Response::new(Box::pin(stream)))
+    }
+}
+
+/// How long in-flight calls get to finish once shutdown begins.
+pub const SHUTDOWN_GRACE: Duration = Duration::from_secs(2);
+
+/// Serve the checkpoint service on a bound listener until `shutdown` resolves. Watch
+/// streams never end on their own, so after [`SHUTDOWN_GRACE`] the remaining connections
+/// are closed rather than waited for.
+pub async fn serve(hub: CheckpointHub, listener: tokio::net::TcpListener, shutdown: impl std::future::Future<Output = ()> + Send) -> Result<(), tonic::transport::Error> {
+    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+    let server = tonic::transport::Server::builder().add_service(hub.service()).serve_with_incoming_shutdown(TcpListenerStream::new(listener), async {
+        let _ = stopped.await;
+    });
+    tokio::pin!(server);
+    tokio::select! {
+        result = &mut server => return result,
+        () = shutdown => {}
+    }
+    let _ = stop.send(());
+    tokio::time::timeout(SHUTDOWN_GRACE, server).await.unwrap_or(Ok(()))
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum FetchError {
+    #[error("cannot reach the checkpoint service at {endpoint}")]
+    Connect { endpoint: String, source: tonic::transport::Error },
+    #[error("checkpoint service: {0}")]
+    Rpc(#[from] Status),
+    #[error("checkpoint {version}: the stream ended without its info")]
+    NoInfo { version: u64 },
+    #[error("checkpoint {version}: chunk at offset {offset} arrived where {expected} was due")]
+    OutOfOrder { version: u64, offset: u64, expected: u64 },
+    #[error("checkpoint {version}: received {got} bytes, the announced size is {expected}")]
+    Size { version: u64, expected: u64, got: u64 },
+    #[error("checkpoint {version}: SHA-256 {found} differs from the announced {expected}; the current policy is kept")]
+    Hash { version: u64, expected: String, found: String },
+    #[error("checkpoint {version} does not load")]
+    Checkpoint { version: u64, source: CheckpointError },
+}
+
+/// What actors (and `coordinator eval`) use to pull policies.
+#[derive(Clone)]
+pub struct CheckpointClient {
+    inner: CheckpointsClient<Channel>,
+}
+
+impl CheckpointClient {
+    /// Connect to `endpoint` (e.g. `http://127.0.0.1:50051`); keep the client, the first
+    /// call pays the connection.
+    pub async fn connect(endpoint: &str) -> Result<Self, FetchError> {
+        let connect = |source| FetchError::Connect { endpoint: endpoint.to_owned(), source };
+        let channel = Endpoint::from_shared(endpoint.to_owned()).map_err(connect)?.connect().await.map_err(connect)?;
+        Ok(Self { inner: CheckpointsClient::new(channel) })
+    }
+
+    pub async fn latest(&mut self) -> Result<Option<CheckpointInfo>, FetchError> {
+        match self.inner.latest(LatestRequest {}).await {
+            Ok(r) => Ok(Some(r.into_inner())),
+            Err(s) if s.code() == tonic::Code::NotFound => Ok(None),
+            Err(s) => Err(s.into()),
+        }
+    }
+
+    /// A version's bundle, verified against its announced size and SHA-256.
+    pub async fn fetch_bundle(&mut self, version: u64) -> Result<(CheckpointInfo, Vec<u8>), FetchError> {
+        let mut stream = self.inner.fetch(FetchRequest { version }).await?.into_inner();
+        let mut info: Option<CheckpointInfo> = None;
+        let mut bytes = Vec::new();
+        while let Some(chunk) = stream.message().await? {
+            if chunk.offset != bytes.len() as u64 {
+                return Err(FetchError::OutOfOrder { version, offset: chunk.offset, expected: bytes.len() as u64 });
+            }
+            if info.is_none() {
+                info = chunk.info;
+                if let Some(i) = &info {
+                    bytes.reserve(i.size_bytes.min(1 << 30) as usize);
+                }
+            }
+            bytes.extend_from_slice(&chunk.data);
+            if let Some(i) = &info {
+                if bytes.len() as u64 > i.size_bytes {
+                    return Err(FetchError::Size { version, expected: i.size_bytes, got: bytes.len() as u64 });
+                }
+            }
+        }
+        let info = info.ok_or(FetchError::NoInfo { version })?;
+        if bytes.len() as u64 != info.size_bytes {
+            return Err(FetchError::Size { version, expected: info.size_bytes, got: bytes.len() as u64 });
+        }
+        let found = content_hash(&bytes);
+        if found != info.sha256 {
+            return Err(FetchError::Hash { version, expected: info.sha256, found });
+        }
+        Ok((info, bytes))
+    }
+
+    /// A version as a loaded policy (bundle verified, then the weights hash and shapes).
+    pub async fn fetch(&mut self, version: u64) -> Result<Policy, FetchError> {
+        let (_, bytes) = self.fetch_bundle(version).await?;
+        Policy::from_bundle(&bytes).map_err(|source| FetchError::Checkpoint { version, source })
+    }
+
+    /// Announcements of versions published after `after_version`, starting with the
+    /// latest one if it is newer. The call itself may not resolve before the server has
+    /// something to announce: run it in the task that waits for policies.
+    pub async fn watch(&mut self, after_version: u64) -> Result<tonic::Streaming<CheckpointInfo>, FetchError> {
+        Ok(self.inner.watch(WatchRequest { after_version }).await?.into_inner())
+    }
+}

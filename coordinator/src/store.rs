@@ -1,0 +1,156 @@
+//! The checkpoints of one run, on disk: `ROOT/v0000000042/` holds version 42 as a
+//! checkpoint directory (`weights.safetensors` + `metadata.toml`, see
+//! `glidepath_learner::checkpoint`).
+//!
+//! - Versions only grow: publishing a version at or below the latest is refused, so a
+//!   restarted learner can never reuse one.
+//! - A version is written into a hidden temporary directory and renamed into place, so
+//!   a crash mid-write leaves the previous checkpoints intact and no half version.
+//! - The last `keep_last` versions and the best by evaluation score are kept; older ones
+//!   are deleted after each publication.
+//! - Reads go through `Policy::load`, which checks the weights hash and every shape.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use glidepath_learner::Policy;
+use glidepath_learner::checkpoint::{CheckpointError, content_hash};
+use glidepath_proto::v1::CheckpointInfo;
+
+#[derive(Debug, thiserror::Error)]
+pub enum StoreError {
+    #[error("checkpoint store {path}: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("checkpoint version {version}")]
+    Checkpoint { version: u64, source: CheckpointError },
+    #[error("policy version {got} is not above the latest stored version {latest}: versions are never reused")]
+    VersionNotIncreasing { latest: u64, got: u64 },
+    #[error("no checkpoint version {0} is stored")]
+    NotFound(u64),
+    #[error("keep_last must be at least 1")]
+    KeepLast,
+}
+
+pub struct CheckpointStore {
+    root: PathBuf,
+    keep_last: usize,
+    /// Stored versions and their evaluation scores, where evaluated.
+    entries: BTreeMap<u64, Option<f64>>,
+    /// The latest version's bundle and its info, kept for fast serving.
+    latest: Option<(CheckpointInfo, Vec<u8>)>,
+}
+
+fn version_dir(root: &Path, version: u64) -> PathBuf {
+    root.join(format!("v{version:010}"))
+}
+
+impl CheckpointStore {
+    /// Open (creating if needed) the store at `root`; versions already there are kept,
+    /// as when a run is resumed. Leftover temporary directories of an interrupted write
+    /// are removed.
+    pub fn open(root: &Path, keep_last: usize) -> Result<Self, StoreError> {
+        if keep_last == 0 {
+            return Err(StoreError::KeepLast);
+        }
+        let io = |source| StoreError::Io { path: root.to_path_buf(), source };
+        std::fs::create_dir_all(root).map_err(io)?;
+        let mut store = Self { root: root.to_path_buf(), keep_last, entries: BTreeMap::new(), latest: None };
+        for item in std::fs::read_dir(root).map_err(io)? {
+            let item = item.map_err(io)?;
+            let name = item.file_name().to_string_lossy().into_owned();
+            if name.starts_with(".tmp-") {
+                std::fs::remove_dir_all(item.path()).map_err(io)?;
+                continue;
+            }
+            let Some(version) = name.strip_prefix('v').and_then(|v| v.parse::<u64>().ok()) else { continue };
+            Policy::load(&item.path()).map_err(|source| StoreError::Checkpoint { version, source })?;
+            store.entries.insert(version, None);
+        }
+        if let Some(&v) = store.entries.keys().next_back() {
+            store.latest = Some(store.read_bundle(v)?);
+        }
+        Ok(store)
+    }
+
+    pub fn root(&self) -> &Path {
+        &self.root
+    }
+
+    pub fn latest(&self) -> Option<&CheckpointInfo> {
+        self.latest.as_ref().map(|(info, _)| info)
+    }
+
+    pub fn versions(&self) -> Vec<u64> {
+        self.entries.keys().copied().collect()
+    }
+
+    /// Store `policy` as its `meta.policy_version`.
+    pub fn publish(&mut self, policy: &Policy) -> Result<CheckpointInfo, StoreError> {
+        let version = policy.meta.policy_version;
+        if let Some(&latest) = self.entries.keys().next_back() {
+            if version <= latest {
+                return Err(StoreError::VersionNotIncreasing { latest, got: version });
+            }
+        }
+        let tmp = self.root.join(format!(".tmp-v{version:010}"));
+        let dir = version_dir(&self.root, version);
+        let checkpoint = |source| StoreError::Checkpoint { version, source };
+        policy.save(&tmp).map_err(checkpoint)?;
+        std::fs::rename(&tmp, &dir).map_err(|source| StoreError::Io { path: dir.clone(), source })?;
+        let bundle = policy.to_bundle().map_err(checkpoint)?;
+        let info = info_of(policy, &bundle);
+        self.entries.insert(version, None);
+        self.latest = Some((info.clone(), bundle));
+        self.prune()?;
+        Ok(info)
+    }
+
+    /// Record an evaluation score (higher is better) for a stored version.
+    pub fn record_score(&mut self, version: u64, score: f64) -> Result<(), StoreError> {
+        *self.entries.get_mut(&version).ok_or(StoreError::NotFound(version))? = Some(score);
+        Ok(())
+    }
+
+    /// The stored version with the highest evaluation score.
+    pub fn best(&self) -> Option<u64> {
+        self.entries.iter().filter_map(|(v, score)| score.map(|s| (*v, s))).max_by(|a, b| a.1.total_cmp(&b.1)).map(|(v, _)| v)
+    }
+
+    /// A version as a verified bundle, with its info.
+    pub fn bundle(&self, version: u64) -> Result<(CheckpointInfo, Vec<u8>), StoreError> {
+        match &self.latest {
+            Some((info, bytes)) if info.version == version => Ok((info.clone(), bytes.clone())),
+            _ => self.read_bundle(version),
+        }
+    }
+
+    /// Load a stored version as a policy (hash and shapes checked).
+    pub fn load(&self, version: u64) -> Result<Policy, StoreError> {
+        if !self.entries.contains_key(&version) {
+            return Err(StoreError::NotFound(version));
+        }
+        Policy::load(&version_dir(&self.root, version)).map_err(|source| StoreError::Checkpoint { version, source })
+    }
+
+    fn read_bundle(&self, version: u64) -> Result<(CheckpointInfo, Vec<u8>), StoreError> {
+        let policy = self.load(version)?;
+        let bundle = policy.to_bundle().map_err(|source| StoreError::Checkpoint { version, source })?;
+        Ok((info_of(&policy, &bundle), bundle))
+    }
+
+    fn prune(&mut self) -> Result<(), StoreError> {
+        let best = self.best();
+        let recent: Vec<u64> = self.entries.keys().rev().take(self.keep_last).copied().collect();
+        let doomed: Vec<u64> = self.entries.keys().copied().filter(|v| !recent.contains(v) && Some(*v) != best).collect();
+        for v in doomed {
+            let dir = version_dir(&self.root, v);
+            std::fs::remove_dir_all(&dir).map_err(|source| StoreError::Io { path: dir, source })?;
+            self.entries.remove(&v);
+        }
+        Ok(())
+    }
+}
+
+fn info_of(policy: &Policy, bundle: &[u8]) -> CheckpointInfo {
+    CheckpointInfo { version: policy.meta.policy_version, sha256: content_hash(bundle), size_bytes: bundle.len() as u64, train_step: policy.meta.training_step }
+}

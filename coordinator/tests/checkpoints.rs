@@ -1,0 +1,106 @@
+//! The checkpoint store and the gRPC checkpoint service on loopback.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use glidepath_actor::env::{Env, Pendulum};
+use glidepath_coordinator::checkpoints::{CheckpointClient, CheckpointHub, FetchError, serve};
+use glidepath_coordinator::store::{CheckpointStore, StoreError};
+use glidepath_learner::Policy;
+use glidepath_learner::td3::{Td3, Td3Config};
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("glidepath-coord-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+/// A TD3 policy of the given hidden widths, tagged with `version`.
+fn policy(version: u64, hidden: Vec<usize>, seed: u64) -> Policy {
+    let p = Pendulum::new();
+    let td3 = Td3::new(Td3Config { actor_hidden: hidden.clone(), critic_hidden: vec![8], ..Td3Config::pendulum() }, p.observation_space(), p.action_space(), seed).expect("td3");
+    let mut policy = td3.policy().expect("policy");
+    policy.meta.policy_version = version;
+    policy
+}
+
+const OBS: [f32; 6] = [0.3, -0.9, 0.5, -0.2, 0.4, 1.5];
+
+#[test]
+fn the_store_keeps_the_last_k_and_the_best_and_never_reuses_a_version() {
+    let root = scratch("store");
+    let mut store = CheckpointStore::open(&root, 2).expect("open");
+    for v in 1..=3 {
+        store.publish(&policy(v, vec![16], v)).expect("publish");
+    }
+    assert_eq!(store.versions(), vec![2, 3]);
+    store.record_score(2, 10.0).expect("score");
+    store.record_score(3, -5.0).expect("score");
+    store.publish(&policy(4, vec![16], 4)).expect("publish");
+    store.publish(&policy(5, vec![16], 5)).expect("publish");
+    assert_eq!(store.versions(), vec![2, 4, 5], "version 2 stays as the best");
+    assert_eq!(store.best(), Some(2));
+    let err = store.publish(&policy(5, vec![16], 9)).unwrap_err();
+    assert!(matches!(err, StoreError::VersionNotIncreasing { latest: 5, got: 5 }), "{err}");
+    // A reopened store (a resumed run) finds the same versions and serves the latest.
+    std::fs::create_dir_all(root.join(".tmp-v0000000006")).expect("leftover");
+    let reopened = CheckpointStore::open(&root, 2).expect("reopen");
+    assert_eq!(reopened.versions(), vec![2, 4, 5]);
+    assert_eq!(reopened.latest().map(|i| i.version), Some(5));
+    assert!(!root.join(".tmp-v0000000006").exists(), "an interrupted write is cleaned up");
+    assert_eq!(reopened.load(4).expect("load").normalized_actions(&OBS).expect("act"), policy(4, vec![16], 4).normalized_actions(&OBS).expect("act"));
+    // A corrupted stored version is refused by name.
+    let weights = root.join("v0000000004").join("weights.safetensors");
+    let mut bytes = std::fs::read(&weights).expect("read");
+    let last = bytes.len() - 1;
+    bytes[last] ^= 0x10;
+    std::fs::write(&weights, bytes).expect("write");
+    let err = CheckpointStore::open(&root, 2).err().expect("refused");
+    assert!(err.to_string().contains("version 4"), "{err}");
+    std::fs::remove_dir_all(&root).expect("cleanup");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn actors_watch_fetch_and_verify_checkpoints_over_grpc() {
+    let root = scratch("grpc");
+    let hub = CheckpointHub::new(CheckpointStore::open(&root, 3).expect("store"));
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.expect("bind");
+    let addr = listener.local_addr().expect("addr");
+    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+    let server = tokio::spawn(serve(hub.clone(), listener, async {
+        let _ = stopped.await;
+    }));
+    let mut client = CheckpointClient::connect(&format!("http://{addr}")).await.expect("connect");
+    assert_eq!(client.latest().await.expect("latest"), None);
+
+    // A policy of ≈ 4.4 MB: above gRPC's default 4 MiB message limit, so chunking matters.
+    let big = policy(1, vec![1024, 1024], 1);
+    let published = hub.publish(&big).expect("publish");
+    assert!(published.size_bytes > 4 << 20, "{published:?}");
+    // A watcher that joins late hears of the latest version at once.
+    let mut watch = tokio::time::timeout(Duration::from_secs(5), client.watch(0)).await.expect("watch in time").expect("watch");
+    let announced = tokio::time::timeout(Duration::from_secs(5), watch.message()).await.expect("announced in time").expect("stream").expect("an info");
+    assert_eq!(announced, published);
+    let fetched = client.fetch(announced.version).await.expect("fetch");
+    assert_eq!(fetched.meta, big.meta);
+    assert_eq!(fetched.normalized_actions(&OBS).expect("act"), big.normalized_actions(&OBS).expect("act"));
+
+    hub.publish(&policy(2, vec![32], 2)).expect("publish");
+    let next = tokio::time::timeout(Duration::from_secs(5), watch.message()).await.expect("in time").expect("stream").expect("info");
+    assert_eq!(next.version, 2);
+    assert_eq!(client.latest().await.expect("latest").map(|i| i.version), Some(2));
+
+    // Unknown versions and versions corrupted on disk are refused; nothing is loaded.
+    let err = client.fetch(99).await.err().expect("refused");
+    assert!(matches!(&err, FetchError::Rpc(s) if s.code() == tonic::Code::NotFound), "{err}");
+    let weights = root.join("v0000000001").join("weights.safetensors");
+    let mut bytes = std::fs::read(&weights).expect("read");
+    bytes[4000] ^= 0x01;
+    std::fs::write(&weights, bytes).expect("write");
+    let err = client.fetch(1).await.err().expect("refused");
+    assert!(err.to_string().contains("checkpoint service"), "{err}");
+
+    let _ = stop.send(());
+    server.await.expect("server task").expect("server");
+    std::fs::remove_dir_all(&root).expect("cleanup");
+}
