@@ -340,3 +340,45 @@ fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), CheckpointError> {
     std::fs::write(&tmp, bytes).map_err(io)?;
     std::fs::rename(&tmp, path).map_err(io)
 }
+
+#[cfg(test)]
+mod fuzz {
+    use glidepath_actor::env::{Env, Pendulum};
+    use proptest::prelude::*;
+
+    use super::*;
+    use crate::td3::{Td3, Td3Config};
+
+    /// A small but complete bundle: the decoder sees every part of the format.
+    fn bundle() -> &'static [u8] {
+        static BUNDLE: std::sync::OnceLock<Vec<u8>> = std::sync::OnceLock::new();
+        BUNDLE.get_or_init(|| {
+            let p = Pendulum::new();
+            let td3 = Td3::new(Td3Config { actor_hidden: vec![4], critic_hidden: vec![4], ..Td3Config::pendulum() }, p.observation_space(), p.action_space(), 0).expect("td3");
+            td3.policy().expect("policy").to_bundle().expect("bundle")
+        })
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 2000, ..ProptestConfig::default() })]
+
+        /// Bundles arrive from the network: arbitrary bytes are refused, never a panic.
+        #[test]
+        fn arbitrary_bytes_are_refused(bytes in proptest::collection::vec(any::<u8>(), 0..1024)) {
+            prop_assert!(Policy::from_bundle(&bytes).is_err());
+        }
+
+        /// A bundle with bytes flipped or cut loads only if the flips missed everything
+        /// the checks cover; it never panics.
+        #[test]
+        fn corrupted_bundles_never_panic(flips in proptest::collection::vec((any::<usize>(), any::<u8>()), 1..6), cut in any::<usize>()) {
+            let mut bytes = bundle().to_vec();
+            for (at, x) in flips {
+                let i = at % bytes.len();
+                bytes[i] ^= x | 1;
+            }
+            bytes.truncate(cut % (bytes.len() + 1));
+            let _ = Policy::from_bundle(&bytes);
+        }
+    }
+}
