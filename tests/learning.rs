@@ -100,10 +100,13 @@ fn checkpoint_bundles_round_trip_and_refuse_corruption() {
     assert_eq!(back.meta, policy.meta);
     let obs: Vec<f32> = (0..30).map(|i| (i as f32 * 0.37).sin()).collect();
     assert_eq!(back.normalized_actions(&obs).unwrap(), policy.normalized_actions(&obs).unwrap());
-    // The bundle is what a directory checkpoint holds, so the two forms agree.
+    // The bundle is what a directory checkpoint holds, so the two forms agree, byte for
+    // byte every time (its SHA-256 identifies the checkpoint).
     let dir = scratch("bundle");
     back.save(&dir).unwrap();
-    assert_eq!(Policy::load(&dir).unwrap().to_bundle().unwrap(), bundle);
+    for _ in 0..8 {
+        assert_eq!(Policy::load(&dir).unwrap().to_bundle().unwrap(), bundle);
+    }
     std::fs::remove_dir_all(&dir).unwrap();
     // A flipped bit in the last weight: refused by the weights hash.
     let mut bad = bundle.clone();

@@ -310,10 +310,12 @@ fn encode_tensors(tensors: &BTreeMap<String, NamedTensor>, metadata: Option<Stri
         .map(|(name, shape, data)| TensorView::new(Dtype::F32, shape.clone(), data).map(|v| (name.clone(), v)))
         .collect::<Result<Vec<_>, _>>()
         .map_err(|e| CheckpointError::Weights { path: PathBuf::from(WEIGHTS_FILE), reason: e.to_string() })?;
-    let mut info = HashMap::from([("format".to_string(), "glidepath".to_string())]);
-    if let Some(m) = metadata {
-        info.insert(BUNDLE_METADATA_KEY.to_string(), m);
-    }
+    // One header entry only: safetensors writes its metadata map in HashMap order, and
+    // content hashes need the same bytes for the same checkpoint every time.
+    let info = match metadata {
+        Some(m) => HashMap::from([(BUNDLE_METADATA_KEY.to_string(), m)]),
+        None => HashMap::from([("format".to_string(), "glidepath".to_string())]),
+    };
     safetensors::serialize(views, Some(info)).map_err(|e| CheckpointError::Weights { path: PathBuf::from(WEIGHTS_FILE), reason: e.to_string() })
 }
 
