@@ -71,8 +71,54 @@ pub struct CheckpointService {
 
 type Streamed<T> = Pin<Box<dyn Stream<Item = Result<T, Status>> + Send>>;
 
+/// Largest checkpoint a learner may upload: far above any policy Glidepath trains, low
+/// enough that a bad client cannot exhaust memory.
+pub const MAX_UPLOAD_BYTES: u64 = 1 << 30;
+
+/// Assemble an upload, checking offsets, size and SHA-256 as the client's fetch does.
+async fn receive_upload(mut stream: tonic::Streaming<CheckpointChunk>) -> Result<Vec<u8>, Status> {
+    let mut info: Option<CheckpointInfo> = None;
+    let mut bytes = Vec::new();
+    while let Some(chunk) = stream.message().await? {
+        if chunk.offset != bytes.len() as u64 {
+            return Err(Status::invalid_argument(format!("chunk at offset {} arrived where {} was due", chunk.offset, bytes.len())));
+        }
+        if info.is_none() {
+            info = chunk.info;
+        }
+        let Some(i) = &info else { return Err(Status::invalid_argument("the first chunk carries no info")) };
+        if i.size_bytes > MAX_UPLOAD_BYTES || bytes.len() as u64 + chunk.data.len() as u64 > i.size_bytes {
+            return Err(Status::invalid_argument(format!("upload exceeds its announced size {} (limit {MAX_UPLOAD_BYTES})", i.size_bytes)));
+        }
+        bytes.extend_from_slice(&chunk.data);
+    }
+    let info = info.ok_or_else(|| Status::invalid_argument("empty upload"))?;
+    if bytes.len() as u64 != info.size_bytes {
+        return Err(Status::invalid_argument(format!("received {} bytes, the announced size is {}", bytes.len(), info.size_bytes)));
+    }
+    let found = content_hash(&bytes);
+    if found != info.sha256 {
+        return Err(Status::invalid_argument(format!("SHA-256 {found} differs from the announced {}", info.sha256)));
+    }
+    Ok(bytes)
+}
+
 #[tonic::async_trait]
 impl Checkpoints for CheckpointService {
+    async fn publish(&self, request: Request<tonic::Streaming<CheckpointChunk>>) -> Result<Response<CheckpointInfo>, Status> {
+        let bytes = receive_upload(request.into_inner()).await?;
+        let policy = Policy::from_bundle(&bytes).map_err(|e| Status::invalid_argument(format!("the uploaded checkpoint does not load: {e}")))?;
+        let hub = self.hub.clone();
+        let info = tokio::task::spawn_blocking(move || hub.publish(&policy))
+            .await
+            .map_err(|e| Status::internal(format!("storing the checkpoint: {e}")))?
+            .map_err(|e| match e {
+                StoreError::VersionNotIncreasing { .. } => Status::failed_precondition(e.to_string()),
+                other => Status::internal(other.to_string()),
+            })?;
+        Ok(Response::new(info))
+    }
+
     async fn latest(&self, _: Request<LatestRequest>) -> Result<Response<CheckpointInfo>, Status> {
         self.hub.latest().map(Response::new).ok_or_else(|| Status::not_found("no checkpoint has been published yet"))
     }
@@ -198,6 +244,19 @@ impl CheckpointClient {
             return Err(FetchError::Hash { version, expected: info.sha256, found });
         }
         Ok((info, bytes))
+    }
+
+    /// Upload `policy` as a new version (the learner's side of `Publish`).
+    pub async fn publish(&mut self, policy: &Policy) -> Result<CheckpointInfo, FetchError> {
+        let version = policy.meta.policy_version;
+        let bytes = policy.to_bundle().map_err(|source| FetchError::Checkpoint { version, source })?;
+        let info = CheckpointInfo { version, sha256: content_hash(&bytes), size_bytes: bytes.len() as u64, train_step: policy.meta.training_step };
+        let chunks: Vec<CheckpointChunk> = bytes
+            .chunks(CHUNK_BYTES)
+            .enumerate()
+            .map(|(i, data)| CheckpointChunk { info: (i == 0).then(|| info.clone()), offset: (i * CHUNK_BYTES) as u64, data: data.to_vec() })
+            .collect();
+        Ok(self.inner.publish(tokio_stream::iter(chunks)).await?.into_inner())
     }
 
     /// A version as a loaded policy (bundle verified, then the weights hash and shapes).

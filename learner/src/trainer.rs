@@ -1,5 +1,7 @@
 //! The learner side of a TD3/DDPG job behind the transport: frames from the actors go
-//! into the [`ReplayService`]; gradient steps run at the configuration's replay ratio;
+//! into the replay service — in this process ([`LocalReplay`](glidepath_replay::LocalReplay))
+//! or in the replay process ([`RemoteReplay`](glidepath_replay::RemoteReplay)), the loop is
+//! the same; gradient steps run at the configuration's replay ratio;
 //! every `publish_every` gradient steps a new [`Policy`] is published with the next
 //! policy version. The gradient step itself is [`Td3::train_on`], the same code the
 //! in-process [`Td3::learn`] runs.
@@ -12,10 +14,10 @@
 
 use std::time::{Duration, Instant};
 
-use glidepath_proto::transport::{FrameReceiver, TransportError};
 use glidepath_proto::v1::EpisodeSummary;
 use glidepath_proto::wire::{Limits, Rejection};
-use glidepath_replay::{Ingested, ReplayService, Storage};
+use glidepath_replay::{AccessError, ReplayAccess, ReplayProgress, ReplayService, Storage};
+use rand::Rng;
 
 use crate::checkpoint::Policy;
 use crate::error::{ConfigError, TrainError};
@@ -25,8 +27,8 @@ use crate::td3::Td3;
 pub enum TrainerError {
     #[error(transparent)]
     Train(#[from] TrainError),
-    #[error("transport failed")]
-    Transport(#[from] TransportError),
+    #[error("replay service")]
+    Replay(#[from] AccessError),
 }
 
 /// What the trainer has done so far.
@@ -49,19 +51,26 @@ pub struct TrainerTick {
     pub rejected: Vec<Rejection>,
 }
 
-pub struct Td3Trainer {
+pub struct Td3Trainer<R: ReplayAccess> {
     pub td3: Td3,
-    pub replay: ReplayService,
-    receiver: Box<dyn FrameReceiver>,
+    pub replay: R,
     publish_every: u64,
     version: u64,
     target_ratio: f64,
 }
 
-impl Td3Trainer {
+/// The replay service a TD3 job needs (the same for the in-process and the replay-process
+/// set-up): off-policy storage sized and discounted as `td3`'s configuration says.
+pub fn td3_replay_service(td3: &Td3, limits: Limits) -> Result<ReplayService, TrainError> {
+    let c = &td3.config;
+    let storage = Storage::OffPolicy { capacity: c.buffer_size, priority: c.prioritized_replay, gamma: c.gamma };
+    ReplayService::new(&storage, td3.actor_net.obs_dim, td3.actor_net.low.len(), limits).map_err(TrainError::Replay)
+}
+
+impl<R: ReplayAccess> Td3Trainer<R> {
     /// `first_version` is the version of the policy the actors start with; published
     /// versions count up from it, so a restarted learner never reuses one.
-    pub fn new(td3: Td3, receiver: Box<dyn FrameReceiver>, publish_every: u64, first_version: u64) -> Result<Self, TrainError> {
+    pub fn new(td3: Td3, replay: R, publish_every: u64, first_version: u64) -> Result<Self, TrainError> {
         let c = &td3.config;
         if c.n_step != 1 {
             return Err(ConfigError::new("n_step", "must be 1 when training through the replay service (n-step returns are assembled in-process only)").into());
@@ -69,15 +78,12 @@ impl Td3Trainer {
         if publish_every == 0 {
             return Err(ConfigError::new("publish_every", "must be at least 1").into());
         }
-        let storage = Storage::OffPolicy { capacity: c.buffer_size, priority: c.prioritized_replay, gamma: c.gamma };
-        let (obs_dim, act_dim) = (td3.actor_net.obs_dim, td3.actor_net.low.len());
-        let replay = ReplayService::new(&storage, obs_dim, act_dim, Limits::default()).map_err(TrainError::Replay)?;
         let target_ratio = c.gradient_steps as f64 / (c.train_freq * c.n_envs) as f64;
-        Ok(Self { td3, replay, receiver, publish_every, version: first_version, target_ratio })
+        Ok(Self { td3, replay, publish_every, version: first_version, target_ratio })
     }
 
     pub fn stats(&self) -> TrainerStats {
-        let transitions = self.replay.ledger().received;
+        let transitions = self.replay.progress().received;
         let after_start = transitions.saturating_sub(self.td3.config.learning_starts as u64).max(1);
         TrainerStats {
             transitions,
@@ -96,8 +102,8 @@ impl Td3Trainer {
 
     fn gradient_steps_allowed(&self) -> u64 {
         let c = &self.td3.config;
-        let received = self.replay.ledger().received;
-        if received < c.learning_starts as u64 || self.replay.len() < c.batch_size {
+        let ReplayProgress { received, stored } = self.replay.progress();
+        if received < c.learning_starts as u64 || stored < c.batch_size {
             return 0;
         }
         let due = ((received - c.learning_starts as u64) as f64 * self.target_ratio).floor() as u64;
@@ -111,18 +117,16 @@ impl Td3Trainer {
         while start.elapsed() < budget {
             // Block for frames only when there is no training to do.
             let wait = if self.gradient_steps_allowed() > 0 { Duration::ZERO } else { Duration::from_millis(20) };
-            let replay = &mut self.replay;
-            self.receiver.receive(wait, &mut |frame| match replay.ingest(frame) {
-                Ingested::Transitions(_) => {}
-                Ingested::Episode(e) => tick.episodes.push(e),
-                Ingested::Rejected(r) => tick.rejected.push(r),
-            })?;
-            self.td3.timesteps = self.replay.ledger().received;
+            let pumped = self.replay.pump(wait)?;
+            tick.episodes.extend(pumped.episodes);
+            tick.rejected.extend(pumped.rejected);
+            self.td3.timesteps = pumped.progress.received;
             // Train in short bursts so frames keep being drained between them.
             for _ in 0..self.gradient_steps_allowed().min(8) {
-                let batch = self.replay.sample(self.td3.config.batch_size, self.td3.beta(), self.td3.rng()).map_err(TrainError::Replay)?;
+                let seed = self.td3.rng().random();
+                let batch = self.replay.sample(self.td3.config.batch_size, self.td3.beta(), seed)?;
                 let (_, td) = self.td3.train_on(&batch)?;
-                self.replay.update_priorities(&batch.indices, &td).map_err(TrainError::Replay)?;
+                self.replay.update_priorities(&batch.indices, &td)?;
                 if self.td3.gradient_steps % self.publish_every == 0 {
                     self.version += 1;
                     tick.published.push(self.current_policy()?);

@@ -7,13 +7,21 @@
 //! - [`nstep`]: turns a stream of one-step transitions into n-step ones.
 //! - [`service`]: the replay service: validated frames in, rollouts or samples out, and
 //!   the ledger of where every transition went.
+//! - [`access`]: `ReplayAccess`, how a learner reaches the service, and `LocalReplay`
+//!   (the service in the learner's process).
+//! - [`remote`]: the service as its own process (`ReplayServer`, gRPC) and the learner's
+//!   `RemoteReplay` client.
 
+pub mod access;
 pub mod buffer;
+pub mod remote;
 pub mod service;
 pub mod nstep;
 pub mod sum_tree;
 
 pub use buffer::{Batch, Priority, ReplayBuffer, ReplayError, Transition, TransitionRef};
+pub use access::{AccessError, LocalReplay, Pumped, ReplayAccess, ReplayProgress};
+pub use remote::{RemoteReplay, ReplayServer};
 pub use service::{Ingested, Ledger, ReplayService, Storage};
 pub use nstep::NStep;
 pub use sum_tree::SumTree;

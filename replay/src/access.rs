@@ -1,0 +1,99 @@
+//! How a learner reaches the replay service: [`ReplayAccess`], implemented by
+//! [`LocalReplay`] (the service and the transport receiver in the learner's own process:
+//! tests, debugging, `in_process` jobs) and by [`RemoteReplay`](crate::remote::RemoteReplay)
+//! (the replay process over gRPC). The learner's loop is the same code for both.
+
+use std::time::Duration;
+
+use glidepath_proto::transport::{FrameReceiver, TransportError};
+use glidepath_proto::v1::EpisodeSummary;
+use glidepath_proto::wire::Rejection;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::buffer::{Batch, ReplayError};
+use crate::service::{Ingested, ReplayService};
+
+#[derive(Debug, thiserror::Error)]
+pub enum AccessError {
+    #[error(transparent)]
+    Replay(#[from] ReplayError),
+    #[error("transport failed")]
+    Transport(#[from] TransportError),
+    #[error("replay service at {endpoint}: {status}")]
+    Rpc { endpoint: String, status: Box<tonic::Status> },
+    #[error("cannot reach the replay service at {endpoint}")]
+    Connect { endpoint: String, source: tonic::transport::Error },
+    #[error("replay service sent a malformed batch: {0}")]
+    Malformed(String),
+}
+
+/// Transitions the replay service has received (valid or not) and can sample now.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ReplayProgress {
+    pub received: u64,
+    pub stored: usize,
+}
+
+/// What one [`ReplayAccess::pump`] brought in. A remote replay reports episodes and
+/// refused frames elsewhere (the coordinator and the replay process's log), so only
+/// [`LocalReplay`] fills them.
+#[derive(Debug, Default)]
+pub struct Pumped {
+    pub progress: ReplayProgress,
+    pub episodes: Vec<EpisodeSummary>,
+    pub rejected: Vec<Rejection>,
+}
+
+pub trait ReplayAccess: Send {
+    /// Let in what the actors sent, waiting up to `wait` when nothing has arrived.
+    fn pump(&mut self, wait: Duration) -> Result<Pumped, AccessError>;
+    /// A training minibatch drawn with an RNG seeded by `seed` (reproducible draws
+    /// whichever side of a process boundary the buffer is on).
+    fn sample(&mut self, batch: usize, beta: f64, seed: u64) -> Result<Batch, AccessError>;
+    fn update_priorities(&mut self, indices: &[usize], td_errors: &[f32]) -> Result<(), AccessError>;
+    /// The latest progress seen (updated by `pump` and `sample`).
+    fn progress(&self) -> ReplayProgress;
+}
+
+/// The replay service inside the learner's process, fed by the transport receiver.
+pub struct LocalReplay {
+    service: ReplayService,
+    receiver: Box<dyn FrameReceiver>,
+}
+
+impl LocalReplay {
+    pub fn new(service: ReplayService, receiver: Box<dyn FrameReceiver>) -> Self {
+        Self { service, receiver }
+    }
+
+    pub fn service(&self) -> &ReplayService {
+        &self.service
+    }
+}
+
+impl ReplayAccess for LocalReplay {
+    fn pump(&mut self, wait: Duration) -> Result<Pumped, AccessError> {
+        let mut out = Pumped::default();
+        let service = &mut self.service;
+        self.receiver.receive(wait, &mut |frame| match service.ingest(frame) {
+            Ingested::Transitions(_) => {}
+            Ingested::Episode(e) => out.episodes.push(e),
+            Ingested::Rejected(r) => out.rejected.push(r),
+        })?;
+        out.progress = self.progress();
+        Ok(out)
+    }
+
+    fn sample(&mut self, batch: usize, beta: f64, seed: u64) -> Result<Batch, AccessError> {
+        Ok(self.service.sample(batch, beta, &mut ChaCha8Rng::seed_from_u64(seed))?)
+    }
+
+    fn update_priorities(&mut self, indices: &[usize], td_errors: &[f32]) -> Result<(), AccessError> {
+        Ok(self.service.update_priorities(indices, td_errors)?)
+    }
+
+    fn progress(&self) -> ReplayProgress {
+        ReplayProgress { received: self.service.ledger().received, stored: self.service.len() }
+    }
+}

@@ -1,0 +1,203 @@
+//! The replay service as its own process: [`ReplayServer`] takes frames from the
+//! transport on a thread of its own and answers the learner's gRPC calls
+//! (`glidepath.v1.Replay`: Sample, UpdatePriorities, State); [`RemoteReplay`] is the
+//! learner's side, a blocking [`ReplayAccess`] over that service.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+use glidepath_proto::transport::{FrameReceiver, TransportError};
+use glidepath_proto::v1::replay_client::ReplayClient;
+use glidepath_proto::v1::replay_server::{Replay, ReplayServer as ReplayGrpc};
+use glidepath_proto::v1::{PriorityUpdate, ReplayState, ReplayStateRequest, SampleRequest, SampledBatch};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use tonic::transport::{Channel, Endpoint};
+use tonic::{Request, Response, Status};
+
+use crate::access::{AccessError, Pumped, ReplayAccess, ReplayProgress};
+use crate::buffer::{Batch, ReplayError};
+use crate::service::{Ingested, ReplayService};
+
+/// The replay service shared by the frame pump and the gRPC handlers.
+#[derive(Clone)]
+pub struct ReplayServer {
+    service: Arc<Mutex<ReplayService>>,
+}
+
+impl ReplayServer {
+    pub fn new(service: ReplayService) -> Self {
+        Self { service: Arc::new(Mutex::new(service)) }
+    }
+
+    fn lock(&self) -> MutexGuard<'_, ReplayService> {
+        self.service.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+
+    /// Ingest frames from `receiver` on a new thread until `stop` is set. Refused frames
+    /// are counted by the service's ledger; `on_rejected` hears of each (for logging).
+    pub fn pump(&self, mut receiver: Box<dyn FrameReceiver>, stop: Arc<AtomicBool>, mut on_rejected: impl FnMut(&glidepath_proto::wire::Rejection) + Send + 'static) -> JoinHandle<Result<(), TransportError>> {
+        let server = self.clone();
+        std::thread::spawn(move || {
+            while !stop.load(Ordering::Relaxed) {
+                receiver.receive(Duration::from_millis(100), &mut |frame| {
+                    if let Ingested::Rejected(r) = server.lock().ingest(frame) {
+                        on_rejected(&r);
+                    }
+                })?;
+            }
+            Ok(())
+        })
+    }
+
+    pub fn state(&self) -> ReplayState {
+        state_of(&self.lock())
+    }
+
+    /// The gRPC service for a `tonic` server.
+    pub fn grpc(&self) -> ReplayGrpc<Self> {
+        // Sampled batches of large observations pass the 4 MiB default.
+        ReplayGrpc::new(self.clone()).max_decoding_message_size(64 << 20).max_encoding_message_size(64 << 20)
+    }
+}
+
+fn state_of(service: &ReplayService) -> ReplayState {
+    let ledger = service.ledger();
+    ReplayState {
+        received: ledger.received,
+        stored: service.len() as u64,
+        accounting: Some(ledger.to_proto(0, 0)),
+        missing_frames: ledger.missing_frames,
+        rejected_frames: ledger.rejected_frames.iter().map(|(k, v)| ((*k).to_owned(), *v)).collect(),
+    }
+}
+
+fn status_of(e: ReplayError) -> Status {
+    match e {
+        ReplayError::Config { .. } => Status::failed_precondition(e.to_string()),
+        other => Status::invalid_argument(other.to_string()),
+    }
+}
+
+#[tonic::async_trait]
+impl Replay for ReplayServer {
+    async fn sample(&self, request: Request<SampleRequest>) -> Result<Response<SampledBatch>, Status> {
+        let r = request.into_inner();
+        let service = self.lock();
+        let b = service.sample(r.batch_size as usize, r.beta, &mut ChaCha8Rng::seed_from_u64(r.seed)).map_err(status_of)?;
+        Ok(Response::new(SampledBatch {
+            len: b.indices.len() as u32,
+            indices: b.indices.iter().map(|&i| i as u64).collect(),
+            obs: b.obs,
+            actions: b.actions,
+            rewards: b.rewards,
+            next_obs: b.next_obs,
+            terminated: b.terminated,
+            discounts: b.discounts,
+            weights: b.weights,
+            state: Some(state_of(&service)),
+        }))
+    }
+
+    async fn update_priorities(&self, request: Request<PriorityUpdate>) -> Result<Response<ReplayState>, Status> {
+        let r = request.into_inner();
+        let indices: Vec<usize> = r.indices.iter().map(|&i| usize::try_from(i).unwrap_or(usize::MAX)).collect();
+        let mut service = self.lock();
+        service.update_priorities(&indices, &r.td_errors).map_err(status_of)?;
+        Ok(Response::new(state_of(&service)))
+    }
+
+    async fn state(&self, _: Request<ReplayStateRequest>) -> Result<Response<ReplayState>, Status> {
+        // `produced` is the actors' count: the coordinator, which hears their heartbeats,
+        // fills it in.
+        Ok(Response::new(self.state()))
+    }
+}
+
+/// The learner's blocking handle on a replay process.
+pub struct RemoteReplay {
+    runtime: tokio::runtime::Runtime,
+    client: ReplayClient<Channel>,
+    endpoint: String,
+    progress: ReplayProgress,
+}
+
+impl RemoteReplay {
+    /// Connect to the replay service at `endpoint` (e.g. `http://127.0.0.1:50052`),
+    /// retrying for up to `patience` while it starts.
+    pub fn connect(endpoint: &str, patience: Duration) -> Result<Self, AccessError> {
+        let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build().map_err(|e| AccessError::Malformed(format!("cannot start a runtime: {e}")))?;
+        let connect = |source| AccessError::Connect { endpoint: endpoint.to_owned(), source };
+        let target = Endpoint::from_shared(endpoint.to_owned()).map_err(connect)?;
+        let deadline = std::time::Instant::now() + patience;
+        let channel = runtime.block_on(async {
+            loop {
+                match target.connect().await {
+                    Ok(c) => return Ok(c),
+                    Err(e) if std::time::Instant::now() >= deadline => return Err(connect(e)),
+                    Err(_) => tokio::time::sleep(Duration::from_millis(100)).await,
+                }
+            }
+        })?;
+        let client = ReplayClient::new(channel).max_decoding_message_size(64 << 20).max_encoding_message_size(64 << 20);
+        Ok(Self { runtime, client, endpoint: endpoint.to_owned(), progress: ReplayProgress::default() })
+    }
+
+    fn rpc_error(&self, status: Status) -> AccessError {
+        AccessError::Rpc { endpoint: self.endpoint.clone(), status: Box::new(status) }
+    }
+
+    fn note(&mut self, state: Option<&ReplayState>) {
+        if let Some(s) = state {
+            self.progress = ReplayProgress { received: s.received, stored: s.stored as usize };
+        }
+    }
+}
+
+impl ReplayAccess for RemoteReplay {
+    fn pump(&mut self, wait: Duration) -> Result<Pumped, AccessError> {
+        let mut client = self.client.clone();
+        let state = self.runtime.block_on(async move {
+            tokio::time::sleep(wait).await;
+            client.state(ReplayStateRequest {}).await
+        });
+        let state = state.map_err(|s| self.rpc_error(s))?.into_inner();
+        self.note(Some(&state));
+        Ok(Pumped { progress: self.progress, ..Pumped::default() })
+    }
+
+    fn sample(&mut self, batch: usize, beta: f64, seed: u64) -> Result<Batch, AccessError> {
+        let mut client = self.client.clone();
+        let request = SampleRequest { batch_size: batch as u32, beta, seed };
+        let b = self.runtime.block_on(client.sample(request)).map_err(|s| self.rpc_error(s))?.into_inner();
+        self.note(b.state.as_ref());
+        let n = b.len as usize;
+        if b.indices.len() != n || b.rewards.len() != n || b.terminated.len() != n || b.discounts.len() != n || b.weights.len() != n || b.obs.len() != b.next_obs.len() {
+            return Err(AccessError::Malformed(format!("{n} transitions with arrays of other lengths")));
+        }
+        Ok(Batch {
+            indices: b.indices.iter().map(|&i| i as usize).collect(),
+            obs: b.obs,
+            actions: b.actions,
+            rewards: b.rewards,
+            next_obs: b.next_obs,
+            terminated: b.terminated,
+            discounts: b.discounts,
+            weights: b.weights,
+        })
+    }
+
+    fn update_priorities(&mut self, indices: &[usize], td_errors: &[f32]) -> Result<(), AccessError> {
+        let mut client = self.client.clone();
+        let request = PriorityUpdate { indices: indices.iter().map(|&i| i as u64).collect(), td_errors: td_errors.to_vec() };
+        let state = self.runtime.block_on(client.update_priorities(request)).map_err(|s| self.rpc_error(s))?.into_inner();
+        self.note(Some(&state));
+        Ok(())
+    }
+
+    fn progress(&self) -> ReplayProgress {
+        self.progress
+    }
+}
