@@ -105,7 +105,7 @@ trait ReplayUnderTest: ReplayAccess + Sized {
 impl ReplayUnderTest for LocalReplay {
     const EPISODES: bool = true;
     fn open(t: &TransportConfig, job: &str, td3: &Td3) -> (Self, Box<dyn Fn(&Self) -> Ledger>) {
-        let service = td3_replay_service(td3, Limits::default()).expect("replay");
+        let service = td3_replay_service(&td3.config, td3.actor_net.obs_dim, td3.actor_net.low.len(), Limits::default()).expect("replay");
         (LocalReplay::new(service, t.receiver(job).expect("receiver")), Box::new(|r: &Self| r.service().ledger().clone()))
     }
 }
@@ -113,7 +113,7 @@ impl ReplayUnderTest for LocalReplay {
 impl ReplayUnderTest for RemoteReplay {
     const EPISODES: bool = false;
     fn open(t: &TransportConfig, job: &str, td3: &Td3) -> (Self, Box<dyn Fn(&Self) -> Ledger>) {
-        let server = ReplayServer::new(td3_replay_service(td3, Limits::default()).expect("replay"));
+        let server = ReplayServer::new(td3_replay_service(&td3.config, td3.actor_net.obs_dim, td3.actor_net.low.len(), Limits::default()).expect("replay"));
         let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
         server.pump(t.receiver(job).expect("receiver"), stop, |r| panic!("frame refused: {r:?}"));
         let listener = std::net::TcpListener::bind("127.0.0.1:0").expect("port");

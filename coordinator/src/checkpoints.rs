@@ -32,16 +32,26 @@ pub const CHUNK_BYTES: usize = 64 << 10;
 
 /// The store behind the service, and the announcements of new versions. Cloned handles
 /// share both; the learner's side publishes through [`CheckpointHub::publish`].
+/// Adds what the job knows to a policy's metadata before it is stored (the curriculum).
+pub type Stamp = Arc<dyn Fn(&mut Policy) + Send + Sync>;
+
 #[derive(Clone)]
 pub struct CheckpointHub {
     store: Arc<Mutex<CheckpointStore>>,
     announce: watch::Sender<Option<CheckpointInfo>>,
+    stamp: Option<Stamp>,
 }
 
 impl CheckpointHub {
     pub fn new(store: CheckpointStore) -> Self {
         let latest = store.latest().cloned();
-        Self { store: Arc::new(Mutex::new(store)), announce: watch::channel(latest).0 }
+        Self { store: Arc::new(Mutex::new(store)), announce: watch::channel(latest).0, stamp: None }
+    }
+
+    /// Stamp every uploaded policy before storing it.
+    pub fn with_stamp(mut self, stamp: Stamp) -> Self {
+        self.stamp = Some(stamp);
+        self
     }
 
     /// Store `policy` and announce it to every watcher.
@@ -107,7 +117,10 @@ async fn receive_upload(mut stream: tonic::Streaming<CheckpointChunk>) -> Result
 impl Checkpoints for CheckpointService {
     async fn publish(&self, request: Request<tonic::Streaming<CheckpointChunk>>) -> Result<Response<CheckpointInfo>, Status> {
         let bytes = receive_upload(request.into_inner()).await?;
-        let policy = Policy::from_bundle(&bytes).map_err(|e| Status::invalid_argument(format!("the uploaded checkpoint does not load: {e}")))?;
+        let mut policy = Policy::from_bundle(&bytes).map_err(|e| Status::invalid_argument(format!("the uploaded checkpoint does not load: {e}")))?;
+        if let Some(stamp) = &self.hub.stamp {
+            stamp(&mut policy);
+        }
         let hub = self.hub.clone();
         let info = tokio::task::spawn_blocking(move || hub.publish(&policy))
             .await

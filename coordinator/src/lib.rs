@@ -4,7 +4,23 @@
 //!   last K and the best by evaluation, atomic writes, hash-checked reads).
 //! - [`checkpoints`]: the gRPC checkpoint service over a store (latest, fetch in chunks
 //!   with a content hash, watch for new versions) and `CheckpointClient`, which actors use
-//!   to pull and verify policies.
+//!   to pull and verify policies; learners publish through it.
+//! - [`config`]: the run configuration (`run.toml`), validated before anything starts.
+//! - [`curriculum`]: curricula as data (phases, advance conditions, annealing) and their
+//!   state; presets of papers 004 and 000.
+//! - [`job`]: a job's live state and the gRPC coordinator service (registration,
+//!   heartbeats, learner reports, status with the transition accounting).
+//! - [`metrics`]: the job's scalars as CSV and TensorBoard event files.
+//! - [`supervisor`]: child processes in their own process groups, bound to the
+//!   coordinator's life, restarted with backoff.
+//!
+//! The binaries: `coordinator` (up, status, and the learner and replay processes) and
+//! `actor`.
 
 pub mod checkpoints;
+pub mod config;
+pub mod curriculum;
+pub mod job;
+pub mod metrics;
 pub mod store;
+pub mod supervisor;

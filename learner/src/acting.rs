@@ -17,7 +17,9 @@
 //! actions in the normalised box, `next_obs` the real last observation where an episode
 //! ended, `terminated` only for terminal states (time-limit cuts bootstrap).
 
-use glidepath_actor::env::{Env, VecEnv};
+use std::collections::BTreeMap;
+
+use glidepath_actor::env::{EnvError, Tunable, VecEnv};
 use glidepath_proto::v1::{EpisodeSummary, TransitionBatch};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -35,7 +37,7 @@ pub struct ActorOutput {
     pub episodes: Vec<EpisodeSummary>,
 }
 
-pub struct OffPolicyActor<E: Env> {
+pub struct OffPolicyActor<E: Tunable> {
     env: VecEnv<E>,
     obs: Vec<f32>,
     policy: Policy,
@@ -49,11 +51,13 @@ pub struct OffPolicyActor<E: Env> {
     open: Vec<u32>,
     steps_per_version: Option<u64>,
     steps_with_version: u64,
+    /// The curriculum phase whose settings the environments run, stamped on episodes.
+    phase: u32,
     /// Environment steps taken (summed over environments).
     pub steps: u64,
 }
 
-impl<E: Env> OffPolicyActor<E> {
+impl<E: Tunable> OffPolicyActor<E> {
     /// `batch_len` transitions per batch (rounded up to whole steps of all environments).
     pub fn new(mut env: VecEnv<E>, policy: Policy, config: &Td3Config, seed: u64, batch_len: usize) -> Result<Self, TrainError> {
         let space_check = env.envs().first().map(|e| policy.check_spaces(e.observation_space(), e.action_space()));
@@ -75,6 +79,7 @@ impl<E: Env> OffPolicyActor<E> {
             open: vec![0; n],
             steps_per_version: None,
             steps_with_version: 0,
+            phase: 0,
             steps: 0,
             env,
         })
@@ -106,6 +111,25 @@ impl<E: Env> OffPolicyActor<E> {
         self.policy = policy;
         self.steps_with_version = 0;
         Ok(cut)
+    }
+
+    /// Run curriculum `phase` with `settings` from each environment's next episode on
+    /// (episodes already running finish under the old ones, as the paper's phases do).
+    pub fn apply_curriculum(&mut self, phase: u32, settings: &BTreeMap<String, f64>) -> Result<(), EnvError> {
+        for e in self.env.envs_mut() {
+            e.apply_settings(settings)?;
+        }
+        self.phase = phase;
+        Ok(())
+    }
+
+    pub fn curriculum_phase(&self) -> u32 {
+        self.phase
+    }
+
+    /// Transitions of episodes still running (lost if the actor stops now).
+    pub fn open_transitions(&self) -> u64 {
+        self.lengths.iter().map(|&l| u64::from(l)).sum()
     }
 
     /// The partial batch in progress, if any (before the actor stops).
@@ -160,11 +184,14 @@ impl<E: Env> OffPolicyActor<E> {
             self.lengths[e] += 1;
             self.open[e] = if done { 0 } else { self.open[e] + 1 };
             if done {
+                let (outcome, success) = E::outcome(&step.infos[e]).unwrap_or(("", false));
                 out.episodes.push(EpisodeSummary {
                     policy_version: version,
                     episode_return: std::mem::take(&mut self.returns[e]),
                     length: std::mem::take(&mut self.lengths[e]),
-                    ..EpisodeSummary::default()
+                    outcome: outcome.to_owned(),
+                    success,
+                    curriculum_phase: self.phase,
                 });
                 self.explorer.episode_ended(e);
             }

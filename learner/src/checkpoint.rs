@@ -77,6 +77,19 @@ pub struct CheckpointMeta {
     pub policy_version: u64,
     /// Lower-case hex SHA-256 of `weights.safetensors`.
     pub weights_sha256: String,
+    /// The job's curriculum when the checkpoint was stored (set by the coordinator).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub curriculum: Option<CurriculumMark>,
+}
+
+/// Where a job's curriculum stood: the current phase, and the environment step at which
+/// each phase so far began.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CurriculumMark {
+    pub phase: u32,
+    pub phase_name: String,
+    pub phase_started_at_step: Vec<u64>,
 }
 
 /// The inference network, on the inference device.
@@ -133,6 +146,7 @@ impl Policy {
             training_step,
             policy_version,
             weights_sha256: String::new(),
+            curriculum: None,
         }
     }
 

@@ -21,7 +21,7 @@ use rand::Rng;
 
 use crate::checkpoint::Policy;
 use crate::error::{ConfigError, TrainError};
-use crate::td3::Td3;
+use crate::td3::{Td3, Td3Config};
 
 #[derive(Debug, thiserror::Error)]
 pub enum TrainerError {
@@ -60,11 +60,10 @@ pub struct Td3Trainer<R: ReplayAccess> {
 }
 
 /// The replay service a TD3 job needs (the same for the in-process and the replay-process
-/// set-up): off-policy storage sized and discounted as `td3`'s configuration says.
-pub fn td3_replay_service(td3: &Td3, limits: Limits) -> Result<ReplayService, TrainError> {
-    let c = &td3.config;
+/// set-up): off-policy storage sized and discounted as the configuration says.
+pub fn td3_replay_service(c: &Td3Config, obs_dim: usize, act_dim: usize, limits: Limits) -> Result<ReplayService, TrainError> {
     let storage = Storage::OffPolicy { capacity: c.buffer_size, priority: c.prioritized_replay, gamma: c.gamma };
-    ReplayService::new(&storage, td3.actor_net.obs_dim, td3.actor_net.low.len(), limits).map_err(TrainError::Replay)
+    ReplayService::new(&storage, obs_dim, act_dim, limits).map_err(TrainError::Replay)
 }
 
 impl<R: ReplayAccess> Td3Trainer<R> {

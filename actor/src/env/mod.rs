@@ -1,16 +1,18 @@
 //! The environment interface (in the spirit of Gymnasium), its spaces, the glide guidance
 //! environments of paper 004, Gymnasium's classic-control reference tasks, and the
-//! vectorised runner.
+//! vectorised runner, and what the training service needs of an environment ([`Tunable`]).
 
 pub mod classic;
 pub mod glide;
 pub mod space;
+pub mod tunable;
 pub mod vector;
 pub mod wrappers;
 
 pub use classic::{CartPole, Pendulum};
 pub use glide::{EpisodeMetrics, GlideConfig, GlideEnv, GlideInfo, GlideSettings, GlideVariant, Interval, Outcome, RunwayGeometry};
 pub use space::Space;
+pub use tunable::Tunable;
 pub use vector::{VecEnv, VecStep};
 pub use wrappers::WithoutReward;
 

@@ -1,0 +1,74 @@
+//! What the training service needs of an environment beyond [`Env`]: settings a
+//! coordinator's curriculum changes between episodes, given by name, and how an episode
+//! ended (for success rates).
+
+use std::collections::BTreeMap;
+
+use super::classic::{CartPole, NoInfo, Pendulum};
+use super::glide::{GlideEnv, GlideInfo, Interval, Outcome};
+use super::{Env, EnvError};
+
+pub trait Tunable: Env {
+    /// The setting names [`Tunable::apply_settings`] accepts.
+    const SETTINGS: &'static [&'static str];
+
+    /// Apply `settings` (name → value) from the next episode on; settings not named keep
+    /// their value. An unknown name or an invalid value is refused and changes nothing.
+    fn apply_settings(&mut self, settings: &BTreeMap<String, f64>) -> Result<(), EnvError>;
+
+    /// The outcome's name and whether it is a success, from an episode's last info;
+    /// `None` where the task has no outcome.
+    fn outcome(info: &Self::Info) -> Option<(&'static str, bool)>;
+}
+
+/// Refuse names outside `known`, naming the first one.
+pub fn check_setting_names<'a>(names: impl IntoIterator<Item = &'a String>, known: &[&str]) -> Result<(), EnvError> {
+    match names.into_iter().find(|n| !known.contains(&n.as_str())) {
+        Some(n) => Err(EnvError::InvalidSetting { field: n.clone(), reason: format!("is not a setting of this environment (known: {})", known.join(", ")) }),
+        None => Ok(()),
+    }
+}
+
+impl Tunable for GlideEnv {
+    const SETTINGS: &'static [&'static str] = &["spawn_radius_km", "wind_speed_min_fpm", "wind_speed_max_fpm", "initial_altitude_min_ft", "initial_altitude_max_ft", "turbulence_w20_kt"];
+
+    fn apply_settings(&mut self, settings: &BTreeMap<String, f64>) -> Result<(), EnvError> {
+        check_setting_names(settings.keys(), Self::SETTINGS)?;
+        let mut s = self.settings().clone();
+        for (name, &v) in settings {
+            match name.as_str() {
+                "spawn_radius_km" => s.spawn_radius_km = v,
+                "wind_speed_min_fpm" => s.wind_speed_fpm = Interval::new(v, s.wind_speed_fpm.max),
+                "wind_speed_max_fpm" => s.wind_speed_fpm = Interval::new(s.wind_speed_fpm.min, v),
+                "initial_altitude_min_ft" => s.initial_altitude_ft = Interval::new(v, s.initial_altitude_ft.max),
+                "initial_altitude_max_ft" => s.initial_altitude_ft = Interval::new(s.initial_altitude_ft.min, v),
+                _ => s.turbulence_w20_kt = v,
+            }
+        }
+        self.set_settings(s)
+    }
+
+    fn outcome(info: &GlideInfo) -> Option<(&'static str, bool)> {
+        info.metrics.map(|m| match m.outcome {
+            Outcome::AtTarget => ("at_target", m.at_target),
+            Outcome::GroundContact => ("ground_contact", false),
+            Outcome::TimeLimit => ("time_limit", false),
+        })
+    }
+}
+
+/// The classic reference tasks have no curriculum settings and no outcome.
+macro_rules! untunable {
+    ($($env:ty),*) => {$(
+        impl Tunable for $env {
+            const SETTINGS: &'static [&'static str] = &[];
+            fn apply_settings(&mut self, settings: &BTreeMap<String, f64>) -> Result<(), EnvError> {
+                check_setting_names(settings.keys(), Self::SETTINGS)
+            }
+            fn outcome(_: &NoInfo) -> Option<(&'static str, bool)> {
+                None
+            }
+        }
+    )*};
+}
+untunable!(CartPole, Pendulum);

@@ -1,0 +1,93 @@
+//! `coordinator`: runs Glidepath jobs.
+//!
+//! - `coordinator up [--config run.toml]`: start a whole job on this workstation.
+//! - `coordinator status`: where a job stands (live over gRPC, or from its run directory).
+//! - `coordinator learner` / `coordinator replay`: the processes `up` starts.
+
+mod roles;
+mod up;
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use clap::{Parser, Subcommand};
+use glidepath_coordinator::job::render_status;
+use glidepath_proto::v1::coordinator_client::CoordinatorClient;
+use glidepath_proto::v1::{JobStatus, StatusRequest};
+use prost::Message;
+
+#[derive(Parser)]
+#[command(about = "Glidepath coordinator: start, watch and serve training jobs")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Start a job: replay, learner and actors as supervised processes. Without
+    /// --config: TD3 on the glide `Default` environment with paper 004's curriculum.
+    Up {
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Where the job keeps its state (default runs/<job name>).
+        #[arg(long)]
+        run_dir: Option<PathBuf>,
+        /// Continue the job in this run directory.
+        #[arg(long, value_name = "RUN_DIR")]
+        resume: Option<PathBuf>,
+        /// Compute threads of the learner.
+        #[arg(long, default_value_t = 1)]
+        learner_threads: usize,
+    },
+    /// Where a job stands: asks the running coordinator, or reads the run directory's
+    /// last status when it is not running.
+    Status {
+        #[arg(long, default_value = "http://127.0.0.1:50051")]
+        coordinator: String,
+        #[arg(long)]
+        run_dir: Option<PathBuf>,
+    },
+    /// The learner process (started by `up`).
+    Learner {
+        #[arg(long)]
+        run_dir: PathBuf,
+        #[arg(long)]
+        coordinator: String,
+        #[arg(long, default_value_t = 1)]
+        threads: usize,
+    },
+    /// The replay process (started by `up`).
+    Replay {
+        #[arg(long)]
+        run_dir: PathBuf,
+    },
+}
+
+fn main() -> Result<()> {
+    match Cli::parse().command {
+        Command::Up { config, run_dir, resume, learner_threads } => up::up(up::UpArgs { config, run_dir, resume, learner_threads }),
+        Command::Status { coordinator, run_dir } => status(&coordinator, run_dir),
+        Command::Learner { run_dir, coordinator, threads } => roles::learner(&run_dir, &coordinator, threads),
+        Command::Replay { run_dir } => roles::replay(&run_dir),
+    }
+}
+
+fn status(coordinator: &str, run_dir: Option<PathBuf>) -> Result<()> {
+    let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+    let live = runtime.block_on(async {
+        let mut client = CoordinatorClient::connect(coordinator.to_owned()).await.ok()?;
+        client.status(StatusRequest {}).await.ok().map(tonic::Response::into_inner)
+    });
+    let status = match (live, run_dir) {
+        (Some(s), _) => s,
+        (None, Some(dir)) => {
+            let path = dir.join("status.pb");
+            let bytes = std::fs::read(&path).with_context(|| format!("no coordinator answers at {coordinator}, and {} cannot be read", path.display()))?;
+            JobStatus::decode(bytes.as_slice()).with_context(|| format!("{} is not a job status", path.display()))?
+        }
+        (None, None) => anyhow::bail!("no coordinator answers at {coordinator} (give --run-dir to read a stopped job's last status)"),
+    };
+    println!("{}", render_status(&status));
+    Ok(())
+}

@@ -1,0 +1,287 @@
+//! `coordinator up`: start a whole job on this workstation — the replay process, the
+//! learner and N actors as supervised children — serve gRPC (checkpoints and the
+//! coordinator service), step the curriculum, show progress, write metrics, and stop
+//! everything it started when the job ends or on Ctrl-C.
+
+use std::fs::File;
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+use glidepath_coordinator::checkpoints::CheckpointHub;
+use glidepath_coordinator::config::RunConfig;
+use glidepath_coordinator::job::{CoordinatorService, JobProgress, JobState, render_status};
+use glidepath_coordinator::metrics::MetricsWriter;
+use glidepath_coordinator::store::CheckpointStore;
+use glidepath_coordinator::supervisor::Supervised;
+use glidepath_proto::v1::replay_client::ReplayClient;
+use glidepath_proto::v1::{JobStatus, ReplayStateRequest};
+use indicatif::{ProgressBar, ProgressStyle};
+use prost::Message;
+
+pub struct UpArgs {
+    pub config: Option<PathBuf>,
+    pub run_dir: Option<PathBuf>,
+    pub resume: Option<PathBuf>,
+    pub learner_threads: usize,
+}
+
+const METRICS: [&str; 8] = ["steps_per_second", "policy_version", "curriculum_phase", "at_target_rate", "mean_return", "learner_updates_per_second", "transitions_dropped", "episodes"];
+
+/// How long children get to stop on their own before they are killed.
+const STOP_GRACE: Duration = Duration::from_secs(20);
+
+fn hostname() -> String {
+    std::fs::read_to_string("/proc/sys/kernel/hostname").map(|h| h.trim().to_owned()).unwrap_or_else(|_| "localhost".into())
+}
+
+/// The run directory, its lock held for as long as the job runs.
+struct RunDir {
+    path: PathBuf,
+    _lock: File,
+}
+
+impl RunDir {
+    fn claim(path: &Path) -> Result<Self> {
+        std::fs::create_dir_all(path).with_context(|| format!("creating the run directory {}", path.display()))?;
+        let lock_path = path.join("lock");
+        let lock = File::options().create(true).truncate(false).write(true).open(&lock_path).with_context(|| format!("opening {}", lock_path.display()))?;
+        match lock.try_lock() {
+            Ok(()) => Ok(Self { path: path.to_path_buf(), _lock: lock }),
+            Err(std::fs::TryLockError::WouldBlock) => bail!("the run directory {} is in use by another `coordinator up`", path.display()),
+            Err(std::fs::TryLockError::Error(e)) => Err(e).with_context(|| format!("locking {}", lock_path.display())),
+        }
+    }
+}
+
+pub fn up(args: UpArgs) -> Result<()> {
+    let (config, run_dir, progress) = match &args.resume {
+        Some(dir) => {
+            if args.config.is_some() {
+                bail!("--resume continues the job in {} with its own run.toml; leave out --config", dir.display());
+            }
+            let run = RunDir::claim(dir)?;
+            let config = RunConfig::load(&dir.join("run.toml"))?;
+            let progress: JobProgress = serde_json::from_slice(&std::fs::read(dir.join("job.json")).with_context(|| format!("{} holds no job to resume (job.json)", dir.display()))?)
+                .with_context(|| format!("reading {}", dir.join("job.json").display()))?;
+            (config, run, progress)
+        }
+        None => {
+            let config = match &args.config {
+                Some(path) => RunConfig::load(path)?,
+                None => RunConfig::glide_default()?,
+            };
+            let dir = args.run_dir.clone().unwrap_or_else(|| PathBuf::from("runs").join(&config.job.name));
+            let run = RunDir::claim(&dir)?;
+            if dir.join("job.json").exists() {
+                bail!("{} already holds job `{}`: continue it with `coordinator up --resume {}`, or choose another --run-dir", dir.display(), config.job.name, dir.display());
+            }
+            std::fs::write(dir.join("run.toml"), config.to_toml()?).context("writing run.toml")?;
+            (config, run, JobProgress::default())
+        }
+    };
+    let dir = run_dir.path.clone();
+    save_progress(&dir, &progress)?;
+    let curriculum = config.curriculum()?;
+    let state = JobState::new(&config.job.name, config.to_toml()?, curriculum.clone(), progress, config.job.success_window);
+    let service = CoordinatorService::new(state);
+    let store = CheckpointStore::open(&dir.join("checkpoints"), config.checkpoints.keep_last)?;
+    let mut hub = CheckpointHub::new(store);
+    if let Some(c) = curriculum.clone() {
+        let s = service.clone();
+        hub = hub.with_stamp(Arc::new(move |p| p.meta.curriculum = Some(s.lock().curriculum_state().mark(&c))));
+    }
+
+    let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?;
+    let addr: std::net::SocketAddr = config.grpc.coordinator.parse()?;
+    let listener = runtime.block_on(tokio::net::TcpListener::bind(addr)).with_context(|| format!("binding the coordinator's gRPC address {addr}"))?;
+    let (stop_grpc, grpc_stopped) = tokio::sync::oneshot::channel::<()>();
+    let grpc = {
+        let (hub, service) = (hub.clone(), service.clone());
+        runtime.spawn(async move {
+            tonic::transport::Server::builder()
+                .add_service(hub.service())
+                .add_service(service.grpc())
+                .serve_with_incoming_shutdown(tokio_stream::wrappers::TcpListenerStream::new(listener), async {
+                    let _ = grpc_stopped.await;
+                })
+                .await
+        })
+    };
+    let interrupts = Arc::new(AtomicU32::new(0));
+    {
+        let interrupts = interrupts.clone();
+        runtime.spawn(async move {
+            while tokio::signal::ctrl_c().await.is_ok() {
+                interrupts.fetch_add(1, Ordering::Relaxed);
+            }
+        });
+    }
+
+    let logs = dir.join("logs");
+    std::fs::create_dir_all(&logs)?;
+    let me = std::env::current_exe().context("locating the coordinator executable")?;
+    let actor_exe = me.with_file_name("actor");
+    if !actor_exe.exists() {
+        bail!("the actor executable is not next to the coordinator ({})", actor_exe.display());
+    }
+    let url = format!("http://{addr}");
+    let run = dir.display().to_string();
+    let mut replay = Supervised::new("replay", &me, vec!["replay".into(), "--run-dir".into(), run.clone()], &logs);
+    let mut learner = Supervised::new("learner", &me, vec!["learner".into(), "--run-dir".into(), run.clone(), "--coordinator".into(), url.clone(), "--threads".into(), args.learner_threads.to_string()], &logs);
+    let n_actors = config.actors.processes();
+    let mut actors: Vec<Supervised> = (0..n_actors).map(|i| Supervised::new(&format!("actor-{i}"), &actor_exe, vec!["--coordinator".into(), url.clone()], &logs)).collect();
+    replay.start()?;
+    learner.start()?;
+    for a in &mut actors {
+        a.start()?;
+    }
+    println!("job {} in {}: replay, learner and {n_actors} actors started; gRPC on {addr}; logs in {}", config.job.name, dir.display(), logs.display());
+
+    let result = supervise(&config, &dir, &service, &interrupts, &mut replay, &mut learner, &mut actors);
+    // Stop in order: actors (they flush), the learner, then — once the replay has
+    // everything the actors sent — the replay.
+    service.lock().finish("stopped");
+    for a in &mut actors {
+        if !a.wait_for_exit(STOP_GRACE)? {
+            a.stop(Duration::from_secs(2))?;
+        }
+    }
+    if !learner.wait_for_exit(STOP_GRACE)? {
+        learner.stop(Duration::from_secs(2))?;
+    }
+    drain_replay(&runtime, &config, &service);
+    replay.stop(Duration::from_secs(5))?;
+    let _ = stop_grpc.send(());
+    let _ = runtime.block_on(async { tokio::time::timeout(Duration::from_secs(3), grpc).await });
+    let final_status = service.lock().snapshot();
+    write_status(&dir, &final_status)?;
+    save_progress(&dir, &service.lock().progress())?;
+    println!("{}", render_status(&final_status));
+    result
+}
+
+fn save_progress(dir: &Path, progress: &JobProgress) -> Result<()> {
+    let tmp = dir.join(".job.json.tmp");
+    std::fs::write(&tmp, serde_json::to_vec_pretty(progress)?)?;
+    std::fs::rename(&tmp, dir.join("job.json"))?;
+    Ok(())
+}
+
+/// `status.pb` (the JobStatus message, for `coordinator status` after the job) and
+/// `status.txt` (the same, rendered).
+pub fn write_status(dir: &Path, status: &JobStatus) -> Result<()> {
+    std::fs::write(dir.join(".status.pb.tmp"), status.encode_to_vec())?;
+    std::fs::rename(dir.join(".status.pb.tmp"), dir.join("status.pb"))?;
+    std::fs::write(dir.join("status.txt"), render_status(status) + "\n")?;
+    Ok(())
+}
+
+fn poll_replay(runtime: &tokio::runtime::Runtime, config: &RunConfig, service: &CoordinatorService) {
+    let url = format!("http://{}", config.grpc.replay);
+    let state = runtime.block_on(async move {
+        let mut client = tokio::time::timeout(Duration::from_secs(1), ReplayClient::connect(url)).await.ok()?.ok()?;
+        tokio::time::timeout(Duration::from_secs(1), client.state(ReplayStateRequest {})).await.ok()?.ok()
+    });
+    if let Some(s) = state {
+        service.lock().set_replay_state(s.into_inner());
+    }
+}
+
+/// Wait (up to 10 s) until the replay has received what the actors sent.
+fn drain_replay(runtime: &tokio::runtime::Runtime, config: &RunConfig, service: &CoordinatorService) {
+    let deadline = Instant::now() + Duration::from_secs(10);
+    loop {
+        poll_replay(runtime, config, service);
+        let s = service.lock();
+        let received = s.snapshot().accounting.map_or(0, |a| a.consumed + a.buffered + a.dropped_stale + a.dropped_overflow + a.dropped_malformed);
+        if received >= s.transitions_sent() || Instant::now() > deadline {
+            return;
+        }
+        drop(s);
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+fn supervise(config: &RunConfig, dir: &Path, service: &CoordinatorService, interrupts: &AtomicU32, replay: &mut Supervised, learner: &mut Supervised, actors: &mut [Supervised]) -> Result<()> {
+    let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+    let mut metrics = MetricsWriter::create(dir, &METRICS)?;
+    let bar = ProgressBar::new(config.job.total_steps);
+    bar.set_style(ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {human_pos}/{human_len} steps  {msg}").map_err(|e| anyhow::anyhow!("{e}"))?.progress_chars("=> "));
+    let plain = !std::io::stderr().is_terminal();
+    let host = hostname();
+    let (mut last_metrics, mut last_line) = (Instant::now(), Instant::now());
+    let mut pending_failure: Option<anyhow::Error> = None;
+    loop {
+        std::thread::sleep(Duration::from_millis(250));
+        let now = Instant::now();
+        if interrupts.load(Ordering::Relaxed) > 0 {
+            service.lock().finish("interrupted (Ctrl-C)");
+        }
+        for (name, child) in [("replay", &mut *replay), ("learner", &mut *learner)] {
+            if let Some(status) = child.poll()? {
+                if service.lock().finished().is_none() {
+                    service.lock().finish(&format!("the {name} exited ({status})"));
+                    pending_failure = Some(anyhow::anyhow!("the {name} process exited unexpectedly ({status}); see {}", dir.join("logs").join(format!("{name}.log")).display()));
+                }
+            }
+        }
+        for a in actors.iter_mut() {
+            let pid = a.pid();
+            if let Some(status) = a.poll()? {
+                if let Some(pid) = pid {
+                    service.lock().actor_exited(&format!("{host}/{pid}/0"));
+                }
+                if service.lock().finished().is_none() {
+                    let delay = a.schedule_restart();
+                    eprintln!("{} exited ({status}); restarting in {delay:?}", a.name);
+                }
+            }
+            if service.lock().finished().is_none() {
+                a.restart_if_due(now)?;
+            }
+        }
+        poll_replay(&runtime, config, service);
+        let status = {
+            let mut s = service.lock();
+            s.reap(now);
+            s.tick(now);
+            if s.env_steps() >= config.job.total_steps {
+                s.finish("step budget reached");
+            }
+            if let (Some(target), Some(rate)) = (config.job.success_target, s.final_phase_success_rate()) {
+                if rate >= target {
+                    s.finish(&format!("success target reached ({:.1} % over {} episodes)", 100.0 * rate, config.job.success_window));
+                }
+            }
+            s.snapshot()
+        };
+        let a = status.accounting.unwrap_or_default();
+        let dropped = a.dropped_stale + a.dropped_overflow + a.dropped_actor_died + a.dropped_malformed;
+        let phase = status.curriculum.as_ref().map_or(0, |c| c.phase);
+        let msg = format!(
+            "{:.0} steps/s  v{}  phase {phase}  at-target {:.1} %  return {:.1}  {:.1} updates/s  dropped {dropped}",
+            status.steps_per_second, status.policy_version, 100.0 * status.success_rate, status.mean_return, status.updates_per_second
+        );
+        bar.set_position(status.env_steps.min(config.job.total_steps));
+        bar.set_message(msg.clone());
+        if plain && last_line.elapsed() >= Duration::from_secs(10) {
+            last_line = now;
+            println!("{} steps  {msg}", status.env_steps);
+        }
+        if last_metrics.elapsed() >= Duration::from_secs(5) || status.finished {
+            last_metrics = now;
+            let values = [status.steps_per_second, status.policy_version as f64, f64::from(phase), status.success_rate, status.mean_return, status.updates_per_second, dropped as f64, status.episodes as f64];
+            metrics.write(status.env_steps, &values)?;
+            write_status(dir, &status)?;
+            save_progress(dir, &service.lock().progress())?;
+        }
+        if status.finished {
+            bar.finish_with_message(format!("{msg}  — {}", status.finish_reason));
+            return pending_failure.map_or(Ok(()), Err);
+        }
+    }
+}

@@ -1,0 +1,354 @@
+//! The run configuration (`run.toml`): everything a job's processes need, validated
+//! before anything starts. Unknown keys are refused by name (serde's
+//! `deny_unknown_fields` on every table); [`RunConfig::glide_default`] is the embedded
+//! job `coordinator up` runs without a file. deploy/run-config.md documents every key.
+
+use std::path::Path;
+
+use glidepath_actor::env::{GlideConfig, GlideEnv, Pendulum, Tunable};
+use glidepath_learner::td3::Td3Config;
+use glidepath_proto::transport::TransportConfig;
+use glidepath_proto::transport::iceoryx2::Iceoryx2Config;
+use serde::{Deserialize, Serialize};
+
+use crate::curriculum::{Curriculum, CurriculumError};
+
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("cannot read the run configuration {path}")]
+    Read { path: String, source: std::io::Error },
+    #[error("run configuration {path}: {message}")]
+    Parse { path: String, message: String },
+    #[error("run configuration: `{key}` {reason}")]
+    Invalid { key: String, reason: String },
+    #[error("run configuration: {0}")]
+    Curriculum(#[from] CurriculumError),
+}
+
+fn invalid(key: &str, reason: impl Into<String>) -> ConfigError {
+    ConfigError::Invalid { key: key.to_owned(), reason: reason.into() }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunConfig {
+    pub job: JobConfig,
+    #[serde(default)]
+    pub grpc: GrpcConfig,
+    #[serde(default = "default_transport")]
+    pub transport: TransportConfig,
+    #[serde(default)]
+    pub actors: ActorsConfig,
+    pub env: EnvSpec,
+    pub algorithm: AlgorithmSpec,
+    /// A preset name or phases; none runs the environment's settings unchanged.
+    #[serde(default)]
+    pub curriculum: Option<CurriculumSpec>,
+    #[serde(default)]
+    pub checkpoints: CheckpointsConfig,
+}
+
+/// Same-host jobs default to shared memory.
+fn default_transport() -> TransportConfig {
+    TransportConfig::Iceoryx2(Iceoryx2Config::default())
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JobConfig {
+    /// Names the job on the transport; processes of other jobs never see its frames.
+    pub name: String,
+    #[serde(default)]
+    pub seed: u64,
+    /// Environment steps (all actors together) after which the job ends.
+    pub total_steps: u64,
+    /// End early when the success rate over the last `success_window` episodes of the
+    /// curriculum's last phase reaches this.
+    #[serde(default)]
+    pub success_target: Option<f64>,
+    #[serde(default = "default_success_window")]
+    pub success_window: usize,
+}
+
+fn default_success_window() -> usize {
+    100
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GrpcConfig {
+    /// Where the coordinator serves Checkpoints and Coordinator (127.0.0.1: this host
+    /// only; bind a routable address to let actors on other hosts join).
+    pub coordinator: String,
+    /// Where the replay process serves the learner.
+    pub replay: String,
+}
+
+impl Default for GrpcConfig {
+    fn default() -> Self {
+        Self { coordinator: "127.0.0.1:50051".into(), replay: "127.0.0.1:50052".into() }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ActorsConfig {
+    /// Actor processes `coordinator up` starts; 0 is one per core.
+    pub count: usize,
+    /// Environments each actor steps as one vector.
+    pub envs_per_actor: usize,
+    /// Transitions per frame sent to the replay service.
+    pub batch_len: usize,
+}
+
+impl Default for ActorsConfig {
+    fn default() -> Self {
+        Self { count: 0, envs_per_actor: 4, batch_len: 256 }
+    }
+}
+
+impl ActorsConfig {
+    pub fn processes(&self) -> usize {
+        if self.count > 0 { self.count } else { std::thread::available_parallelism().map_or(1, |n| n.get()) }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum EnvSpec {
+    /// Paper 004's engines-off glide environments.
+    Glide {
+        #[serde(default)]
+        glide: GlideConfig,
+    },
+    /// Gymnasium's Pendulum-v1 (a fast reference task for checks of the service).
+    Pendulum,
+}
+
+impl EnvSpec {
+    pub fn name(&self) -> &'static str {
+        match self {
+            EnvSpec::Glide { .. } => "glide",
+            EnvSpec::Pendulum => "pendulum",
+        }
+    }
+
+    pub fn setting_names(&self) -> &'static [&'static str] {
+        match self {
+            EnvSpec::Glide { .. } => GlideEnv::SETTINGS,
+            EnvSpec::Pendulum => Pendulum::SETTINGS,
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum AlgorithmSpec {
+    /// TD3 / DDPG through the replay service.
+    Td3 {
+        /// Hyper-parameters start from this preset: `paper_004` (RLlib's settings in
+        /// paper 004, Appendix 1), `pendulum` (rl-baselines3-zoo) or `sb3` (SB3 defaults).
+        #[serde(default = "default_td3_preset")]
+        preset: String,
+        /// Hyper-parameters changed from the preset, by `Td3Config` field name.
+        #[serde(default)]
+        set: toml::Table,
+        /// Publish a new policy every this many gradient steps.
+        #[serde(default = "default_publish_every")]
+        publish_every: u64,
+        /// Each actor takes at most this many steps per policy version after its warm-up,
+        /// so actors cannot outrun the learner's replay ratio; 0 runs actors free. Left
+        /// out, it is what keeps the configured replay ratio with this many actors
+        /// ([`RunConfig::steps_per_version`]).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        steps_per_version: Option<u64>,
+    },
+}
+
+fn default_td3_preset() -> String {
+    "paper_004".into()
+}
+
+fn default_publish_every() -> u64 {
+    100
+}
+
+impl AlgorithmSpec {
+    /// The TD3 hyper-parameters: preset, then `set` on top (unknown names refused).
+    pub fn td3(&self) -> Result<Td3Config, ConfigError> {
+        let AlgorithmSpec::Td3 { preset, set, .. } = self;
+        let base = match preset.as_str() {
+            "paper_004" => Td3Config::paper_004(),
+            "pendulum" => Td3Config::pendulum(),
+            "sb3" => Td3Config::default(),
+            other => return Err(invalid("algorithm.preset", format!("is `{other}`; known: paper_004, pendulum, sb3"))),
+        };
+        let mut table = toml::Table::try_from(&base).map_err(|e| invalid("algorithm", e.to_string()))?;
+        for (k, v) in set {
+            if !table.contains_key(k) {
+                return Err(invalid(&format!("algorithm.set.{k}"), "is not a TD3 hyper-parameter"));
+            }
+            table.insert(k.clone(), v.clone());
+        }
+        let config: Td3Config = table.try_into().map_err(|e: toml::de::Error| invalid("algorithm.set", e.message().to_owned()))?;
+        config.validate().map_err(|e| invalid(&format!("algorithm.set.{}", e.key), e.reason))?;
+        Ok(config)
+    }
+}
+
+/// `preset = "paper_004"`, or `phases = [...]` (and optionally `window`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CurriculumSpec {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub preset: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub phases: Option<Vec<crate::curriculum::Phase>>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub window: Option<usize>,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CheckpointsConfig {
+    /// Newest versions kept on disk (the best by evaluation is kept as well).
+    pub keep_last: usize,
+}
+
+impl Default for CheckpointsConfig {
+    fn default() -> Self {
+        Self { keep_last: 5 }
+    }
+}
+
+/// The job `coordinator up` runs without a configuration file.
+pub const GLIDE_DEFAULT: &str = include_str!("../default-run.toml");
+
+impl RunConfig {
+    pub fn glide_default() -> Result<Self, ConfigError> {
+        Self::parse(GLIDE_DEFAULT, "<embedded default>")
+    }
+
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read { path: path.display().to_string(), source })?;
+        Self::parse(&text, &path.display().to_string())
+    }
+
+    /// Parse and validate; `origin` names the text in errors.
+    pub fn parse(text: &str, origin: &str) -> Result<Self, ConfigError> {
+        let config: Self = toml::from_str(text).map_err(|e| ConfigError::Parse { path: origin.to_owned(), message: e.to_string() })?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    pub fn to_toml(&self) -> Result<String, ConfigError> {
+        toml::to_string(self).map_err(|e| invalid("(whole file)", e.to_string()))
+    }
+
+    /// The curriculum, presets resolved; `None` when the job has none.
+    pub fn curriculum(&self) -> Result<Option<Curriculum>, ConfigError> {
+        let Some(spec) = &self.curriculum else { return Ok(None) };
+        let mut c = match (&spec.preset, &spec.phases) {
+            (Some(p), None) => Curriculum::preset(p)?,
+            (None, Some(phases)) => Curriculum { phases: phases.clone(), window: 100 },
+            _ => return Err(invalid("curriculum", "needs exactly one of `preset` and `phases`")),
+        };
+        if let Some(w) = spec.window {
+            c.window = w;
+        }
+        Ok(Some(c))
+    }
+
+    /// Steps each actor may take per policy version (`None`: unpaced): the configured
+    /// value, or `publish_every` gradient steps' worth of transitions at the configured
+    /// replay ratio shared among the actors.
+    pub fn steps_per_version(&self) -> Result<Option<u64>, ConfigError> {
+        let AlgorithmSpec::Td3 { publish_every, steps_per_version, .. } = &self.algorithm;
+        Ok(match steps_per_version {
+            Some(0) => None,
+            Some(n) => Some(*n),
+            None => {
+                let td3 = self.algorithm.td3()?;
+                let transitions_per_step = (td3.train_freq * td3.n_envs) as f64 / td3.gradient_steps as f64;
+                Some(((*publish_every as f64 * transitions_per_step) / self.actors.processes() as f64).ceil().max(1.0) as u64)
+            }
+        })
+    }
+
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let j = &self.job;
+        if j.name.is_empty() || !j.name.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_') {
+            return Err(invalid("job.name", format!("`{}` must be non-empty letters, digits, '-' or '_' (it names transport keys)", j.name)));
+        }
+        if j.total_steps == 0 {
+            return Err(invalid("job.total_steps", "must be at least 1"));
+        }
+        if let Some(t) = j.success_target {
+            if !(t > 0.0 && t <= 1.0) {
+                return Err(invalid("job.success_target", format!("is a rate in (0, 1], got {t}")));
+            }
+        }
+        if j.success_window == 0 {
+            return Err(invalid("job.success_window", "must be at least 1 episode"));
+        }
+        for (key, addr) in [("grpc.coordinator", &self.grpc.coordinator), ("grpc.replay", &self.grpc.replay)] {
+            addr.parse::<std::net::SocketAddr>().map_err(|e| invalid(key, format!("`{addr}` is not an IP:port address ({e})")))?;
+        }
+        if self.actors.envs_per_actor == 0 {
+            return Err(invalid("actors.envs_per_actor", "must be at least 1"));
+        }
+        if self.actors.batch_len == 0 {
+            return Err(invalid("actors.batch_len", "must be at least 1"));
+        }
+        if let EnvSpec::Glide { glide } = &self.env {
+            glide.validate().map_err(|e| invalid("env.glide", e.to_string()))?;
+        }
+        let td3 = self.algorithm.td3()?;
+        if td3.n_step != 1 {
+            return Err(invalid("algorithm.set.n_step", "must be 1 through the replay service"));
+        }
+        let AlgorithmSpec::Td3 { publish_every, .. } = &self.algorithm;
+        if *publish_every == 0 {
+            return Err(invalid("algorithm.publish_every", "must be at least 1"));
+        }
+        if let Some(c) = self.curriculum()? {
+            c.validate(self.env.setting_names())?;
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn embedded_default_is_td3_on_glide_default_with_the_paper_004_curriculum() {
+        let c = RunConfig::glide_default().expect("default parses");
+        assert!(matches!(&c.env, EnvSpec::Glide { glide } if glide.variant == glidepath_actor::env::GlideVariant::Default));
+        assert_eq!(c.algorithm.td3().expect("td3"), Td3Config::paper_004());
+        assert_eq!(c.curriculum().expect("curriculum"), Some(Curriculum::paper_004(false)));
+        assert!(c.grpc.coordinator.starts_with("127.0.0.1:"));
+        // It survives a round trip (the coordinator hands it to actors as TOML).
+        assert_eq!(RunConfig::parse(&c.to_toml().expect("toml"), "round trip").expect("parses"), c);
+    }
+
+    #[test]
+    fn unknown_and_invalid_keys_are_named() {
+        let base = GLIDE_DEFAULT;
+        let cases = [
+            (base.replace("[job]", "[job]\nbatch = 3"), "batch"),
+            (base.replace("preset = \"paper_004\"\n\n[checkpoints]", "preset = \"paper_004\"\nwindo = 5\n\n[checkpoints]"), "windo"),
+            (base.replace("[actors]", "[actors]\nenvs = 3"), "envs"),
+            (format!("{base}\n[algorithm.set]\nbatch_sise = 64\n"), "algorithm.set.batch_sise"),
+            (format!("{base}\n[algorithm.set]\nbatch_size = 0\n"), "batch_size"),
+            (base.replace("total_steps = ", "total_steps = 0 #"), "job.total_steps"),
+            (base.replace("preset = \"paper_004\"\n\n[checkpoints]", "preset = \"paper_000\"\n\n[checkpoints]"), "phases[0].settings.heading_tolerance_deg"),
+            (base.replace("coordinator = \"127.0.0.1:50051\"", "coordinator = \"localhost\""), "grpc.coordinator"),
+        ];
+        for (text, key) in cases {
+            let err = RunConfig::parse(&text, "test").expect_err(key).to_string();
+            assert!(err.contains(key), "error for {key} does not name it: {err}");
+        }
+    }
+}

@@ -1,0 +1,294 @@
+//! Curricula as data: ordered phases, each with environment settings (name → value, as
+//! the environment's [`Tunable`](glidepath_actor::env::Tunable) names them) and a
+//! condition to advance, optionally annealed linearly from the previous phase's values.
+//! [`CurriculumState`] steps through them from the episodes the actors report; the
+//! coordinator hands the current settings to actors with every heartbeat reply.
+
+use std::collections::{BTreeMap, VecDeque};
+
+use glidepath_proto::v1::{CurriculumSettings, EpisodeSummary};
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum CurriculumError {
+    #[error("curriculum.{field}: {reason}")]
+    Invalid { field: String, reason: String },
+    #[error("unknown curriculum preset `{0}` (known: paper_004, paper_004_wind, paper_000)")]
+    UnknownPreset(String),
+}
+
+/// When a phase is done.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum Advance {
+    /// Mean episode return over the window above this.
+    MeanReturnAbove(f64),
+    /// Share of successful episodes over the window at or above this.
+    SuccessRateAtLeast(f64),
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Phase {
+    pub name: String,
+    pub settings: BTreeMap<String, f64>,
+    /// Leave the phase when this holds; the last phase has none.
+    #[serde(default)]
+    pub advance: Option<Advance>,
+    /// Reach `settings` linearly from the previous phase's values over this many
+    /// environment steps after the phase starts (paper 000 Eq. 9); 0 switches at once.
+    #[serde(default)]
+    pub anneal_steps: u64,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Curriculum {
+    pub phases: Vec<Phase>,
+    /// Episodes (of the current phase) the advance condition averages over. RLlib's
+    /// `episode_reward_mean`, which paper 004's thresholds were read from, smooths over
+    /// the last 100 episodes (`metrics_num_episodes_for_smoothing`).
+    #[serde(default = "default_window")]
+    pub window: usize,
+}
+
+fn default_window() -> usize {
+    100
+}
+
+fn settings(pairs: &[(&str, f64)]) -> BTreeMap<String, f64> {
+    pairs.iter().map(|&(k, v)| (k.to_owned(), v)).collect()
+}
+
+impl Curriculum {
+    pub fn preset(name: &str) -> Result<Self, CurriculumError> {
+        match name {
+            "paper_004" => Ok(Self::paper_004(false)),
+            "paper_004_wind" => Ok(Self::paper_004(true)),
+            "paper_000" => Ok(Self::paper_000()),
+            other => Err(CurriculumError::UnknownPreset(other.to_owned())),
+        }
+    }
+
+    /// Paper 004 §5.5 item 7 and Tables 3–4: five phases entered when the mean reward
+    /// passes −900, −750, −600, −300; the target spawn radius grows 0.5 → 2 km and, in
+    /// the `Wind` environment, the steady wind range 0 → 3000 ft/min.
+    pub fn paper_004(wind: bool) -> Self {
+        const RADIUS_KM: [f64; 5] = [0.5, 1.0, 1.5, 2.0, 2.0];
+        const WIND_FPM: [f64; 5] = [0.0, 600.0, 1200.0, 2100.0, 3000.0];
+        const ENTER_ABOVE: [f64; 4] = [-900.0, -750.0, -600.0, -300.0];
+        let phases = (0..5)
+            .map(|p| {
+                let mut s = vec![("spawn_radius_km", RADIUS_KM[p])];
+                if wind {
+                    s.extend([("wind_speed_min_fpm", 0.0), ("wind_speed_max_fpm", WIND_FPM[p])]);
+                }
+                Phase { name: format!("phase {p}"), settings: settings(&s), advance: ENTER_ABOVE.get(p).map(|&t| Advance::MeanReturnAbove(t)), anneal_steps: 0 }
+            })
+            .collect();
+        Self { phases, window: default_window() }
+    }
+
+    /// Paper 000 §6.2: start within 5 NM with a 20° heading tolerance, extended to 15 NM
+    /// and tightened to 15° then 10°, the share of near starts annealed linearly (Eq. 9).
+    /// The paper gives neither the advance criteria nor r₀, r₁: the success rates (0.7)
+    /// and ratios (1.0 → 0.2) and anneal lengths here are Glidepath's choice.
+    pub fn paper_000() -> Self {
+        let phase = |name: &str, nm: f64, tol: f64, near: f64, anneal_steps: u64, advance: Option<f64>| Phase {
+            name: name.to_owned(),
+            settings: settings(&[("start_distance_max_nm", nm), ("heading_tolerance_deg", tol), ("near_start_ratio", near)]),
+            advance: advance.map(Advance::SuccessRateAtLeast),
+            anneal_steps,
+        };
+        Self {
+            phases: vec![
+                phase("near, 20°", 5.0, 20.0, 1.0, 0, Some(0.7)),
+                phase("full, 20°", 15.0, 20.0, 0.5, 200_000, Some(0.7)),
+                phase("full, 15°", 15.0, 15.0, 0.3, 200_000, Some(0.7)),
+                phase("full, 10°", 15.0, 10.0, 0.2, 200_000, None),
+            ],
+            window: default_window(),
+        }
+    }
+
+    /// Refuse empty curricula, non-finite values, and setting names outside `known`.
+    pub fn validate(&self, known: &[&str]) -> Result<(), CurriculumError> {
+        let bad = |field: String, reason: String| Err(CurriculumError::Invalid { field, reason });
+        if self.phases.is_empty() {
+            return bad("phases".into(), "needs at least one phase".into());
+        }
+        if self.window == 0 {
+            return bad("window".into(), "must be at least 1 episode".into());
+        }
+        for (i, p) in self.phases.iter().enumerate() {
+            for (k, v) in &p.settings {
+                if !known.contains(&k.as_str()) {
+                    return bad(format!("phases[{i}].settings.{k}"), format!("is not a setting of this environment (known: {})", known.join(", ")));
+                }
+                if !v.is_finite() {
+                    return bad(format!("phases[{i}].settings.{k}"), format!("must be finite, got {v}"));
+                }
+            }
+            let threshold = match p.advance {
+                Some(Advance::MeanReturnAbove(t) | Advance::SuccessRateAtLeast(t)) => t,
+                None => 0.0,
+            };
+            if !threshold.is_finite() {
+                return bad(format!("phases[{i}].advance"), format!("threshold must be finite, got {threshold}"));
+            }
+            if p.anneal_steps > 0 && i == 0 {
+                return bad("phases[0].anneal_steps".into(), "the first phase has no previous one to anneal from".into());
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A phase change: `phase` was entered at `env_step`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PhaseChange {
+    pub phase: u32,
+    pub env_step: u64,
+}
+
+/// Where a job is in its curriculum; saved with the job and in checkpoint metadata.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CurriculumState {
+    pub phase: u32,
+    pub history: Vec<PhaseChange>,
+    /// (return, success) of the current phase's latest episodes.
+    #[serde(skip)]
+    window: VecDeque<(f64, bool)>,
+}
+
+impl Default for CurriculumState {
+    fn default() -> Self {
+        Self { phase: 0, history: vec![PhaseChange { phase: 0, env_step: 0 }], window: VecDeque::new() }
+    }
+}
+
+impl CurriculumState {
+    /// The form stored in checkpoint metadata.
+    pub fn mark(&self, curriculum: &Curriculum) -> glidepath_learner::checkpoint::CurriculumMark {
+        glidepath_learner::checkpoint::CurriculumMark {
+            phase: self.phase,
+            phase_name: curriculum.phases.get(self.phase as usize).map(|p| p.name.clone()).unwrap_or_default(),
+            phase_started_at_step: self.history.iter().map(|h| h.env_step).collect(),
+        }
+    }
+
+    /// Take one finished episode; returns the new phase when this episode completed the
+    /// current one. Episodes run under an earlier phase's settings do not count.
+    pub fn observe(&mut self, curriculum: &Curriculum, episode: &EpisodeSummary, env_step: u64) -> Option<u32> {
+        if episode.curriculum_phase != self.phase {
+            return None;
+        }
+        self.window.push_back((episode.episode_return, episode.success));
+        while self.window.len() > curriculum.window {
+            self.window.pop_front();
+        }
+        let phase = curriculum.phases.get(self.phase as usize)?;
+        let full = self.window.len() == curriculum.window;
+        let n = self.window.len() as f64;
+        let done = full
+            && match phase.advance {
+                Some(Advance::MeanReturnAbove(t)) => self.window.iter().map(|w| w.0).sum::<f64>() / n > t,
+                Some(Advance::SuccessRateAtLeast(t)) => self.window.iter().filter(|w| w.1).count() as f64 / n >= t,
+                None => false,
+            };
+        if !done || self.phase as usize + 1 >= curriculum.phases.len() {
+            return None;
+        }
+        self.phase += 1;
+        self.window.clear();
+        self.history.push(PhaseChange { phase: self.phase, env_step });
+        Some(self.phase)
+    }
+
+    /// The settings actors run now: the current phase's, or on the way to them while the
+    /// phase anneals.
+    pub fn settings(&self, curriculum: &Curriculum, env_step: u64) -> CurriculumSettings {
+        let i = (self.phase as usize).min(curriculum.phases.len().saturating_sub(1));
+        let Some(phase) = curriculum.phases.get(i) else { return CurriculumSettings::default() };
+        let mut values = phase.settings.clone();
+        if let (true, Some(prev), Some(entered)) = (phase.anneal_steps > 0 && i > 0, curriculum.phases.get(i.wrapping_sub(1)), self.history.last()) {
+            let t = (env_step.saturating_sub(entered.env_step) as f64 / phase.anneal_steps as f64).min(1.0);
+            for (k, v) in values.iter_mut() {
+                if let Some(&from) = prev.settings.get(k) {
+                    *v = (1.0 - t) * from + t * *v;
+                }
+            }
+        }
+        CurriculumSettings { phase: i as u32, phase_name: phase.name.clone(), settings: values.into_iter().collect() }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn episode(phase: u32, ret: f64, success: bool) -> EpisodeSummary {
+        EpisodeSummary { curriculum_phase: phase, episode_return: ret, success, ..EpisodeSummary::default() }
+    }
+
+    #[test]
+    fn paper_004_advances_at_its_thresholds_and_only_on_full_windows_of_the_phase() {
+        let c = Curriculum::paper_004(true);
+        let mut s = CurriculumState::default();
+        // 99 episodes above −900 are not a full window.
+        for _ in 0..99 {
+            assert_eq!(s.observe(&c, &episode(0, -850.0, false), 10), None);
+        }
+        // Episodes of another phase are ignored.
+        assert_eq!(s.observe(&c, &episode(3, 0.0, false), 10), None);
+        assert_eq!(s.observe(&c, &episode(0, -850.0, false), 11), Some(1));
+        let now = s.settings(&c, 11);
+        assert_eq!(now.settings["spawn_radius_km"], 1.0);
+        assert_eq!(now.settings["wind_speed_max_fpm"], 600.0);
+        // −800 is not above phase 1's −750.
+        for _ in 0..200 {
+            assert_eq!(s.observe(&c, &episode(1, -800.0, false), 20), None);
+        }
+        for _ in 0..100 {
+            s.observe(&c, &episode(1, -700.0, false), 30);
+        }
+        assert_eq!(s.phase, 2);
+        assert_eq!(s.history.iter().map(|h| (h.phase, h.env_step)).collect::<Vec<_>>(), vec![(0, 0), (1, 11), (2, 30)]);
+        // The last phase never advances.
+        for (p, r) in [(2, -500.0), (3, -100.0), (4, 0.0)] {
+            for _ in 0..100 {
+                s.observe(&c, &episode(p, r, true), 40);
+            }
+        }
+        assert_eq!(s.phase, 4);
+        assert_eq!(s.settings(&c, 40).settings["wind_speed_max_fpm"], 3000.0);
+    }
+
+    #[test]
+    fn annealed_phase_moves_linearly_from_the_previous_settings() {
+        let c = Curriculum::paper_000();
+        let mut s = CurriculumState::default();
+        for _ in 0..100 {
+            s.observe(&c, &episode(0, 0.0, true), 1_000);
+        }
+        assert_eq!(s.phase, 1);
+        let at = |step| s.settings(&c, step).settings["near_start_ratio"];
+        assert_eq!(at(1_000), 1.0);
+        assert!((at(101_000) - 0.75).abs() < 1e-12, "{}", at(101_000));
+        assert_eq!(at(10_000_000), 0.5);
+        // Success below 0.7 does not advance.
+        for i in 0..300 {
+            s.observe(&c, &episode(1, 0.0, i % 2 == 0), 2_000);
+        }
+        assert_eq!(s.phase, 1);
+    }
+
+    #[test]
+    fn validation_names_the_unknown_setting() {
+        let c = Curriculum::paper_000();
+        let err = c.validate(&["spawn_radius_km"]).expect_err("glide has no start distance");
+        assert!(err.to_string().contains("phases[0].settings.heading_tolerance_deg"), "{err}");
+        assert!(Curriculum::paper_004(true).validate(&["spawn_radius_km", "wind_speed_min_fpm", "wind_speed_max_fpm"]).is_ok());
+        assert!(matches!(Curriculum::preset("paper_999"), Err(CurriculumError::UnknownPreset(_))));
+    }
+}

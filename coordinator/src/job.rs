@@ -1,0 +1,321 @@
+//! A job's live state on the coordinator and the gRPC `glidepath.v1.Coordinator`
+//! service over it: actors register and beat (reporting steps and finished episodes,
+//! receiving the curriculum's settings and the order to stop), the learner reports its
+//! progress, and `Status` answers `coordinator status`.
+
+use std::collections::{BTreeMap, VecDeque};
+use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
+use std::time::{Duration, Instant};
+
+use glidepath_proto::v1::coordinator_server::{Coordinator, CoordinatorServer};
+use glidepath_proto::v1::{Accounting, Heartbeat, HeartbeatReply, JobStatus, LearnerReply, LearnerReport, RegisterActor, Registration, ReplayState, StatusRequest};
+use serde::{Deserialize, Serialize};
+use tonic::{Request, Response, Status};
+
+use crate::curriculum::{Curriculum, CurriculumState};
+
+/// An actor that has not beaten for this long is counted dead.
+pub const HEARTBEAT_TIMEOUT: Duration = Duration::from_secs(10);
+
+#[derive(Clone, Debug)]
+struct ActorRecord {
+    last_beat: Instant,
+    produced: u64,
+    sent: u64,
+    policy_version: u64,
+    waiting_for_policy: bool,
+    alive: bool,
+}
+
+/// What survives a restart of the coordinator (written to the run directory).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct JobProgress {
+    pub curriculum: CurriculumState,
+    /// Environment steps of actors of earlier runs of this job (before a resume).
+    pub earlier_env_steps: u64,
+    pub episodes: u64,
+    pub next_actor_index: u32,
+}
+
+pub struct JobState {
+    job_id: String,
+    run_config: String,
+    curriculum: Option<Curriculum>,
+    progress: JobProgress,
+    actors: BTreeMap<String, ActorRecord>,
+    /// Return and success of the latest episodes (success window).
+    recent: VecDeque<(f64, bool, u32)>,
+    success_window: usize,
+    learner: LearnerReport,
+    replay: Option<ReplayState>,
+    rates: Rates,
+    finished: Option<String>,
+}
+
+/// Rates over a sliding window: heartbeats and learner reports arrive every 0.5–1 s, so
+/// shorter windows would alternate between bursts and zeros.
+const RATE_WINDOW: Duration = Duration::from_secs(5);
+
+#[derive(Default)]
+struct Rates {
+    samples: VecDeque<(Instant, u64, u64)>,
+    steps_per_second: f64,
+    updates_per_second: f64,
+}
+
+impl JobState {
+    pub fn new(job_id: &str, run_config: String, curriculum: Option<Curriculum>, progress: JobProgress, success_window: usize) -> Self {
+        Self {
+            job_id: job_id.to_owned(),
+            run_config,
+            curriculum,
+            progress,
+            actors: BTreeMap::new(),
+            recent: VecDeque::new(),
+            success_window,
+            learner: LearnerReport::default(),
+            replay: None,
+            rates: Rates::default(),
+            finished: None,
+        }
+    }
+
+    pub fn env_steps(&self) -> u64 {
+        self.progress.earlier_env_steps + self.actors.values().map(|a| a.produced).sum::<u64>()
+    }
+
+    pub fn progress(&self) -> JobProgress {
+        JobProgress { earlier_env_steps: self.env_steps(), ..self.progress.clone() }
+    }
+
+    pub fn curriculum_phase(&self) -> u32 {
+        self.progress.curriculum.phase
+    }
+
+    pub fn curriculum_state(&self) -> &CurriculumState {
+        &self.progress.curriculum
+    }
+
+    fn settings(&self) -> Option<glidepath_proto::v1::CurriculumSettings> {
+        self.curriculum.as_ref().map(|c| self.progress.curriculum.settings(c, self.env_steps()))
+    }
+
+    /// Success rate over the window, counting only episodes of the curriculum's last
+    /// phase (all episodes without a curriculum); `None` until the window is full.
+    pub fn final_phase_success_rate(&self) -> Option<f64> {
+        let last = self.curriculum.as_ref().map_or(0, |c| c.phases.len().saturating_sub(1) as u32);
+        let eligible: Vec<bool> = self.recent.iter().filter(|e| self.curriculum.is_none() || e.2 == last).map(|e| e.1).collect();
+        (eligible.len() >= self.success_window).then(|| eligible.iter().rev().take(self.success_window).filter(|&&s| s).count() as f64 / self.success_window as f64)
+    }
+
+    pub fn finish(&mut self, reason: &str) {
+        self.finished.get_or_insert_with(|| reason.to_owned());
+    }
+
+    pub fn finished(&self) -> Option<&str> {
+        self.finished.as_deref()
+    }
+
+    pub fn set_replay_state(&mut self, state: ReplayState) {
+        self.replay = Some(state);
+    }
+
+    /// Transitions sent by all actors of this run (for draining the replay at the end).
+    pub fn transitions_sent(&self) -> u64 {
+        self.actors.values().map(|a| a.sent).sum()
+    }
+
+    pub fn actors_alive(&self) -> usize {
+        self.actors.values().filter(|a| a.alive).count()
+    }
+
+    /// Mark actors silent for longer than the timeout as dead; returns their ids.
+    pub fn reap(&mut self, now: Instant) -> Vec<String> {
+        let mut dead = Vec::new();
+        for (id, a) in &mut self.actors {
+            if a.alive && now.duration_since(a.last_beat) > HEARTBEAT_TIMEOUT {
+                a.alive = false;
+                dead.push(id.clone());
+            }
+        }
+        dead
+    }
+
+    /// Mark an actor dead at once (its process exited).
+    pub fn actor_exited(&mut self, actor_id: &str) {
+        if let Some(a) = self.actors.get_mut(actor_id) {
+            a.alive = false;
+        }
+    }
+
+    /// Update rates; call a few times a second.
+    pub fn tick(&mut self, now: Instant) {
+        let (steps, updates) = (self.env_steps(), self.learner.gradient_steps);
+        let r = &mut self.rates;
+        r.samples.push_back((now, steps, updates));
+        while r.samples.len() > 2 && r.samples.front().is_some_and(|s| now.duration_since(s.0) > RATE_WINDOW) {
+            r.samples.pop_front();
+        }
+        if let Some(&(t, s, u)) = r.samples.front() {
+            let dt = now.duration_since(t).as_secs_f64();
+            if dt > 0.0 {
+                r.steps_per_second = steps.saturating_sub(s) as f64 / dt;
+                r.updates_per_second = updates.saturating_sub(u) as f64 / dt;
+            }
+        }
+    }
+
+    pub fn accounting(&self) -> Accounting {
+        let mut a = self.replay.as_ref().and_then(|r| r.accounting).unwrap_or_default();
+        a.produced = self.actors.values().map(|r| r.produced).sum();
+        // What a dead actor stepped but never handed to the transport is lost with it.
+        a.dropped_actor_died = self.actors.values().filter(|r| !r.alive).map(|r| r.produced - r.sent.min(r.produced)).sum();
+        a
+    }
+
+    /// Everything `coordinator status` and the progress display show.
+    pub fn snapshot(&self) -> JobStatus {
+        let n = self.recent.len().max(1) as f64;
+        let mean_return = self.recent.iter().map(|e| e.0).sum::<f64>() / n;
+        let success_rate = self.recent.iter().filter(|e| e.1).count() as f64 / n;
+        JobStatus {
+            job_id: self.job_id.clone(),
+            env_steps: self.env_steps(),
+            steps_per_second: self.rates.steps_per_second,
+            policy_version: self.learner.policy_version,
+            learner_updates: self.learner.gradient_steps,
+            curriculum: self.settings(),
+            mean_return,
+            success_rate,
+            actors_alive: self.actors_alive() as u32,
+            accounting: Some(self.accounting()),
+            updates_per_second: self.rates.updates_per_second,
+            episodes: self.progress.episodes,
+            curriculum_history_steps: self.progress.curriculum.history.iter().map(|h| h.env_step).collect(),
+            finished: self.finished.is_some(),
+            finish_reason: self.finished.clone().unwrap_or_default(),
+        }
+    }
+}
+
+/// The service; clones share the state.
+#[derive(Clone)]
+pub struct CoordinatorService {
+    state: Arc<Mutex<JobState>>,
+}
+
+impl CoordinatorService {
+    pub fn new(state: JobState) -> Self {
+        Self { state: Arc::new(Mutex::new(state)) }
+    }
+
+    pub fn lock(&self) -> MutexGuard<'_, JobState> {
+        self.state.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+
+    pub fn grpc(&self) -> CoordinatorServer<Self> {
+        CoordinatorServer::new(self.clone())
+    }
+}
+
+#[tonic::async_trait]
+impl Coordinator for CoordinatorService {
+    async fn register(&self, request: Request<RegisterActor>) -> Result<Response<Registration>, Status> {
+        let r = request.into_inner();
+        if r.actor_id.is_empty() {
+            return Err(Status::invalid_argument("actor_id is empty"));
+        }
+        let mut s = self.lock();
+        if s.finished.is_some() {
+            return Err(Status::failed_precondition("the job has finished"));
+        }
+        if s.actors.get(&r.actor_id).is_some_and(|a| a.alive) {
+            return Err(Status::already_exists(format!("actor {} is already registered and alive", r.actor_id)));
+        }
+        let actor_index = s.progress.next_actor_index;
+        s.progress.next_actor_index += 1;
+        s.actors.insert(r.actor_id, ActorRecord { last_beat: Instant::now(), produced: 0, sent: 0, policy_version: 0, waiting_for_policy: false, alive: true });
+        Ok(Response::new(Registration { job_id: s.job_id.clone(), run_config: s.run_config.clone(), actor_index, curriculum: s.settings() }))
+    }
+
+    async fn beat(&self, request: Request<Heartbeat>) -> Result<Response<HeartbeatReply>, Status> {
+        let b = request.into_inner();
+        let mut guard = self.lock();
+        let s = &mut *guard;
+        let Some(a) = s.actors.get_mut(&b.actor_id) else {
+            return Err(Status::not_found(format!("actor {} is not registered (register first)", b.actor_id)));
+        };
+        if !a.alive {
+            return Err(Status::failed_precondition(format!("actor {} was counted dead (no heartbeat for {HEARTBEAT_TIMEOUT:?}); register again", b.actor_id)));
+        }
+        // Counters only grow: a reordered old beat cannot take transitions back.
+        a.produced = a.produced.max(b.transitions_produced);
+        a.sent = a.sent.max(b.transitions_sent);
+        a.policy_version = b.policy_version;
+        a.waiting_for_policy = b.waiting_for_policy;
+        a.last_beat = Instant::now();
+        let env_steps = s.env_steps();
+        for e in &b.episodes {
+            s.progress.episodes += 1;
+            s.recent.push_back((e.episode_return, e.success, e.curriculum_phase));
+            while s.recent.len() > s.success_window.max(100) {
+                s.recent.pop_front();
+            }
+            if let Some(c) = &s.curriculum {
+                s.progress.curriculum.observe(c, e, env_steps);
+            }
+        }
+        Ok(Response::new(HeartbeatReply { curriculum: s.settings(), stop: s.finished.is_some() }))
+    }
+
+    async fn status(&self, _: Request<StatusRequest>) -> Result<Response<JobStatus>, Status> {
+        Ok(Response::new(self.lock().snapshot()))
+    }
+
+    async fn report_learner(&self, request: Request<LearnerReport>) -> Result<Response<LearnerReply>, Status> {
+        let mut s = self.lock();
+        s.learner = request.into_inner();
+        Ok(Response::new(LearnerReply { stop: s.finished.is_some() }))
+    }
+}
+
+/// `coordinator status`'s text.
+pub fn render_status(s: &JobStatus) -> String {
+    let a = s.accounting.unwrap_or_default();
+    let c = s.curriculum.clone().unwrap_or_default();
+    let state = if s.finished { format!("finished ({})", s.finish_reason) } else { "running".to_owned() };
+    let accounted = a.consumed + a.buffered + a.dropped_stale + a.dropped_overflow + a.dropped_actor_died + a.dropped_malformed;
+    format!(
+        "job {job}: {state}\n\
+         env steps        {steps} ({sps:.0}/s), {episodes} episodes, {alive} actors alive\n\
+         learner          {updates} updates ({ups:.1}/s), policy version {version}\n\
+         curriculum       phase {phase} {name} (phases began at steps {history:?})\n\
+         last episodes    mean return {ret:.1}, success {success:.1} %\n\
+         transitions      produced {produced}\n\
+         \x20 consumed       {consumed}\n\
+         \x20 buffered       {buffered}\n\
+         \x20 dropped        stale {stale}, overflow {overflow}, actor died {died}, malformed {malformed}\n\
+         \x20 in flight      {in_flight}",
+        job = s.job_id,
+        steps = s.env_steps,
+        sps = s.steps_per_second,
+        episodes = s.episodes,
+        alive = s.actors_alive,
+        updates = s.learner_updates,
+        ups = s.updates_per_second,
+        version = s.policy_version,
+        phase = c.phase,
+        name = c.phase_name,
+        history = s.curriculum_history_steps,
+        ret = s.mean_return,
+        success = 100.0 * s.success_rate,
+        produced = a.produced,
+        consumed = a.consumed,
+        buffered = a.buffered,
+        stale = a.dropped_stale,
+        overflow = a.dropped_overflow,
+        died = a.dropped_actor_died,
+        malformed = a.dropped_malformed,
+        in_flight = a.produced as i128 - accounted as i128,
+    )
+}

@@ -1,0 +1,216 @@
+//! `coordinator up` as a user runs it: separate replay, learner and actor processes on
+//! this host, over each transport. A short TD3 Pendulum job with a two-phase curriculum
+//! must end at its step budget with every transition accounted for, the policy version
+//! advanced in the actors, the curriculum stepped (and stamped on checkpoints), metrics
+//! written, and no process of the job left running.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::time::{Duration, Instant};
+
+use glidepath_coordinator::store::CheckpointStore;
+use glidepath_proto::v1::JobStatus;
+use prost::Message;
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0").and_then(|l| l.local_addr()).map(|a| a.port()).expect("free port")
+}
+
+fn run_dir(tag: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("glidepath-up-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+/// A small Pendulum job: 2 actors × 2 environments, small networks, early start.
+fn config(dir: &Path, transport: &str, total_steps: u64) -> PathBuf {
+    let transport = match transport {
+        "zenoh" => format!("kind = \"zenoh\"\nendpoint = \"tcp/127.0.0.1:{}\"", free_port()),
+        _ => "kind = \"iceoryx2\"".to_owned(),
+    };
+    let text = format!(
+        r#"
+[job]
+name = "up-test-{pid}-{port}"
+seed = 1
+total_steps = {total_steps}
+
+[grpc]
+coordinator = "127.0.0.1:{coord}"
+replay = "127.0.0.1:{replay}"
+
+[transport]
+{transport}
+
+[actors]
+count = 2
+envs_per_actor = 2
+batch_len = 64
+
+[env]
+kind = "pendulum"
+
+[algorithm]
+kind = "td3"
+preset = "pendulum"
+publish_every = 50
+
+[algorithm.set]
+learning_starts = 400
+buffer_size = 20000
+actor_hidden = [64, 64]
+critic_hidden = [64, 64]
+
+[curriculum]
+window = 4
+
+[[curriculum.phases]]
+name = "first"
+settings = {{}}
+advance = {{ mean_return_above = -100000.0 }}
+
+[[curriculum.phases]]
+name = "second"
+settings = {{}}
+"#,
+        pid = std::process::id(),
+        port = free_port(),
+        coord = free_port(),
+        replay = free_port(),
+    );
+    std::fs::create_dir_all(dir.parent().expect("parent")).expect("tmp");
+    let path = dir.with_extension("toml");
+    std::fs::write(&path, text).expect("config");
+    path
+}
+
+fn coordinator() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_coordinator"))
+}
+
+fn show(out: &Output) -> String {
+    format!("stdout:\n{}\nstderr:\n{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr))
+}
+
+/// Processes whose command line names the job's run directory (replay, learner) or its
+/// coordinator's address (learner, actors); none may outlive `coordinator up`.
+fn processes_of(dir: &Path, url: &str) -> Vec<String> {
+    let mut found = Vec::new();
+    let dir = dir.display().to_string();
+    for entry in std::fs::read_dir("/proc").into_iter().flatten().flatten() {
+        let Ok(cmd) = std::fs::read(entry.path().join("cmdline")) else { continue };
+        let cmd = String::from_utf8_lossy(&cmd).replace('\0', " ");
+        if cmd.contains(&dir) || cmd.contains(url) {
+            found.push(format!("{}: {cmd}", entry.file_name().to_string_lossy()));
+        }
+    }
+    found
+}
+
+fn coordinator_url(config: &Path) -> String {
+    let text = std::fs::read_to_string(config).expect("config");
+    let line = text.lines().find(|l| l.starts_with("coordinator = ")).expect("grpc line");
+    line.trim_start_matches("coordinator = ").trim_matches('"').to_owned()
+}
+
+fn status_of(dir: &Path) -> JobStatus {
+    JobStatus::decode(std::fs::read(dir.join("status.pb")).expect("status.pb").as_slice()).expect("status")
+}
+
+fn job_runs_to_its_budget(transport: &str) {
+    let dir = run_dir(transport);
+    let cfg = config(&dir, transport, 3000);
+    let out = coordinator().args(["up", "--config"]).arg(&cfg).arg("--run-dir").arg(&dir).output().expect("coordinator up");
+    assert!(out.status.success(), "{transport}: coordinator up failed\n{}", show(&out));
+    let s = status_of(&dir);
+    assert!(s.finished && s.finish_reason.contains("step budget"), "{transport}: {s:?}");
+    assert!(s.env_steps >= 3000, "{transport}: {s:?}");
+    let a = s.accounting.expect("accounting");
+    // Every transition produced is consumed, buffered or dropped with a reason.
+    let accounted = a.consumed + a.buffered + a.dropped_stale + a.dropped_overflow + a.dropped_actor_died + a.dropped_malformed;
+    assert_eq!(a.produced, s.env_steps, "{transport}: {a:?}");
+    assert_eq!(accounted, a.produced, "{transport}: unaccounted transitions: {a:?}");
+    assert_eq!(a.dropped_malformed + a.dropped_actor_died, 0, "{transport}: {a:?}");
+    // The learner trained and published; the curriculum advanced once.
+    assert!(s.learner_updates > 500 && s.policy_version >= 5, "{transport}: {s:?}");
+    assert_eq!(s.curriculum.as_ref().map(|c| c.phase), Some(1), "{transport}: {s:?}");
+    assert_eq!(s.curriculum_history_steps.len(), 2, "{transport}: {s:?}");
+    // Checkpoints: the latest carries the curriculum in its metadata.
+    let store = CheckpointStore::open(&dir.join("checkpoints"), 5).expect("store");
+    let latest = store.latest().expect("a checkpoint").version;
+    let policy = store.load(latest).expect("loads");
+    assert_eq!(policy.meta.curriculum.as_ref().map(|c| c.phase), Some(1), "{transport}");
+    // Actors acted with versions the learner published (they report theirs in heartbeats
+    // and log the last): the actors' logs show they stopped cleanly.
+    for i in 0..2 {
+        let log = std::fs::read_to_string(dir.join("logs").join(format!("actor-{i}.log"))).expect("actor log");
+        assert!(log.contains("stopped after"), "{transport}: actor {i} log:\n{log}");
+    }
+    // Metrics: CSV rows and a TensorBoard event file.
+    let csv = std::fs::read_to_string(dir.join("metrics.csv")).expect("metrics.csv");
+    assert!(csv.lines().count() >= 2 && csv.starts_with("wall_time_s,env_step,steps_per_second"), "{csv}");
+    assert!(std::fs::read_dir(dir.join("tensorboard")).expect("tensorboard").count() == 1);
+    // Nothing of the job is left running.
+    let url = coordinator_url(&cfg);
+    let left = processes_of(&dir, &url);
+    assert!(left.is_empty(), "{transport}: processes left running: {left:?}");
+    // The finished job's directory is not started over by accident.
+    let again = coordinator().args(["up", "--config"]).arg(&cfg).arg("--run-dir").arg(&dir).output().expect("second up");
+    assert!(!again.status.success() && String::from_utf8_lossy(&again.stderr).contains("--resume"), "{}", show(&again));
+    // `coordinator status` reads the stopped job's last status.
+    let st = coordinator().args(["status", "--coordinator", &format!("http://{url}"), "--run-dir"]).arg(&dir).output().expect("status");
+    let text = String::from_utf8_lossy(&st.stdout);
+    assert!(st.status.success() && text.contains("finished (step budget reached)") && text.contains(&format!("produced {}", a.produced)), "{}", show(&st));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn up_over_iceoryx2_runs_to_its_budget_with_every_transition_accounted() {
+    job_runs_to_its_budget("iceoryx2");
+}
+
+#[test]
+fn up_over_zenoh_runs_to_its_budget_with_every_transition_accounted() {
+    job_runs_to_its_budget("zenoh");
+}
+
+#[test]
+fn ctrl_c_stops_everything_and_a_second_up_on_a_busy_run_dir_is_refused() {
+    let dir = run_dir("interrupt");
+    let cfg = config(&dir, "iceoryx2", 10_000_000);
+    let mut up = coordinator().args(["up", "--config"]).arg(&cfg).arg("--run-dir").arg(&dir).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::piped()).spawn().expect("up");
+    // Wait until the job trains (a status file with learner updates).
+    let deadline = Instant::now() + Duration::from_secs(120);
+    while Instant::now() < deadline && !(dir.join("status.pb").exists() && status_of(&dir).learner_updates > 0) {
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    assert!(status_of(&dir).learner_updates > 0, "the job never trained");
+    let busy = coordinator().args(["up", "--config"]).arg(&cfg).arg("--run-dir").arg(&dir).output().expect("second up");
+    assert!(!busy.status.success() && String::from_utf8_lossy(&busy.stderr).contains("in use"), "{}", show(&busy));
+    // SAFETY: SIGINT to the coordinator we started, as a terminal's Ctrl-C would send.
+    unsafe {
+        libc::kill(up.id() as i32, libc::SIGINT);
+    }
+    let status = up.wait().expect("up exits");
+    assert!(status.success(), "coordinator up after Ctrl-C: {status}");
+    let s = status_of(&dir);
+    assert!(s.finish_reason.contains("interrupted"), "{s:?}");
+    let a = s.accounting.expect("accounting");
+    let accounted = a.consumed + a.buffered + a.dropped_stale + a.dropped_overflow + a.dropped_actor_died + a.dropped_malformed;
+    assert_eq!(accounted, a.produced, "{a:?}");
+    let left = processes_of(&dir, &coordinator_url(&cfg));
+    assert!(left.is_empty(), "processes left running: {left:?}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn unknown_config_keys_are_refused_before_anything_starts() {
+    let dir = run_dir("badkey");
+    let cfg = config(&dir, "iceoryx2", 1000);
+    let text = std::fs::read_to_string(&cfg).expect("cfg").replace("[actors]", "[actors]\nthreads = 4");
+    std::fs::write(&cfg, text).expect("write");
+    let out = coordinator().args(["up", "--config"]).arg(&cfg).arg("--run-dir").arg(&dir).output().expect("up");
+    assert!(!out.status.success(), "{}", show(&out));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("threads"), "{}", show(&out));
+    assert!(!dir.exists(), "a run directory was created for a refused configuration");
+}
