@@ -93,8 +93,10 @@ impl Default for GrpcConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ActorsConfig {
-    /// Actor processes `coordinator up` starts; 0 is one per core.
-    pub count: usize,
+    /// Actor processes `coordinator up` starts on this host: absent, one per core; 0,
+    /// none (every actor joins from another host with `actor --coordinator URL`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub count: Option<usize>,
     /// Environments each actor steps as one vector.
     pub envs_per_actor: usize,
     /// Transitions per frame sent to the replay service.
@@ -103,13 +105,14 @@ pub struct ActorsConfig {
 
 impl Default for ActorsConfig {
     fn default() -> Self {
-        Self { count: 0, envs_per_actor: 4, batch_len: 256 }
+        Self { count: None, envs_per_actor: 4, batch_len: 256 }
     }
 }
 
 impl ActorsConfig {
+    /// Actor processes `coordinator up` starts.
     pub fn processes(&self) -> usize {
-        if self.count > 0 { self.count } else { std::thread::available_parallelism().map_or(1, |n| n.get()) }
+        self.count.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
     }
 }
 
@@ -270,7 +273,9 @@ impl RunConfig {
             None => {
                 let td3 = self.algorithm.td3()?;
                 let transitions_per_step = (td3.train_freq * td3.n_envs) as f64 / td3.gradient_steps as f64;
-                Some(((*publish_every as f64 * transitions_per_step) / self.actors.processes() as f64).ceil().max(1.0) as u64)
+                // Actors joining from other hosts count as one when none run here.
+                let actors = self.actors.processes().max(1) as f64;
+                Some(((*publish_every as f64 * transitions_per_step) / actors).ceil().max(1.0) as u64)
             }
         })
     }

@@ -254,6 +254,8 @@ impl Coordinator for CoordinatorService {
         a.policy_version = b.policy_version;
         a.waiting_for_policy = b.waiting_for_policy;
         a.last_beat = Instant::now();
+        // A last beat: the actor has flushed everything and leaves the job.
+        a.alive = !b.last;
         let env_steps = s.env_steps();
         for e in &b.episodes {
             s.progress.episodes += 1;

@@ -173,6 +173,7 @@ impl Session {
                     transitions_sent: out.sent,
                     episodes: std::mem::take(&mut episodes),
                     waiting_for_policy: !actor.may_step(),
+                    last: false,
                 };
                 match self.runtime.block_on(self.coordinator.beat(beat.clone())) {
                     Ok(reply) => {
@@ -219,9 +220,9 @@ impl Session {
     /// Stop: send the partial batch, tell the coordinator the final counts.
     fn finish<E: Tunable>(mut self, mut actor: OffPolicyActor<E>, mut out: Outbox, episodes: Vec<EpisodeSummary>) -> Result<()> {
         out.send(actor.flush())?;
-        let beat = Heartbeat { actor_id: self.actor_id.clone(), policy_version: actor.policy_version(), transitions_produced: actor.steps, transitions_sent: out.sent, episodes, waiting_for_policy: false };
+        let beat = Heartbeat { actor_id: self.actor_id.clone(), policy_version: actor.policy_version(), transitions_produced: actor.steps, transitions_sent: out.sent, episodes, waiting_for_policy: false, last: true };
         self.runtime.block_on(self.coordinator.beat(beat)).context("final heartbeat")?;
-        eprintln!("actor {}: stopped after {} steps", self.actor_id, actor.steps);
+        eprintln!("actor {}: stopped after {} steps with policy version {}", self.actor_id, actor.steps, actor.policy_version());
         Ok(())
     }
 }

@@ -145,8 +145,14 @@ pub fn up(args: UpArgs) -> Result<()> {
     // Stop in order: actors (they flush), the learner, then — once the replay has
     // everything the actors sent — the replay.
     service.lock().finish("stopped");
+    // Every actor, here or on other hosts, gets `stop` in its next heartbeat reply and
+    // answers with a last beat once it has sent everything.
+    let deadline = Instant::now() + STOP_GRACE;
+    while service.lock().actors_alive() > 0 && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(50));
+    }
     for a in &mut actors {
-        if !a.wait_for_exit(STOP_GRACE)? {
+        if !a.wait_for_exit(Duration::from_secs(2))? {
             a.stop(Duration::from_secs(2))?;
         }
     }
