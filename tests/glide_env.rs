@@ -195,7 +195,8 @@ fn episodes_record_to_mcap_and_read_back() {
     e.set_settings(GlideSettings::paper_phase(2)).unwrap();
     let mut buf = std::io::Cursor::new(Vec::new());
     let mut rec = EpisodeRecorder::new(&mut buf).unwrap();
-    let eps = evaluate(&mut e, &DubinsGuidance::default(), 2, 9, Some(&mut rec)).unwrap();
+    let guidance = DubinsGuidance::default();
+    let eps: Vec<_> = evaluate(&mut e, 2, 9, Some(&mut rec), |e, _| Ok(guidance.act(e))).unwrap().into_iter().map(|f| f.metrics).collect();
     rec.finish().unwrap();
     let bytes = buf.into_inner();
     let (mut steps, mut fixes, mut episodes, mut last_time) = (0, 0, Vec::new(), 0);

@@ -32,10 +32,12 @@ pub enum DemoError {
     Io { path: String, source: std::io::Error },
     #[error("episodes must be at least 1")]
     NoEpisodes,
+    #[error("the controller failed: {0}")]
+    Controller(String),
 }
 
-/// Mean and sample standard deviation.
-fn mean_std(xs: &[f64]) -> (f64, f64) {
+/// Mean and sample standard deviation (NaN for no values).
+pub fn mean_std(xs: &[f64]) -> (f64, f64) {
     if xs.is_empty() {
         return (f64::NAN, f64::NAN);
     }
@@ -84,23 +86,43 @@ impl fmt::Display for MetricsTable {
     }
 }
 
-/// Fly `episodes` episodes of `guidance` in `env`, recording each to `recorder` if given.
+/// One flown episode: its metrics, where it started, and its track.
+#[derive(Clone, Debug)]
+pub struct Flight {
+    pub metrics: EpisodeMetrics,
+    /// Horizontal distance from the start to the target, km.
+    pub start_distance_km: f64,
+    /// Position after every step in the runway frame (x along the runway heading, y to
+    /// its right, height above the target), metres.
+    pub track: Vec<[f32; 3]>,
+}
+
+/// Fly `episodes` episodes in `env` (episode `k` reset with seed `seed + k`), choosing
+/// actions with `controller(env, observation)`; each is recorded to `recorder` if given.
 pub fn evaluate<W: std::io::Write + std::io::Seek>(
     env: &mut GlideEnv,
-    guidance: &DubinsGuidance,
     episodes: usize,
     seed: u64,
     mut recorder: Option<&mut EpisodeRecorder<W>>,
-) -> Result<Vec<EpisodeMetrics>, DemoError> {
+    mut controller: impl FnMut(&GlideEnv, &[f32]) -> Result<Vec<f32>, String>,
+) -> Result<Vec<Flight>, DemoError> {
     let mut out = Vec::with_capacity(episodes);
+    let point = |env: &GlideEnv| {
+        let g = env.geometry();
+        [g.x_m as f32, g.y_m as f32, g.h_m as f32]
+    };
     for k in 0..episodes {
-        env.reset(Some(seed.wrapping_add(k as u64)), None)?;
+        let mut obs = env.reset(Some(seed.wrapping_add(k as u64)), None)?;
+        let g = env.geometry();
+        let start_distance_km = g.x_m.hypot(g.y_m) / 1000.0;
+        let mut track = vec![point(env)];
         if let Some(r) = recorder.as_deref_mut() {
-            r.record_step(&env.flight_state(), &[], 0.0, &GlideInfo { area: env.geometry().area, ..Default::default() })?;
+            r.record_step(&env.flight_state(), &[], 0.0, &GlideInfo { area: g.area, ..Default::default() })?;
         }
         loop {
-            let action = guidance.act(env);
+            let action = controller(env, &obs).map_err(DemoError::Controller)?;
             let step = env.step(&action)?;
+            track.push(point(env));
             if let Some(r) = recorder.as_deref_mut() {
                 r.record_step(&env.flight_state(), &action, step.reward, &step.info)?;
             }
@@ -108,9 +130,10 @@ pub fn evaluate<W: std::io::Write + std::io::Seek>(
                 if let Some(r) = recorder.as_deref_mut() {
                     r.record_episode(&m)?;
                 }
-                out.push(m);
+                out.push(Flight { metrics: m, start_distance_km, track });
                 break;
             }
+            obs = step.obs;
         }
     }
     Ok(out)
@@ -133,12 +156,13 @@ pub fn run_demo(args: &DemoArgs) -> Result<MetricsTable, DemoError> {
         Some(path) => {
             let file = File::create(path).map_err(|source| DemoError::Io { path: path.display().to_string(), source })?;
             let mut rec = EpisodeRecorder::new(BufWriter::new(file))?;
-            let eps = evaluate(&mut env, &guidance, args.episodes, args.seed, Some(&mut rec))?;
+            let eps = evaluate(&mut env, args.episodes, args.seed, Some(&mut rec), |e, _| Ok(guidance.act(e)))?;
             rec.finish()?;
             eps
         }
-        None => evaluate::<std::io::Cursor<Vec<u8>>>(&mut env, &guidance, args.episodes, args.seed, None)?,
+        None => evaluate::<std::io::Cursor<Vec<u8>>>(&mut env, args.episodes, args.seed, None, |e, _| Ok(guidance.act(e)))?,
     };
+    let episodes = episodes.into_iter().map(|f| f.metrics).collect();
     let title = format!(
         "Baseline Dubins guidance, {:?} env, wind 0–{} ft/min, spawn radius {} km, seed {}",
         args.variant, args.wind_fpm, args.spawn_radius_km, args.seed

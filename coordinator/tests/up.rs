@@ -214,3 +214,62 @@ fn unknown_config_keys_are_refused_before_anything_starts() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("threads"), "{}", show(&out));
     assert!(!dir.exists(), "a run directory was created for a refused configuration");
 }
+
+#[test]
+fn glide_job_with_the_paper_curriculum_then_eval_beside_the_baseline() {
+    let dir = run_dir("glide");
+    let cfg = dir.with_extension("toml");
+    std::fs::create_dir_all(dir.parent().expect("parent")).expect("tmp");
+    let text = format!(
+        r#"
+[job]
+name = "glide-test-{pid}"
+total_steps = 3000
+
+[grpc]
+coordinator = "127.0.0.1:{coord}"
+replay = "127.0.0.1:{replay}"
+
+[actors]
+count = 2
+envs_per_actor = 2
+batch_len = 64
+
+[env]
+kind = "glide"
+
+[algorithm]
+kind = "td3"
+preset = "paper_004"
+publish_every = 100
+
+[algorithm.set]
+learning_starts = 500
+actor_hidden = [32, 32]
+critic_hidden = [32, 32]
+
+[curriculum]
+preset = "paper_004"
+"#,
+        pid = std::process::id(),
+        coord = free_port(),
+        replay = free_port()
+    );
+    std::fs::write(&cfg, text).expect("config");
+    let out = coordinator().args(["up", "--config"]).arg(&cfg).arg("--run-dir").arg(&dir).output().expect("up");
+    assert!(out.status.success(), "{}", show(&out));
+    let s = status_of(&dir);
+    assert_eq!(s.curriculum.as_ref().map(|c| c.settings.get("spawn_radius_km").copied()), Some(Some(0.5)), "{s:?}");
+    let report = dir.join("eval");
+    let ev = coordinator().args(["eval", "--checkpoint"]).arg(&dir).args(["--episodes", "6", "--seeds", "3", "--record", "1", "--out"]).arg(&report).output().expect("eval");
+    let text = String::from_utf8_lossy(&ev.stdout);
+    assert!(ev.status.success(), "{}", show(&ev));
+    let at_target = text.lines().find(|l| l.starts_with("| At-target")).expect("at-target row");
+    // The baseline's column: "| At-target (%) | agent | baseline |".
+    let baseline: f64 = at_target.split('|').nth(3).and_then(|c| c.split('±').next()).and_then(|v| v.trim().parse().ok()).expect("baseline number");
+    assert!(baseline >= 50.0, "the Dubins baseline reaches the target at full difficulty: {text}");
+    for f in ["agent.mcap", "baseline.mcap", "top_view.png", "altitude.png", "success_vs_distance.png"] {
+        assert!(std::fs::metadata(report.join(f)).is_ok_and(|m| m.len() > 1000), "{f} missing or empty");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

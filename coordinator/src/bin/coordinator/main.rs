@@ -2,8 +2,11 @@
 //!
 //! - `coordinator up [--config run.toml]`: start a whole job on this workstation.
 //! - `coordinator status`: where a job stands (live over gRPC, or from its run directory).
+//! - `coordinator eval --checkpoint …`: paper 004's metrics of a glide policy beside the
+//!   classical baseline, with MCAP recordings and plots.
 //! - `coordinator learner` / `coordinator replay`: the processes `up` starts.
 
+mod eval;
 mod roles;
 mod up;
 
@@ -48,6 +51,25 @@ enum Command {
         #[arg(long)]
         run_dir: Option<PathBuf>,
     },
+    /// Fly a glide policy and the Dubins baseline on the same episodes: paper 004's
+    /// metrics table (mean ± std over seeds), MCAP recordings and PNG plots.
+    Eval {
+        /// A checkpoint directory, or a run directory (its latest checkpoint).
+        #[arg(long)]
+        checkpoint: PathBuf,
+        /// The run configuration (default: run.toml of the checkpoint's run).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        #[arg(long, default_value_t = 300)]
+        episodes: usize,
+        #[arg(long, default_value_t = 3)]
+        seeds: usize,
+        #[arg(long, default_value = "eval-report")]
+        out: PathBuf,
+        /// Episodes per controller recorded to MCAP and drawn in the trajectory plots.
+        #[arg(long, default_value_t = 8)]
+        record: usize,
+    },
     /// The learner process (started by `up`).
     Learner {
         #[arg(long)]
@@ -68,6 +90,7 @@ fn main() -> Result<()> {
     match Cli::parse().command {
         Command::Up { config, run_dir, resume, learner_threads } => up::up(up::UpArgs { config, run_dir, resume, learner_threads }),
         Command::Status { coordinator, run_dir } => status(&coordinator, run_dir),
+        Command::Eval { checkpoint, config, episodes, seeds, out, record } => eval::eval(eval::EvalArgs { checkpoint, config, episodes, seeds, out, record }),
         Command::Learner { run_dir, coordinator, threads } => roles::learner(&run_dir, &coordinator, threads),
         Command::Replay { run_dir } => roles::replay(&run_dir),
     }
