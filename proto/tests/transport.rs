@@ -153,3 +153,26 @@ fn job_names_outside_the_safe_set_are_refused() {
         assert!(err.to_string().contains("invalid job name"), "{err}");
     }
 }
+
+/// Router mode (several hosts): a router opened from deploy/zenohd.json5 — only its
+/// listening address moved to a free loopback port — relays between client senders and a
+/// client receiver, losing nothing.
+#[test]
+fn zenoh_through_the_deploy_router_config() {
+    use zenoh::Wait;
+    let port = free_port();
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../deploy/zenohd.json5");
+    let mut config = zenoh::Config::from_file(path).expect("deploy/zenohd.json5 is a valid zenoh configuration");
+    config.insert_json5("listen/endpoints", &format!("[\"tcp/127.0.0.1:{port}\"]")).expect("endpoint");
+    let _router = zenoh::open(config).wait().expect("router opens");
+    let t = TransportConfig::Zenoh(ZenohConfig { endpoint: format!("tcp/127.0.0.1:{port}"), router: true, send_timeout_ms: 3000, ..ZenohConfig::default() });
+    let job = job("router");
+    let mut rx = t.receiver(&job).expect("receiver");
+    let mut tx = t.sender(&job).expect("sender");
+    for i in 0..200 {
+        tx.send(&frame(0, i, 2000)).expect("send");
+    }
+    let got = collect(rx.as_mut(), 200, Duration::from_secs(10));
+    assert_eq!(got.len(), 200);
+    assert!(got.iter().enumerate().all(|(i, f)| f[4..8] == (i as u32).to_le_bytes()), "order kept");
+}
