@@ -175,9 +175,9 @@ fn up_over_zenoh_runs_to_its_budget_with_every_transition_accounted() {
 }
 
 #[test]
-fn ctrl_c_stops_everything_and_a_second_up_on_a_busy_run_dir_is_refused() {
+fn ctrl_c_stops_everything_a_busy_run_dir_is_refused_and_resume_continues() {
     let dir = run_dir("interrupt");
-    let cfg = config(&dir, "iceoryx2", 10_000_000);
+    let cfg = config(&dir, "iceoryx2", 6000);
     let mut up = coordinator().args(["up", "--config"]).arg(&cfg).arg("--run-dir").arg(&dir).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::piped()).spawn().expect("up");
     // Wait until the job trains (a status file with learner updates).
     let deadline = Instant::now() + Duration::from_secs(120);
@@ -200,6 +200,16 @@ fn ctrl_c_stops_everything_and_a_second_up_on_a_busy_run_dir_is_refused() {
     assert_eq!(accounted, a.produced, "{a:?}");
     let left = processes_of(&dir, &coordinator_url(&cfg));
     assert!(left.is_empty(), "processes left running: {left:?}");
+    assert!(s.env_steps < 6000, "interrupted before the budget: {s:?}");
+    // --resume continues the job from its run directory to the budget: counters and the
+    // curriculum carry on, policy versions keep increasing.
+    let resumed = coordinator().args(["up", "--resume"]).arg(&dir).output().expect("resume");
+    assert!(resumed.status.success(), "{}", show(&resumed));
+    let r = status_of(&dir);
+    assert!(r.finish_reason.contains("step budget") && r.env_steps >= 6000, "{r:?}");
+    assert!(r.policy_version > s.policy_version, "versions continue: {} after {}", r.policy_version, s.policy_version);
+    assert!(r.curriculum.as_ref().map_or(0, |c| c.phase) >= s.curriculum.as_ref().map_or(0, |c| c.phase), "{r:?}");
+    assert!(r.curriculum_history_steps.starts_with(&s.curriculum_history_steps), "history kept: {:?} then {:?}", s.curriculum_history_steps, r.curriculum_history_steps);
     let _ = std::fs::remove_dir_all(&dir);
 }
 
