@@ -208,6 +208,10 @@ fn ctrl_c_stops_everything_a_busy_run_dir_is_refused_and_resume_continues() {
     let r = status_of(&dir);
     assert!(r.finish_reason.contains("step budget") && r.env_steps >= 6000, "{r:?}");
     assert!(r.policy_version > s.policy_version, "versions continue: {} after {}", r.policy_version, s.policy_version);
+    // The learner continued from its saved state (networks, Adam, counters), not afresh.
+    let log = std::fs::read_to_string(dir.join("logs").join("learner.log")).expect("learner log");
+    assert!(log.contains("learner: restored from"), "{log}");
+    assert!(r.learner_updates > s.learner_updates, "gradient steps continue: {} after {}", r.learner_updates, s.learner_updates);
     assert!(r.curriculum.as_ref().map_or(0, |c| c.phase) >= s.curriculum.as_ref().map_or(0, |c| c.phase), "{r:?}");
     assert!(r.curriculum_history_steps.starts_with(&s.curriculum_history_steps), "history kept: {:?} then {:?}", s.curriculum_history_steps, r.curriculum_history_steps);
     let _ = std::fs::remove_dir_all(&dir);

@@ -316,7 +316,7 @@ fn encode_weights(tensors: &BTreeMap<String, NamedTensor>) -> Result<Vec<u8>, Ch
     encode_tensors(tensors, None)
 }
 
-fn encode_tensors(tensors: &BTreeMap<String, NamedTensor>, metadata: Option<String>) -> Result<Vec<u8>, CheckpointError> {
+pub(crate) fn encode_tensors(tensors: &BTreeMap<String, NamedTensor>, metadata: Option<String>) -> Result<Vec<u8>, CheckpointError> {
     let raw: Vec<(String, Vec<usize>, Vec<u8>)> =
         tensors.iter().map(|(name, t)| (name.clone(), t.shape.clone(), t.values.iter().flat_map(|v| v.to_le_bytes()).collect())).collect();
     let views = raw

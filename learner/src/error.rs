@@ -32,6 +32,8 @@ pub enum TrainError {
     UnsupportedSpace { which: &'static str, space: String, algorithm: &'static str },
     #[error("the policy cannot act here")]
     Checkpoint(#[from] crate::checkpoint::CheckpointError),
+    #[error("training state {path}: {reason}")]
+    State { path: std::path::PathBuf, reason: String },
 }
 
 /// Checks shared by the algorithms' `validate` methods.

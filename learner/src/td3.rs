@@ -21,6 +21,8 @@ use crate::networks::{Critic, CriticConfig, DeterministicActor, DeterministicAct
 use crate::nn::params::polyak;
 use crate::nn::{Activation, Tensor, infer_device, matrix, scalar, train_device, values, vector};
 
+mod state;
+
 /// Exploration noise added to the actor's action while collecting.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case", tag = "type", deny_unknown_fields)]

@@ -57,6 +57,10 @@ pub struct Td3Trainer<R: ReplayAccess> {
     publish_every: u64,
     version: u64,
     target_ratio: f64,
+    /// Gradient steps the learner had taken before this trainer (a restored state): the
+    /// replay ratio counts from here, against the transitions this replay has received.
+    start_gradient_steps: u64,
+    start_timesteps: u64,
 }
 
 /// The replay service a TD3 job needs (the same for the in-process and the replay-process
@@ -78,7 +82,8 @@ impl<R: ReplayAccess> Td3Trainer<R> {
             return Err(ConfigError::new("publish_every", "must be at least 1").into());
         }
         let target_ratio = c.gradient_steps as f64 / (c.train_freq * c.n_envs) as f64;
-        Ok(Self { td3, replay, publish_every, version: first_version, target_ratio })
+        let (start_gradient_steps, start_timesteps) = (td3.gradient_steps, td3.timesteps);
+        Ok(Self { td3, replay, publish_every, version: first_version, target_ratio, start_gradient_steps, start_timesteps })
     }
 
     pub fn stats(&self) -> TrainerStats {
@@ -88,7 +93,7 @@ impl<R: ReplayAccess> Td3Trainer<R> {
             transitions,
             gradient_steps: self.td3.gradient_steps,
             policy_version: self.version,
-            replay_ratio: self.td3.gradient_steps as f64 / after_start as f64,
+            replay_ratio: (self.td3.gradient_steps - self.start_gradient_steps) as f64 / after_start as f64,
         }
     }
 
@@ -106,7 +111,7 @@ impl<R: ReplayAccess> Td3Trainer<R> {
             return 0;
         }
         let due = ((received - c.learning_starts as u64) as f64 * self.target_ratio).floor() as u64;
-        due.saturating_sub(self.td3.gradient_steps)
+        due.saturating_sub(self.td3.gradient_steps - self.start_gradient_steps)
     }
 
     /// Receive and train for about `budget` of wall time.
@@ -119,7 +124,7 @@ impl<R: ReplayAccess> Td3Trainer<R> {
             let pumped = self.replay.pump(wait)?;
             tick.episodes.extend(pumped.episodes);
             tick.rejected.extend(pumped.rejected);
-            self.td3.timesteps = pumped.progress.received;
+            self.td3.timesteps = self.start_timesteps + pumped.progress.received;
             // Train in short bursts so frames keep being drained between them.
             for _ in 0..self.gradient_steps_allowed().min(8) {
                 let seed = self.td3.rng().random();

@@ -62,10 +62,43 @@ impl PathStack {
 /// Replace every parameter of `module` with the tensor of the same name; shapes must match
 /// exactly and every name must be used.
 pub fn import<M: Module>(module: M, tensors: &BTreeMap<String, NamedTensor>) -> Result<M, ImportError> {
+    assign(module, tensors, None)
+}
+
+/// Every float parameter's id, by name. Optimizer state is keyed by these ids.
+pub fn param_ids<M: Module>(module: &M) -> BTreeMap<String, u64> {
+    struct Ids(PathStack, BTreeMap<String, u64>);
+    impl ModuleVisitor for Ids {
+        fn enter_module(&mut self, name: &str, _container: &str) {
+            self.0.0.push(name.to_string());
+        }
+        fn exit_module(&mut self, _name: &str, _container: &str) {
+            self.0.0.pop();
+        }
+        fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+            self.1.insert(self.0.name(), param.id.val());
+        }
+    }
+    let mut ids = Ids(PathStack::default(), BTreeMap::new());
+    module.visit(&mut ids);
+    ids.1
+}
+
+/// [`import`], also giving every parameter the id it had when saved (`ids`, from
+/// [`param_ids`]), so that a saved optimizer state applies to it again.
+pub fn import_with_ids<M: Module>(module: M, tensors: &BTreeMap<String, NamedTensor>, ids: &BTreeMap<String, u64>) -> Result<M, ImportError> {
+    if let Some(name) = param_ids(&module).keys().find(|n| !ids.contains_key(*n)) {
+        return Err(ImportError::Missing(format!("{name} (its id)")));
+    }
+    assign(module, tensors, Some(ids))
+}
+
+fn assign<M: Module>(module: M, tensors: &BTreeMap<String, NamedTensor>, ids: Option<&BTreeMap<String, u64>>) -> Result<M, ImportError> {
     check(&export(&module), tensors)?;
     struct Assign<'a> {
         path: PathStack,
         tensors: &'a BTreeMap<String, NamedTensor>,
+        ids: Option<&'a BTreeMap<String, u64>>,
     }
     impl ModuleMapper for Assign<'_> {
         fn enter_module(&mut self, name: &str, _container: &str) {
@@ -75,14 +108,19 @@ pub fn import<M: Module>(module: M, tensors: &BTreeMap<String, NamedTensor>) -> 
             self.path.0.pop();
         }
         fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
-            let src = &self.tensors[&self.path.name()];
-            param.map(|old| {
+            let name = self.path.name();
+            let src = &self.tensors[&name];
+            let load = |old: Tensor<D>| {
                 let t = Tensor::<D>::from_data(TensorData::new(src.values.clone(), old.dims()), &old.device());
                 if old.is_require_grad() { t.require_grad() } else { t }
-            })
+            };
+            match self.ids.and_then(|ids| ids.get(&name)) {
+                Some(&id) => Param::initialized(burn::module::ParamId::from(id), load(param.val())),
+                None => param.map(load),
+            }
         }
     }
-    Ok(module.map(&mut Assign { path: PathStack::default(), tensors }))
+    Ok(module.map(&mut Assign { path: PathStack::default(), tensors, ids }))
 }
 
 fn check(expected: &BTreeMap<String, NamedTensor>, found: &BTreeMap<String, NamedTensor>) -> Result<(), ImportError> {

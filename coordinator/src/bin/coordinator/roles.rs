@@ -70,15 +70,24 @@ pub fn replay(run_dir: &Path) -> Result<()> {
     Ok(())
 }
 
+/// How often the learner saves its training state (and at its stop).
+const STATE_EVERY: Duration = Duration::from_secs(60);
+
 /// Train from the replay service, publishing policies to the coordinator, until the
-/// coordinator says stop.
+/// coordinator says stop. Its training state is saved to `RUN_DIR/learner-state/`.
 pub fn learner(run_dir: &Path, coordinator: &str, threads: usize) -> Result<()> {
     glidepath_learner::set_threads(threads)?;
     let config = run_config(run_dir)?;
     let td3_config = config.algorithm.td3()?;
     let glidepath_coordinator::config::AlgorithmSpec::Td3 { publish_every, .. } = &config.algorithm;
     let (obs, act) = spaces(&config.env)?;
-    let td3 = Td3::new(td3_config, &obs, &act, config.job.seed)?;
+    let mut td3 = Td3::new(td3_config, &obs, &act, config.job.seed)?;
+    // A restarted or resumed learner continues from its saved state.
+    let state_dir = run_dir.join("learner-state");
+    if let Some(saved) = Td3::saved_state(&state_dir) {
+        td3.load_training_state(&saved).with_context(|| format!("restoring the learner from {}", saved.display()))?;
+        eprintln!("learner: restored from {} ({} gradient steps)", saved.display(), td3.gradient_steps);
+    }
     let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
     let mut checkpoints = runtime.block_on(CheckpointClient::connect(coordinator))?;
     let mut coord = runtime.block_on(CoordinatorClient::connect(coordinator.to_owned())).with_context(|| format!("connecting to the coordinator at {coordinator}"))?;
@@ -91,17 +100,23 @@ pub fn learner(run_dir: &Path, coordinator: &str, threads: usize) -> Result<()> 
     runtime.block_on(checkpoints.publish(&trainer.current_policy()?)).context("publishing the first policy")?;
     eprintln!("learner: published version {}; training", latest + 1);
     let mut last_report = Instant::now();
+    let mut last_save = Instant::now();
     loop {
         let tick = trainer.run_for(Duration::from_millis(200))?;
         // Only the newest matters to actors; versions may skip numbers but never repeat.
         if let Some(p) = tick.published.last() {
             runtime.block_on(checkpoints.publish(p)).with_context(|| format!("publishing version {}", p.meta.policy_version))?;
         }
+        if last_save.elapsed() >= STATE_EVERY {
+            last_save = Instant::now();
+            trainer.td3.save_training_state(&state_dir)?;
+        }
         if last_report.elapsed() >= Duration::from_secs(1) {
             last_report = Instant::now();
             let s = trainer.stats();
             let report = LearnerReport { gradient_steps: s.gradient_steps, policy_version: s.policy_version, transitions_seen: s.transitions, replay_ratio: s.replay_ratio };
             if runtime.block_on(coord.report_learner(report))?.into_inner().stop {
+                trainer.td3.save_training_state(&state_dir)?;
                 eprintln!("learner: stopping after {} gradient steps (version {})", s.gradient_steps, s.policy_version);
                 return Ok(());
             }
