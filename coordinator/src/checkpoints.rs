@@ -65,6 +65,20 @@ impl CheckpointHub {
         self.announce.borrow().clone()
     }
 
+    /// Score a stored version (see `CheckpointStore::record_score`); a version already
+    /// pruned is not an error — there is nothing left to keep.
+    pub fn record_score(&self, version: u64, score: f64) -> Result<(), StoreError> {
+        match self.store.lock().unwrap_or_else(PoisonError::into_inner).record_score(version, score) {
+            Err(StoreError::NotFound(_)) => Ok(()),
+            other => other,
+        }
+    }
+
+    /// The stored version with the best score, if any is scored.
+    pub fn best(&self) -> Option<u64> {
+        self.store.lock().unwrap_or_else(PoisonError::into_inner).best()
+    }
+
     fn bundle(&self, version: u64) -> Result<(CheckpointInfo, Vec<u8>), StoreError> {
         self.store.lock().unwrap_or_else(PoisonError::into_inner).bundle(version)
     }

@@ -50,7 +50,14 @@ pub struct JobState {
     replay: Option<ReplayState>,
     rates: Rates,
     finished: Option<String>,
+    /// (policy version, score) of versions whose episodes arrived since the last take.
+    scores: BTreeMap<u64, f64>,
 }
+
+/// Episodes a version's score averages over (the latest, ending with its own); no score
+/// before `SCORE_MIN_EPISODES` episodes have ended.
+pub const SCORE_WINDOW: usize = 20;
+pub const SCORE_MIN_EPISODES: usize = 5;
 
 /// Rates over a sliding window: heartbeats and learner reports arrive every 0.5–1 s, so
 /// shorter windows would alternate between bursts and zeros.
@@ -77,6 +84,7 @@ impl JobState {
             replay: None,
             rates: Rates::default(),
             finished: None,
+            scores: BTreeMap::new(),
         }
     }
 
@@ -106,6 +114,14 @@ impl JobState {
         let last = self.curriculum.as_ref().map_or(0, |c| c.phases.len().saturating_sub(1) as u32);
         let eligible: Vec<bool> = self.recent.iter().filter(|e| self.curriculum.is_none() || e.2 == last).map(|e| e.1).collect();
         (eligible.len() >= self.success_window).then(|| eligible.iter().rev().take(self.success_window).filter(|&&s| s).count() as f64 / self.success_window as f64)
+    }
+
+    /// Scores of policy versions to record in the checkpoint store: a version's score is
+    /// the mean return of the last [`SCORE_WINDOW`] (at least [`SCORE_MIN_EPISODES`]) episodes when an episode acted with it
+    /// ended — training episodes, exploration noise included (no separate evaluation
+    /// episodes are run, so no actor time is spent on them).
+    pub fn take_scores(&mut self) -> BTreeMap<u64, f64> {
+        std::mem::take(&mut self.scores)
     }
 
     pub fn finish(&mut self, reason: &str) {
@@ -265,6 +281,11 @@ impl Coordinator for CoordinatorService {
             }
             if let Some(c) = &s.curriculum {
                 s.progress.curriculum.observe(c, e, env_steps);
+            }
+            if s.recent.len() >= SCORE_MIN_EPISODES {
+                let n = s.recent.len().min(SCORE_WINDOW);
+                let score = s.recent.iter().rev().take(n).map(|r| r.0).sum::<f64>() / n as f64;
+                s.scores.insert(e.policy_version, score);
             }
         }
         Ok(Response::new(HeartbeatReply { curriculum: s.settings(), stop: s.finished.is_some() }))

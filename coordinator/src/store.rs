@@ -9,6 +9,8 @@
 //! - The last `keep_last` versions and the best by evaluation score are kept; older ones
 //!   are deleted after each publication.
 //! - Reads go through `Policy::load`, which checks the weights hash and every shape.
+//! - Scores live in `ROOT/scores.toml` (written atomically), so the best version is
+//!   still known after a resume.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -29,6 +31,8 @@ pub enum StoreError {
     NotFound(u64),
     #[error("keep_last must be at least 1")]
     KeepLast,
+    #[error("checkpoint scores {path}: {reason}")]
+    Scores { path: PathBuf, reason: String },
 }
 
 pub struct CheckpointStore {
@@ -42,6 +46,20 @@ pub struct CheckpointStore {
 
 fn version_dir(root: &Path, version: u64) -> PathBuf {
     root.join(format!("v{version:010}"))
+}
+
+const SCORES: &str = "scores.toml";
+
+/// `scores.toml`: version (as a string key, TOML's keys are strings) → score.
+fn read_scores(root: &Path) -> Result<BTreeMap<u64, f64>, StoreError> {
+    let path = root.join(SCORES);
+    let text = match std::fs::read_to_string(&path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(BTreeMap::new()),
+        Err(source) => return Err(StoreError::Io { path, source }),
+    };
+    let table: BTreeMap<String, f64> = toml::from_str(&text).map_err(|e| StoreError::Scores { path: path.clone(), reason: e.to_string() })?;
+    table.into_iter().map(|(k, v)| k.parse::<u64>().map(|k| (k, v)).map_err(|_| StoreError::Scores { path: path.clone(), reason: format!("`{k}` is not a version") })).collect()
 }
 
 impl CheckpointStore {
@@ -65,6 +83,11 @@ impl CheckpointStore {
             let Some(version) = name.strip_prefix('v').and_then(|v| v.parse::<u64>().ok()) else { continue };
             Policy::load(&item.path()).map_err(|source| StoreError::Checkpoint { version, source })?;
             store.entries.insert(version, None);
+        }
+        for (version, score) in read_scores(root)? {
+            if let Some(entry) = store.entries.get_mut(&version) {
+                *entry = Some(score);
+            }
         }
         if let Some(&v) = store.entries.keys().next_back() {
             store.latest = Some(store.read_bundle(v)?);
@@ -108,7 +131,16 @@ impl CheckpointStore {
     /// Record an evaluation score (higher is better) for a stored version.
     pub fn record_score(&mut self, version: u64, score: f64) -> Result<(), StoreError> {
         *self.entries.get_mut(&version).ok_or(StoreError::NotFound(version))? = Some(score);
-        Ok(())
+        self.write_scores()
+    }
+
+    fn write_scores(&self) -> Result<(), StoreError> {
+        let table: BTreeMap<String, f64> = self.entries.iter().filter_map(|(v, s)| s.map(|s| (v.to_string(), s))).collect();
+        let path = self.root.join(SCORES);
+        let text = toml::to_string(&table).map_err(|e| StoreError::Scores { path: path.clone(), reason: e.to_string() })?;
+        let tmp = self.root.join(".scores.toml.tmp");
+        std::fs::write(&tmp, text).map_err(|source| StoreError::Io { path: tmp.clone(), source })?;
+        std::fs::rename(&tmp, &path).map_err(|source| StoreError::Io { path, source })
     }
 
     /// The stored version with the highest evaluation score.
@@ -142,12 +174,13 @@ impl CheckpointStore {
         let best = self.best();
         let recent: Vec<u64> = self.entries.keys().rev().take(self.keep_last).copied().collect();
         let doomed: Vec<u64> = self.entries.keys().copied().filter(|v| !recent.contains(v) && Some(*v) != best).collect();
+        let pruned = !doomed.is_empty();
         for v in doomed {
             let dir = version_dir(&self.root, v);
             std::fs::remove_dir_all(&dir).map_err(|source| StoreError::Io { path: dir, source })?;
             self.entries.remove(&v);
         }
-        Ok(())
+        if pruned { self.write_scores() } else { Ok(()) }
     }
 }
 

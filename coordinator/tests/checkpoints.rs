@@ -48,6 +48,7 @@ fn the_store_keeps_the_last_k_and_the_best_and_never_reuses_a_version() {
     assert_eq!(reopened.versions(), vec![2, 4, 5]);
     assert_eq!(reopened.latest().map(|i| i.version), Some(5));
     assert!(!root.join(".tmp-v0000000006").exists(), "an interrupted write is cleaned up");
+    assert_eq!(reopened.best(), Some(2), "scores survive a reopen (scores.toml)");
     assert_eq!(reopened.load(4).expect("load").normalized_actions(&OBS).expect("act"), policy(4, vec![16], 4).normalized_actions(&OBS).expect("act"));
     // A corrupted stored version is refused by name.
     let weights = root.join("v0000000004").join("weights.safetensors");

@@ -140,6 +140,10 @@ fn job_runs_to_its_budget(transport: &str) {
     let latest = store.latest().expect("a checkpoint").version;
     let policy = store.load(latest).expect("loads");
     assert_eq!(policy.meta.curriculum.as_ref().map(|c| c.phase), Some(1), "{transport}");
+    // Versions are scored from the episodes acted with them; the best is kept on disk
+    // beside the last five, and known again after reopening.
+    let best = store.best().expect("a scored version");
+    assert!(store.versions().contains(&best) && store.load(best).is_ok(), "{transport}: best {best} kept");
     // Actors acted with versions the learner published (they report theirs in heartbeats
     // and log the last): the actors' logs show they stopped cleanly.
     for i in 0..2 {

@@ -13,6 +13,7 @@ use glidepath_actor::env::{GlideEnv, Tunable};
 use glidepath_actor::guidance::DubinsGuidance;
 use glidepath_actor::record::EpisodeRecorder;
 use glidepath_coordinator::config::{EnvSpec, RunConfig};
+use glidepath_coordinator::store::CheckpointStore;
 use glidepath_learner::Policy;
 use glidepath_learner::plots::curves;
 use rand::SeedableRng;
@@ -30,19 +31,17 @@ pub struct EvalArgs {
 /// Evaluation seeds start far from any training seed.
 const EVAL_SEED: u64 = 1_000_000;
 
-/// A checkpoint directory, or a run directory (its latest checkpoint), and the run
-/// configuration beside it.
+/// A checkpoint directory, or a run directory (its best-scored checkpoint, else its
+/// latest), and the run configuration beside it.
 fn locate(checkpoint: &Path, config: Option<&Path>) -> Result<(PathBuf, RunConfig)> {
     let (dir, run_dir) = if checkpoint.join("metadata.toml").exists() {
         (checkpoint.to_path_buf(), checkpoint.parent().and_then(Path::parent).map(Path::to_path_buf))
     } else if checkpoint.join("checkpoints").is_dir() {
-        let latest = std::fs::read_dir(checkpoint.join("checkpoints"))?
-            .filter_map(|e| e.ok())
-            .filter(|e| e.file_name().to_string_lossy().starts_with('v'))
-            .map(|e| e.path())
-            .max()
-            .with_context(|| format!("{} holds no checkpoint", checkpoint.display()))?;
-        (latest, Some(checkpoint.to_path_buf()))
+        // The best-scored version, else the latest (opening the store checks every hash).
+        let root = checkpoint.join("checkpoints");
+        let store = CheckpointStore::open(&root, usize::MAX)?;
+        let version = store.best().or_else(|| store.latest().map(|i| i.version)).with_context(|| format!("{} holds no checkpoint", checkpoint.display()))?;
+        (root.join(format!("v{version:010}")), Some(checkpoint.to_path_buf()))
     } else {
         bail!("{} is neither a checkpoint directory (metadata.toml) nor a run directory (checkpoints/)", checkpoint.display());
     };

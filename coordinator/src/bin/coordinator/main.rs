@@ -54,7 +54,8 @@ enum Command {
     /// Fly a glide policy and the Dubins baseline on the same episodes: paper 004's
     /// metrics table (mean ± std over seeds), MCAP recordings and PNG plots.
     Eval {
-        /// A checkpoint directory, or a run directory (its latest checkpoint).
+        /// A checkpoint directory, or a run directory (its best-scored checkpoint, else
+        /// its latest).
         #[arg(long)]
         checkpoint: PathBuf,
         /// The run configuration (default: run.toml of the checkpoint's run).

@@ -141,7 +141,7 @@ pub fn up(args: UpArgs) -> Result<()> {
     }
     println!("job {} in {}: replay, learner and {n_actors} actors started; gRPC on {addr}; logs in {}", config.job.name, dir.display(), logs.display());
 
-    let result = supervise(&config, &dir, &service, &interrupts, &mut replay, &mut learner, &mut actors);
+    let result = supervise(&config, &dir, &service, &hub, &interrupts, &mut replay, &mut learner, &mut actors);
     // Stop in order: actors (they flush), the learner, then — once the replay has
     // everything the actors sent — the replay.
     service.lock().finish("stopped");
@@ -212,7 +212,8 @@ fn drain_replay(runtime: &tokio::runtime::Runtime, config: &RunConfig, service: 
     }
 }
 
-fn supervise(config: &RunConfig, dir: &Path, service: &CoordinatorService, interrupts: &AtomicU32, replay: &mut Supervised, learner: &mut Supervised, actors: &mut [Supervised]) -> Result<()> {
+#[allow(clippy::too_many_arguments)]
+fn supervise(config: &RunConfig, dir: &Path, service: &CoordinatorService, hub: &CheckpointHub, interrupts: &AtomicU32, replay: &mut Supervised, learner: &mut Supervised, actors: &mut [Supervised]) -> Result<()> {
     let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
     let mut metrics = MetricsWriter::create(dir, &METRICS)?;
     let bar = ProgressBar::new(config.job.total_steps);
@@ -251,6 +252,10 @@ fn supervise(config: &RunConfig, dir: &Path, service: &CoordinatorService, inter
             }
         }
         poll_replay(&runtime, config, service);
+        let scores = service.lock().take_scores();
+        for (version, score) in scores {
+            hub.record_score(version, score)?;
+        }
         let status = {
             let mut s = service.lock();
             s.reap(now);
