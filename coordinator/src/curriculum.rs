@@ -80,10 +80,12 @@ impl Curriculum {
         let phases = (0..5)
             .map(|p| {
                 let mut s = vec![("spawn_radius_km", RADIUS_KM[p])];
+                let mut name = format!("spawn {} km", RADIUS_KM[p]);
                 if wind {
                     s.extend([("wind_speed_min_fpm", 0.0), ("wind_speed_max_fpm", WIND_FPM[p])]);
+                    name += &format!(", wind ≤ {} ft/min", WIND_FPM[p]);
                 }
-                Phase { name: format!("phase {p}"), settings: settings(&s), advance: ENTER_ABOVE.get(p).map(|&t| Advance::MeanReturnAbove(t)), anneal_steps: 0 }
+                Phase { name, settings: settings(&s), advance: ENTER_ABOVE.get(p).map(|&t| Advance::MeanReturnAbove(t)), anneal_steps: 0 }
             })
             .collect();
         Self { phases, window: default_window() }

@@ -312,7 +312,7 @@ pub fn render_status(s: &JobStatus) -> String {
         "job {job}: {state}\n\
          env steps        {steps} ({sps:.0}/s), {episodes} episodes, {alive} actors alive\n\
          learner          {updates} updates ({ups:.1}/s), policy version {version}\n\
-         curriculum       phase {phase} {name} (phases began at steps {history:?})\n\
+         curriculum       phase {phase}: {name} (phases began at steps {history:?})\n\
          last episodes    mean return {ret:.1}, success {success:.1} %\n\
          transitions      produced {produced}\n\
          \x20 consumed       {consumed}\n\
