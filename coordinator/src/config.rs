@@ -331,7 +331,7 @@ mod tests {
     fn embedded_default_is_td3_on_glide_default_with_the_paper_004_curriculum() {
         let c = RunConfig::glide_default().expect("default parses");
         assert!(matches!(&c.env, EnvSpec::Glide { glide } if glide.variant == glidepath_actor::env::GlideVariant::Default));
-        assert_eq!(c.algorithm.td3().expect("td3"), Td3Config::paper_004());
+        assert_eq!(c.algorithm.td3().expect("td3"), Td3Config { normalize_obs: true, ..Td3Config::paper_004() });
         assert_eq!(c.curriculum().expect("curriculum"), Some(Curriculum::paper_004(false)));
         assert!(c.grpc.coordinator.starts_with("127.0.0.1:"));
         // It survives a round trip (the coordinator hands it to actors as TOML).
@@ -345,8 +345,8 @@ mod tests {
             (base.replace("[job]", "[job]\nbatch = 3"), "batch"),
             (base.replace("preset = \"paper_004\"\n\n[checkpoints]", "preset = \"paper_004\"\nwindo = 5\n\n[checkpoints]"), "windo"),
             (base.replace("[actors]", "[actors]\nenvs = 3"), "envs"),
-            (format!("{base}\n[algorithm.set]\nbatch_sise = 64\n"), "algorithm.set.batch_sise"),
-            (format!("{base}\n[algorithm.set]\nbatch_size = 0\n"), "batch_size"),
+            (base.replace("normalize_obs = true", "normalize_obs = true\nbatch_sise = 64"), "algorithm.set.batch_sise"),
+            (base.replace("normalize_obs = true", "normalize_obs = true\nbatch_size = 0"), "batch_size"),
             (base.replace("total_steps = ", "total_steps = 0 #"), "job.total_steps"),
             (base.replace("preset = \"paper_004\"\n\n[checkpoints]", "preset = \"paper_000\"\n\n[checkpoints]"), "phases[0].settings.heading_tolerance_deg"),
             (base.replace("coordinator = \"127.0.0.1:50051\"", "coordinator = \"localhost\""), "grpc.coordinator"),

@@ -16,6 +16,7 @@ use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
 use crate::checkpoint::{CheckpointError, NetworkSpec, Policy};
+use crate::normalize::ObsNormalizer;
 use crate::error::{ConfigError, TrainError, check};
 use crate::networks::{Critic, CriticConfig, DeterministicActor, DeterministicActorConfig};
 use crate::nn::params::polyak;
@@ -135,6 +136,11 @@ pub struct Td3Config {
     /// L2 penalty on the non-bias weights of actor and critic, ½·l2·Σw² (RLlib's `l2_reg`).
     pub l2_reg: f32,
     pub adam_eps: f32,
+    /// Normalise observations by running mean and variance (SB3's VecNormalize, clip 10)
+    /// before the networks see them. The statistics are those of the sampled minibatches
+    /// (the replay's distribution), so in-process and service training share one rule;
+    /// published policies carry the normaliser.
+    pub normalize_obs: bool,
 }
 
 impl Default for Td3Config {
@@ -165,6 +171,7 @@ impl Default for Td3Config {
             n_step: 1,
             l2_reg: 0.0,
             adam_eps: 1e-8,
+            normalize_obs: false,
         }
     }
 }
@@ -268,6 +275,7 @@ pub struct Td3 {
     nstep: Vec<NStep>,
     explorer: Explorer,
     rng: ChaCha8Rng,
+    obs_norm: Option<ObsNormalizer>,
     pub timesteps: u64,
     pub gradient_steps: u64,
 }
@@ -303,6 +311,7 @@ impl Td3 {
             critic_optim: adam.init(),
             nstep: (0..config.n_envs).map(|_| NStep::new(config.n_step, config.gamma)).collect(),
             explorer: Explorer::new(&config, config.n_envs, act_dim),
+            obs_norm: config.normalize_obs.then(|| ObsNormalizer::new(obs_dim)),
             observation_space: obs_space.clone(),
             action_space: act_space.clone(),
             config,
@@ -328,7 +337,7 @@ impl Td3 {
 
     /// The actor's normalised actions for a batch of observations (no exploration).
     pub fn policy_actions(&self, obs: &[f32]) -> Vec<f32> {
-        actor_actions(&self.actor, self.actor_net.obs_dim, obs)
+        actor_actions(&self.actor, self.actor_net.obs_dim, &normalized(&self.obs_norm, obs))
     }
 
     /// The random stream of sampling and target smoothing (a trainer sampling another
@@ -362,9 +371,15 @@ impl Td3 {
         let (o, d, b) = (self.actor_net.obs_dim, self.act_dim(), batch.rewards.len());
         let step = self.gradient_steps + 1;
 
+        // Normalise with statistics that include this batch (raw observations in replay).
+        if let Some(norm) = &mut self.obs_norm {
+            norm.stats.update(&batch.obs);
+        }
+        let (batch_obs, batch_next_obs) = (normalized(&self.obs_norm, &batch.obs), normalized(&self.obs_norm, &batch.next_obs));
+
         // Target: y = r + γ^k (1 − done) · min_j Q'_j(s', clip(μ'(s') + ε)).
         let inf = infer_device();
-        let next_obs = matrix(&batch.next_obs, b, o, &inf);
+        let next_obs = matrix(&batch_next_obs, b, o, &inf);
         let mut next_a = values(self.actor_target.forward(next_obs.clone()));
         if c.smooth_target_policy {
             for v in &mut next_a {
@@ -378,7 +393,7 @@ impl Td3 {
         let y: Vec<f32> = (0..b).map(|i| batch.rewards[i] + batch.discounts[i] * (1.0 - batch.terminated[i]) * q_next[i]).collect();
 
         let dev = train_device();
-        let obs = matrix(&batch.obs, b, o, &dev);
+        let obs = matrix(&batch_obs, b, o, &dev);
         let actions = matrix(&batch.actions, b, d, &dev);
         let y = vector(&y, &dev);
         let weights = vector(&batch.weights, &dev);
@@ -434,8 +449,8 @@ impl Td3 {
         let mut stats = Td3Stats::default();
         let mut since_train = 0;
         while self.timesteps < total_timesteps {
-            let Self { explorer, rng, actor, actor_net, .. } = self;
-            let actions = explorer.actions(rng, || actor_actions(actor, actor_net.obs_dim, &obs));
+            let Self { explorer, rng, actor, actor_net, obs_norm, .. } = self;
+            let actions = explorer.actions(rng, || actor_actions(actor, actor_net.obs_dim, &normalized(obs_norm, &obs)));
             let env_actions: Vec<f32> = actions.chunks(d).flat_map(|a| self.to_env_action(a)).collect();
             let step = env.step(&env_actions)?;
             for e in 0..n {
@@ -485,8 +500,20 @@ impl Td3 {
     /// The current deterministic policy, as an actor would load it from a checkpoint.
     pub fn policy(&self) -> Result<Policy, CheckpointError> {
         let spec = NetworkSpec::DeterministicActor(self.actor_net.clone());
-        let meta = Policy::meta(if self.config.twin_q { "td3" } else { "ddpg" }, &self.observation_space, &self.action_space, spec, None, self.timesteps, self.gradient_steps);
+        let meta = Policy::meta(if self.config.twin_q { "td3" } else { "ddpg" }, &self.observation_space, &self.action_space, spec, self.obs_norm.clone(), self.timesteps, self.gradient_steps);
         Policy::from_module(meta, &self.actor.valid())
+    }
+}
+
+/// `obs` through the normaliser, if there is one.
+fn normalized<'a>(norm: &Option<ObsNormalizer>, obs: &'a [f32]) -> std::borrow::Cow<'a, [f32]> {
+    match norm {
+        Some(n) => {
+            let mut o = obs.to_vec();
+            n.normalize(&mut o);
+            std::borrow::Cow::Owned(o)
+        }
+        None => std::borrow::Cow::Borrowed(obs),
     }
 }
 
@@ -512,4 +539,32 @@ fn l2_penalty<M: Module>(module: &M) -> Tensor<1> {
     let mut s = Sum(None);
     module.visit(&mut s);
     s.0.unwrap_or_else(|| Tensor::zeros([1], &train_device()))
+}
+
+#[cfg(test)]
+mod tests {
+    use glidepath_actor::env::{Env, Pendulum};
+
+    use super::*;
+
+    /// Observations far from zero (as the glide task's heights in feet) are normalised by
+    /// the statistics of the batches trained on, and the published policy acts the same.
+    #[test]
+    fn normalize_obs_learns_the_batch_statistics_and_travels_with_the_policy() {
+        let p = Pendulum::new();
+        let config = Td3Config { actor_hidden: vec![8], critic_hidden: vec![8], batch_size: 4, normalize_obs: true, ..Td3Config::pendulum() };
+        let mut td3 = Td3::new(config, p.observation_space(), p.action_space(), 0).expect("td3");
+        let obs: Vec<f32> = (0..12).map(|i| 3000.0 + i as f32).collect();
+        let batch = Batch { indices: (0..4).collect(), obs: obs.clone(), actions: vec![0.0; 4], rewards: vec![-1.0; 4], next_obs: obs.clone(), terminated: vec![0.0; 4], discounts: vec![0.98; 4], weights: vec![1.0; 4] };
+        td3.train_on(&batch).expect("step");
+        let norm = td3.obs_norm.clone().expect("a normaliser");
+        // Column 0 holds 3000, 3003, 3006, 3009.
+        assert!((norm.stats.mean[0] - 3004.5).abs() < 0.1, "{:?}", norm.stats.mean);
+        let mut z = obs[..3].to_vec();
+        norm.normalize(&mut z);
+        assert!(z.iter().all(|v| v.abs() < 3.0), "normalised {z:?}");
+        let policy = td3.policy().expect("policy");
+        assert_eq!(policy.meta.obs_normalizer, Some(norm));
+        assert_eq!(policy.normalized_actions(&obs[..3]).expect("acts"), td3.policy_actions(&obs[..3]));
+    }
 }

@@ -39,6 +39,8 @@ struct Counters {
     rng_word_pos: String,
     actor_ids: BTreeMap<String, u64>,
     critic_ids: BTreeMap<String, u64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    obs_normalizer: Option<crate::normalize::ObsNormalizer>,
 }
 
 fn failed(path: &Path, reason: impl ToString) -> TrainError {
@@ -78,6 +80,7 @@ impl Td3 {
             rng_word_pos: self.rng.get_word_pos().to_string(),
             actor_ids: param_ids(&self.actor),
             critic_ids: param_ids(&self.critic),
+            obs_normalizer: self.obs_norm.clone(),
         };
         let text = toml::to_string(&counters).map_err(|e| failed(&tmp.join(STATE), e))?;
         std::fs::write(tmp.join(STATE), text).map_err(|e| failed(&tmp.join(STATE), e))?;
@@ -117,6 +120,9 @@ impl Td3 {
         let adam = || AdamConfig::new().with_epsilon(self.config.adam_eps).init();
         let actor_optim = adam().load(dir.join(ACTOR_ADAM)).map_err(|e| failed(&dir.join(ACTOR_ADAM), e))?;
         let critic_optim = adam().load(dir.join(CRITIC_ADAM)).map_err(|e| failed(&dir.join(CRITIC_ADAM), e))?;
+        if self.obs_norm.is_some() != c.obs_normalizer.is_some() {
+            return Err(failed(&state_path, "saved with a different normalize_obs setting"));
+        }
         let seed_bytes: Vec<u8> = (0..c.rng_seed.len() / 2).filter_map(|i| u8::from_str_radix(c.rng_seed.get(2 * i..2 * i + 2)?, 16).ok()).collect();
         let seed: [u8; 32] = seed_bytes.try_into().map_err(|_| failed(&state_path, "rng_seed is not 32 hex bytes"))?;
         let word_pos: u128 = c.rng_word_pos.parse().map_err(|e| failed(&state_path, format!("rng_word_pos: {e}")))?;
@@ -126,6 +132,9 @@ impl Td3 {
         (self.actor, self.critic, self.actor_target, self.critic_target) = (actor, critic, actor_target, critic_target);
         (self.actor_optim, self.critic_optim, self.rng) = (actor_optim, critic_optim, rng);
         (self.timesteps, self.gradient_steps) = (c.timesteps, c.gradient_steps);
+        if self.obs_norm.is_some() {
+            self.obs_norm = c.obs_normalizer;
+        }
         Ok(())
     }
 }
@@ -158,7 +167,7 @@ mod tests {
     #[test]
     fn a_restored_learner_takes_the_same_next_steps_as_the_original() {
         let p = Pendulum::new();
-        let config = Td3Config { actor_hidden: vec![16, 16], critic_hidden: vec![16, 16], batch_size: 32, ..Td3Config::pendulum() };
+        let config = Td3Config { actor_hidden: vec![16, 16], critic_hidden: vec![16, 16], batch_size: 32, normalize_obs: true, ..Td3Config::pendulum() };
         let mut original = Td3::new(config.clone(), p.observation_space(), p.action_space(), 3).expect("td3");
         for s in 0..6 {
             original.train_on(&batch(s)).expect("step");
