@@ -1,25 +1,26 @@
-//! The training service in one process: an actor thread steps Pendulum with the
-//! published policy plus exploration and streams transition frames over a real transport;
-//! the trainer ingests them into the replay service, trains TD3 at the replay ratio and
-//! publishes policies that the actor switches to. The same checks run over zenoh and
-//! iceoryx2, with the replay service in the trainer's process and behind its gRPC
-//! service (as the replay process runs it).
+//! The training service in one process: actor threads step their environments with the
+//! published policy and stream frames over a real transport; the trainer ingests them
+//! into the replay service, trains, and publishes policies that the actors switch to.
+//! TD3 (Pendulum, at the replay ratio) and PPO (CartPole, synchronous rollouts) run over
+//! zenoh and iceoryx2, with the replay service in the trainer's process and behind its
+//! gRPC service (as the replay process runs it).
 
 use std::sync::atomic::{AtomicU32, Ordering};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
-use glidepath_actor::env::{Env, Pendulum, VecEnv};
-use glidepath_learner::acting::OffPolicyActor;
+use glidepath_actor::env::{CartPole, Env, Pendulum, VecEnv};
+use glidepath_learner::acting::{OffPolicyActor, OnPolicyActor, ServiceActor};
+use glidepath_learner::ppo::{Ppo, PpoConfig};
 use glidepath_learner::td3::{Td3, Td3Config};
-use glidepath_learner::trainer::{Td3Trainer, td3_replay_service};
+use glidepath_learner::trainer::{PpoTrainer, Td3Trainer, TrainerTick, ppo_replay_service, td3_replay_service};
 use glidepath_learner::Policy;
 use glidepath_proto::transport::iceoryx2::Iceoryx2Config;
 use glidepath_proto::transport::zenoh::ZenohConfig;
 use glidepath_proto::transport::TransportConfig;
 use glidepath_proto::v1::frame::Body;
 use glidepath_proto::wire::{self, Limits};
-use glidepath_replay::{LocalReplay, Ledger, RemoteReplay, ReplayAccess, ReplayServer};
+use glidepath_replay::{LocalReplay, Ledger, RemoteReplay, ReplayAccess, ReplayServer, ReplayService};
 
 fn job(tag: &str) -> String {
     static N: AtomicU32 = AtomicU32::new(0);
@@ -43,22 +44,22 @@ fn config() -> Td3Config {
 struct ActorReport {
     steps: u64,
     versions_used: Vec<u64>,
-    episodes: usize,
+    /// Episode returns in the order the episodes ended.
+    returns: Vec<f64>,
 }
 
-fn run_actor(t: TransportConfig, job: String, initial: Policy, policies: mpsc::Receiver<Policy>, steps: u64) -> ActorReport {
+/// Drive `actor` as an actor process does, sending as `actor_id`, until it has taken
+/// `steps` steps.
+fn run_actor(t: TransportConfig, job: String, actor_id: &str, mut actor: Box<dyn ServiceActor>, policies: mpsc::Receiver<Policy>, steps: u64) -> ActorReport {
     let mut sender = t.sender(&job).expect("sender");
-    let env = VecEnv::new(vec![Pendulum::new(), Pendulum::new()]).expect("envs");
-    // The trainer publishes every 100 gradient steps at one gradient step per transition.
-    let mut actor = OffPolicyActor::new(env, initial, &config(), 7, 64).expect("actor").pace(Some(100));
     let mut seq = 0;
     let mut send = |body: Body| {
-        sender.send(&wire::encode("test/0/0", seq, body)).expect("send");
+        sender.send(&wire::encode(actor_id, seq, body)).expect("send");
         seq += 1;
     };
-    let mut report = ActorReport { steps: 0, versions_used: vec![actor.policy_version()], episodes: 0 };
-    while actor.steps < steps {
-        if !actor.may_step() {
+    let mut report = ActorReport { steps: 0, versions_used: vec![actor.policy_version()], returns: Vec::new() };
+    while actor.steps() < steps {
+        if !actor.may_act() {
             // Out of steps for this version: hand over what is pending, wait for the next.
             if let Some(b) = actor.flush() {
                 send(Body::Transitions(b));
@@ -79,41 +80,60 @@ fn run_actor(t: TransportConfig, job: String, initial: Policy, policies: mpsc::R
             }
             report.versions_used.push(actor.policy_version());
         }
-        let out = actor.step().expect("step");
+        let out = actor.act().expect("act");
         if let Some(b) = out.batch {
             send(Body::Transitions(b));
         }
-        report.episodes += out.episodes.len();
         for e in out.episodes {
+            report.returns.push(e.episode_return);
             send(Body::Episode(e));
         }
     }
     if let Some(b) = actor.flush() {
         send(Body::Transitions(b));
     }
-    report.steps = actor.steps;
+    report.steps = actor.steps();
     report
+}
+
+/// Feed `trainer` until every actor thread has finished, handing each published policy to
+/// every actor; returns the episodes the trainer saw.
+fn train_until_done<A>(mut run_for: impl FnMut() -> TrainerTick, actors: &[std::thread::JoinHandle<A>], to_actors: &[mpsc::Sender<Policy>], what: &str) -> usize {
+    let mut episodes = 0;
+    let deadline = Instant::now() + Duration::from_secs(240);
+    while !actors.iter().all(|a| a.is_finished()) && Instant::now() < deadline {
+        let tick = run_for();
+        assert!(tick.rejected.is_empty(), "{what}: frames refused: {:?}", tick.rejected);
+        episodes += tick.episodes.len();
+        for p in tick.published {
+            // Each actor gets its own copy, through the bundle the checkpoint service serves.
+            let bundle = p.to_bundle().expect("bundle");
+            for tx in to_actors {
+                let _ = tx.send(Policy::from_bundle(&bundle).expect("bundle loads"));
+            }
+        }
+    }
+    episodes
 }
 
 /// Where the replay service runs, and how the test reads its ledger at the end.
 trait ReplayUnderTest: ReplayAccess + Sized {
-    fn open(t: &TransportConfig, job: &str, td3: &Td3) -> (Self, Box<dyn Fn(&Self) -> Ledger>);
+    fn open(t: &TransportConfig, job: &str, service: ReplayService) -> (Self, Box<dyn Fn(&Self) -> Ledger>);
     /// Whether episode summaries come back through the replay (only in-process).
     const EPISODES: bool;
 }
 
 impl ReplayUnderTest for LocalReplay {
     const EPISODES: bool = true;
-    fn open(t: &TransportConfig, job: &str, td3: &Td3) -> (Self, Box<dyn Fn(&Self) -> Ledger>) {
-        let service = td3_replay_service(&td3.config, td3.actor_net.obs_dim, td3.actor_net.low.len(), Limits::default()).expect("replay");
+    fn open(t: &TransportConfig, job: &str, service: ReplayService) -> (Self, Box<dyn Fn(&Self) -> Ledger>) {
         (LocalReplay::new(service, t.receiver(job).expect("receiver")), Box::new(|r: &Self| r.service().ledger().clone()))
     }
 }
 
 impl ReplayUnderTest for RemoteReplay {
     const EPISODES: bool = false;
-    fn open(t: &TransportConfig, job: &str, td3: &Td3) -> (Self, Box<dyn Fn(&Self) -> Ledger>) {
-        let server = ReplayServer::new(td3_replay_service(&td3.config, td3.actor_net.obs_dim, td3.actor_net.low.len(), Limits::default()).expect("replay"));
+    fn open(t: &TransportConfig, job: &str, service: ReplayService) -> (Self, Box<dyn Fn(&Self) -> Ledger>) {
+        let server = ReplayServer::new(service);
         let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
         server.pump(t.receiver(job).expect("receiver"), stop, |r| panic!("frame refused: {r:?}"));
         let listener = std::net::TcpListener::bind("127.0.0.1:0").expect("port");
@@ -153,24 +173,20 @@ fn td3_job_trains_and_actors_follow_new_policies<R: ReplayUnderTest>(t: Transpor
     let job = job(t.name());
     let probe = Pendulum::new();
     let td3 = Td3::new(config(), probe.observation_space(), probe.action_space(), 0).expect("td3");
-    let (replay, ledger_of) = R::open(&t, &job, &td3);
+    let service = td3_replay_service(&td3.config, td3.actor_net.obs_dim, td3.actor_net.low.len(), Limits::default()).expect("replay");
+    let (replay, ledger_of) = R::open(&t, &job, service);
     let mut trainer = Td3Trainer::new(td3, replay, 100, 0).expect("trainer");
-    let initial = trainer.current_policy().expect("policy");
+    let env = VecEnv::new(vec![Pendulum::new(), Pendulum::new()]).expect("envs");
+    // The trainer publishes every 100 gradient steps at one gradient step per transition.
+    let actor = OffPolicyActor::new(env, trainer.current_policy().expect("policy"), &config(), 7, 64).expect("actor").pace(Some(100));
     let (tx, rx) = mpsc::channel();
     let actor = {
         let (t, job) = (t.clone(), job.clone());
-        std::thread::spawn(move || run_actor(t, job, initial, rx, 2_000))
+        std::thread::spawn(move || run_actor(t, job, "test/0/0", Box::new(actor), rx, 2_000))
     };
-    let mut episodes = 0;
-    let deadline = Instant::now() + Duration::from_secs(240);
-    while !actor.is_finished() && Instant::now() < deadline {
-        let tick = trainer.run_for(Duration::from_millis(50)).expect("trainer");
-        assert!(tick.rejected.is_empty(), "{}: frames refused: {:?}", t.name(), tick.rejected);
-        episodes += tick.episodes.len();
-        for p in tick.published {
-            let _ = tx.send(p);
-        }
-    }
+    let actors = [actor];
+    let mut episodes = train_until_done(|| trainer.run_for(Duration::from_millis(50)).expect("trainer"), &actors, &[tx], t.name());
+    let [actor] = actors;
     let report = actor.join().expect("actor thread");
     // Whatever is still in flight arrives.
     let drain = Instant::now();
@@ -182,7 +198,7 @@ fn td3_job_trains_and_actors_follow_new_policies<R: ReplayUnderTest>(t: Transpor
     assert!(ledger.balanced(), "{}: {ledger:?}", t.name());
     assert_eq!(ledger.missing_frames, 0);
     if R::EPISODES {
-        assert_eq!(episodes, report.episodes, "{}: every episode summary arrived", t.name());
+        assert_eq!(episodes, report.returns.len(), "{}: every episode summary arrived", t.name());
     }
     let stats = trainer.stats();
     // Paced actors keep the replay ratio near the configuration's one step per transition.
@@ -211,4 +227,66 @@ fn td3_job_over_zenoh_with_replay_behind_grpc() {
 #[test]
 fn td3_job_over_iceoryx2_with_replay_behind_grpc() {
     td3_job_trains_and_actors_follow_new_policies::<RemoteReplay>(iceoryx2());
+}
+
+/// Two CartPole actors of 4 environments each feed synchronous PPO (rl-zoo's CartPole
+/// hyper-parameters, 8 environments per update): every update trains on one rollout of
+/// each actor, taken with the policy being updated.
+fn ppo_job_learns_and_actors_follow_new_policies<R: ReplayUnderTest>(t: TransportConfig) {
+    const STEPS_PER_ACTOR: u64 = 16_384;
+    let job = job(t.name());
+    let probe = CartPole::new();
+    let config = PpoConfig::cartpole();
+    let ppo = Ppo::new(config.clone(), probe.observation_space(), probe.action_space(), 0).expect("ppo");
+    let service = ppo_replay_service(0, 16, 4, 1, Limits::default()).expect("replay");
+    let (replay, ledger_of) = R::open(&t, &job, service);
+    let mut trainer = PpoTrainer::new(ppo, replay, 1, 2 * STEPS_PER_ACTOR);
+    let mut actors = Vec::new();
+    let mut to_actors = Vec::new();
+    for i in 0..2u64 {
+        let env = VecEnv::new((0..4).map(|_| CartPole::new()).collect()).expect("envs");
+        let actor = OnPolicyActor::new(env, trainer.current_policy().expect("policy"), &config, 100 + i, 0).expect("actor");
+        let (tx, rx) = mpsc::channel();
+        to_actors.push(tx);
+        let (t, job) = (t.clone(), job.clone());
+        actors.push(std::thread::spawn(move || run_actor(t, job, &format!("test/0/{i}"), Box::new(actor), rx, STEPS_PER_ACTOR)));
+    }
+    let what = format!("PPO over {}", t.name());
+    train_until_done(|| trainer.run_for(Duration::from_millis(50)).expect("trainer"), &actors, &to_actors, &what);
+    let reports: Vec<ActorReport> = actors.into_iter().map(|a| a.join().expect("actor thread")).collect();
+    let produced: u64 = reports.iter().map(|r| r.steps).sum();
+    let drain = Instant::now();
+    while ledger_of(&trainer.replay).received < produced && drain.elapsed() < Duration::from_secs(10) {
+        trainer.run_for(Duration::from_millis(50)).expect("trainer");
+    }
+    let ledger = ledger_of(&trainer.replay);
+    assert_eq!(ledger.received, produced, "{what}: every transition arrived");
+    assert!(ledger.balanced(), "{what}: {ledger:?}");
+    assert_eq!(ledger.dropped_malformed + ledger.dropped_overflow, 0, "{what}: {ledger:?}");
+    // Paced actors (one rollout per version) waste little: a rollout goes stale only when
+    // an update started without it (ROLLOUT_PATIENCE, e.g. on a loaded machine).
+    assert!((ledger.dropped_stale + ledger.buffered) * 10 <= produced, "{what}: {ledger:?}");
+    let stats = trainer.stats();
+    assert!(stats.gradient_steps >= 60, "{what}: {stats:?}");
+    for r in &reports {
+        let v = &r.versions_used;
+        assert!(v.len() >= 60 && v.windows(2).all(|w| w[0] < w[1]), "{what}: policy versions used {v:?}");
+        // Random CartPole play lasts about 22 steps. Measured here (2026-12-16): the four
+        // actors of the two tests averaged 274–344 over their last 20 episodes; which
+        // actor's rollout comes first in an update depends on timing, so runs differ.
+        let last: Vec<f64> = r.returns.iter().rev().take(20).copied().collect();
+        let mean = last.iter().sum::<f64>() / last.len() as f64;
+        eprintln!("{what}: {} updates, an actor's last 20 episodes average {mean:.1}", stats.gradient_steps);
+        assert!(mean > 150.0, "{what}: mean return of the last 20 episodes {mean}: {:?}", &r.returns[r.returns.len().saturating_sub(40)..]);
+    }
+}
+
+#[test]
+fn ppo_job_over_zenoh() {
+    ppo_job_learns_and_actors_follow_new_policies::<LocalReplay>(zenoh());
+}
+
+#[test]
+fn ppo_job_over_iceoryx2_with_replay_behind_grpc() {
+    ppo_job_learns_and_actors_follow_new_policies::<RemoteReplay>(iceoryx2());
 }

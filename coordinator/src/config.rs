@@ -5,7 +5,8 @@
 
 use std::path::Path;
 
-use glidepath_actor::env::{GlideConfig, GlideEnv, Pendulum, Tunable};
+use glidepath_actor::env::{CartPole, GlideConfig, GlideEnv, Pendulum, Tunable};
+use glidepath_learner::ppo::PpoConfig;
 use glidepath_learner::td3::Td3Config;
 use glidepath_proto::transport::TransportConfig;
 use glidepath_proto::transport::iceoryx2::Iceoryx2Config;
@@ -126,6 +127,9 @@ pub enum EnvSpec {
     },
     /// Gymnasium's Pendulum-v1 (a fast reference task for checks of the service).
     Pendulum,
+    /// Gymnasium's CartPole-v1 (discrete actions: the reference task of PPO jobs).
+    #[serde(rename = "cartpole")]
+    CartPole,
 }
 
 impl EnvSpec {
@@ -133,6 +137,7 @@ impl EnvSpec {
         match self {
             EnvSpec::Glide { .. } => "glide",
             EnvSpec::Pendulum => "pendulum",
+            EnvSpec::CartPole => "cartpole",
         }
     }
 
@@ -140,6 +145,7 @@ impl EnvSpec {
         match self {
             EnvSpec::Glide { .. } => GlideEnv::SETTINGS,
             EnvSpec::Pendulum => Pendulum::SETTINGS,
+            EnvSpec::CartPole => CartPole::SETTINGS,
         }
     }
 }
@@ -166,6 +172,33 @@ pub enum AlgorithmSpec {
         #[serde(default, skip_serializing_if = "Option::is_none")]
         steps_per_version: Option<u64>,
     },
+    /// PPO through the replay service's on-policy queue.
+    Ppo {
+        /// Hyper-parameters start from this preset: `cartpole` (rl-baselines3-zoo's
+        /// CartPole-v1) or `sb3` (SB3 defaults).
+        #[serde(default = "default_ppo_preset")]
+        preset: String,
+        /// Hyper-parameters changed from the preset, by `PpoConfig` field name. `n_envs`
+        /// is the environments one update trains on; left out, it is every local actor's
+        /// environments (`actors.envs_per_actor` × actor processes).
+        #[serde(default)]
+        set: toml::Table,
+        /// Rollouts of policies more than this many versions older than the learner's are
+        /// dropped as stale; 0 is synchronous PPO.
+        #[serde(default)]
+        max_policy_lag: u64,
+        /// Rollout batches the replay service queues at most (the oldest is dropped).
+        #[serde(default = "default_max_queued")]
+        max_queued: usize,
+    },
+}
+
+fn default_ppo_preset() -> String {
+    "cartpole".into()
+}
+
+fn default_max_queued() -> usize {
+    64
 }
 
 fn default_td3_preset() -> String {
@@ -176,24 +209,38 @@ fn default_publish_every() -> u64 {
     100
 }
 
+/// A preset's hyper-parameters with `set` on top, by field name (unknown names refused).
+fn with_overrides<C: Serialize + serde::de::DeserializeOwned>(base: &C, set: &toml::Table, what: &str) -> Result<C, ConfigError> {
+    let mut table = toml::Table::try_from(base).map_err(|e| invalid("algorithm", e.to_string()))?;
+    for (k, v) in set {
+        if !table.contains_key(k) {
+            return Err(invalid(&format!("algorithm.set.{k}"), format!("is not a {what} hyper-parameter")));
+        }
+        table.insert(k.clone(), v.clone());
+    }
+    table.try_into().map_err(|e: toml::de::Error| invalid("algorithm.set", e.message().to_owned()))
+}
+
 impl AlgorithmSpec {
+    pub fn name(&self) -> &'static str {
+        match self {
+            AlgorithmSpec::Td3 { .. } => "td3",
+            AlgorithmSpec::Ppo { .. } => "ppo",
+        }
+    }
+
     /// The TD3 hyper-parameters: preset, then `set` on top (unknown names refused).
     pub fn td3(&self) -> Result<Td3Config, ConfigError> {
-        let AlgorithmSpec::Td3 { preset, set, .. } = self;
+        let AlgorithmSpec::Td3 { preset, set, .. } = self else {
+            return Err(invalid("algorithm.kind", format!("is `{}`, not td3", self.name())));
+        };
         let base = match preset.as_str() {
             "paper_004" => Td3Config::paper_004(),
             "pendulum" => Td3Config::pendulum(),
             "sb3" => Td3Config::default(),
             other => return Err(invalid("algorithm.preset", format!("is `{other}`; known: paper_004, pendulum, sb3"))),
         };
-        let mut table = toml::Table::try_from(&base).map_err(|e| invalid("algorithm", e.to_string()))?;
-        for (k, v) in set {
-            if !table.contains_key(k) {
-                return Err(invalid(&format!("algorithm.set.{k}"), "is not a TD3 hyper-parameter"));
-            }
-            table.insert(k.clone(), v.clone());
-        }
-        let config: Td3Config = table.try_into().map_err(|e: toml::de::Error| invalid("algorithm.set", e.message().to_owned()))?;
+        let config: Td3Config = with_overrides(&base, set, "TD3")?;
         config.validate().map_err(|e| invalid(&format!("algorithm.set.{}", e.key), e.reason))?;
         Ok(config)
     }
@@ -262,11 +309,28 @@ impl RunConfig {
         Ok(Some(c))
     }
 
+    /// The PPO hyper-parameters: preset, then `set` on top, with `n_envs` the
+    /// environments of every local actor unless `set` names it.
+    pub fn ppo(&self) -> Result<PpoConfig, ConfigError> {
+        let AlgorithmSpec::Ppo { preset, set, .. } = &self.algorithm else {
+            return Err(invalid("algorithm.kind", format!("is `{}`, not ppo", self.algorithm.name())));
+        };
+        let mut base = match preset.as_str() {
+            "cartpole" => PpoConfig::cartpole(),
+            "sb3" => PpoConfig::default(),
+            other => return Err(invalid("algorithm.preset", format!("is `{other}`; known: cartpole, sb3"))),
+        };
+        base.n_envs = self.actors.envs_per_actor * self.actors.processes().max(1);
+        let config: PpoConfig = with_overrides(&base, set, "PPO")?;
+        config.validate().map_err(|e| invalid(&format!("algorithm.set.{}", e.key), e.reason))?;
+        Ok(config)
+    }
+
     /// Steps each actor may take per policy version (`None`: unpaced): the configured
     /// value, or `publish_every` gradient steps' worth of transitions at the configured
     /// replay ratio shared among the actors.
     pub fn steps_per_version(&self) -> Result<Option<u64>, ConfigError> {
-        let AlgorithmSpec::Td3 { publish_every, steps_per_version, .. } = &self.algorithm;
+        let AlgorithmSpec::Td3 { publish_every, steps_per_version, .. } = &self.algorithm else { return Ok(None) };
         Ok(match steps_per_version {
             Some(0) => None,
             Some(n) => Some(*n),
@@ -308,13 +372,21 @@ impl RunConfig {
         if let EnvSpec::Glide { glide } = &self.env {
             glide.validate().map_err(|e| invalid("env.glide", e.to_string()))?;
         }
-        let td3 = self.algorithm.td3()?;
-        if td3.n_step != 1 {
-            return Err(invalid("algorithm.set.n_step", "must be 1 through the replay service"));
-        }
-        let AlgorithmSpec::Td3 { publish_every, .. } = &self.algorithm;
-        if *publish_every == 0 {
-            return Err(invalid("algorithm.publish_every", "must be at least 1"));
+        match &self.algorithm {
+            AlgorithmSpec::Td3 { publish_every, .. } => {
+                if self.algorithm.td3()?.n_step != 1 {
+                    return Err(invalid("algorithm.set.n_step", "must be 1 through the replay service"));
+                }
+                if *publish_every == 0 {
+                    return Err(invalid("algorithm.publish_every", "must be at least 1"));
+                }
+            }
+            AlgorithmSpec::Ppo { max_queued, .. } => {
+                self.ppo()?;
+                if *max_queued == 0 {
+                    return Err(invalid("algorithm.max_queued", "must be at least 1"));
+                }
+            }
         }
         if let Some(c) = self.curriculum()? {
             c.validate(self.env.setting_names())?;
@@ -336,6 +408,25 @@ mod tests {
         assert!(c.grpc.coordinator.starts_with("127.0.0.1:"));
         // It survives a round trip (the coordinator hands it to actors as TOML).
         assert_eq!(RunConfig::parse(&c.to_toml().expect("toml"), "round trip").expect("parses"), c);
+    }
+
+    #[test]
+    fn the_shipped_ppo_glide_job_parses_and_derives_its_environments_per_update() {
+        let text = include_str!("../../deploy/glide-ppo.toml");
+        let c = RunConfig::parse(text, "deploy/glide-ppo.toml").expect("parses");
+        let ppo = c.ppo().expect("ppo");
+        assert_eq!(ppo.n_envs, 4 * c.actors.processes());
+        assert_eq!((ppo.batch_size, ppo.n_epochs, ppo.learning_rate, ppo.normalize_obs), (64, 10, 3e-4, true));
+        assert!(c.algorithm.td3().is_err() && c.steps_per_version().expect("none").is_none());
+        // An explicit n_envs wins; unknown PPO names and presets are refused by name.
+        let set = text.replace("normalize_obs = true", "normalize_obs = true\nn_envs = 3");
+        assert_eq!(RunConfig::parse(&set, "t").expect("parses").ppo().expect("ppo").n_envs, 3);
+        let bad = text.replace("normalize_obs = true", "normalize_obs = true\nlearning_rat = 1.0");
+        assert!(RunConfig::parse(&bad, "t").expect_err("unknown").to_string().contains("algorithm.set.learning_rat"));
+        let bad = text.replace("preset = \"sb3\"", "preset = \"atari\"");
+        assert!(RunConfig::parse(&bad, "t").expect_err("preset").to_string().contains("algorithm.preset"));
+        let bad = text.replace("[algorithm.set]", "max_queued = 0\n\n[algorithm.set]");
+        assert!(RunConfig::parse(&bad, "t").expect_err("queue").to_string().contains("algorithm.max_queued"));
     }
 
     #[test]

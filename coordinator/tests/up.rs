@@ -24,24 +24,11 @@ fn run_dir(tag: &str) -> PathBuf {
 
 /// A small Pendulum job: 2 actors × 2 environments, small networks, early start.
 fn config(dir: &Path, transport: &str, total_steps: u64) -> PathBuf {
-    let transport = match transport {
-        "zenoh" => format!("kind = \"zenoh\"\nendpoint = \"tcp/127.0.0.1:{}\"", free_port()),
-        _ => "kind = \"iceoryx2\"".to_owned(),
-    };
-    let text = format!(
+    config_with(
+        dir,
+        transport,
+        total_steps,
         r#"
-[job]
-name = "up-test-{pid}-{port}"
-seed = 1
-total_steps = {total_steps}
-
-[grpc]
-coordinator = "127.0.0.1:{coord}"
-replay = "127.0.0.1:{replay}"
-
-[transport]
-{transport}
-
 [actors]
 count = 2
 envs_per_actor = 2
@@ -66,13 +53,58 @@ window = 4
 
 [[curriculum.phases]]
 name = "first"
-settings = {{}}
-advance = {{ mean_return_above = -100000.0 }}
+settings = {}
+advance = { mean_return_above = -100000.0 }
 
 [[curriculum.phases]]
 name = "second"
-settings = {{}}
+settings = {}
 "#,
+    )
+}
+
+/// A PPO CartPole job: 2 actors × 4 environments, rl-zoo's CartPole hyper-parameters
+/// (8 environments per update), synchronous.
+fn ppo_config(dir: &Path, transport: &str, total_steps: u64) -> PathBuf {
+    config_with(
+        dir,
+        transport,
+        total_steps,
+        r#"
+[actors]
+count = 2
+envs_per_actor = 4
+
+[env]
+kind = "cartpole"
+
+[algorithm]
+kind = "ppo"
+preset = "cartpole"
+"#,
+    )
+}
+
+/// The job's name, ports and transport, then `body` (actors, env, algorithm, curriculum).
+fn config_with(dir: &Path, transport: &str, total_steps: u64, body: &str) -> PathBuf {
+    let transport = match transport {
+        "zenoh" => format!("kind = \"zenoh\"\nendpoint = \"tcp/127.0.0.1:{}\"", free_port()),
+        _ => "kind = \"iceoryx2\"".to_owned(),
+    };
+    let text = format!(
+        r#"
+[job]
+name = "up-test-{pid}-{port}"
+seed = 1
+total_steps = {total_steps}
+
+[grpc]
+coordinator = "127.0.0.1:{coord}"
+replay = "127.0.0.1:{replay}"
+
+[transport]
+{transport}
+{body}"#,
         pid = std::process::id(),
         port = free_port(),
         coord = free_port(),
@@ -176,6 +208,49 @@ fn up_over_iceoryx2_runs_to_its_budget_with_every_transition_accounted() {
 #[test]
 fn up_over_zenoh_runs_to_its_budget_with_every_transition_accounted() {
     job_runs_to_its_budget("zenoh");
+}
+
+/// PPO through the service: synchronous rollouts from two actor processes, the policy
+/// version advancing in the actors, every transition accounted for.
+fn ppo_job_runs_to_its_budget(transport: &str) {
+    let dir = run_dir(&format!("ppo-{transport}"));
+    let cfg = ppo_config(&dir, transport, 8192);
+    let out = coordinator().args(["up", "--config"]).arg(&cfg).arg("--run-dir").arg(&dir).output().expect("coordinator up");
+    assert!(out.status.success(), "{transport}: coordinator up failed\n{}", show(&out));
+    let s = status_of(&dir);
+    assert!(s.finished && s.finish_reason.contains("step budget") && s.env_steps >= 8192, "{transport}: {s:?}");
+    let a = s.accounting.expect("accounting");
+    let accounted = a.consumed + a.buffered + a.dropped_stale + a.dropped_overflow + a.dropped_actor_died + a.dropped_malformed;
+    assert_eq!((a.produced, accounted), (s.env_steps, s.env_steps), "{transport}: {a:?}");
+    assert_eq!(a.dropped_malformed + a.dropped_actor_died + a.dropped_overflow, 0, "{transport}: {a:?}");
+    // 8192 steps are 32 updates of 256; the first rollouts wait for both actors to start.
+    assert!(s.learner_updates >= 20 && s.policy_version >= 20, "{transport}: {s:?}");
+    // Each actor ended on a version the learner published late in the job.
+    for i in 0..2 {
+        let log = std::fs::read_to_string(dir.join("logs").join(format!("actor-{i}.log"))).expect("actor log");
+        let version: u64 = log
+            .lines()
+            .find_map(|l| l.split("with policy version ").nth(1))
+            .and_then(|v| v.trim().parse().ok())
+            .unwrap_or_else(|| panic!("{transport}: actor {i} did not stop cleanly:\n{log}"));
+        assert!(version + 5 >= s.policy_version, "{transport}: actor {i} ended on version {version}, the learner's is {}", s.policy_version);
+    }
+    let store = CheckpointStore::open(&dir.join("checkpoints"), 5).expect("store");
+    let latest = store.load(store.latest().expect("a checkpoint").version).expect("loads");
+    assert_eq!(latest.meta.algorithm, "ppo");
+    let left = processes_of(&dir, &coordinator_url(&cfg));
+    assert!(left.is_empty(), "{transport}: processes left running: {left:?}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn ppo_up_over_iceoryx2_runs_to_its_budget() {
+    ppo_job_runs_to_its_budget("iceoryx2");
+}
+
+#[test]
+fn ppo_up_over_zenoh_runs_to_its_budget() {
+    ppo_job_runs_to_its_budget("zenoh");
 }
 
 #[test]

@@ -150,7 +150,7 @@ impl Policy {
         }
     }
 
-    fn tensors(&self) -> BTreeMap<String, NamedTensor> {
+    pub(crate) fn tensors(&self) -> BTreeMap<String, NamedTensor> {
         match &self.net {
             Net::ActorCritic(m) => export(m),
             Net::Recurrent(m) => export(m),
@@ -227,6 +227,15 @@ impl Policy {
             }
         }
         Ok(())
+    }
+
+    /// The actor-critic network of a PPO policy, for collectors that need its values as
+    /// well as its actions; `None` for other networks.
+    pub(crate) fn actor_critic(&self) -> Option<(&ActorCritic, &ActorCriticConfig)> {
+        match (&self.net, &self.meta.network) {
+            (Net::ActorCritic(m), NetworkSpec::ActorCritic(c)) => Some((m, c)),
+            _ => None,
+        }
     }
 
     /// A fresh per-environment state (zero LSTM state for recurrent policies).

@@ -9,8 +9,8 @@
 //! - [`adversarial`]: GAIL and AIRL with a PPO generator.
 //! - [`recurrent_ppo`]: PPO with an LSTM policy.
 //! - [`td3`]: TD3 and DDPG.
-//! - [`acting`]: the actor side of TD3/DDPG for actor processes (batches for the transport).
-//! - [`trainer`]: the learner side of a TD3/DDPG job: replay service in, policies out.
+//! - [`acting`]: the actor side of TD3/DDPG and PPO for actor processes (batches for the transport).
+//! - [`trainer`]: the learner side of TD3/DDPG and PPO jobs: replay service in, policies out.
 //! - [`verify`]: the multi-seed verification against published results.
 //! - [`demonstrations`]: expert transitions and their MCAP files.
 //! - [`eval`]: deterministic evaluation and rank correlation.

@@ -18,9 +18,10 @@ use serde::{Deserialize, Serialize};
 use crate::checkpoint::{CheckpointError, NetworkSpec, Policy};
 use crate::error::{ConfigError, TrainError, check};
 use crate::networks::{ActionHead, ActorCritic, ActorCriticConfig};
+use crate::nn::params::import;
 use crate::nn::{Activation, Categorical, DiagGaussian, Tensor, clip_grad_norm, matrix, scalar, train_device, values, vector};
 use crate::normalize::{ObsNormalizer, RewardScaler};
-use crate::rollout::{EpisodeCursor, PolicyStep, Rollout, explained_variance, observe_for_training, sample_actions, training_rewards, truncated_final_obs};
+use crate::rollout::{ObsNorm, Rollout, RolloutCollector, explained_variance};
 use crate::schedule::Schedule;
 
 /// Hyper-parameters; `Default` is SB3's `PPO` defaults.
@@ -293,9 +294,8 @@ pub struct Ppo {
     pub model: ActorCritic,
     optimizer: ModuleOptimizer,
     pub obs_norm: Option<ObsNormalizer>,
-    reward_scaler: Option<RewardScaler>,
+    collector: RolloutCollector,
     rng: ChaCha8Rng,
-    cursor: Option<EpisodeCursor>,
     pub timesteps: u64,
     pub updates: u64,
     /// Total steps training is scheduled for (drives the linear schedules).
@@ -324,7 +324,7 @@ impl Ppo {
         let optimizer = AdamConfig::new().with_epsilon(config.adam_eps).init();
         Ok(Self {
             obs_norm: config.normalize_obs.then(|| ObsNormalizer::new(obs_dim)),
-            reward_scaler: config.normalize_reward.then(|| RewardScaler::new(config.n_envs, config.gamma as f64)),
+            collector: RolloutCollector::new(config.n_steps, config.gamma, config.normalize_reward.then(|| RewardScaler::new(config.n_envs, config.gamma as f64))),
             observation_space: obs_space.clone(),
             action_space: act_space.clone(),
             config,
@@ -332,7 +332,6 @@ impl Ppo {
             model,
             optimizer,
             rng,
-            cursor: None,
             timesteps: 0,
             updates: 0,
             total_timesteps: 1,
@@ -346,42 +345,12 @@ impl Ppo {
     /// Run the current policy for `n_steps` in every environment (the actor's job).
     /// `env` must have `n_envs` environments; it is reset with `seed` on the first call.
     pub fn collect<E: Env>(&mut self, env: &mut VecEnv<E>, seed: u64) -> Result<Rollout, TrainError> {
-        let (n, obs_dim, head) = (self.config.n_envs, self.net.obs_dim, self.net.head.clone());
+        let n = self.config.n_envs;
         if env.num_envs() != n {
             return Err(ConfigError::new("n_envs", format!("is {n} but the vectorised environment has {}", env.num_envs())).into());
         }
         let policy = self.model.valid();
-        let device = policy.device();
-        let log_std: Vec<f32> = policy.log_std.as_ref().map(|p| values(p.val())).unwrap_or_default();
-        let mut cursor = match self.cursor.take() {
-            Some(c) => c,
-            None => EpisodeCursor::new(env.reset(Some(seed))?, n),
-        };
-        let mut r = Rollout { n_envs: n, obs_dim, act_dim: head.action_dim(), ..Rollout::default() };
-        for _ in 0..self.config.n_steps {
-            let obs = observe_for_training(&mut self.obs_norm, &cursor.obs);
-            let (out, value) = policy.forward(matrix(&obs, n, obs_dim, &device));
-            let (out, value) = (values(out), values(value));
-            let step = env.step(&sample_actions(&mut r, &head, &out, &log_std, &mut self.rng))?;
-            let rewards = training_rewards(&mut self.reward_scaler, &step);
-            let mut bootstrap = vec![0.0; n];
-            if let Some((mut last, cut)) = truncated_final_obs(&step, obs_dim) {
-                if let Some(norm) = &self.obs_norm {
-                    norm.normalize(&mut last);
-                }
-                let v = values(policy.forward(matrix(&last, n, obs_dim, &device)).1);
-                for e in (0..n).filter(|e| cut[*e]) {
-                    bootstrap[e] = self.config.gamma * v[e];
-                }
-            }
-            cursor.advance(&mut r, step, PolicyStep { obs, values: value, rewards, bootstrap });
-        }
-        let mut last = cursor.obs.clone();
-        if let Some(norm) = &self.obs_norm {
-            norm.normalize(&mut last);
-        }
-        r.last_values = values(policy.forward(matrix(&last, n, obs_dim, &device)).1);
-        self.cursor = Some(cursor);
+        let r = self.collector.collect(env, seed, &policy, &self.net.head, ObsNorm::training(&mut self.obs_norm), &mut self.rng, |_| {})?;
         self.timesteps += (n * self.config.n_steps) as u64;
         Ok(r)
     }
@@ -464,6 +433,21 @@ impl Ppo {
             .collect()
     }
 
+    /// Continue from a published policy of this configuration: its actor-critic, its
+    /// observation statistics and its step count (the optimiser's moments start afresh).
+    pub fn restore_policy(&mut self, policy: &Policy) -> Result<(), CheckpointError> {
+        policy.check_spaces(&self.observation_space, &self.action_space)?;
+        if policy.meta.network != NetworkSpec::ActorCritic(self.net.clone()) {
+            return Err(CheckpointError::SpaceMismatch { which: "network", expected: format!("{:?}", self.net), found: format!("{:?}", policy.meta.network) });
+        }
+        self.model = import(self.model.clone(), &policy.tensors())?;
+        if self.obs_norm.is_some() {
+            self.obs_norm = policy.meta.obs_normalizer.clone();
+        }
+        self.timesteps = policy.meta.training_step;
+        Ok(())
+    }
+
     /// The current policy, as an actor would load it from a checkpoint.
     pub fn policy(&self) -> Result<Policy, CheckpointError> {
         let meta = Policy::meta("ppo", &self.observation_space, &self.action_space, NetworkSpec::ActorCritic(self.net.clone()), self.obs_norm.clone(), self.timesteps, self.updates);
@@ -475,6 +459,28 @@ impl Ppo {
 mod tests {
     use super::*;
     use crate::nn::values;
+
+    #[test]
+    fn a_restored_learner_holds_the_published_policy() {
+        use glidepath_actor::env::{CartPole, Env, VecEnv};
+        let probe = CartPole::new();
+        let (obs, act) = (probe.observation_space(), probe.action_space());
+        let config = PpoConfig { n_envs: 2, n_steps: 16, batch_size: 32, n_epochs: 2, normalize_obs: true, ..PpoConfig::default() };
+        let mut trained = Ppo::new(config.clone(), obs, act, 1).expect("ppo");
+        let mut env = VecEnv::new(vec![CartPole::new(), CartPole::new()]).expect("envs");
+        let rollout = trained.collect(&mut env, 3).expect("collect");
+        trained.update(&rollout).expect("update");
+        let published = trained.policy().expect("policy");
+        let mut restored = Ppo::new(config.clone(), obs, act, 2).expect("ppo");
+        assert_ne!(restored.policy().expect("policy").meta.weights_sha256, published.meta.weights_sha256);
+        restored.restore_policy(&published).expect("restores");
+        let again = restored.policy().expect("policy");
+        assert_eq!(again.meta.weights_sha256, published.meta.weights_sha256);
+        assert_eq!((again.meta.obs_normalizer, restored.timesteps), (published.meta.obs_normalizer.clone(), 32));
+        // Another architecture is refused, naming the network.
+        let mut wider = Ppo::new(PpoConfig { pi: vec![8], ..config }, obs, act, 2).expect("ppo");
+        assert!(matches!(wider.restore_policy(&published), Err(CheckpointError::SpaceMismatch { which: "network", .. })));
+    }
 
     #[test]
     fn clipped_loss_and_its_gradient() {

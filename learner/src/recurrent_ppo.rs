@@ -24,7 +24,7 @@ use crate::networks::{ActionHead, RecurrentActorCriticConfig, RecurrentActorCrit
 use crate::nn::{Activation, LstmState, Tensor, matrix, train_device, values, vector};
 use crate::normalize::{ObsNormalizer, RewardScaler};
 use crate::ppo::{Accumulator, KlStop, Minibatch, PpoConfig, PpoStats, optimize_minibatch};
-use crate::rollout::{EpisodeCursor, PolicyStep, Rollout, explained_variance, observe_for_training, sample_actions, training_rewards, truncated_final_obs};
+use crate::rollout::{EpisodeCursor, PolicyStep, Rollout, explained_variance, ObsNorm, sample_actions, training_rewards, truncated_final_obs};
 use crate::schedule::Schedule;
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -216,8 +216,9 @@ impl RecurrentPpo {
         };
         let mut r = Rollout { n_envs: n, obs_dim, act_dim: head.action_dim(), ..Rollout::default() };
         let mut states: [Vec<f32>; 4] = Default::default();
+        let mut norm = ObsNorm::training(&mut self.obs_norm);
         for _ in 0..p.n_steps {
-            let obs = observe_for_training(&mut self.obs_norm, &cursor.episodes.obs);
+            let obs = norm.observe(&cursor.episodes.obs);
             let (ah, ac) = state_rows(&cursor.state.actor);
             let (ch, cc) = state_rows(&cursor.state.critic);
             for (dst, src) in states.iter_mut().zip([ah, ac, ch, cc]) {
@@ -232,9 +233,7 @@ impl RecurrentPpo {
             // episode reached.
             let mut bootstrap = vec![0.0; n];
             if let Some((mut last, cut)) = truncated_final_obs(&step, obs_dim) {
-                if let Some(norm) = &self.obs_norm {
-                    norm.normalize(&mut last);
-                }
+                norm.apply(&mut last);
                 let (_, v, _) = policy.step(matrix(&last, n, obs_dim, &device), next_state.clone(), vector(&vec![0.0; n], &device));
                 let v = values(v);
                 for e in (0..n).filter(|e| cut[*e]) {
@@ -245,9 +244,7 @@ impl RecurrentPpo {
             cursor.state = next_state;
         }
         let mut last = cursor.episodes.obs.clone();
-        if let Some(norm) = &self.obs_norm {
-            norm.normalize(&mut last);
-        }
+        norm.apply(&mut last);
         let starts = vector(&cursor.episodes.episode_starts, &device);
         r.last_values = values(policy.step(matrix(&last, n, obs_dim, &device), cursor.state.clone(), starts).1);
         self.cursor = Some(cursor);

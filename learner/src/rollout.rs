@@ -2,10 +2,14 @@
 //!
 //! Storage is time-major: entry `t * n_envs + e` is step `t` of environment `e`.
 
-use glidepath_actor::env::VecStep;
+use glidepath_actor::env::{Env, VecEnv, VecStep};
+use glidepath_proto::v1::TransitionBatch;
+use glidepath_proto::wire::Rejection;
 use rand::Rng;
 
-use crate::networks::ActionHead;
+use crate::error::TrainError;
+use crate::networks::{ActionHead, ActorCritic};
+use crate::nn::{matrix, values};
 use crate::normalize::{ObsNormalizer, RewardScaler};
 
 /// `n_steps` steps of `n_envs` environments, as collected by an actor.
@@ -58,6 +62,104 @@ impl Rollout {
     /// Mean undiscounted return of the episodes that ended in this rollout, if any.
     pub fn mean_episode_return(&self) -> Option<f64> {
         (!self.episode_returns.is_empty()).then(|| self.episode_returns.iter().sum::<f64>() / self.episode_returns.len() as f64)
+    }
+
+    /// The rollout as an on-policy batch for the transport, tagged with the version of
+    /// the policy that acted. `normalized`: the policy normalised the observations, so the
+    /// raw ones travel too (the learner's normaliser statistics grow from them).
+    pub fn to_batch(&self, policy_version: u64, normalized: bool) -> TransitionBatch {
+        TransitionBatch {
+            policy_version,
+            obs_dim: self.obs_dim as u32,
+            act_dim: self.act_dim as u32,
+            len: self.len() as u32,
+            obs: self.obs.clone(),
+            actions: self.actions.clone(),
+            rewards: self.rewards.clone(),
+            next_obs: self.next_obs.clone(),
+            terminated: self.terminated.clone(),
+            truncated: self.dones.iter().zip(&self.terminated).map(|(d, t)| *d && !*t).collect(),
+            // A rollout is trained on whole, unfinished episodes included (they bootstrap
+            // from `last_values`), so nothing in it is lost if the actor stops.
+            open_episode_transitions: 0,
+            n_envs: self.n_envs as u32,
+            log_probs: self.log_probs.clone(),
+            values: self.values.clone(),
+            bootstrap: self.bootstrap.clone(),
+            episode_starts: self.episode_starts.iter().map(|s| *s > 0.5).collect(),
+            last_values: self.last_values.clone(),
+            recurrent_state: Vec::new(),
+            raw_obs: if normalized { self.env_obs.clone() } else { Vec::new() },
+        }
+    }
+
+    /// A rollout from a batch the replay service handed out. The frame's shapes were
+    /// validated when it arrived; what this learner relies on beyond them — its spaces and
+    /// its rollout length — is checked here.
+    pub fn from_batch(b: TransitionBatch, obs_dim: usize, act_dim: usize, n_steps: usize) -> Result<Self, Rejection> {
+        let invalid = |field, problem: String| Err(Rejection::Invalid { field, problem });
+        let (len, n_envs) = (b.len as usize, b.n_envs as usize);
+        if b.obs_dim as usize != obs_dim || b.act_dim as usize != act_dim {
+            return invalid("obs_dim/act_dim", format!("are {}×{}, this learner trains {obs_dim}×{act_dim}", b.obs_dim, b.act_dim));
+        }
+        if n_envs == 0 || len != n_envs * n_steps || b.log_probs.len() != len || b.last_values.len() != n_envs {
+            return invalid("len", format!("is {len} over {n_envs} environments, this learner trains rollouts of {n_steps} steps per environment"));
+        }
+        let dones = b.terminated.iter().zip(&b.truncated).map(|(a, c)| *a || *c).collect();
+        Ok(Self {
+            n_envs,
+            obs_dim,
+            act_dim,
+            env_obs: if b.raw_obs.is_empty() { b.obs.clone() } else { b.raw_obs },
+            obs: b.obs,
+            actions: b.actions,
+            log_probs: b.log_probs,
+            values: b.values,
+            next_obs: b.next_obs,
+            rewards: b.rewards,
+            bootstrap: b.bootstrap,
+            episode_starts: b.episode_starts.iter().map(|s| if *s { 1.0 } else { 0.0 }).collect(),
+            dones,
+            terminated: b.terminated,
+            last_values: b.last_values,
+            episode_returns: Vec::new(),
+            episode_lengths: Vec::new(),
+        })
+    }
+
+    /// Several rollouts of the same length as one, environments side by side (the
+    /// environments of several actors feeding one update). `None` for no rollouts or
+    /// rollouts of different lengths.
+    pub fn concat(parts: Vec<Rollout>) -> Option<Rollout> {
+        let first = parts.first()?;
+        let (steps, obs_dim, act_dim) = (first.n_steps(), first.obs_dim, first.act_dim);
+        if parts.iter().any(|p| p.n_steps() != steps || p.obs_dim != obs_dim || p.act_dim != act_dim) {
+            return None;
+        }
+        let mut out = Rollout { n_envs: parts.iter().map(|p| p.n_envs).sum(), obs_dim, act_dim, ..Rollout::default() };
+        // Time-major: step t of every part's environments, then step t + 1.
+        for t in 0..steps {
+            for p in &parts {
+                let (a, b) = (t * p.n_envs, (t + 1) * p.n_envs);
+                out.obs.extend(&p.obs[a * obs_dim..b * obs_dim]);
+                out.env_obs.extend(&p.env_obs[a * obs_dim..b * obs_dim]);
+                out.next_obs.extend(&p.next_obs[a * obs_dim..b * obs_dim]);
+                out.actions.extend(&p.actions[a * act_dim..b * act_dim]);
+                out.log_probs.extend(&p.log_probs[a..b]);
+                out.values.extend(&p.values[a..b]);
+                out.rewards.extend(&p.rewards[a..b]);
+                out.bootstrap.extend(&p.bootstrap[a..b]);
+                out.episode_starts.extend(&p.episode_starts[a..b]);
+                out.dones.extend(&p.dones[a..b]);
+                out.terminated.extend(&p.terminated[a..b]);
+            }
+        }
+        for p in parts {
+            out.last_values.extend(p.last_values);
+            out.episode_returns.extend(p.episode_returns);
+            out.episode_lengths.extend(p.episode_lengths);
+        }
+        Some(out)
     }
 
     /// Advantages and returns (advantage + value) by GAE(λ).
@@ -123,15 +225,114 @@ impl EpisodeCursor {
     }
 }
 
-/// The observations the policy acts on while collecting: the normaliser's statistics are
-/// updated with the raw observations first (SB3's `VecNormalize` in training mode).
-pub fn observe_for_training(norm: &mut Option<ObsNormalizer>, obs: &[f32]) -> Vec<f32> {
-    let mut obs = obs.to_vec();
-    if let Some(norm) = norm {
-        norm.stats.update(&obs);
-        norm.normalize(&mut obs);
+/// How a collector normalises the observations the policy acts on.
+pub enum ObsNorm<'a> {
+    Off,
+    /// Statistics updated with every raw observation before it is normalised (in-process
+    /// training: SB3's `VecNormalize` in training mode).
+    Training(&'a mut ObsNormalizer),
+    /// The fixed statistics of a published policy (actor processes: the learner grows the
+    /// statistics from the raw observations it receives and publishes them with the policy).
+    Frozen(&'a ObsNormalizer),
+}
+
+impl<'a> ObsNorm<'a> {
+    /// Training-mode normalisation where the algorithm normalises at all.
+    pub fn training(norm: &'a mut Option<ObsNormalizer>) -> Self {
+        norm.as_mut().map_or(ObsNorm::Off, ObsNorm::Training)
     }
-    obs
+
+    pub fn frozen(norm: Option<&'a ObsNormalizer>) -> Self {
+        norm.map_or(ObsNorm::Off, ObsNorm::Frozen)
+    }
+
+    pub fn is_off(&self) -> bool {
+        matches!(self, ObsNorm::Off)
+    }
+
+    /// The observations the policy acts on while collecting.
+    pub fn observe(&mut self, obs: &[f32]) -> Vec<f32> {
+        let mut obs = obs.to_vec();
+        if let ObsNorm::Training(norm) = self {
+            norm.stats.update(&obs);
+        }
+        self.apply(&mut obs);
+        obs
+    }
+
+    /// Normalise without touching the statistics (final observations, bootstraps).
+    pub fn apply(&self, obs: &mut [f32]) {
+        match self {
+            ObsNorm::Off => {}
+            ObsNorm::Training(norm) => norm.normalize(obs),
+            ObsNorm::Frozen(norm) => norm.normalize(obs),
+        }
+    }
+}
+
+/// PPO's actor side: `n_steps` steps of every environment with an actor-critic, carrying
+/// episodes across rollouts. The same loop runs in one process ([`Ppo::collect`]) and in
+/// actor processes ([`OnPolicyActor`](crate::acting::OnPolicyActor)).
+///
+/// [`Ppo::collect`]: crate::ppo::Ppo::collect
+pub struct RolloutCollector {
+    pub n_steps: usize,
+    pub gamma: f32,
+    /// Reward scaling lives with the environments (SB3's `VecNormalize` wraps them).
+    reward_scaler: Option<RewardScaler>,
+    cursor: Option<EpisodeCursor>,
+}
+
+impl RolloutCollector {
+    pub fn new(n_steps: usize, gamma: f32, reward_scaler: Option<RewardScaler>) -> Self {
+        Self { n_steps, gamma, reward_scaler, cursor: None }
+    }
+
+    /// Collect one rollout from `env` (reset with `seed` on the first call) acting with
+    /// `model` and its action `head`. `on_step` sees every vectorised step before it is
+    /// recorded (actors read episode outcomes from the infos).
+    #[allow(clippy::too_many_arguments)]
+    pub fn collect<E: Env>(
+        &mut self,
+        env: &mut VecEnv<E>,
+        seed: u64,
+        model: &ActorCritic,
+        head: &ActionHead,
+        mut norm: ObsNorm,
+        rng: &mut impl Rng,
+        mut on_step: impl FnMut(&VecStep<E::Info>),
+    ) -> Result<Rollout, TrainError> {
+        let (n, obs_dim) = (env.num_envs(), env.obs_dim());
+        let device = model.device();
+        let log_std: Vec<f32> = model.log_std.as_ref().map(|p| values(p.val())).unwrap_or_default();
+        let mut cursor = match self.cursor.take() {
+            Some(c) => c,
+            None => EpisodeCursor::new(env.reset(Some(seed))?, n),
+        };
+        let mut r = Rollout { n_envs: n, obs_dim, act_dim: head.action_dim(), ..Rollout::default() };
+        for _ in 0..self.n_steps {
+            let obs = norm.observe(&cursor.obs);
+            let (out, value) = model.forward(matrix(&obs, n, obs_dim, &device));
+            let (out, value) = (values(out), values(value));
+            let step = env.step(&sample_actions(&mut r, head, &out, &log_std, rng))?;
+            on_step(&step);
+            let rewards = training_rewards(&mut self.reward_scaler, &step);
+            let mut bootstrap = vec![0.0; n];
+            if let Some((mut last, cut)) = truncated_final_obs(&step, obs_dim) {
+                norm.apply(&mut last);
+                let v = values(model.forward(matrix(&last, n, obs_dim, &device)).1);
+                for e in (0..n).filter(|e| cut[*e]) {
+                    bootstrap[e] = self.gamma * v[e];
+                }
+            }
+            cursor.advance(&mut r, step, PolicyStep { obs, values: value, rewards, bootstrap });
+        }
+        let mut last = cursor.obs.clone();
+        norm.apply(&mut last);
+        r.last_values = values(model.forward(matrix(&last, n, obs_dim, &device)).1);
+        self.cursor = Some(cursor);
+        Ok(r)
+    }
 }
 
 /// The step's rewards as the learner optimises them (scaled if a scaler is set).
@@ -236,6 +437,61 @@ mod tests {
         // Two interleaved environments equal to the single-environment case run twice.
         let (adv, _) = gae(&[1.0, 1.0, 1.0, 1.0, 1.0, 1.0], &[1.0, 1.0, 2.0, 2.0, 3.0, 3.0], &[false, false, true, true, false, false], &[4.0, 4.0], 2, 0.9, 0.5);
         assert!((adv[0] - 1.35).abs() < 1e-6 && (adv[1] - 1.35).abs() < 1e-6 && (adv[5] - 1.6).abs() < 1e-6);
+    }
+
+    fn rollout(n_envs: usize, steps: usize, tag: f32) -> Rollout {
+        let len = n_envs * steps;
+        Rollout {
+            n_envs,
+            obs_dim: 2,
+            act_dim: 1,
+            obs: (0..len * 2).map(|i| tag + i as f32).collect(),
+            env_obs: (0..len * 2).map(|i| tag - i as f32).collect(),
+            next_obs: (0..len * 2).map(|i| tag + 0.5 * i as f32).collect(),
+            actions: (0..len).map(|i| (i % 2) as f32).collect(),
+            log_probs: vec![-0.69; len],
+            values: (0..len).map(|i| tag + i as f32).collect(),
+            rewards: vec![1.0; len],
+            bootstrap: vec![0.0; len],
+            episode_starts: (0..len).map(|i| if i < n_envs { 1.0 } else { 0.0 }).collect(),
+            dones: (0..len).map(|i| i == len - 1).collect(),
+            terminated: vec![false; len],
+            last_values: vec![tag; n_envs],
+            ..Rollout::default()
+        }
+    }
+
+    #[test]
+    fn a_rollout_survives_the_wire() {
+        let r = rollout(2, 3, 100.0);
+        let back = Rollout::from_batch(r.to_batch(7, true), 2, 1, 3).expect("valid");
+        assert_eq!(back, r);
+        // Unnormalised policies send no raw copy: the observations are the raw ones.
+        let plain = Rollout::from_batch(r.to_batch(7, false), 2, 1, 3).expect("valid");
+        assert_eq!(plain.env_obs, r.obs);
+        assert!(r.to_batch(7, true).truncated[5], "a cut (done, not terminated) travels as truncated");
+        let wrong = Rollout::from_batch(r.to_batch(7, false), 2, 1, 4).expect_err("other length");
+        assert_eq!(wrong.reason(), "invalid");
+    }
+
+    #[test]
+    fn concatenated_rollouts_keep_each_environment_s_steps_together() {
+        let (a, b) = (rollout(2, 3, 0.0), rollout(1, 3, 1000.0));
+        let c = Rollout::concat(vec![a.clone(), b.clone()]).expect("same length");
+        assert_eq!((c.n_envs, c.len()), (3, 9));
+        // Environment 2 of the whole is environment 0 of `b`: its steps sit at 2, 5, 8.
+        for t in 0..3 {
+            assert_eq!(c.values[t * 3 + 2], b.values[t]);
+            assert_eq!(c.values[t * 3 + 1], a.values[t * 2 + 1]);
+        }
+        assert_eq!(c.last_values, vec![0.0, 0.0, 1000.0]);
+        // GAE over the whole equals GAE over each part.
+        let (adv, _) = c.advantages(0.9, 0.8);
+        let (adv_b, _) = b.advantages(0.9, 0.8);
+        for t in 0..3 {
+            assert!((adv[t * 3 + 2] - adv_b[t]).abs() < 1e-6);
+        }
+        assert!(Rollout::concat(vec![a, rollout(1, 4, 0.0)]).is_none());
     }
 
     #[test]

@@ -127,8 +127,12 @@ fn validate_batch(b: &TransitionBatch, limits: &Limits) -> Result<(), Rejection>
     for (field, values) in [("obs", &b.obs), ("next_obs", &b.next_obs), ("actions", &b.actions), ("rewards", &b.rewards)] {
         finite(field, values)?;
     }
+    if !b.raw_obs.is_empty() {
+        expect_len("raw_obs", &b.raw_obs, len * obs_dim)?;
+        finite("raw_obs", &b.raw_obs)?;
+    }
     if b.n_envs == 0 {
-        let on_policy = !(b.log_probs.is_empty() && b.values.is_empty() && b.bootstrap.is_empty() && b.episode_starts.is_empty() && b.last_values.is_empty() && b.recurrent_state.is_empty());
+        let on_policy = !(b.log_probs.is_empty() && b.values.is_empty() && b.bootstrap.is_empty() && b.episode_starts.is_empty() && b.last_values.is_empty() && b.recurrent_state.is_empty() && b.raw_obs.is_empty());
         return if on_policy { Err(invalid("n_envs", "is 0 but on-policy fields are set")) } else { Ok(()) };
     }
     let n_envs = b.n_envs as usize;
@@ -223,6 +227,13 @@ mod tests {
         b.episode_starts = vec![false; 4];
         b.last_values = vec![0.0; 2];
         assert!(decode(&encode_batch(b.clone()), &Limits::default()).is_ok());
+        let mut raw = b.clone();
+        raw.raw_obs = vec![0.0; 4 * 2];
+        assert!(decode(&encode_batch(raw.clone()), &Limits::default()).is_ok());
+        raw.raw_obs.pop();
+        assert!(matches!(decode(&encode_batch(raw.clone()), &Limits::default()).unwrap_err(), Rejection::Invalid { field: "raw_obs", .. }));
+        raw.raw_obs.push(f32::NAN);
+        assert_eq!(decode(&encode_batch(raw), &Limits::default()).unwrap_err(), Rejection::NonFinite { field: "raw_obs", index: 7 });
         b.n_envs = 3;
         assert_eq!(decode(&encode_batch(b.clone()), &Limits::default()).unwrap_err().reason(), "invalid");
         b.n_envs = 0;

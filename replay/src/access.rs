@@ -6,7 +6,7 @@
 use std::time::Duration;
 
 use glidepath_proto::transport::{FrameReceiver, TransportError};
-use glidepath_proto::v1::EpisodeSummary;
+use glidepath_proto::v1::{EpisodeSummary, TransitionBatch};
 use glidepath_proto::wire::Rejection;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -52,6 +52,10 @@ pub trait ReplayAccess: Send {
     /// whichever side of a process boundary the buffer is on).
     fn sample(&mut self, batch: usize, beta: f64, seed: u64) -> Result<Batch, AccessError>;
     fn update_priorities(&mut self, indices: &[usize], td_errors: &[f32]) -> Result<(), AccessError>;
+    /// The oldest queued rollout batch (on-policy storage) whose policy is at most the
+    /// storage's `max_policy_lag` versions older than `learner_version`; older ones are
+    /// dropped as stale on the way. `None` when nothing usable is queued.
+    fn next_rollout(&mut self, learner_version: u64) -> Result<Option<TransitionBatch>, AccessError>;
     /// The latest progress seen (updated by `pump` and `sample`).
     fn progress(&self) -> ReplayProgress;
 }
@@ -91,6 +95,11 @@ impl ReplayAccess for LocalReplay {
 
     fn update_priorities(&mut self, indices: &[usize], td_errors: &[f32]) -> Result<(), AccessError> {
         Ok(self.service.update_priorities(indices, td_errors)?)
+    }
+
+    fn next_rollout(&mut self, learner_version: u64) -> Result<Option<TransitionBatch>, AccessError> {
+        self.service.set_policy_version(learner_version);
+        Ok(self.service.next_rollout())
     }
 
     fn progress(&self) -> ReplayProgress {

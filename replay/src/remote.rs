@@ -1,6 +1,6 @@
 //! The replay service as its own process: [`ReplayServer`] takes frames from the
 //! transport on a thread of its own and answers the learner's gRPC calls
-//! (`glidepath.v1.Replay`: Sample, UpdatePriorities, State); [`RemoteReplay`] is the
+//! (`glidepath.v1.Replay`: Sample, UpdatePriorities, State, NextRollout); [`RemoteReplay`] is the
 //! learner's side, a blocking [`ReplayAccess`] over that service.
 
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -11,7 +11,7 @@ use std::time::Duration;
 use glidepath_proto::transport::{FrameReceiver, TransportError};
 use glidepath_proto::v1::replay_client::ReplayClient;
 use glidepath_proto::v1::replay_server::{Replay, ReplayServer as ReplayGrpc};
-use glidepath_proto::v1::{PriorityUpdate, ReplayState, ReplayStateRequest, SampleRequest, SampledBatch};
+use glidepath_proto::v1::{PriorityUpdate, ReplayState, ReplayStateRequest, RolloutReply, RolloutRequest, SampleRequest, SampledBatch, TransitionBatch};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use tonic::transport::{Channel, Endpoint};
@@ -109,6 +109,13 @@ impl Replay for ReplayServer {
         Ok(Response::new(state_of(&service)))
     }
 
+    async fn next_rollout(&self, request: Request<RolloutRequest>) -> Result<Response<RolloutReply>, Status> {
+        let mut service = self.lock();
+        service.set_policy_version(request.into_inner().learner_version);
+        let batch = service.next_rollout();
+        Ok(Response::new(RolloutReply { batch, state: Some(state_of(&service)) }))
+    }
+
     async fn state(&self, _: Request<ReplayStateRequest>) -> Result<Response<ReplayState>, Status> {
         // `produced` is the actors' count: the coordinator, which hears their heartbeats,
         // fills it in.
@@ -195,6 +202,15 @@ impl ReplayAccess for RemoteReplay {
         let state = self.runtime.block_on(client.update_priorities(request)).map_err(|s| self.rpc_error(s))?.into_inner();
         self.note(Some(&state));
         Ok(())
+    }
+
+    fn next_rollout(&mut self, learner_version: u64) -> Result<Option<TransitionBatch>, AccessError> {
+        let mut client = self.client.clone();
+        let reply = self.runtime.block_on(client.next_rollout(RolloutRequest { learner_version })).map_err(|s| self.rpc_error(s))?.into_inner();
+        self.note(reply.state.as_ref());
+        // The replay process validated the frame when it arrived; the learner still checks
+        // the shapes it relies on when it turns the batch into a rollout.
+        Ok(reply.batch)
     }
 
     fn progress(&self) -> ReplayProgress {

@@ -11,11 +11,11 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use clap::Parser;
-use glidepath_actor::env::{GlideEnv, Pendulum, Tunable, VecEnv};
+use glidepath_actor::env::{CartPole, GlideEnv, Pendulum, Tunable, VecEnv};
 use glidepath_coordinator::checkpoints::CheckpointClient;
-use glidepath_coordinator::config::{EnvSpec, RunConfig};
+use glidepath_coordinator::config::{AlgorithmSpec, EnvSpec, RunConfig};
 use glidepath_learner::Policy;
-use glidepath_learner::acting::OffPolicyActor;
+use glidepath_learner::acting::{OffPolicyActor, OnPolicyActor, ServiceActor};
 use glidepath_proto::v1::coordinator_client::CoordinatorClient;
 use glidepath_proto::v1::frame::Body;
 use glidepath_proto::v1::{CurriculumSettings, EpisodeSummary, Heartbeat, RegisterActor};
@@ -59,6 +59,7 @@ fn main() -> Result<()> {
             session.run(envs)
         }
         EnvSpec::Pendulum => session.run((0..config.actors.envs_per_actor).map(|_| Pendulum::new()).collect()),
+        EnvSpec::CartPole => session.run((0..config.actors.envs_per_actor).map(|_| CartPole::new()).collect()),
     }
 }
 
@@ -134,9 +135,8 @@ impl Outbox {
 }
 
 impl Session {
-    fn run<E: Tunable>(mut self, envs: Vec<E>) -> Result<()> {
-        let td3 = self.config.algorithm.td3()?;
-        let paced = self.config.steps_per_version()?;
+    /// The algorithm's actor over `envs`, acting with the first published policy.
+    fn run<E: Tunable + 'static>(self, envs: Vec<E>) -> Result<()> {
         // The first policy: whatever the learner has published (it publishes one at start).
         let first = self.runtime.block_on(async {
             let mut client = CheckpointClient::connect(&self.checkpoints_url).await?;
@@ -153,10 +153,22 @@ impl Session {
         })?;
         let (tx, policies) = mpsc::channel();
         self.runtime.spawn(follow_policies(self.checkpoints_url.clone(), first.meta.policy_version, tx));
-        let mut actor = OffPolicyActor::new(VecEnv::new(envs)?, first, &td3, self.seed, self.config.actors.batch_len)?.pace(paced);
+        let env = VecEnv::new(envs)?;
+        let actor: Box<dyn ServiceActor> = match &self.config.algorithm {
+            AlgorithmSpec::Td3 { .. } => {
+                let paced = self.config.steps_per_version()?;
+                Box::new(OffPolicyActor::new(env, first, &self.config.algorithm.td3()?, self.seed, self.config.actors.batch_len)?.pace(paced))
+            }
+            AlgorithmSpec::Ppo { max_policy_lag, .. } => Box::new(OnPolicyActor::new(env, first, &self.config.ppo()?, self.seed, *max_policy_lag)?),
+        };
+        self.drive(actor, policies)
+    }
+
+    /// Act, send, beat and follow new policies until the coordinator says stop.
+    fn drive(mut self, mut actor: Box<dyn ServiceActor>, policies: mpsc::Receiver<Policy>) -> Result<()> {
         let mut curriculum = self.curriculum.take();
         if let Some(c) = &curriculum {
-            apply(&mut actor, c)?;
+            apply(actor.as_mut(), c)?;
         }
         let sender = self.config.transport.sender(&self.config.job.name).context("opening the transport")?;
         let mut out = Outbox { sender, actor_id: self.actor_id.clone(), seq: 0, sent: 0 };
@@ -169,10 +181,10 @@ impl Session {
                 let beat = Heartbeat {
                     actor_id: self.actor_id.clone(),
                     policy_version: actor.policy_version(),
-                    transitions_produced: actor.steps,
+                    transitions_produced: actor.steps(),
                     transitions_sent: out.sent,
                     episodes: std::mem::take(&mut episodes),
-                    waiting_for_policy: !actor.may_step(),
+                    waiting_for_policy: !actor.may_act(),
                     last: false,
                 };
                 match self.runtime.block_on(self.coordinator.beat(beat.clone())) {
@@ -183,7 +195,7 @@ impl Session {
                         if reply.curriculum.is_some() && reply.curriculum != curriculum {
                             curriculum = reply.curriculum;
                             if let Some(c) = &curriculum {
-                                apply(&mut actor, c)?;
+                                apply(actor.as_mut(), c)?;
                             }
                         }
                         if reply.stop {
@@ -199,7 +211,7 @@ impl Session {
                     }
                 }
             }
-            if !actor.may_step() {
+            if !actor.may_act() {
                 // Paced: hand over what is pending and wait for the next version.
                 out.send(actor.flush())?;
                 if let Ok(p) = policies.recv_timeout(Duration::from_millis(100)) {
@@ -211,23 +223,23 @@ impl Session {
             if let Some(p) = policies.try_iter().last() {
                 out.send(actor.set_policy(p)?)?;
             }
-            let step = actor.step()?;
+            let step = actor.act()?;
             out.send(step.batch)?;
             episodes.extend(step.episodes);
         }
     }
 
     /// Stop: send the partial batch, tell the coordinator the final counts.
-    fn finish<E: Tunable>(mut self, mut actor: OffPolicyActor<E>, mut out: Outbox, episodes: Vec<EpisodeSummary>) -> Result<()> {
+    fn finish(mut self, mut actor: Box<dyn ServiceActor>, mut out: Outbox, episodes: Vec<EpisodeSummary>) -> Result<()> {
         out.send(actor.flush())?;
-        let beat = Heartbeat { actor_id: self.actor_id.clone(), policy_version: actor.policy_version(), transitions_produced: actor.steps, transitions_sent: out.sent, episodes, waiting_for_policy: false, last: true };
+        let beat = Heartbeat { actor_id: self.actor_id.clone(), policy_version: actor.policy_version(), transitions_produced: actor.steps(), transitions_sent: out.sent, episodes, waiting_for_policy: false, last: true };
         self.runtime.block_on(self.coordinator.beat(beat)).context("final heartbeat")?;
-        eprintln!("actor {}: stopped after {} steps with policy version {}", self.actor_id, actor.steps, actor.policy_version());
+        eprintln!("actor {}: stopped after {} steps with policy version {}", self.actor_id, actor.steps(), actor.policy_version());
         Ok(())
     }
 }
 
-fn apply<E: Tunable>(actor: &mut OffPolicyActor<E>, c: &CurriculumSettings) -> Result<()> {
+fn apply(actor: &mut dyn ServiceActor, c: &CurriculumSettings) -> Result<()> {
     let settings: BTreeMap<String, f64> = c.settings.iter().map(|(k, v)| (k.clone(), *v)).collect();
     actor.apply_curriculum(c.phase, &settings).with_context(|| format!("applying curriculum phase {} ({})", c.phase, c.phase_name))
 }

@@ -7,11 +7,13 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
-use glidepath_actor::env::{Env, GlideEnv, Pendulum, Space};
+use glidepath_actor::env::{CartPole, Env, GlideEnv, Pendulum, Space};
 use glidepath_coordinator::checkpoints::CheckpointClient;
-use glidepath_coordinator::config::{EnvSpec, RunConfig};
+use glidepath_coordinator::config::{AlgorithmSpec, EnvSpec, RunConfig};
+use glidepath_learner::Policy;
+use glidepath_learner::ppo::Ppo;
 use glidepath_learner::td3::Td3;
-use glidepath_learner::trainer::{Td3Trainer, td3_replay_service};
+use glidepath_learner::trainer::{PpoTrainer, Td3Trainer, TrainerStats, ppo_replay_service, td3_replay_service};
 use glidepath_proto::v1::LearnerReport;
 use glidepath_proto::v1::coordinator_client::CoordinatorClient;
 use glidepath_proto::wire::Limits;
@@ -32,6 +34,10 @@ pub fn spaces(env: &EnvSpec) -> Result<(Space, Space)> {
             let e = Pendulum::new();
             (e.observation_space().clone(), e.action_space().clone())
         }
+        EnvSpec::CartPole => {
+            let e = CartPole::new();
+            (e.observation_space().clone(), e.action_space().clone())
+        }
     })
 }
 
@@ -39,9 +45,13 @@ pub fn spaces(env: &EnvSpec) -> Result<(Space, Space)> {
 /// parent-death signal).
 pub fn replay(run_dir: &Path) -> Result<()> {
     let config = run_config(run_dir)?;
-    let td3 = config.algorithm.td3()?;
     let (obs, act) = spaces(&config.env)?;
-    let server = ReplayServer::new(td3_replay_service(&td3, obs.flat_dim(), act.flat_dim(), Limits::default())?);
+    let (obs, act) = (obs.flat_dim(), act.flat_dim());
+    let service = match &config.algorithm {
+        AlgorithmSpec::Td3 { .. } => td3_replay_service(&config.algorithm.td3()?, obs, act, Limits::default())?,
+        AlgorithmSpec::Ppo { max_policy_lag, max_queued, .. } => ppo_replay_service(*max_policy_lag, *max_queued, obs, act, Limits::default())?,
+    };
+    let server = ReplayServer::new(service);
     let receiver = config.transport.receiver(&config.job.name).context("opening the transport")?;
     let stop = Arc::new(AtomicBool::new(false));
     let mut logged = std::collections::BTreeSet::new();
@@ -70,56 +80,121 @@ pub fn replay(run_dir: &Path) -> Result<()> {
     Ok(())
 }
 
-/// How often the learner saves its training state (and at its stop).
-const STATE_EVERY: Duration = Duration::from_secs(60);
-
 /// Train from the replay service, publishing policies to the coordinator, until the
-/// coordinator says stop. Its training state is saved to `RUN_DIR/learner-state/`.
+/// coordinator says stop.
 pub fn learner(run_dir: &Path, coordinator: &str, threads: usize) -> Result<()> {
     glidepath_learner::set_threads(threads)?;
     let config = run_config(run_dir)?;
-    let td3_config = config.algorithm.td3()?;
-    let glidepath_coordinator::config::AlgorithmSpec::Td3 { publish_every, .. } = &config.algorithm;
+    let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+    let mut checkpoints = runtime.block_on(CheckpointClient::connect(coordinator))?;
+    let coord = runtime.block_on(CoordinatorClient::connect(coordinator.to_owned())).with_context(|| format!("connecting to the coordinator at {coordinator}"))?;
+    // Versions continue above whatever the run already stored (a resumed or restarted
+    // learner never reuses one).
+    let latest = runtime.block_on(checkpoints.latest())?;
+    let replay_url = format!("http://{}", config.grpc.replay);
+    let replay = RemoteReplay::connect(&replay_url, Duration::from_secs(60))?;
+    let mut link = Link { runtime, checkpoints, coord, last_report: Instant::now() };
+    match &config.algorithm {
+        AlgorithmSpec::Td3 { publish_every, .. } => td3_learner(&config, run_dir, *publish_every, latest.map_or(0, |i| i.version), replay, &mut link),
+        AlgorithmSpec::Ppo { .. } => {
+            let restart_from = match latest {
+                Some(info) => Some(link.runtime.block_on(link.checkpoints.fetch(info.version)).with_context(|| format!("fetching version {} to continue from", info.version))?),
+                None => None,
+            };
+            ppo_learner(&config, restart_from, replay, &mut link)
+        }
+    }
+}
+
+/// The learner's gRPC links to the coordinator.
+struct Link {
+    runtime: tokio::runtime::Runtime,
+    checkpoints: CheckpointClient,
+    coord: CoordinatorClient<tonic::transport::Channel>,
+    last_report: Instant,
+}
+
+impl Link {
+    fn publish(&mut self, policy: &Policy) -> Result<()> {
+        self.runtime.block_on(self.checkpoints.publish(policy)).with_context(|| format!("publishing version {}", policy.meta.policy_version))?;
+        Ok(())
+    }
+
+    /// Report progress about once a second; true when the coordinator says stop.
+    fn report(&mut self, s: TrainerStats) -> Result<bool> {
+        if self.last_report.elapsed() < Duration::from_secs(1) {
+            return Ok(false);
+        }
+        self.last_report = Instant::now();
+        let report = LearnerReport { gradient_steps: s.gradient_steps, policy_version: s.policy_version, transitions_seen: s.transitions, replay_ratio: s.replay_ratio };
+        Ok(self.runtime.block_on(self.coord.report_learner(report))?.into_inner().stop)
+    }
+}
+
+/// How often the TD3 learner saves its training state (and at its stop).
+const STATE_EVERY: Duration = Duration::from_secs(60);
+
+/// TD3/DDPG; the training state is saved to `RUN_DIR/learner-state/` and restored from it.
+fn td3_learner(config: &RunConfig, run_dir: &Path, publish_every: u64, latest: u64, replay: RemoteReplay, link: &mut Link) -> Result<()> {
     let (obs, act) = spaces(&config.env)?;
-    let mut td3 = Td3::new(td3_config, &obs, &act, config.job.seed)?;
-    // A restarted or resumed learner continues from its saved state.
+    let mut td3 = Td3::new(config.algorithm.td3()?, &obs, &act, config.job.seed)?;
     let state_dir = run_dir.join("learner-state");
     if let Some(saved) = Td3::saved_state(&state_dir) {
         td3.load_training_state(&saved).with_context(|| format!("restoring the learner from {}", saved.display()))?;
         eprintln!("learner: restored from {} ({} gradient steps)", saved.display(), td3.gradient_steps);
     }
-    let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
-    let mut checkpoints = runtime.block_on(CheckpointClient::connect(coordinator))?;
-    let mut coord = runtime.block_on(CoordinatorClient::connect(coordinator.to_owned())).with_context(|| format!("connecting to the coordinator at {coordinator}"))?;
-    // Versions continue above whatever the run already stored (a resumed or restarted
-    // learner never reuses one).
-    let latest = runtime.block_on(checkpoints.latest())?.map_or(0, |i| i.version);
-    let replay_url = format!("http://{}", config.grpc.replay);
-    let replay = RemoteReplay::connect(&replay_url, Duration::from_secs(60))?;
-    let mut trainer = Td3Trainer::new(td3, replay, *publish_every, latest + 1)?;
-    runtime.block_on(checkpoints.publish(&trainer.current_policy()?)).context("publishing the first policy")?;
+    let mut trainer = Td3Trainer::new(td3, replay, publish_every, latest + 1)?;
+    link.publish(&trainer.current_policy()?).context("publishing the first policy")?;
     eprintln!("learner: published version {}; training", latest + 1);
-    let mut last_report = Instant::now();
     let mut last_save = Instant::now();
     loop {
         let tick = trainer.run_for(Duration::from_millis(200))?;
         // Only the newest matters to actors; versions may skip numbers but never repeat.
         if let Some(p) = tick.published.last() {
-            runtime.block_on(checkpoints.publish(p)).with_context(|| format!("publishing version {}", p.meta.policy_version))?;
+            link.publish(p)?;
         }
         if last_save.elapsed() >= STATE_EVERY {
             last_save = Instant::now();
             trainer.td3.save_training_state(&state_dir)?;
         }
-        if last_report.elapsed() >= Duration::from_secs(1) {
-            last_report = Instant::now();
-            let s = trainer.stats();
-            let report = LearnerReport { gradient_steps: s.gradient_steps, policy_version: s.policy_version, transitions_seen: s.transitions, replay_ratio: s.replay_ratio };
-            if runtime.block_on(coord.report_learner(report))?.into_inner().stop {
-                trainer.td3.save_training_state(&state_dir)?;
-                eprintln!("learner: stopping after {} gradient steps (version {})", s.gradient_steps, s.policy_version);
-                return Ok(());
-            }
+        let s = trainer.stats();
+        if link.report(s.clone())? {
+            trainer.td3.save_training_state(&state_dir)?;
+            eprintln!("learner: stopping after {} gradient steps (version {})", s.gradient_steps, s.policy_version);
+            return Ok(());
+        }
+    }
+}
+
+/// PPO. A restarted or resumed PPO learner continues from the newest stored policy —
+/// its actor-critic, observation statistics and step count; Adam's moments start afresh
+/// (deploy/run-config.md).
+fn ppo_learner(config: &RunConfig, restart_from: Option<Policy>, replay: RemoteReplay, link: &mut Link) -> Result<()> {
+    let (obs, act) = spaces(&config.env)?;
+    let mut ppo = Ppo::new(config.ppo()?, &obs, &act, config.job.seed)?;
+    let first = match &restart_from {
+        Some(p) => {
+            ppo.restore_policy(p).with_context(|| format!("continuing from version {}", p.meta.policy_version))?;
+            eprintln!("learner: continuing from version {} ({} steps)", p.meta.policy_version, ppo.timesteps);
+            p.meta.policy_version + 1
+        }
+        None => 1,
+    };
+    let mut trainer = PpoTrainer::new(ppo, replay, first, config.job.total_steps);
+    link.publish(&trainer.current_policy()?).context("publishing the first policy")?;
+    eprintln!("learner: published version {first}; training");
+    loop {
+        let tick = trainer.run_for(Duration::from_millis(200))?;
+        for r in &tick.rejected {
+            eprintln!("learner: refused a rollout: {r}");
+        }
+        if let Some(p) = tick.published.last() {
+            link.publish(p)?;
+        }
+        let s = trainer.stats();
+        if link.report(s.clone())? {
+            eprintln!("learner: stopping after {} updates (version {})", s.gradient_steps, s.policy_version);
+            return Ok(());
         }
     }
 }

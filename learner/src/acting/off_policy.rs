@@ -1,14 +1,11 @@
-//! The actor side of the off-policy learners (TD3, DDPG) as an actor process runs it:
-//! step a [`VecEnv`] with the latest published [`Policy`] plus the algorithm's
-//! [`Explorer`], and cut the transitions into [`TransitionBatch`]es tagged with the
-//! policy version that chose their actions. Nothing here knows the transport; the
-//! caller sends the batches.
+//! The actor side of the off-policy learners (TD3, DDPG): step a [`VecEnv`] with the
+//! latest published [`Policy`] plus the algorithm's [`Explorer`].
 //!
 //! Pacing: an actor left alone outruns a TD3 learner by orders of magnitude (Pendulum
 //! steps take microseconds, gradient steps milliseconds), which would cut the replay
 //! ratio — and sample efficiency — far below the configuration's. With
 //! `steps_per_version` set, an actor takes at most that many steps with one policy
-//! version after its warm-up; [`OffPolicyActor::may_step`] then says to wait for the next
+//! version after its warm-up; [`ServiceActor::may_act`] then says to wait for the next
 //! publication (the caller flushes the partial batch first, so the learner can reach it).
 //! This is the rate limiting of Reverb's sample-to-insert ratio, carried by the policy
 //! stream that actors watch anyway.
@@ -24,18 +21,10 @@ use glidepath_proto::v1::{EpisodeSummary, TransitionBatch};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
+use super::{ActorOutput, ServiceActor, apply_settings};
 use crate::checkpoint::Policy;
 use crate::error::TrainError;
 use crate::td3::{Explorer, Td3Config};
-
-/// What one step of every environment produced.
-#[derive(Debug, Default)]
-pub struct ActorOutput {
-    /// A full batch, when this step completed one.
-    pub batch: Option<TransitionBatch>,
-    /// Episodes that ended at this step.
-    pub episodes: Vec<EpisodeSummary>,
-}
 
 pub struct OffPolicyActor<E: Tunable> {
     env: VecEnv<E>,
@@ -85,44 +74,7 @@ impl<E: Tunable> OffPolicyActor<E> {
         })
     }
 
-    /// Take at most `steps` steps (summed over environments) per policy version after
-    /// the warm-up; `None` runs free.
-    pub fn pace(mut self, steps_per_version: Option<u64>) -> Self {
-        self.steps_per_version = steps_per_version;
-        self
-    }
-
-    /// Whether the actor may step now, or should wait for a newer policy.
-    pub fn may_step(&self) -> bool {
-        self.explorer.in_warm_up() || self.steps_per_version.is_none_or(|budget| self.steps_with_version < budget)
-    }
-
-    pub fn policy_version(&self) -> u64 {
-        self.policy.meta.policy_version
-    }
-
-    /// Act with `policy` from the next step on. The partial batch in progress is cut
-    /// here, so that every batch carries exactly one policy version.
-    pub fn set_policy(&mut self, policy: Policy) -> Result<Option<TransitionBatch>, TrainError> {
-        if let Some(e) = self.env.envs().first() {
-            policy.check_spaces(e.observation_space(), e.action_space()).map_err(TrainError::Checkpoint)?;
-        }
-        let cut = self.take_pending();
-        self.policy = policy;
-        self.steps_with_version = 0;
-        Ok(cut)
-    }
-
-    /// Run curriculum `phase` with `settings` from each environment's next episode on
-    /// (episodes already running finish under the old ones, as the paper's phases do).
-    pub fn apply_curriculum(&mut self, phase: u32, settings: &BTreeMap<String, f64>) -> Result<(), EnvError> {
-        for e in self.env.envs_mut() {
-            e.apply_settings(settings)?;
-        }
-        self.phase = phase;
-        Ok(())
-    }
-
+    /// The curriculum phase the environments run.
     pub fn curriculum_phase(&self) -> u32 {
         self.phase
     }
@@ -132,9 +84,11 @@ impl<E: Tunable> OffPolicyActor<E> {
         self.lengths.iter().map(|&l| u64::from(l)).sum()
     }
 
-    /// The partial batch in progress, if any (before the actor stops).
-    pub fn flush(&mut self) -> Option<TransitionBatch> {
-        self.take_pending()
+    /// Take at most `steps` steps (summed over environments) per policy version after
+    /// the warm-up; `None` runs free.
+    pub fn pace(mut self, steps_per_version: Option<u64>) -> Self {
+        self.steps_per_version = steps_per_version;
+        self
     }
 
     fn take_pending(&mut self) -> Option<TransitionBatch> {
@@ -147,7 +101,7 @@ impl<E: Tunable> OffPolicyActor<E> {
     }
 
     /// Step every environment once.
-    pub fn step(&mut self) -> Result<ActorOutput, TrainError> {
+    fn step(&mut self) -> Result<ActorOutput, TrainError> {
         let (o, d, n) = (self.env.obs_dim(), self.env.act_dim(), self.env.num_envs());
         if !self.explorer.in_warm_up() {
             self.steps_with_version += n as u64;
@@ -202,5 +156,43 @@ impl<E: Tunable> OffPolicyActor<E> {
             out.batch = self.take_pending();
         }
         Ok(out)
+    }
+}
+
+impl<E: Tunable> ServiceActor for OffPolicyActor<E> {
+    fn policy_version(&self) -> u64 {
+        self.policy.meta.policy_version
+    }
+
+    fn may_act(&self) -> bool {
+        self.explorer.in_warm_up() || self.steps_per_version.is_none_or(|budget| self.steps_with_version < budget)
+    }
+
+    fn set_policy(&mut self, policy: Policy) -> Result<Option<TransitionBatch>, TrainError> {
+        if let Some(e) = self.env.envs().first() {
+            policy.check_spaces(e.observation_space(), e.action_space()).map_err(TrainError::Checkpoint)?;
+        }
+        let cut = self.take_pending();
+        self.policy = policy;
+        self.steps_with_version = 0;
+        Ok(cut)
+    }
+
+    fn apply_curriculum(&mut self, phase: u32, settings: &BTreeMap<String, f64>) -> Result<(), EnvError> {
+        apply_settings(&mut self.env, settings)?;
+        self.phase = phase;
+        Ok(())
+    }
+
+    fn act(&mut self) -> Result<ActorOutput, TrainError> {
+        self.step()
+    }
+
+    fn flush(&mut self) -> Option<TransitionBatch> {
+        self.take_pending()
+    }
+
+    fn steps(&self) -> u64 {
+        self.steps
     }
 }

@@ -1,7 +1,5 @@
-//! The learner side of a TD3/DDPG job behind the transport: frames from the actors go
-//! into the replay service — in this process ([`LocalReplay`](glidepath_replay::LocalReplay))
-//! or in the replay process ([`RemoteReplay`](glidepath_replay::RemoteReplay)), the loop is
-//! the same; gradient steps run at the configuration's replay ratio;
+//! The learner side of a TD3/DDPG job: gradient steps run at the configuration's replay
+//! ratio on minibatches the replay service samples;
 //! every `publish_every` gradient steps a new [`Policy`] is published with the next
 //! policy version. The gradient step itself is [`Td3::train_on`], the same code the
 //! in-process [`Td3::learn`] runs.
@@ -14,42 +12,14 @@
 
 use std::time::{Duration, Instant};
 
-use glidepath_proto::v1::EpisodeSummary;
-use glidepath_proto::wire::{Limits, Rejection};
-use glidepath_replay::{AccessError, ReplayAccess, ReplayProgress, ReplayService, Storage};
+use glidepath_proto::wire::Limits;
+use glidepath_replay::{ReplayAccess, ReplayProgress, ReplayService, Storage};
 use rand::Rng;
 
+use super::{TrainerError, TrainerStats, TrainerTick};
 use crate::checkpoint::Policy;
 use crate::error::{ConfigError, TrainError};
 use crate::td3::{Td3, Td3Config};
-
-#[derive(Debug, thiserror::Error)]
-pub enum TrainerError {
-    #[error(transparent)]
-    Train(#[from] TrainError),
-    #[error("replay service")]
-    Replay(#[from] AccessError),
-}
-
-/// What the trainer has done so far.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct TrainerStats {
-    pub transitions: u64,
-    pub gradient_steps: u64,
-    pub policy_version: u64,
-    /// Gradient steps per transition received after `learning_starts`.
-    pub replay_ratio: f64,
-}
-
-/// What one [`Td3Trainer::run_for`] produced.
-#[derive(Default)]
-pub struct TrainerTick {
-    /// Newly published policies, oldest first.
-    pub published: Vec<Policy>,
-    pub episodes: Vec<EpisodeSummary>,
-    /// Frames refused, with why (the replay ledger counts them too).
-    pub rejected: Vec<Rejection>,
-}
 
 pub struct Td3Trainer<R: ReplayAccess> {
     pub td3: Td3,
