@@ -18,7 +18,7 @@ use glidepath_replay::{ReplayAccess, ReplayService, Storage};
 use super::{TrainerError, TrainerStats, TrainerTick};
 use crate::checkpoint::Policy;
 use crate::error::TrainError;
-use crate::ppo::{Ppo, PpoStats};
+use crate::ppo::Ppo;
 use crate::rollout::Rollout;
 
 /// How long pending rollouts wait for more before an update starts without them.
@@ -38,8 +38,6 @@ pub struct PpoTrainer<R: ReplayAccess> {
     last_arrival: Instant,
     /// Transitions the updates trained on.
     trained: u64,
-    /// The last update's statistics.
-    pub last_update: Option<PpoStats>,
 }
 
 impl<R: ReplayAccess> PpoTrainer<R> {
@@ -47,7 +45,7 @@ impl<R: ReplayAccess> PpoTrainer<R> {
     /// schedules run over `total_timesteps` environment steps (the job's budget).
     pub fn new(mut ppo: Ppo, replay: R, first_version: u64, total_timesteps: u64) -> Self {
         ppo.total_timesteps = total_timesteps;
-        Self { ppo, replay, version: first_version, pending: Vec::new(), last_arrival: Instant::now(), trained: 0, last_update: None }
+        Self { ppo, replay, version: first_version, pending: Vec::new(), last_arrival: Instant::now(), trained: 0 }
     }
 
     /// The policy to hand to actors now, tagged with the current version.
@@ -103,7 +101,7 @@ impl<R: ReplayAccess> PpoTrainer<R> {
             norm.stats.update(&rollout.env_obs);
         }
         self.ppo.timesteps += rollout.len() as u64;
-        self.last_update = Some(self.ppo.update(&rollout)?);
+        self.ppo.update(&rollout)?;
         self.trained += rollout.len() as u64;
         self.version += 1;
         Ok(())

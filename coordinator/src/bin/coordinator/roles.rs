@@ -183,10 +183,12 @@ fn ppo_learner(config: &RunConfig, restart_from: Option<Policy>, replay: RemoteR
     let mut trainer = PpoTrainer::new(ppo, replay, first, config.job.total_steps);
     link.publish(&trainer.current_policy()?).context("publishing the first policy")?;
     eprintln!("learner: published version {first}; training");
+    let mut logged = std::collections::BTreeSet::new();
     loop {
         let tick = trainer.run_for(Duration::from_millis(200))?;
-        for r in &tick.rejected {
-            eprintln!("learner: refused a rollout: {r}");
+        // Once per cause, as the replay logs refused frames.
+        for r in tick.rejected.iter().filter(|r| logged.insert(r.reason())) {
+            eprintln!("learner: refused a rollout ({}): {r}", r.reason());
         }
         if let Some(p) = tick.published.last() {
             link.publish(p)?;
