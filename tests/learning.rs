@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use glidepath_actor::env::{CartPole, Env, EnvError, Pendulum, Space, Step, VecEnv};
 use glidepath_learner::adversarial::{AdversarialConfig, Adversary};
 use glidepath_learner::checkpoint::{CheckpointError, METADATA_FILE, WEIGHTS_FILE};
-use glidepath_learner::demonstrations::Demonstrations;
+use glidepath_learner::demonstrations;
 use glidepath_learner::error::parse_toml;
 use glidepath_learner::eval::evaluate;
 use glidepath_learner::ppo::{Ppo, PpoConfig};
@@ -81,7 +81,7 @@ fn gail_imitates_the_cartpole_expert_without_its_reward() {
     let expert = ppo.policy().unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(0);
     let mut state = expert.initial_state();
-    let (demos, returns) = Demonstrations::record(&mut CartPole::new(), 10, 500, |o, _| expert.act(o, &mut state, false, true, &mut rng).unwrap()).unwrap();
+    let (demos, returns) = demonstrations::record(&mut CartPole::new(), 10, 500, |o, _| expert.act(o, &mut state, false, true, &mut rng).unwrap()).unwrap();
     let expert_return = returns.iter().sum::<f64>() / 10.0;
     // The generator's environment reports reward 0 (WithoutReward); only evaluation sees the task's.
     // As in `verify`, the policy kept is the first evaluation meeting the threshold (SB3's

@@ -1,20 +1,22 @@
 //! The training service in one process: actor threads step their environments with the
 //! published policy and stream frames over a real transport; the trainer ingests them
 //! into the replay service, trains, and publishes policies that the actors switch to.
-//! TD3 (Pendulum, at the replay ratio) and PPO (CartPole, synchronous rollouts) run over
-//! zenoh and iceoryx2, with the replay service in the trainer's process and behind its
-//! gRPC service (as the replay process runs it).
+//! TD3 (Pendulum, at the replay ratio), PPO and GAIL / AIRL (CartPole, synchronous
+//! rollouts; the discriminator's expert demonstrations held by the replay service) run
+//! over zenoh and iceoryx2, with the replay service in the trainer's process and behind
+//! its gRPC service (as the replay process runs it).
 
 use std::sync::atomic::{AtomicU32, Ordering};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use glidepath_actor::env::{CartPole, Env, Pendulum, VecEnv};
+use glidepath_learner::adversarial::{AdversarialConfig, Adversary, Discriminator};
 use glidepath_learner::acting::{OffPolicyActor, OnPolicyActor, ServiceActor};
 use glidepath_learner::ppo::{Ppo, PpoConfig};
 use glidepath_learner::td3::{Td3, Td3Config};
 use glidepath_learner::trainer::{PpoTrainer, Td3Trainer, TrainerTick, ppo_replay_service, td3_replay_service};
-use glidepath_learner::Policy;
+use glidepath_learner::{Policy, demonstrations};
 use glidepath_proto::transport::iceoryx2::Iceoryx2Config;
 use glidepath_proto::transport::zenoh::ZenohConfig;
 use glidepath_proto::transport::TransportConfig;
@@ -229,18 +231,41 @@ fn td3_job_over_iceoryx2_with_replay_behind_grpc() {
     td3_job_trains_and_actors_follow_new_policies::<RemoteReplay>(iceoryx2());
 }
 
+/// A CartPole expert for imitation jobs: a linear rule on (x, ẋ, θ, θ̇) that balances for
+/// the whole 500 steps (checked where it is used).
+fn cartpole_expert(obs: &[f32]) -> Vec<f32> {
+    let push_right = 0.05 * obs[0] + 0.1 * obs[1] + obs[2] + 0.5 * obs[3] > 0.0;
+    vec![if push_right { 1.0 } else { 0.0 }]
+}
+
 /// Two CartPole actors of 4 environments each feed synchronous PPO (rl-zoo's CartPole
 /// hyper-parameters, 8 environments per update): every update trains on one rollout of
-/// each actor, taken with the policy being updated.
-fn ppo_job_learns_and_actors_follow_new_policies<R: ReplayUnderTest>(t: TransportConfig) {
+/// each actor, taken with the policy being updated. With an adversary, the replay service
+/// holds expert demonstrations, the trainer fetches them through its `ReplayAccess` and
+/// trains on the discriminator's reward; the actors still report the true returns.
+fn ppo_job_learns_and_actors_follow_new_policies<R: ReplayUnderTest>(t: TransportConfig, adversary: Option<Adversary>) {
     const STEPS_PER_ACTOR: u64 = 16_384;
     let job = job(t.name());
     let probe = CartPole::new();
     let config = PpoConfig::cartpole();
     let ppo = Ppo::new(config.clone(), probe.observation_space(), probe.action_space(), 0).expect("ppo");
-    let service = ppo_replay_service(0, 16, 4, 1, Limits::default()).expect("replay");
-    let (replay, ledger_of) = R::open(&t, &job, service);
+    let mut service = ppo_replay_service(0, 16, 4, 1, Limits::default()).expect("replay");
+    let (expert, returns) = demonstrations::record(&mut CartPole::new(), 10, 500, |o, _| cartpole_expert(o)).expect("demonstrations");
+    assert!(returns.iter().all(|r| *r >= 475.0), "the expert balances: {returns:?}");
+    if adversary.is_some() {
+        service = service.with_demonstrations(expert.clone()).expect("demonstrations fit CartPole");
+    }
+    let (mut replay, ledger_of) = R::open(&t, &job, service);
+    let discriminator = adversary.map(|a| {
+        let demos = replay.demonstrations().expect("replay answers").expect("the replay holds the demonstrations");
+        assert_eq!(demos.len(), 5_000, "all 10 expert episodes arrive");
+        let settings = AdversarialConfig { generator: config.clone(), ..AdversarialConfig::cartpole(a) };
+        Discriminator::new(settings, probe.observation_space(), probe.action_space(), demos, 0).expect("discriminator")
+    });
     let mut trainer = PpoTrainer::new(ppo, replay, 1, 2 * STEPS_PER_ACTOR);
+    if let Some(d) = discriminator {
+        trainer = trainer.with_discriminator(d);
+    }
     let mut actors = Vec::new();
     let mut to_actors = Vec::new();
     for i in 0..2u64 {
@@ -251,7 +276,7 @@ fn ppo_job_learns_and_actors_follow_new_policies<R: ReplayUnderTest>(t: Transpor
         let (t, job) = (t.clone(), job.clone());
         actors.push(std::thread::spawn(move || run_actor(t, job, &format!("test/0/{i}"), Box::new(actor), rx, STEPS_PER_ACTOR)));
     }
-    let what = format!("PPO over {}", t.name());
+    let what = format!("{} over {}", adversary.map_or("PPO".to_string(), |a| format!("{a:?}")), t.name());
     train_until_done(|| trainer.run_for(Duration::from_millis(50)).expect("trainer"), &actors, &to_actors, &what);
     let reports: Vec<ActorReport> = actors.into_iter().map(|a| a.join().expect("actor thread")).collect();
     let produced: u64 = reports.iter().map(|r| r.steps).sum();
@@ -268,6 +293,22 @@ fn ppo_job_learns_and_actors_follow_new_policies<R: ReplayUnderTest>(t: Transpor
     assert!((ledger.dropped_stale + ledger.buffered) * 10 <= produced, "{what}: {ledger:?}");
     let stats = trainer.stats();
     assert!(stats.gradient_steps >= 60, "{what}: {stats:?}");
+    if let Some(d) = &trainer.discriminator {
+        assert_eq!(d.rounds, stats.gradient_steps, "{what}: one discriminator round per update");
+        // The reward the generator trained on tells the expert's behaviour from random
+        // play (CartPole's survival bonus alone would teach balancing, so the returns
+        // below do not show that the discriminator learned).
+        let mut coin = 0u32;
+        let (random, _) = demonstrations::record(&mut CartPole::new(), 50, 900, |_, _| {
+            coin = coin.wrapping_mul(1_103_515_245).wrapping_add(12_345);
+            vec![((coin >> 16) & 1) as f32]
+        })
+        .expect("random play");
+        let mean = |v: Vec<f32>| v.iter().sum::<f32>() / v.len() as f32;
+        let (on_expert, on_random) = (mean(d.recovered_reward(&expert.obs, &expert.actions)), mean(d.recovered_reward(&random.obs, &random.actions)));
+        eprintln!("{what}: discriminator's g on expert transitions {on_expert:.3}, on random play {on_random:.3}");
+        assert!(on_expert > on_random, "{what}: g on expert transitions {on_expert} is not above random play's {on_random}");
+    }
     for r in &reports {
         let v = &r.versions_used;
         assert!(v.len() >= 60 && v.windows(2).all(|w| w[0] < w[1]), "{what}: policy versions used {v:?}");
@@ -283,10 +324,20 @@ fn ppo_job_learns_and_actors_follow_new_policies<R: ReplayUnderTest>(t: Transpor
 
 #[test]
 fn ppo_job_over_zenoh() {
-    ppo_job_learns_and_actors_follow_new_policies::<LocalReplay>(zenoh());
+    ppo_job_learns_and_actors_follow_new_policies::<LocalReplay>(zenoh(), None);
 }
 
 #[test]
 fn ppo_job_over_iceoryx2_with_replay_behind_grpc() {
-    ppo_job_learns_and_actors_follow_new_policies::<RemoteReplay>(iceoryx2());
+    ppo_job_learns_and_actors_follow_new_policies::<RemoteReplay>(iceoryx2(), None);
+}
+
+#[test]
+fn gail_job_over_zenoh() {
+    ppo_job_learns_and_actors_follow_new_policies::<LocalReplay>(zenoh(), Some(Adversary::Gail));
+}
+
+#[test]
+fn airl_job_over_iceoryx2_with_replay_behind_grpc() {
+    ppo_job_learns_and_actors_follow_new_policies::<RemoteReplay>(iceoryx2(), Some(Adversary::Airl { state_only: false }));
 }

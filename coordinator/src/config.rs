@@ -3,9 +3,10 @@
 //! `deny_unknown_fields` on every table); [`RunConfig::glide_default`] is the embedded
 //! job `coordinator up` runs without a file. deploy/run-config.md documents every key.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use glidepath_actor::env::{CartPole, GlideConfig, GlideEnv, Pendulum, Tunable};
+use glidepath_learner::adversarial::{AdversarialConfig, Adversary};
 use glidepath_learner::ppo::PpoConfig;
 use glidepath_learner::td3::Td3Config;
 use glidepath_proto::transport::TransportConfig;
@@ -190,7 +191,33 @@ pub enum AlgorithmSpec {
         /// Rollout batches the replay service queues at most (the oldest is dropped).
         #[serde(default = "default_max_queued")]
         max_queued: usize,
+        /// GAIL / AIRL: a discriminator trained on expert demonstrations makes the reward
+        /// PPO trains on; the environment's reward is only reported.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        imitation: Option<ImitationSpec>,
     },
+}
+
+/// `[algorithm.imitation]` of a PPO job.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ImitationSpec {
+    /// `gail`, `airl` or `airl_state_only` (AIRL with g(s), the disentangled reward).
+    pub adversary: String,
+    /// Discriminator settings start from this preset: `cartpole`, `paper_000` (Table 3),
+    /// `paper_001` (Table 2) or `pendulum`. The generator is `[algorithm]`'s PPO.
+    #[serde(default = "default_imitation_preset")]
+    pub preset: String,
+    /// Discriminator settings changed from the preset, by `AdversarialConfig` field name.
+    #[serde(default)]
+    pub set: toml::Table,
+    /// Expert demonstrations (MCAP, as `Demonstrations::save` writes them); a relative
+    /// path is relative to the configuration file. The replay process loads them.
+    pub demonstrations: PathBuf,
+}
+
+fn default_imitation_preset() -> String {
+    "cartpole".into()
 }
 
 fn default_ppo_preset() -> String {
@@ -210,22 +237,25 @@ fn default_publish_every() -> u64 {
 }
 
 /// A preset's hyper-parameters with `set` on top, by field name (unknown names refused).
-fn with_overrides<C: Serialize + serde::de::DeserializeOwned>(base: &C, set: &toml::Table, what: &str) -> Result<C, ConfigError> {
+/// `key` names the `set` table in errors.
+fn with_overrides<C: Serialize + serde::de::DeserializeOwned>(base: &C, set: &toml::Table, key: &str, what: &str) -> Result<C, ConfigError> {
     let mut table = toml::Table::try_from(base).map_err(|e| invalid("algorithm", e.to_string()))?;
     for (k, v) in set {
         if !table.contains_key(k) {
-            return Err(invalid(&format!("algorithm.set.{k}"), format!("is not a {what} hyper-parameter")));
+            return Err(invalid(&format!("{key}.{k}"), format!("is not a {what} hyper-parameter")));
         }
         table.insert(k.clone(), v.clone());
     }
-    table.try_into().map_err(|e: toml::de::Error| invalid("algorithm.set", e.message().to_owned()))
+    table.try_into().map_err(|e: toml::de::Error| invalid(key, e.message().to_owned()))
 }
 
 impl AlgorithmSpec {
     pub fn name(&self) -> &'static str {
         match self {
             AlgorithmSpec::Td3 { .. } => "td3",
-            AlgorithmSpec::Ppo { .. } => "ppo",
+            AlgorithmSpec::Ppo { imitation: None, .. } => "ppo",
+            AlgorithmSpec::Ppo { imitation: Some(i), .. } if i.adversary == "gail" => "gail",
+            AlgorithmSpec::Ppo { imitation: Some(_), .. } => "airl",
         }
     }
 
@@ -240,7 +270,7 @@ impl AlgorithmSpec {
             "sb3" => Td3Config::default(),
             other => return Err(invalid("algorithm.preset", format!("is `{other}`; known: paper_004, pendulum, sb3"))),
         };
-        let config: Td3Config = with_overrides(&base, set, "TD3")?;
+        let config: Td3Config = with_overrides(&base, set, "algorithm.set", "TD3")?;
         config.validate().map_err(|e| invalid(&format!("algorithm.set.{}", e.key), e.reason))?;
         Ok(config)
     }
@@ -281,7 +311,13 @@ impl RunConfig {
 
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read { path: path.display().to_string(), source })?;
-        Self::parse(&text, &path.display().to_string())
+        let mut config = Self::parse(&text, &path.display().to_string())?;
+        if let AlgorithmSpec::Ppo { imitation: Some(i), .. } = &mut config.algorithm {
+            if i.demonstrations.is_relative() {
+                i.demonstrations = path.parent().unwrap_or(Path::new(".")).join(&i.demonstrations);
+            }
+        }
+        Ok(config)
     }
 
     /// Parse and validate; `origin` names the text in errors.
@@ -321,9 +357,35 @@ impl RunConfig {
             other => return Err(invalid("algorithm.preset", format!("is `{other}`; known: cartpole, sb3"))),
         };
         base.n_envs = self.actors.envs_per_actor * self.actors.processes().max(1);
-        let config: PpoConfig = with_overrides(&base, set, "PPO")?;
+        let config: PpoConfig = with_overrides(&base, set, "algorithm.set", "PPO")?;
         config.validate().map_err(|e| invalid(&format!("algorithm.set.{}", e.key), e.reason))?;
         Ok(config)
+    }
+
+    /// The GAIL / AIRL discriminator settings (with the job's PPO as the generator) and
+    /// the demonstrations file; `None` for jobs without `[algorithm.imitation]`.
+    pub fn imitation(&self) -> Result<Option<(AdversarialConfig, &Path)>, ConfigError> {
+        let AlgorithmSpec::Ppo { imitation: Some(spec), .. } = &self.algorithm else { return Ok(None) };
+        let adversary = match spec.adversary.as_str() {
+            "gail" => Adversary::Gail,
+            "airl" => Adversary::Airl { state_only: false },
+            "airl_state_only" => Adversary::Airl { state_only: true },
+            other => return Err(invalid("algorithm.imitation.adversary", format!("is `{other}`; known: gail, airl, airl_state_only"))),
+        };
+        let mut base = match spec.preset.as_str() {
+            "cartpole" => AdversarialConfig::cartpole(adversary),
+            "paper_000" => AdversarialConfig { adversary, ..AdversarialConfig::paper_000_airl() },
+            "paper_001" => AdversarialConfig::paper_001(adversary),
+            "pendulum" => AdversarialConfig::pendulum(adversary),
+            other => return Err(invalid("algorithm.imitation.preset", format!("is `{other}`; known: cartpole, paper_000, paper_001, pendulum"))),
+        };
+        if spec.set.contains_key("generator") || spec.set.contains_key("adversary") {
+            return Err(invalid("algorithm.imitation.set", "sets the discriminator only: the generator is [algorithm]'s PPO, the adversary `adversary`"));
+        }
+        base.generator = self.ppo()?;
+        let config: AdversarialConfig = with_overrides(&base, &spec.set, "algorithm.imitation.set", "discriminator")?;
+        config.validate().map_err(|e| invalid(&format!("algorithm.imitation.set.{}", e.key), e.reason))?;
+        Ok(Some((config, &spec.demonstrations)))
     }
 
     /// Steps each actor may take per policy version (`None`: unpaced): the configured
@@ -383,6 +445,7 @@ impl RunConfig {
             }
             AlgorithmSpec::Ppo { max_queued, .. } => {
                 self.ppo()?;
+                self.imitation()?;
                 if *max_queued == 0 {
                     return Err(invalid("algorithm.max_queued", "must be at least 1"));
                 }
@@ -427,6 +490,38 @@ mod tests {
         assert!(RunConfig::parse(&bad, "t").expect_err("preset").to_string().contains("algorithm.preset"));
         let bad = text.replace("[algorithm.set]", "max_queued = 0\n\n[algorithm.set]");
         assert!(RunConfig::parse(&bad, "t").expect_err("queue").to_string().contains("algorithm.max_queued"));
+    }
+
+    #[test]
+    fn imitation_jobs_take_the_generator_from_ppo_and_name_bad_keys() {
+        let text = include_str!("../../deploy/glide-ppo.toml").replace(
+            "[curriculum]",
+            "[algorithm.imitation]\nadversary = \"airl\"\npreset = \"paper_000\"\ndemonstrations = \"experts.mcap\"\nset = { disc_batch_size = 128 }\n\n[curriculum]",
+        );
+        let c = RunConfig::parse(&text, "t").expect("parses");
+        let (adv, path) = c.imitation().expect("valid").expect("an imitation job");
+        assert_eq!(adv.adversary, Adversary::Airl { state_only: false });
+        assert_eq!((adv.disc_batch_size, adv.hidden.clone(), adv.disc_updates_per_round), (128, vec![256, 128, 64], 2));
+        assert_eq!(adv.generator, c.ppo().expect("ppo"), "the generator is [algorithm]'s PPO, not the preset's");
+        assert_eq!((path, c.algorithm.name()), (Path::new("experts.mcap"), "airl"));
+        assert_eq!(RunConfig::parse(&c.to_toml().expect("toml"), "round trip").expect("parses"), c);
+        for (bad, key) in [
+            (text.replace("disc_batch_size = 128", "disc_batch_sise = 128"), "algorithm.imitation.set.disc_batch_sise"),
+            (text.replace("disc_batch_size = 128", "disc_batch_size = 0"), "algorithm.imitation.set.disc_batch_size"),
+            (text.replace("disc_batch_size = 128", "generator = {}"), "algorithm.imitation.set"),
+            (text.replace("adversary = \"airl\"", "adversary = \"gan\""), "algorithm.imitation.adversary"),
+            (text.replace("preset = \"paper_000\"", "preset = \"atari\""), "algorithm.imitation.preset"),
+        ] {
+            let e = RunConfig::parse(&bad, "t").expect_err(key).to_string();
+            assert!(e.contains(key), "{key}: {e}");
+        }
+        // A relative demonstrations path is relative to the configuration file.
+        let dir = std::env::temp_dir().join(format!("imitation-config-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        std::fs::write(dir.join("run.toml"), &text).expect("write");
+        let loaded = RunConfig::load(&dir.join("run.toml")).expect("loads");
+        assert_eq!(loaded.imitation().expect("valid").expect("imitation").1, dir.join("experts.mcap"));
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]

@@ -253,6 +253,48 @@ fn ppo_up_over_zenoh_runs_to_its_budget() {
     ppo_job_runs_to_its_budget("zenoh");
 }
 
+/// GAIL through the processes: the replay process loads the demonstrations named in the
+/// run configuration and serves them to the learner, which trains on the discriminator's
+/// reward. Demonstrations that do not fit the environment are refused before anything
+/// starts.
+#[test]
+fn gail_up_loads_demonstrations_in_the_replay_and_trains_on_them() {
+    use glidepath_actor::env::{CartPole, Pendulum};
+    use glidepath_learner::demonstrations;
+    let dir = run_dir("gail");
+    std::fs::create_dir_all(dir.parent().expect("parent")).expect("tmp");
+    let expert = dir.with_extension("expert.mcap");
+    // The linear rule of tests/service.rs: push right when 0.05x + 0.1ẋ + θ + 0.5θ̇ > 0.
+    let (demos, _) = demonstrations::record(&mut CartPole::new(), 10, 500, |o, _| vec![if 0.05 * o[0] + 0.1 * o[1] + o[2] + 0.5 * o[3] > 0.0 { 1.0 } else { 0.0 }]).expect("record");
+    demos.save(&expert).expect("save");
+    let imitation = format!("\n[algorithm.imitation]\nadversary = \"gail\"\npreset = \"cartpole\"\ndemonstrations = \"{}\"\n", expert.display());
+    let cfg = ppo_config(&dir, "iceoryx2", 8192);
+    let text = std::fs::read_to_string(&cfg).expect("cfg") + &imitation;
+
+    let wrong = dir.with_extension("pendulum.mcap");
+    let (pendulum, _) = demonstrations::record(&mut Pendulum::new(), 1, 0, |_, _| vec![0.0]).expect("record");
+    pendulum.save(&wrong).expect("save");
+    std::fs::write(&cfg, text.replace(&expert.display().to_string(), &wrong.display().to_string())).expect("write");
+    let out = coordinator().args(["up", "--config"]).arg(&cfg).arg("--run-dir").arg(&dir).output().expect("up");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("algorithm.imitation.demonstrations") && err.contains("3/1"), "{}", show(&out));
+    assert!(!dir.exists(), "a run directory was created for refused demonstrations");
+
+    std::fs::write(&cfg, text).expect("write");
+    let out = coordinator().args(["up", "--config"]).arg(&cfg).arg("--run-dir").arg(&dir).output().expect("coordinator up");
+    assert!(out.status.success(), "coordinator up failed\n{}", show(&out));
+    let s = status_of(&dir);
+    assert!(s.finished && s.env_steps >= 8192 && s.learner_updates >= 20, "{s:?}");
+    let log = |name: &str| std::fs::read_to_string(dir.join("logs").join(name)).expect("log");
+    assert!(log("replay.log").contains("5000 expert transitions (10 episodes)"), "{}", log("replay.log"));
+    assert!(log("learner.log").contains("gail discriminator on 5000 expert transitions"), "{}", log("learner.log"));
+    let left = processes_of(&dir, &coordinator_url(&cfg));
+    assert!(left.is_empty(), "processes left running: {left:?}");
+    for f in [&dir, &expert, &wrong] {
+        let _ = std::fs::remove_dir_all(f).or_else(|_| std::fs::remove_file(f));
+    }
+}
+
 #[test]
 fn ctrl_c_stops_everything_a_busy_run_dir_is_refused_and_resume_continues() {
     let dir = run_dir("interrupt");

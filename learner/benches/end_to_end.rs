@@ -13,7 +13,7 @@ use std::process::Command;
 
 use glidepath_actor::env::CartPole;
 use glidepath_learner::adversarial::{AdversarialConfig, Adversary};
-use glidepath_learner::demonstrations::Demonstrations;
+use glidepath_learner::demonstrations;
 use glidepath_learner::td3::Td3Config;
 use glidepath_learner::verify::{SeedRun, run_imitation, run_ppo, run_recurrent_ppo, run_td3};
 use rand::SeedableRng;
@@ -80,7 +80,7 @@ fn main() {
     row("Recurrent PPO CartPole-v1 no velocity", &rppo, "rppo", 100_000, &[0]);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
     let mut state = expert.initial_state();
-    let (demos, _) = Demonstrations::record(&mut CartPole::new(), 10, 500, |o, _| expert.act(o, &mut state, false, true, &mut rng).expect("expert")).expect("demos");
+    let (demos, _) = demonstrations::record(&mut CartPole::new(), 10, 500, |o, _| expert.act(o, &mut state, false, true, &mut rng).expect("expert")).expect("demos");
     let (airl, _) = run_imitation(0, AdversarialConfig::cartpole(Adversary::Airl { state_only: false }), &demos, CartPole::new, 200_000, 450.0).expect("AIRL training");
     row("AIRL CartPole-v1", &airl, "airl", 200_000, &[0]);
 }

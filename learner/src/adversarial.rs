@@ -213,9 +213,11 @@ pub struct AdversarialStats {
     pub generator: PpoStats,
 }
 
-pub struct AdversarialTrainer {
+/// The discriminator of GAIL / AIRL and the expert data it trains on: the part of
+/// adversarial imitation that sits beside a PPO generator, in [`AdversarialTrainer`]'s
+/// in-process loop and in the service's PPO learner alike.
+pub struct Discriminator {
     pub config: AdversarialConfig,
-    pub generator: Ppo,
     pub reward_net: RewardNet,
     optimizer: ModuleOptimizer,
     head: ActionHead,
@@ -225,7 +227,18 @@ pub struct AdversarialTrainer {
     pub rounds: u64,
 }
 
-impl AdversarialTrainer {
+/// What one discriminator round did.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct DiscriminatorStats {
+    pub disc_loss: f32,
+    /// Fraction of expert transitions the discriminator calls expert.
+    pub expert_accuracy: f32,
+    /// Fraction of generated transitions it calls generated.
+    pub generator_accuracy: f32,
+    pub mean_learned_reward: f32,
+}
+
+impl Discriminator {
     pub fn new(config: AdversarialConfig, obs_space: &Space, act_space: &Space, expert: Demonstrations, seed: u64) -> Result<Self, TrainError> {
         config.validate()?;
         let head = ActionHead::for_space(act_space, "adversarial imitation")?;
@@ -240,7 +253,6 @@ impl AdversarialTrainer {
         if expert.len() < config.disc_batch_size {
             return Err(ConfigError::new("disc_batch_size", format!("{} is larger than the {} expert transitions", config.disc_batch_size, expert.len())).into());
         }
-        let generator = Ppo::new(config.generator.clone(), obs_space, act_space, seed)?;
         let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_d15c);
         let device = train_device();
         // One-hot discrete actions have `n` inputs; continuous ones their dimension.
@@ -250,17 +262,18 @@ impl AdversarialTrainer {
             g: mlp(g_in, &mut rng),
             h: matches!(config.adversary, Adversary::Airl { .. }).then(|| mlp(obs_dim, &mut rng)),
         };
-        Ok(Self {
-            optimizer: AdamConfig::new().init(),
-            input_norm: ObsNormalizer::new(obs_dim),
-            head,
-            generator,
-            reward_net,
-            expert,
-            rng,
-            rounds: 0,
-            config,
-        })
+        Ok(Self { optimizer: AdamConfig::new().init(), input_norm: ObsNormalizer::new(obs_dim), head, reward_net, expert, rng, rounds: 0, config })
+    }
+
+    /// One round on a generator rollout: train on it and the expert data, then write the
+    /// learned reward over the rollout's rewards (the environment's are gone after this).
+    pub fn round(&mut self, generator: &Ppo, rollout: &mut Rollout) -> Result<DiscriminatorStats, TrainError> {
+        let (disc_loss, expert_accuracy, generator_accuracy) = self.train(generator, rollout)?;
+        rollout.rewards = self.learned_reward(rollout);
+        rollout.episode_returns.clear();
+        self.rounds += 1;
+        let mean_learned_reward = rollout.rewards.iter().sum::<f32>() / rollout.len().max(1) as f32;
+        Ok(DiscriminatorStats { disc_loss, expert_accuracy, generator_accuracy, mean_learned_reward })
     }
 
     /// Discriminator input for g: normalised observation, then the action (one-hot for
@@ -343,7 +356,7 @@ impl AdversarialTrainer {
     }
 
     /// Discriminator steps on expert data and the rollout; returns loss and accuracies.
-    fn train_discriminator(&mut self, r: &Rollout) -> Result<(f32, f32, f32), TrainError> {
+    fn train(&mut self, generator: &Ppo, r: &Rollout) -> Result<(f32, f32, f32), TrainError> {
         let (d, a) = (self.input_norm.stats.dim(), self.head.action_dim());
         if self.config.normalize_inputs {
             self.input_norm.stats.update(&r.env_obs);
@@ -369,7 +382,7 @@ impl AdversarialTrainer {
                 actions: &e_act,
                 next_obs: &e_next,
                 terminated: ei.iter().map(|i| if self.expert.terminated[*i] { 1.0 } else { 0.0 }).collect(),
-                log_pi: if airl { self.generator.log_probs(&e_obs, &e_act) } else { vec![] },
+                log_pi: if airl { generator.log_probs(&e_obs, &e_act) } else { vec![] },
             };
             let generated = Transitions {
                 obs: &g_obs,
@@ -396,17 +409,34 @@ impl AdversarialTrainer {
         Ok((loss_sum / k, acc_e / k, acc_g / k))
     }
 
-    /// One round: collect, train the discriminator, relabel, update the generator.
+}
+
+/// GAIL / AIRL in one process: a PPO generator on a vectorised environment and the
+/// [`Discriminator`] beside it.
+pub struct AdversarialTrainer {
+    pub generator: Ppo,
+    pub discriminator: Discriminator,
+}
+
+impl AdversarialTrainer {
+    pub fn new(config: AdversarialConfig, obs_space: &Space, act_space: &Space, expert: Demonstrations, seed: u64) -> Result<Self, TrainError> {
+        let generator = Ppo::new(config.generator.clone(), obs_space, act_space, seed)?;
+        Ok(Self { discriminator: Discriminator::new(config, obs_space, act_space, expert, seed)?, generator })
+    }
+
+    /// One round: collect, train the discriminator and relabel, update the generator.
     pub fn round<E: Env>(&mut self, env: &mut VecEnv<E>, seed: u64) -> Result<AdversarialStats, TrainError> {
         let mut rollout = self.generator.collect(env, seed)?;
-        let (disc_loss, expert_accuracy, generator_accuracy) = self.train_discriminator(&rollout)?;
-        // From here on the environment's reward is gone.
-        rollout.rewards = self.learned_reward(&rollout);
-        rollout.episode_returns.clear();
-        let mean_learned_reward = rollout.rewards.iter().sum::<f32>() / rollout.len() as f32;
+        let d = self.discriminator.round(&self.generator, &mut rollout)?;
         let generator = self.generator.update(&rollout)?;
-        self.rounds += 1;
-        Ok(AdversarialStats { round: self.rounds, disc_loss, expert_accuracy, generator_accuracy, mean_learned_reward, generator })
+        Ok(AdversarialStats {
+            round: self.discriminator.rounds,
+            disc_loss: d.disc_loss,
+            expert_accuracy: d.expert_accuracy,
+            generator_accuracy: d.generator_accuracy,
+            mean_learned_reward: d.mean_learned_reward,
+            generator,
+        })
     }
 
     pub fn learn<E: Env>(&mut self, env: &mut VecEnv<E>, total_timesteps: u64, seed: u64, mut on_round: impl FnMut(&Self, &AdversarialStats)) -> Result<(), TrainError> {

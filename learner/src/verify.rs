@@ -24,7 +24,7 @@ use serde::Serialize;
 
 use crate::adversarial::{AdversarialConfig, AdversarialTrainer, Adversary};
 use crate::checkpoint::Policy;
-use crate::demonstrations::Demonstrations;
+use crate::demonstrations::{self, Demonstrations};
 use crate::error::TrainError;
 use crate::eval::{evaluate, spearman};
 use crate::plots;
@@ -258,7 +258,7 @@ fn reward_recovery(trainer: &AdversarialTrainer, out: &Path, seed: u64) -> Resul
     let grid = |f: &dyn Fn(f64, f64) -> f32| -> Vec<Vec<f32>> {
         (0..n).map(|r| (0..n).map(|c| f(-PI + 2.0 * PI * c as f64 / (n - 1) as f64, -8.0 + 16.0 * r as f64 / (n - 1) as f64)).collect()).collect()
     };
-    let g = |th: f64, thd: f64| trainer.recovered_reward(&Pendulum::observe(th, thd), &[0.0])[0];
+    let g = |th: f64, thd: f64| trainer.discriminator.recovered_reward(&Pendulum::observe(th, thd), &[0.0])[0];
     let learned = grid(&g);
     let truth = grid(&|th, thd| Pendulum::reward(th, thd, 0.0) as f32);
     let (hm, tm) = (format!("airl_pendulum_reward_seed{seed}.png"), "pendulum_true_reward.png".to_string());
@@ -341,7 +341,7 @@ pub fn run(opts: &VerifyOptions, mut log: impl FnMut(&str)) -> Result<Report, Bo
     if let Some(expert) = cartpole_expert.filter(|_| cartpole_imitation) {
         let mut rng = ChaCha8Rng::seed_from_u64(0);
         let mut state = expert.initial_state();
-        let (demos, returns) = Demonstrations::record(&mut CartPole::new(), 10, 500, |o, _| expert.act(o, &mut state, false, true, &mut rng).expect("expert acts"))?;
+        let (demos, returns) = demonstrations::record(&mut CartPole::new(), 10, 500, |o, _| expert.act(o, &mut state, false, true, &mut rng).expect("expert acts"))?;
         demos.save(&opts.out.join("expert_cartpole.mcap"))?;
         let expert_return = returns.iter().sum::<f64>() / returns.len() as f64;
         report.expert_returns.push(("CartPole-v1 (PPO expert, 10 episodes)".into(), expert_return));
@@ -361,7 +361,7 @@ pub fn run(opts: &VerifyOptions, mut log: impl FnMut(&str)) -> Result<Report, Bo
     if let Some(expert) = pendulum_expert.filter(|_| pendulum_imitation) {
         let mut rng = ChaCha8Rng::seed_from_u64(0);
         let mut state = expert.initial_state();
-        let (demos, returns) = Demonstrations::record(&mut Pendulum::new(), 20, 500, |o, _| expert.act(o, &mut state, false, true, &mut rng).expect("expert acts"))?;
+        let (demos, returns) = demonstrations::record(&mut Pendulum::new(), 20, 500, |o, _| expert.act(o, &mut state, false, true, &mut rng).expect("expert acts"))?;
         demos.save(&opts.out.join("expert_pendulum.mcap"))?;
         let expert_return = returns.iter().sum::<f64>() / returns.len() as f64;
         let random = pendulum_random_return();

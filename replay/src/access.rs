@@ -12,6 +12,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use crate::buffer::{Batch, ReplayError};
+use crate::demonstrations::{DemoError, Demonstrations};
 use crate::service::{Ingested, ReplayService};
 
 #[derive(Debug, thiserror::Error)]
@@ -26,6 +27,8 @@ pub enum AccessError {
     Connect { endpoint: String, source: tonic::transport::Error },
     #[error("replay service sent a malformed batch: {0}")]
     Malformed(String),
+    #[error("replay service sent unreadable demonstrations")]
+    Demonstrations(#[from] DemoError),
 }
 
 /// Transitions the replay service has received (valid or not) and can sample now.
@@ -56,6 +59,8 @@ pub trait ReplayAccess: Send {
     /// storage's `max_policy_lag` versions older than `learner_version`; older ones are
     /// dropped as stale on the way. `None` when nothing usable is queued.
     fn next_rollout(&mut self, learner_version: u64) -> Result<Option<TransitionBatch>, AccessError>;
+    /// The job's expert demonstrations (GAIL / AIRL), `None` when the service holds none.
+    fn demonstrations(&mut self) -> Result<Option<Demonstrations>, AccessError>;
     /// The latest progress seen (updated by `pump` and `sample`).
     fn progress(&self) -> ReplayProgress;
 }
@@ -100,6 +105,10 @@ impl ReplayAccess for LocalReplay {
     fn next_rollout(&mut self, learner_version: u64) -> Result<Option<TransitionBatch>, AccessError> {
         self.service.set_policy_version(learner_version);
         Ok(self.service.next_rollout())
+    }
+
+    fn demonstrations(&mut self) -> Result<Option<Demonstrations>, AccessError> {
+        Ok(self.service.demonstrations().cloned())
     }
 
     fn progress(&self) -> ReplayProgress {

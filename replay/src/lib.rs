@@ -9,17 +9,21 @@
 //!   the ledger of where every transition went.
 //! - [`access`]: `ReplayAccess`, how a learner reaches the service, and `LocalReplay`
 //!   (the service in the learner's process).
+//! - [`demonstrations`]: expert transitions and their MCAP file format; the service
+//!   keeps a job's and serves them to the learner (GAIL / AIRL).
 //! - [`remote`]: the service as its own process (`ReplayServer`, gRPC) and the learner's
 //!   `RemoteReplay` client.
 
 pub mod access;
 pub mod buffer;
+pub mod demonstrations;
 pub mod remote;
 pub mod service;
 pub mod nstep;
 pub mod sum_tree;
 
 pub use buffer::{Batch, Priority, ReplayBuffer, ReplayError, Transition, TransitionRef};
+pub use demonstrations::{DemoError, Demonstrations};
 pub use access::{AccessError, LocalReplay, Pumped, ReplayAccess, ReplayProgress};
 pub use remote::{RemoteReplay, ReplayServer};
 pub use service::{Ingested, Ledger, ReplayService, Storage};

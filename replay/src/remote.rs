@@ -1,6 +1,7 @@
 //! The replay service as its own process: [`ReplayServer`] takes frames from the
 //! transport on a thread of its own and answers the learner's gRPC calls
-//! (`glidepath.v1.Replay`: Sample, UpdatePriorities, State, NextRollout); [`RemoteReplay`] is the
+//! (`glidepath.v1.Replay`: Sample, UpdatePriorities, State, NextRollout,
+//! Demonstrations); [`RemoteReplay`] is the
 //! learner's side, a blocking [`ReplayAccess`] over that service.
 
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -11,7 +12,7 @@ use std::time::Duration;
 use glidepath_proto::transport::{FrameReceiver, TransportError};
 use glidepath_proto::v1::replay_client::ReplayClient;
 use glidepath_proto::v1::replay_server::{Replay, ReplayServer as ReplayGrpc};
-use glidepath_proto::v1::{PriorityUpdate, ReplayState, ReplayStateRequest, RolloutReply, RolloutRequest, SampleRequest, SampledBatch, TransitionBatch};
+use glidepath_proto::v1::{DemonstrationsReply, DemonstrationsRequest, PriorityUpdate, ReplayState, ReplayStateRequest, RolloutReply, RolloutRequest, SampleRequest, SampledBatch, TransitionBatch};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use tonic::transport::{Channel, Endpoint};
@@ -19,6 +20,7 @@ use tonic::{Request, Response, Status};
 
 use crate::access::{AccessError, Pumped, ReplayAccess, ReplayProgress};
 use crate::buffer::{Batch, ReplayError};
+use crate::demonstrations::Demonstrations;
 use crate::service::{Ingested, ReplayService};
 
 /// The replay service shared by the frame pump and the gRPC handlers.
@@ -116,6 +118,14 @@ impl Replay for ReplayServer {
         Ok(Response::new(RolloutReply { batch, state: Some(state_of(&service)) }))
     }
 
+    async fn demonstrations(&self, _: Request<DemonstrationsRequest>) -> Result<Response<DemonstrationsReply>, Status> {
+        let mcap = match self.lock().demonstrations() {
+            Some(d) => Some(d.to_mcap().map_err(|e| Status::internal(format!("cannot encode the demonstrations: {e}")))?),
+            None => None,
+        };
+        Ok(Response::new(DemonstrationsReply { mcap }))
+    }
+
     async fn state(&self, _: Request<ReplayStateRequest>) -> Result<Response<ReplayState>, Status> {
         // `produced` is the actors' count: the coordinator, which hears their heartbeats,
         // fills it in.
@@ -211,6 +221,13 @@ impl ReplayAccess for RemoteReplay {
         // The replay process validated the frame when it arrived; the learner still checks
         // the shapes it relies on when it turns the batch into a rollout.
         Ok(reply.batch)
+    }
+
+    fn demonstrations(&mut self) -> Result<Option<Demonstrations>, AccessError> {
+        let mut client = self.client.clone();
+        let reply = self.runtime.block_on(client.demonstrations(DemonstrationsRequest {})).map_err(|s| self.rpc_error(s))?.into_inner();
+        // Decoded with the same checks as a file from outside.
+        Ok(reply.mcap.map(|bytes| Demonstrations::from_mcap(&bytes)).transpose()?)
     }
 
     fn progress(&self) -> ReplayProgress {

@@ -20,6 +20,7 @@ use rand::Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::buffer::{Batch, Priority, ReplayBuffer, ReplayError, TransitionRef};
+use crate::demonstrations::Demonstrations;
 
 /// How the service stores what it receives.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -110,6 +111,8 @@ pub struct ReplayService {
     ledger: Ledger,
     /// The learner's newest policy version.
     policy_version: u64,
+    /// Expert transitions for a GAIL / AIRL learner.
+    demonstrations: Option<Demonstrations>,
 }
 
 impl ReplayService {
@@ -132,7 +135,25 @@ impl ReplayService {
                 Store::OffPolicy { buffer, gamma: *gamma }
             }
         };
-        Ok(Self { store, obs_dim, act_dim, limits, senders: HashMap::new(), ledger: Ledger::default(), policy_version: 0 })
+        Ok(Self { store, obs_dim, act_dim, limits, senders: HashMap::new(), ledger: Ledger::default(), policy_version: 0, demonstrations: None })
+    }
+
+    /// Keep the job's expert demonstrations, which must have this service's observation
+    /// and action sizes.
+    pub fn with_demonstrations(mut self, demonstrations: Demonstrations) -> Result<Self, ReplayError> {
+        let (o, a) = (demonstrations.obs_dim, demonstrations.act_dim);
+        if (o, a) != (self.obs_dim, self.act_dim) {
+            return Err(ReplayError::Config {
+                key: "demonstrations",
+                reason: format!("have observation/action sizes {o}/{a}, the job's environment {}/{}", self.obs_dim, self.act_dim),
+            });
+        }
+        self.demonstrations = Some(demonstrations);
+        Ok(self)
+    }
+
+    pub fn demonstrations(&self) -> Option<&Demonstrations> {
+        self.demonstrations.as_ref()
     }
 
     pub fn ledger(&self) -> &Ledger {

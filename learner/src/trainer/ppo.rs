@@ -9,6 +9,10 @@
 //!
 //! Observation statistics grow here, from the raw observations the actors send with each
 //! rollout, and travel to the actors in the next policy.
+//!
+//! GAIL / AIRL jobs add a [`Discriminator`]: each assembled rollout trains it and gets
+//! its learned reward before the update — [`Discriminator::round`], which the in-process
+//! [`AdversarialTrainer`](crate::adversarial::AdversarialTrainer) runs too.
 
 use std::time::{Duration, Instant};
 
@@ -16,6 +20,7 @@ use glidepath_proto::wire::Limits;
 use glidepath_replay::{ReplayAccess, ReplayService, Storage};
 
 use super::{TrainerError, TrainerStats, TrainerTick};
+use crate::adversarial::{Discriminator, DiscriminatorStats};
 use crate::checkpoint::Policy;
 use crate::error::TrainError;
 use crate::ppo::Ppo;
@@ -32,6 +37,10 @@ pub fn ppo_replay_service(max_policy_lag: u64, max_queued: usize, obs_dim: usize
 
 pub struct PpoTrainer<R: ReplayAccess> {
     pub ppo: Ppo,
+    /// GAIL / AIRL: the discriminator whose reward replaces the environment's.
+    pub discriminator: Option<Discriminator>,
+    /// What the discriminator's latest round did.
+    pub last_round: Option<DiscriminatorStats>,
     pub replay: R,
     version: u64,
     pending: Vec<Rollout>,
@@ -45,7 +54,13 @@ impl<R: ReplayAccess> PpoTrainer<R> {
     /// schedules run over `total_timesteps` environment steps (the job's budget).
     pub fn new(mut ppo: Ppo, replay: R, first_version: u64, total_timesteps: u64) -> Self {
         ppo.total_timesteps = total_timesteps;
-        Self { ppo, replay, version: first_version, pending: Vec::new(), last_arrival: Instant::now(), trained: 0 }
+        Self { ppo, discriminator: None, last_round: None, replay, version: first_version, pending: Vec::new(), last_arrival: Instant::now(), trained: 0 }
+    }
+
+    /// Train on the discriminator's reward instead of the environment's (GAIL / AIRL).
+    pub fn with_discriminator(mut self, discriminator: Discriminator) -> Self {
+        self.discriminator = Some(discriminator);
+        self
     }
 
     /// The policy to hand to actors now, tagged with the current version.
@@ -96,11 +111,14 @@ impl<R: ReplayAccess> PpoTrainer<R> {
     fn update(&mut self) -> Result<(), TrainError> {
         // Every pending rollout passed `from_batch` with this learner's `n_steps`, so they
         // always concatenate.
-        let Some(rollout) = Rollout::concat(std::mem::take(&mut self.pending)) else { return Ok(()) };
+        let Some(mut rollout) = Rollout::concat(std::mem::take(&mut self.pending)) else { return Ok(()) };
         if let Some(norm) = &mut self.ppo.obs_norm {
             norm.stats.update(&rollout.env_obs);
         }
         self.ppo.timesteps += rollout.len() as u64;
+        if let Some(d) = &mut self.discriminator {
+            self.last_round = Some(d.round(&self.ppo, &mut rollout)?);
+        }
         self.ppo.update(&rollout)?;
         self.trained += rollout.len() as u64;
         self.version += 1;

@@ -11,13 +11,14 @@ use glidepath_actor::env::{CartPole, Env, GlideEnv, Pendulum, Space};
 use glidepath_coordinator::checkpoints::CheckpointClient;
 use glidepath_coordinator::config::{AlgorithmSpec, EnvSpec, RunConfig};
 use glidepath_learner::Policy;
+use glidepath_learner::adversarial::Discriminator;
 use glidepath_learner::ppo::Ppo;
 use glidepath_learner::td3::Td3;
 use glidepath_learner::trainer::{PpoTrainer, Td3Trainer, TrainerStats, ppo_replay_service, td3_replay_service};
 use glidepath_proto::v1::LearnerReport;
 use glidepath_proto::v1::coordinator_client::CoordinatorClient;
 use glidepath_proto::wire::Limits;
-use glidepath_replay::{RemoteReplay, ReplayServer};
+use glidepath_replay::{Demonstrations, RemoteReplay, ReplayAccess, ReplayServer};
 
 pub fn run_config(run_dir: &Path) -> Result<RunConfig> {
     Ok(RunConfig::load(&run_dir.join("run.toml"))?)
@@ -50,6 +51,14 @@ pub fn replay(run_dir: &Path) -> Result<()> {
     let service = match &config.algorithm {
         AlgorithmSpec::Td3 { .. } => td3_replay_service(&config.algorithm.td3()?, obs, act, Limits::default())?,
         AlgorithmSpec::Ppo { max_policy_lag, max_queued, .. } => ppo_replay_service(*max_policy_lag, *max_queued, obs, act, Limits::default())?,
+    };
+    let service = match config.imitation()? {
+        Some((_, path)) => {
+            let demos = Demonstrations::load(path).with_context(|| format!("loading the expert demonstrations {}", path.display()))?;
+            eprintln!("replay: {} expert transitions ({} episodes) from {}", demos.len(), demos.episodes(), path.display());
+            service.with_demonstrations(demos)?
+        }
+        None => service,
     };
     let server = ReplayServer::new(service);
     let receiver = config.transport.receiver(&config.job.name).context("opening the transport")?;
@@ -169,7 +178,7 @@ fn td3_learner(config: &RunConfig, run_dir: &Path, publish_every: u64, latest: u
 /// PPO. A restarted or resumed PPO learner continues from the newest stored policy —
 /// its actor-critic, observation statistics and step count; Adam's moments start afresh
 /// (deploy/run-config.md).
-fn ppo_learner(config: &RunConfig, restart_from: Option<Policy>, replay: RemoteReplay, link: &mut Link) -> Result<()> {
+fn ppo_learner(config: &RunConfig, restart_from: Option<Policy>, mut replay: RemoteReplay, link: &mut Link) -> Result<()> {
     let (obs, act) = spaces(&config.env)?;
     let mut ppo = Ppo::new(config.ppo()?, &obs, &act, config.job.seed)?;
     let first = match &restart_from {
@@ -180,7 +189,19 @@ fn ppo_learner(config: &RunConfig, restart_from: Option<Policy>, replay: RemoteR
         }
         None => 1,
     };
+    // GAIL / AIRL: the discriminator starts afresh on a restart (it is not checkpointed).
+    let discriminator = match config.imitation()? {
+        Some((adversarial, _)) => {
+            let demos = replay.demonstrations()?.context("the replay service holds no expert demonstrations for this GAIL/AIRL job")?;
+            eprintln!("learner: {} discriminator on {} expert transitions", config.algorithm.name(), demos.len());
+            Some(Discriminator::new(adversarial, &obs, &act, demos, config.job.seed)?)
+        }
+        None => None,
+    };
     let mut trainer = PpoTrainer::new(ppo, replay, first, config.job.total_steps);
+    if let Some(d) = discriminator {
+        trainer = trainer.with_discriminator(d);
+    }
     link.publish(&trainer.current_policy()?).context("publishing the first policy")?;
     eprintln!("learner: published version {first}; training");
     let mut logged = std::collections::BTreeSet::new();
@@ -194,6 +215,14 @@ fn ppo_learner(config: &RunConfig, restart_from: Option<Policy>, replay: RemoteR
             link.publish(p)?;
         }
         let s = trainer.stats();
+        if let (Some(d), Some(_)) = (&trainer.last_round, tick.published.last()) {
+            if s.gradient_steps % 10 == 0 {
+                eprintln!(
+                    "learner: update {}: discriminator loss {:.3}, accuracy expert {:.2} / generated {:.2}, mean learned reward {:.3}",
+                    s.gradient_steps, d.disc_loss, d.expert_accuracy, d.generator_accuracy, d.mean_learned_reward
+                );
+            }
+        }
         if link.report(s.clone())? {
             eprintln!("learner: stopping after {} updates (version {})", s.gradient_steps, s.policy_version);
             return Ok(());

@@ -18,6 +18,7 @@ use glidepath_coordinator::metrics::MetricsWriter;
 use glidepath_coordinator::store::CheckpointStore;
 use glidepath_coordinator::supervisor::Supervised;
 use glidepath_proto::v1::replay_client::ReplayClient;
+use glidepath_replay::Demonstrations;
 use glidepath_proto::v1::{JobStatus, ReplayStateRequest};
 use indicatif::{ProgressBar, ProgressStyle};
 use prost::Message;
@@ -57,6 +58,21 @@ impl RunDir {
     }
 }
 
+/// A GAIL / AIRL job's demonstrations must load and fit its environment before
+/// anything starts.
+fn check_demonstrations(config: &RunConfig) -> Result<()> {
+    let Some((_, path)) = config.imitation()? else { return Ok(()) };
+    let demos = Demonstrations::load(path).with_context(|| format!("algorithm.imitation.demonstrations: cannot use {}", path.display()))?;
+    let (obs, act) = crate::roles::spaces(&config.env)?;
+    if (demos.obs_dim, demos.act_dim) != (obs.flat_dim(), act.flat_dim()) {
+        bail!(
+            "algorithm.imitation.demonstrations: {} has observation/action sizes {}/{}, the {} environment {}/{}",
+            path.display(), demos.obs_dim, demos.act_dim, config.env.name(), obs.flat_dim(), act.flat_dim()
+        );
+    }
+    Ok(())
+}
+
 pub fn up(args: UpArgs) -> Result<()> {
     let (config, run_dir, progress) = match &args.resume {
         Some(dir) => {
@@ -65,6 +81,7 @@ pub fn up(args: UpArgs) -> Result<()> {
             }
             let run = RunDir::claim(dir)?;
             let config = RunConfig::load(&dir.join("run.toml"))?;
+            check_demonstrations(&config)?;
             let progress: JobProgress = serde_json::from_slice(&std::fs::read(dir.join("job.json")).with_context(|| format!("{} holds no job to resume (job.json)", dir.display()))?)
                 .with_context(|| format!("reading {}", dir.join("job.json").display()))?;
             (config, run, progress)
@@ -74,6 +91,7 @@ pub fn up(args: UpArgs) -> Result<()> {
                 Some(path) => RunConfig::load(path)?,
                 None => RunConfig::glide_default()?,
             };
+            check_demonstrations(&config)?;
             let dir = args.run_dir.clone().unwrap_or_else(|| PathBuf::from("runs").join(&config.job.name));
             let run = RunDir::claim(&dir)?;
             if dir.join("job.json").exists() {
