@@ -108,18 +108,24 @@ impl JobState {
         self.curriculum.as_ref().map(|c| self.progress.curriculum.settings(c, self.env_steps()))
     }
 
+    /// The curriculum's last phase (0 without a curriculum, the phase episodes report).
+    fn final_phase(&self) -> u32 {
+        self.curriculum.as_ref().map_or(0, |c| c.phases.len().saturating_sub(1) as u32)
+    }
+
     /// Success rate over the window, counting only episodes of the curriculum's last
     /// phase (all episodes without a curriculum); `None` until the window is full.
     pub fn final_phase_success_rate(&self) -> Option<f64> {
-        let last = self.curriculum.as_ref().map_or(0, |c| c.phases.len().saturating_sub(1) as u32);
+        let last = self.final_phase();
         let eligible: Vec<bool> = self.recent.iter().filter(|e| self.curriculum.is_none() || e.2 == last).map(|e| e.1).collect();
         (eligible.len() >= self.success_window).then(|| eligible.iter().rev().take(self.success_window).filter(|&&s| s).count() as f64 / self.success_window as f64)
     }
 
     /// Scores of policy versions to record in the checkpoint store: a version's score is
-    /// the mean return of the last [`SCORE_WINDOW`] (at least [`SCORE_MIN_EPISODES`]) episodes when an episode acted with it
-    /// ended — training episodes, exploration noise included (no separate evaluation
-    /// episodes are run, so no actor time is spent on them).
+    /// the mean return of the last [`SCORE_WINDOW`] (at least [`SCORE_MIN_EPISODES`])
+    /// episodes of the curriculum's final phase when such an episode acted with it ended —
+    /// training episodes, exploration noise included (no separate evaluation episodes are
+    /// run, so no actor time is spent on them). Before the final phase, nothing is scored.
     pub fn take_scores(&mut self) -> BTreeMap<u64, f64> {
         std::mem::take(&mut self.scores)
     }
@@ -282,10 +288,14 @@ impl Coordinator for CoordinatorService {
             if let Some(c) = &s.curriculum {
                 s.progress.curriculum.observe(c, e, env_steps);
             }
-            if s.recent.len() >= SCORE_MIN_EPISODES {
-                let n = s.recent.len().min(SCORE_WINDOW);
-                let score = s.recent.iter().rev().take(n).map(|r| r.0).sum::<f64>() / n as f64;
-                s.scores.insert(e.policy_version, score);
+            // Returns of easier phases do not compare with the final phase's: only its
+            // episodes score versions.
+            let last = s.final_phase();
+            if e.curriculum_phase == last {
+                let returns: Vec<f64> = s.recent.iter().rev().filter(|r| r.2 == last).take(SCORE_WINDOW).map(|r| r.0).collect();
+                if returns.len() >= SCORE_MIN_EPISODES {
+                    s.scores.insert(e.policy_version, returns.iter().sum::<f64>() / returns.len() as f64);
+                }
             }
         }
         Ok(Response::new(HeartbeatReply { curriculum: s.settings(), stop: s.finished.is_some() }))
@@ -341,4 +351,33 @@ pub fn render_status(s: &JobStatus) -> String {
         malformed = a.dropped_malformed,
         in_flight = a.produced as i128 - accounted as i128,
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::curriculum::{Advance, Phase};
+    use glidepath_proto::v1::EpisodeSummary;
+
+    #[tokio::test]
+    async fn only_final_phase_episodes_score_versions() {
+        let phase = |name: &str, advance| Phase { name: name.into(), settings: Default::default(), advance, anneal_steps: 0 };
+        // Two phases; the first advances after two episodes with any return.
+        let curriculum = Curriculum { phases: vec![phase("easy", Some(Advance::MeanReturnAbove(f64::MIN))), phase("hard", None)], window: 2 };
+        let service = CoordinatorService::new(JobState::new("t", String::new(), Some(curriculum), JobProgress::default(), 100));
+        service.register(Request::new(RegisterActor { actor_id: "a".into(), ..Default::default() })).await.expect("register");
+        let beat = |version: u64, phase: u32, episode_return: f64, n: usize| Heartbeat {
+            actor_id: "a".into(),
+            episodes: vec![EpisodeSummary { policy_version: version, curriculum_phase: phase, episode_return, ..Default::default() }; n],
+            ..Default::default()
+        };
+        // Easy-phase episodes with high returns score nothing, however many.
+        service.beat(Request::new(beat(1, 0, 100.0, 10))).await.expect("beat");
+        assert!(service.lock().take_scores().is_empty());
+        // Final-phase episodes score from the fifth on, averaging final-phase returns only.
+        service.beat(Request::new(beat(2, 1, -10.0, 4))).await.expect("beat");
+        assert!(service.lock().take_scores().is_empty(), "fewer than SCORE_MIN_EPISODES");
+        service.beat(Request::new(beat(3, 1, -20.0, 1))).await.expect("beat");
+        assert_eq!(service.lock().take_scores(), BTreeMap::from([(3, -12.0)]));
+    }
 }
