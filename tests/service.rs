@@ -14,8 +14,9 @@ use glidepath_actor::env::{CartPole, Env, Pendulum, VecEnv};
 use glidepath_learner::adversarial::{AdversarialConfig, Adversary, Discriminator};
 use glidepath_learner::acting::{OffPolicyActor, OnPolicyActor, ServiceActor};
 use glidepath_learner::ppo::{Ppo, PpoConfig};
+use glidepath_learner::recurrent_ppo::{RecurrentPpo, RecurrentPpoConfig};
 use glidepath_learner::td3::{Td3, Td3Config};
-use glidepath_learner::trainer::{PpoTrainer, Td3Trainer, TrainerTick, ppo_replay_service, td3_replay_service};
+use glidepath_learner::trainer::{OnPolicy, PpoTrainer, Td3Trainer, TrainerTick, ppo_replay_service, td3_replay_service};
 use glidepath_learner::{Policy, demonstrations};
 use glidepath_proto::transport::iceoryx2::Iceoryx2Config;
 use glidepath_proto::transport::zenoh::ZenohConfig;
@@ -238,18 +239,44 @@ fn cartpole_expert(obs: &[f32]) -> Vec<f32> {
     vec![if push_right { 1.0 } else { 0.0 }]
 }
 
+/// What an on-policy service job trains.
+#[derive(Clone, Copy, Debug)]
+enum OnPolicyJob {
+    Ppo,
+    /// GAIL / AIRL from the linear expert's demonstrations.
+    Imitation(Adversary),
+    /// Recurrent PPO on CartPole with the velocities masked (rl-zoo's CartPoleNoVel).
+    Recurrent,
+}
+
 /// Two CartPole actors of 4 environments each feed synchronous PPO (rl-zoo's CartPole
 /// hyper-parameters, 8 environments per update): every update trains on one rollout of
 /// each actor, taken with the policy being updated. With an adversary, the replay service
 /// holds expert demonstrations, the trainer fetches them through its `ReplayAccess` and
-/// trains on the discriminator's reward; the actors still report the true returns.
-fn ppo_job_learns_and_actors_follow_new_policies<R: ReplayUnderTest>(t: TransportConfig, adversary: Option<Adversary>) {
+/// trains on the discriminator's reward; the actors still report the true returns. The
+/// recurrent job sees no velocities and must remember them in its LSTM (memoryless PPO
+/// stays near 41 there, BENCHMARKS.md).
+fn ppo_job_learns_and_actors_follow_new_policies<R: ReplayUnderTest>(t: TransportConfig, kind: OnPolicyJob) {
     const STEPS_PER_ACTOR: u64 = 16_384;
+    let adversary = match kind {
+        OnPolicyJob::Imitation(a) => Some(a),
+        _ => None,
+    };
     let job = job(t.name());
-    let probe = CartPole::new();
-    let config = PpoConfig::cartpole();
-    let ppo = Ppo::new(config.clone(), probe.observation_space(), probe.action_space(), 0).expect("ppo");
-    let mut service = ppo_replay_service(0, 16, 4, 1, Limits::default()).expect("replay");
+    let make_env = if matches!(kind, OnPolicyJob::Recurrent) { CartPole::velocity_masked } else { CartPole::new };
+    let probe = make_env();
+    let (algorithm, config) = match kind {
+        OnPolicyJob::Recurrent => {
+            let rcfg = RecurrentPpoConfig::cartpole_no_velocity();
+            let config = rcfg.ppo.clone();
+            (OnPolicy::Recurrent(RecurrentPpo::new(rcfg, probe.observation_space(), probe.action_space(), 0).expect("recurrent ppo")), config)
+        }
+        _ => {
+            let config = PpoConfig::cartpole();
+            (OnPolicy::Ppo(Ppo::new(config.clone(), probe.observation_space(), probe.action_space(), 0).expect("ppo")), config)
+        }
+    };
+    let mut service = ppo_replay_service(0, 16, probe.observation_space().flat_dim(), 1, Limits::default()).expect("replay");
     let (expert, returns) = demonstrations::record(&mut CartPole::new(), 10, 500, |o, _| cartpole_expert(o)).expect("demonstrations");
     assert!(returns.iter().all(|r| *r >= 475.0), "the expert balances: {returns:?}");
     if adversary.is_some() {
@@ -262,21 +289,21 @@ fn ppo_job_learns_and_actors_follow_new_policies<R: ReplayUnderTest>(t: Transpor
         let settings = AdversarialConfig { generator: config.clone(), ..AdversarialConfig::cartpole(a) };
         Discriminator::new(settings, probe.observation_space(), probe.action_space(), demos, 0).expect("discriminator")
     });
-    let mut trainer = PpoTrainer::new(ppo, replay, 1, 2 * STEPS_PER_ACTOR);
+    let mut trainer = PpoTrainer::new(algorithm, replay, 1, 2 * STEPS_PER_ACTOR);
     if let Some(d) = discriminator {
         trainer = trainer.with_discriminator(d);
     }
     let mut actors = Vec::new();
     let mut to_actors = Vec::new();
     for i in 0..2u64 {
-        let env = VecEnv::new((0..4).map(|_| CartPole::new()).collect()).expect("envs");
+        let env = VecEnv::new((0..4).map(|_| make_env()).collect()).expect("envs");
         let actor = OnPolicyActor::new(env, trainer.current_policy().expect("policy"), &config, 100 + i, 0).expect("actor");
         let (tx, rx) = mpsc::channel();
         to_actors.push(tx);
         let (t, job) = (t.clone(), job.clone());
         actors.push(std::thread::spawn(move || run_actor(t, job, &format!("test/0/{i}"), Box::new(actor), rx, STEPS_PER_ACTOR)));
     }
-    let what = format!("{} over {}", adversary.map_or("PPO".to_string(), |a| format!("{a:?}")), t.name());
+    let what = format!("{kind:?} over {}", t.name());
     train_until_done(|| trainer.run_for(Duration::from_millis(50)).expect("trainer"), &actors, &to_actors, &what);
     let reports: Vec<ActorReport> = actors.into_iter().map(|a| a.join().expect("actor thread")).collect();
     let produced: u64 = reports.iter().map(|r| r.steps).sum();
@@ -324,20 +351,25 @@ fn ppo_job_learns_and_actors_follow_new_policies<R: ReplayUnderTest>(t: Transpor
 
 #[test]
 fn ppo_job_over_zenoh() {
-    ppo_job_learns_and_actors_follow_new_policies::<LocalReplay>(zenoh(), None);
+    ppo_job_learns_and_actors_follow_new_policies::<LocalReplay>(zenoh(), OnPolicyJob::Ppo);
 }
 
 #[test]
 fn ppo_job_over_iceoryx2_with_replay_behind_grpc() {
-    ppo_job_learns_and_actors_follow_new_policies::<RemoteReplay>(iceoryx2(), None);
+    ppo_job_learns_and_actors_follow_new_policies::<RemoteReplay>(iceoryx2(), OnPolicyJob::Ppo);
 }
 
 #[test]
 fn gail_job_over_zenoh() {
-    ppo_job_learns_and_actors_follow_new_policies::<LocalReplay>(zenoh(), Some(Adversary::Gail));
+    ppo_job_learns_and_actors_follow_new_policies::<LocalReplay>(zenoh(), OnPolicyJob::Imitation(Adversary::Gail));
 }
 
 #[test]
 fn airl_job_over_iceoryx2_with_replay_behind_grpc() {
-    ppo_job_learns_and_actors_follow_new_policies::<RemoteReplay>(iceoryx2(), Some(Adversary::Airl { state_only: false }));
+    ppo_job_learns_and_actors_follow_new_policies::<RemoteReplay>(iceoryx2(), OnPolicyJob::Imitation(Adversary::Airl { state_only: false }));
+}
+
+#[test]
+fn recurrent_ppo_job_over_iceoryx2_with_replay_behind_grpc() {
+    ppo_job_learns_and_actors_follow_new_policies::<RemoteReplay>(iceoryx2(), OnPolicyJob::Recurrent);
 }

@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 use glidepath_actor::env::{CartPole, GlideConfig, GlideEnv, Pendulum, Tunable};
 use glidepath_learner::adversarial::{AdversarialConfig, Adversary};
 use glidepath_learner::ppo::PpoConfig;
+use glidepath_learner::recurrent_ppo::RecurrentPpoConfig;
 use glidepath_learner::td3::Td3Config;
 use glidepath_proto::transport::TransportConfig;
 use glidepath_proto::transport::iceoryx2::Iceoryx2Config;
@@ -131,6 +132,10 @@ pub enum EnvSpec {
     /// Gymnasium's CartPole-v1 (discrete actions: the reference task of PPO jobs).
     #[serde(rename = "cartpole")]
     CartPole,
+    /// CartPole-v1 observing only position and angle (rl-zoo's CartPoleNoVel-v1): the
+    /// reference task of recurrent-PPO jobs.
+    #[serde(rename = "cartpole_no_velocity")]
+    CartPoleNoVelocity,
 }
 
 impl EnvSpec {
@@ -139,6 +144,7 @@ impl EnvSpec {
             EnvSpec::Glide { .. } => "glide",
             EnvSpec::Pendulum => "pendulum",
             EnvSpec::CartPole => "cartpole",
+            EnvSpec::CartPoleNoVelocity => "cartpole_no_velocity",
         }
     }
 
@@ -146,7 +152,7 @@ impl EnvSpec {
         match self {
             EnvSpec::Glide { .. } => GlideEnv::SETTINGS,
             EnvSpec::Pendulum => Pendulum::SETTINGS,
-            EnvSpec::CartPole => CartPole::SETTINGS,
+            EnvSpec::CartPole | EnvSpec::CartPoleNoVelocity => CartPole::SETTINGS,
         }
     }
 }
@@ -196,6 +202,27 @@ pub enum AlgorithmSpec {
         #[serde(default, skip_serializing_if = "Option::is_none")]
         imitation: Option<ImitationSpec>,
     },
+    /// Recurrent PPO (LSTM policies) through the replay service's on-policy queue,
+    /// synchronously: the learner rebuilds each rollout's LSTM states with the model the
+    /// actors collected it with.
+    RecurrentPpo {
+        /// Hyper-parameters start from this preset: `cartpole_no_velocity` (rl-zoo's
+        /// CartPoleNoVel-v1), `paper_000` (Table 3, R-PPO column) or `sb3` (sb3-contrib's
+        /// RecurrentPPO defaults).
+        #[serde(default = "default_recurrent_preset")]
+        preset: String,
+        /// Hyper-parameters changed from the preset: `lstm_hidden_size`, `bptt_len`, or
+        /// any `PpoConfig` field name. `n_envs` is derived as for PPO.
+        #[serde(default)]
+        set: toml::Table,
+        /// Rollout batches the replay service queues at most (the oldest is dropped).
+        #[serde(default = "default_max_queued")]
+        max_queued: usize,
+    },
+}
+
+fn default_recurrent_preset() -> String {
+    "cartpole_no_velocity".into()
 }
 
 /// `[algorithm.imitation]` of a PPO job.
@@ -256,6 +283,7 @@ impl AlgorithmSpec {
             AlgorithmSpec::Ppo { imitation: None, .. } => "ppo",
             AlgorithmSpec::Ppo { imitation: Some(i), .. } if i.adversary == "gail" => "gail",
             AlgorithmSpec::Ppo { imitation: Some(_), .. } => "airl",
+            AlgorithmSpec::RecurrentPpo { .. } => "recurrent_ppo",
         }
     }
 
@@ -362,6 +390,38 @@ impl RunConfig {
         Ok(config)
     }
 
+    /// The recurrent-PPO hyper-parameters: preset, then `set` on top (the LSTM's keys
+    /// and PPO's), with `n_envs` derived as for PPO.
+    pub fn recurrent_ppo(&self) -> Result<RecurrentPpoConfig, ConfigError> {
+        let AlgorithmSpec::RecurrentPpo { preset, set, .. } = &self.algorithm else {
+            return Err(invalid("algorithm.kind", format!("is `{}`, not recurrent_ppo", self.algorithm.name())));
+        };
+        let mut base = match preset.as_str() {
+            "cartpole_no_velocity" => RecurrentPpoConfig::cartpole_no_velocity(),
+            "paper_000" => RecurrentPpoConfig::paper_000(),
+            "sb3" => RecurrentPpoConfig::default(),
+            other => return Err(invalid("algorithm.preset", format!("is `{other}`; known: cartpole_no_velocity, paper_000, sb3"))),
+        };
+        base.ppo.n_envs = self.actors.envs_per_actor * self.actors.processes().max(1);
+        let (mut lstm, mut ppo) = (toml::Table::new(), toml::Table::new());
+        for (k, v) in set {
+            let table = if k == "lstm_hidden_size" || k == "bptt_len" { &mut lstm } else { &mut ppo };
+            table.insert(k.clone(), v.clone());
+        }
+        let with_lstm: RecurrentPpoConfig = with_overrides(&base, &lstm, "algorithm.set", "recurrent PPO")?;
+        let config = RecurrentPpoConfig { ppo: with_overrides(&base.ppo, &ppo, "algorithm.set", "recurrent PPO")?, ..with_lstm };
+        config.validate().map_err(|e| invalid(&format!("algorithm.set.{}", e.key.trim_start_matches("ppo.")), e.reason))?;
+        Ok(config)
+    }
+
+    /// The PPO settings an on-policy actor collects with (PPO's, or recurrent PPO's).
+    pub fn on_policy_ppo(&self) -> Result<PpoConfig, ConfigError> {
+        match &self.algorithm {
+            AlgorithmSpec::RecurrentPpo { .. } => Ok(self.recurrent_ppo()?.ppo),
+            _ => self.ppo(),
+        }
+    }
+
     /// The GAIL / AIRL discriminator settings (with the job's PPO as the generator) and
     /// the demonstrations file; `None` for jobs without `[algorithm.imitation]`.
     pub fn imitation(&self) -> Result<Option<(AdversarialConfig, &Path)>, ConfigError> {
@@ -450,6 +510,12 @@ impl RunConfig {
                     return Err(invalid("algorithm.max_queued", "must be at least 1"));
                 }
             }
+            AlgorithmSpec::RecurrentPpo { max_queued, .. } => {
+                self.recurrent_ppo()?;
+                if *max_queued == 0 {
+                    return Err(invalid("algorithm.max_queued", "must be at least 1"));
+                }
+            }
         }
         if let Some(c) = self.curriculum()? {
             c.validate(self.env.setting_names())?;
@@ -490,6 +556,27 @@ mod tests {
         assert!(RunConfig::parse(&bad, "t").expect_err("preset").to_string().contains("algorithm.preset"));
         let bad = text.replace("[algorithm.set]", "max_queued = 0\n\n[algorithm.set]");
         assert!(RunConfig::parse(&bad, "t").expect_err("queue").to_string().contains("algorithm.max_queued"));
+    }
+
+    #[test]
+    fn recurrent_ppo_jobs_take_lstm_and_ppo_keys_and_name_bad_ones() {
+        let text = include_str!("../../deploy/glide-ppo.toml")
+            .replace("kind = \"ppo\"\npreset = \"sb3\"", "kind = \"recurrent_ppo\"\npreset = \"paper_000\"")
+            .replace("normalize_obs = true", "normalize_obs = true\nlstm_hidden_size = 32\nn_steps = 512");
+        let c = RunConfig::parse(&text, "t").expect("parses");
+        let r = c.recurrent_ppo().expect("recurrent");
+        assert_eq!((r.lstm_hidden_size, r.ppo.n_steps, r.ppo.pi.clone(), r.ppo.n_envs), (32, 512, vec![128, 128], 4 * c.actors.processes()));
+        assert_eq!((c.on_policy_ppo().expect("ppo settings"), c.algorithm.name()), (r.ppo, "recurrent_ppo"));
+        assert!(c.ppo().is_err() && c.imitation().expect("none").is_none());
+        for (bad, key) in [
+            (text.replace("lstm_hidden_size = 32", "lstm_hiden_size = 32"), "algorithm.set.lstm_hiden_size"),
+            (text.replace("lstm_hidden_size = 32", "lstm_hidden_size = 0"), "algorithm.set.lstm_hidden_size"),
+            (text.replace("n_steps = 512", "n_steps = 0"), "algorithm.set.n_steps"),
+            (text.replace("preset = \"paper_000\"", "preset = \"atari\""), "algorithm.preset"),
+        ] {
+            let e = RunConfig::parse(&bad, "t").expect_err(key).to_string();
+            assert!(e.contains(key), "{key}: {e}");
+        }
     }
 
     #[test]

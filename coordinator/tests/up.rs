@@ -211,10 +211,18 @@ fn up_over_zenoh_runs_to_its_budget_with_every_transition_accounted() {
 }
 
 /// PPO through the service: synchronous rollouts from two actor processes, the policy
-/// version advancing in the actors, every transition accounted for.
-fn ppo_job_runs_to_its_budget(transport: &str) {
-    let dir = run_dir(&format!("ppo-{transport}"));
+/// version advancing in the actors, every transition accounted for. `recurrent`: recurrent
+/// PPO on CartPole without velocities (LSTM states travel with each rollout).
+fn ppo_job_runs_to_its_budget(transport: &str, recurrent: bool) {
+    let dir = run_dir(&format!("ppo-{transport}-{recurrent}"));
     let cfg = ppo_config(&dir, transport, 8192);
+    if recurrent {
+        let text = std::fs::read_to_string(&cfg).expect("cfg").replace("kind = \"cartpole\"", "kind = \"cartpole_no_velocity\"").replace(
+            "kind = \"ppo\"\npreset = \"cartpole\"",
+            "kind = \"recurrent_ppo\"\npreset = \"cartpole_no_velocity\"",
+        );
+        std::fs::write(&cfg, text).expect("write");
+    }
     let out = coordinator().args(["up", "--config"]).arg(&cfg).arg("--run-dir").arg(&dir).output().expect("coordinator up");
     assert!(out.status.success(), "{transport}: coordinator up failed\n{}", show(&out));
     let s = status_of(&dir);
@@ -237,7 +245,7 @@ fn ppo_job_runs_to_its_budget(transport: &str) {
     }
     let store = CheckpointStore::open(&dir.join("checkpoints"), 5).expect("store");
     let latest = store.load(store.latest().expect("a checkpoint").version).expect("loads");
-    assert_eq!(latest.meta.algorithm, "ppo");
+    assert_eq!(latest.meta.algorithm, if recurrent { "recurrent_ppo" } else { "ppo" });
     let left = processes_of(&dir, &coordinator_url(&cfg));
     assert!(left.is_empty(), "{transport}: processes left running: {left:?}");
     let _ = std::fs::remove_dir_all(&dir);
@@ -245,12 +253,17 @@ fn ppo_job_runs_to_its_budget(transport: &str) {
 
 #[test]
 fn ppo_up_over_iceoryx2_runs_to_its_budget() {
-    ppo_job_runs_to_its_budget("iceoryx2");
+    ppo_job_runs_to_its_budget("iceoryx2", false);
+}
+
+#[test]
+fn recurrent_ppo_up_over_zenoh_runs_to_its_budget() {
+    ppo_job_runs_to_its_budget("zenoh", true);
 }
 
 #[test]
 fn ppo_up_over_zenoh_runs_to_its_budget() {
-    ppo_job_runs_to_its_budget("zenoh");
+    ppo_job_runs_to_its_budget("zenoh", false);
 }
 
 /// GAIL through the processes: the replay process loads the demonstrations named in the

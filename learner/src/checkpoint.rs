@@ -238,6 +238,14 @@ impl Policy {
         }
     }
 
+    /// The network of a recurrent-PPO policy; `None` for other networks.
+    pub(crate) fn recurrent_actor_critic(&self) -> Option<(&RecurrentActorCritic, &RecurrentActorCriticConfig)> {
+        match (&self.net, &self.meta.network) {
+            (Net::Recurrent(m), NetworkSpec::RecurrentActorCritic(c)) => Some((m, c)),
+            _ => None,
+        }
+    }
+
     /// A fresh per-environment state (zero LSTM state for recurrent policies).
     pub fn initial_state(&self) -> PolicyState {
         match &self.net {

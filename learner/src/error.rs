@@ -34,6 +34,8 @@ pub enum TrainError {
     Checkpoint(#[from] crate::checkpoint::CheckpointError),
     #[error("training state {path}: {reason}")]
     State { path: std::path::PathBuf, reason: String },
+    #[error("rollout cannot be trained on: {0}")]
+    Rollout(String),
 }
 
 /// Checks shared by the algorithms' `validate` methods.

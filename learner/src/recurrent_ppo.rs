@@ -12,8 +12,8 @@
 
 use burn::module::Module;
 use burn::optim::{AdamConfig, ModuleOptimizer};
-use glidepath_actor::env::{Env, Space, VecEnv};
-use rand::SeedableRng;
+use glidepath_actor::env::{Env, Space, VecEnv, VecStep};
+use rand::{Rng, SeedableRng};
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -21,6 +21,7 @@ use serde::{Deserialize, Serialize};
 use crate::checkpoint::{CheckpointError, NetworkSpec, Policy};
 use crate::error::{ConfigError, TrainError, check};
 use crate::networks::{ActionHead, RecurrentActorCriticConfig, RecurrentActorCritic, RecurrentState};
+use crate::nn::params::import;
 use crate::nn::{Activation, LstmState, Tensor, matrix, train_device, values, vector};
 use crate::normalize::{ObsNormalizer, RewardScaler};
 use crate::ppo::{Accumulator, KlStop, Minibatch, PpoConfig, PpoStats, optimize_minibatch};
@@ -112,6 +113,116 @@ pub struct RecurrentRollout {
     states: [Vec<f32>; 4],
 }
 
+impl RecurrentRollout {
+    /// The LSTM states the rollout started from: actor h, actor c, critic h, critic c,
+    /// each `n_envs` rows of the hidden size (what an actor sends with its rollout).
+    pub fn initial_states(&self) -> Vec<f32> {
+        let rows = self.rollout.n_envs * self.states[0].len() / self.rollout.len().max(1);
+        self.states.iter().flat_map(|k| k[..rows].iter().copied()).collect()
+    }
+
+    /// Rebuild the per-step states of `rollout` from the states it started from, by
+    /// stepping `model` over its observations — exactly the states the actor had when the
+    /// model is the one that collected it (synchronous PPO), since the LSTM is
+    /// deterministic given observations and episode starts.
+    pub fn replay(rollout: Rollout, initial_states: &[f32], model: &RecurrentActorCritic) -> Result<Self, String> {
+        let (n, obs_dim, h) = (rollout.n_envs, rollout.obs_dim, model.actor_lstm.hidden_size);
+        if initial_states.len() != 4 * n * h {
+            return Err(format!("{} initial LSTM values for {n} environments; this learner's LSTM needs {} (4 × {n} × {h})", initial_states.len(), 4 * n * h));
+        }
+        let device = model.device();
+        let part = |k: usize| matrix(&initial_states[k * n * h..(k + 1) * n * h], n, h, &device);
+        let mut state = RecurrentState { actor: LstmState { hidden: part(0), cell: part(1) }, critic: LstmState { hidden: part(2), cell: part(3) } };
+        let mut states: [Vec<f32>; 4] = Default::default();
+        for t in 0..rollout.n_steps() {
+            let (ah, ac) = state_rows(&state.actor);
+            let (ch, cc) = state_rows(&state.critic);
+            for (dst, src) in states.iter_mut().zip([ah, ac, ch, cc]) {
+                dst.extend(src);
+            }
+            let obs = &rollout.obs[t * n * obs_dim..(t + 1) * n * obs_dim];
+            let starts = &rollout.episode_starts[t * n..(t + 1) * n];
+            state = model.step(matrix(obs, n, obs_dim, &device), state, vector(starts, &device)).2;
+        }
+        Ok(Self { rollout, states })
+    }
+}
+
+/// PPO's collection loop with an LSTM policy: [`RolloutCollector`](crate::rollout::RolloutCollector)'s
+/// job, carrying the LSTM state across steps and rollouts. [`RecurrentPpo::collect`]
+/// runs it in one process, the service's on-policy actors in theirs.
+pub struct RecurrentRolloutCollector {
+    pub n_steps: usize,
+    pub gamma: f32,
+    /// Reward scaling lives with the environments (SB3's `VecNormalize` wraps them).
+    reward_scaler: Option<RewardScaler>,
+    cursor: Option<Cursor>,
+}
+
+impl RecurrentRolloutCollector {
+    pub fn new(n_steps: usize, gamma: f32, reward_scaler: Option<RewardScaler>) -> Self {
+        Self { n_steps, gamma, reward_scaler, cursor: None }
+    }
+
+    /// Run `policy` for `n_steps` in every environment of `env` (reset with `seed` on the
+    /// first call), carrying the LSTM state. `on_step` sees every vectorised step before
+    /// it is recorded.
+    #[allow(clippy::too_many_arguments)]
+    pub fn collect<E: Env>(
+        &mut self,
+        env: &mut VecEnv<E>,
+        seed: u64,
+        policy: &RecurrentActorCritic,
+        head: &ActionHead,
+        mut norm: ObsNorm,
+        rng: &mut impl Rng,
+        mut on_step: impl FnMut(&VecStep<E::Info>),
+    ) -> Result<RecurrentRollout, TrainError> {
+        let (n, obs_dim) = (env.num_envs(), env.obs_dim());
+        let device = policy.device();
+        let log_std: Vec<f32> = policy.log_std.as_ref().map(|p| values(p.val())).unwrap_or_default();
+        let mut cursor = match self.cursor.take() {
+            Some(c) => c,
+            None => Cursor { episodes: EpisodeCursor::new(env.reset(Some(seed))?, n), state: policy.initial_state(n) },
+        };
+        let mut r = Rollout { n_envs: n, obs_dim, act_dim: head.action_dim(), ..Rollout::default() };
+        let mut states: [Vec<f32>; 4] = Default::default();
+        for _ in 0..self.n_steps {
+            let obs = norm.observe(&cursor.episodes.obs);
+            let (ah, ac) = state_rows(&cursor.state.actor);
+            let (ch, cc) = state_rows(&cursor.state.critic);
+            for (dst, src) in states.iter_mut().zip([ah, ac, ch, cc]) {
+                dst.extend(src);
+            }
+            let starts = vector(&cursor.episodes.episode_starts, &device);
+            let (out, value, next_state) = policy.step(matrix(&obs, n, obs_dim, &device), cursor.state.clone(), starts);
+            let (out, value) = (values(out), values(value));
+            let step = env.step(&sample_actions(&mut r, head, &out, &log_std, rng))?;
+            on_step(&step);
+            let rewards = training_rewards(&mut self.reward_scaler, &step);
+            // Time-limit cuts bootstrap from V(final observation) under the state the
+            // episode reached.
+            let mut bootstrap = vec![0.0; n];
+            if let Some((mut last, cut)) = truncated_final_obs(&step, obs_dim) {
+                norm.apply(&mut last);
+                let (_, v, _) = policy.step(matrix(&last, n, obs_dim, &device), next_state.clone(), vector(&vec![0.0; n], &device));
+                let v = values(v);
+                for e in (0..n).filter(|e| cut[*e]) {
+                    bootstrap[e] = self.gamma * v[e];
+                }
+            }
+            cursor.episodes.advance(&mut r, step, PolicyStep { obs, values: value, rewards, bootstrap });
+            cursor.state = next_state;
+        }
+        let mut last = cursor.episodes.obs.clone();
+        norm.apply(&mut last);
+        let starts = vector(&cursor.episodes.episode_starts, &device);
+        r.last_values = values(policy.step(matrix(&last, n, obs_dim, &device), cursor.state.clone(), starts).1);
+        self.cursor = Some(cursor);
+        Ok(RecurrentRollout { rollout: r, states })
+    }
+}
+
 /// One training sequence: environment `env`, steps `start .. start + len` of the rollout.
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct Sequence {
@@ -150,9 +261,8 @@ pub struct RecurrentPpo {
     pub model: RecurrentActorCritic,
     optimizer: ModuleOptimizer,
     pub obs_norm: Option<ObsNormalizer>,
-    reward_scaler: Option<RewardScaler>,
+    collector: RecurrentRolloutCollector,
     rng: ChaCha8Rng,
-    cursor: Option<Cursor>,
     pub timesteps: u64,
     pub updates: u64,
     pub total_timesteps: u64,
@@ -186,14 +296,13 @@ impl RecurrentPpo {
         Ok(Self {
             optimizer: AdamConfig::new().with_epsilon(p.adam_eps).init(),
             obs_norm: p.normalize_obs.then(|| ObsNormalizer::new(obs_dim)),
-            reward_scaler: p.normalize_reward.then(|| RewardScaler::new(p.n_envs, p.gamma as f64)),
+            collector: RecurrentRolloutCollector::new(p.n_steps, p.gamma, p.normalize_reward.then(|| RewardScaler::new(p.n_envs, p.gamma as f64))),
             observation_space: obs_space.clone(),
             action_space: act_space.clone(),
             config,
             net,
             model,
             rng,
-            cursor: None,
             timesteps: 0,
             updates: 0,
             total_timesteps: 1,
@@ -202,54 +311,14 @@ impl RecurrentPpo {
 
     /// Run the policy for `n_steps` in every environment, carrying the LSTM state.
     pub fn collect<E: Env>(&mut self, env: &mut VecEnv<E>, seed: u64) -> Result<RecurrentRollout, TrainError> {
-        let p = self.config.ppo.clone();
-        let (n, obs_dim, head) = (p.n_envs, self.net.obs_dim, self.net.head.clone());
+        let n = self.config.ppo.n_envs;
         if env.num_envs() != n {
             return Err(ConfigError::new("ppo.n_envs", format!("is {n} but the vectorised environment has {}", env.num_envs())).into());
         }
         let policy = self.model.valid();
-        let device = policy.device();
-        let log_std: Vec<f32> = policy.log_std.as_ref().map(|p| values(p.val())).unwrap_or_default();
-        let mut cursor = match self.cursor.take() {
-            Some(c) => c,
-            None => Cursor { episodes: EpisodeCursor::new(env.reset(Some(seed))?, n), state: policy.initial_state(n) },
-        };
-        let mut r = Rollout { n_envs: n, obs_dim, act_dim: head.action_dim(), ..Rollout::default() };
-        let mut states: [Vec<f32>; 4] = Default::default();
-        let mut norm = ObsNorm::training(&mut self.obs_norm);
-        for _ in 0..p.n_steps {
-            let obs = norm.observe(&cursor.episodes.obs);
-            let (ah, ac) = state_rows(&cursor.state.actor);
-            let (ch, cc) = state_rows(&cursor.state.critic);
-            for (dst, src) in states.iter_mut().zip([ah, ac, ch, cc]) {
-                dst.extend(src);
-            }
-            let starts = vector(&cursor.episodes.episode_starts, &device);
-            let (out, value, next_state) = policy.step(matrix(&obs, n, obs_dim, &device), cursor.state.clone(), starts);
-            let (out, value) = (values(out), values(value));
-            let step = env.step(&sample_actions(&mut r, &head, &out, &log_std, &mut self.rng))?;
-            let rewards = training_rewards(&mut self.reward_scaler, &step);
-            // Time-limit cuts bootstrap from V(final observation) under the state the
-            // episode reached.
-            let mut bootstrap = vec![0.0; n];
-            if let Some((mut last, cut)) = truncated_final_obs(&step, obs_dim) {
-                norm.apply(&mut last);
-                let (_, v, _) = policy.step(matrix(&last, n, obs_dim, &device), next_state.clone(), vector(&vec![0.0; n], &device));
-                let v = values(v);
-                for e in (0..n).filter(|e| cut[*e]) {
-                    bootstrap[e] = p.gamma * v[e];
-                }
-            }
-            cursor.episodes.advance(&mut r, step, PolicyStep { obs, values: value, rewards, bootstrap });
-            cursor.state = next_state;
-        }
-        let mut last = cursor.episodes.obs.clone();
-        norm.apply(&mut last);
-        let starts = vector(&cursor.episodes.episode_starts, &device);
-        r.last_values = values(policy.step(matrix(&last, n, obs_dim, &device), cursor.state.clone(), starts).1);
-        self.cursor = Some(cursor);
-        self.timesteps += (n * p.n_steps) as u64;
-        Ok(RecurrentRollout { rollout: r, states })
+        let data = self.collector.collect(env, seed, &policy, &self.net.head, ObsNorm::training(&mut self.obs_norm), &mut self.rng, |_| {})?;
+        self.timesteps += (n * self.config.ppo.n_steps) as u64;
+        Ok(data)
     }
 
     /// One recurrent-PPO update.
@@ -339,6 +408,21 @@ impl RecurrentPpo {
         Ok(())
     }
 
+    /// Continue from a stored policy of this configuration, as [`Ppo::restore_policy`](crate::ppo::Ppo::restore_policy)
+    /// does: network, observation statistics and step count; Adam starts afresh.
+    pub fn restore_policy(&mut self, policy: &Policy) -> Result<(), CheckpointError> {
+        policy.check_spaces(&self.observation_space, &self.action_space)?;
+        if policy.meta.network != NetworkSpec::RecurrentActorCritic(self.net.clone()) {
+            return Err(CheckpointError::SpaceMismatch { which: "network", expected: format!("{:?}", self.net), found: format!("{:?}", policy.meta.network) });
+        }
+        self.model = import(self.model.clone(), &policy.tensors())?;
+        if self.obs_norm.is_some() {
+            self.obs_norm = policy.meta.obs_normalizer.clone();
+        }
+        self.timesteps = policy.meta.training_step;
+        Ok(())
+    }
+
     pub fn policy(&self) -> Result<Policy, CheckpointError> {
         let spec = NetworkSpec::RecurrentActorCritic(self.net.clone());
         let meta = Policy::meta("recurrent_ppo", &self.observation_space, &self.action_space, spec, self.obs_norm.clone(), self.timesteps, self.updates);
@@ -349,6 +433,44 @@ impl RecurrentPpo {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn replayed_states_are_the_collected_ones() {
+        use glidepath_actor::env::CartPole;
+        // A short rollout with episode ends inside it, taken after a first one so that it
+        // starts from a non-zero LSTM state, as an actor's later rollouts do.
+        let config = RecurrentPpoConfig { ppo: PpoConfig { n_envs: 3, n_steps: 40, batch_size: 60, ..RecurrentPpoConfig::cartpole_no_velocity().ppo }, ..RecurrentPpoConfig::cartpole_no_velocity() };
+        let mut algo = RecurrentPpo::new(config, CartPole::velocity_masked().observation_space(), CartPole::velocity_masked().action_space(), 3).unwrap();
+        let mut env = VecEnv::new((0..3).map(|_| CartPole::velocity_masked()).collect()).unwrap();
+        algo.collect(&mut env, 5).unwrap();
+        let data = algo.collect(&mut env, 5).unwrap();
+        assert!(data.rollout.episode_starts[3..].contains(&1.0), "an episode starts inside the rollout");
+        let initial = data.initial_states();
+        assert!(initial.iter().any(|v| *v != 0.0));
+        let replayed = RecurrentRollout::replay(data.rollout.clone(), &initial, &algo.model.valid()).unwrap();
+        for k in 0..4 {
+            let err = replayed.states[k].iter().zip(&data.states[k]).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+            assert!(replayed.states[k].len() == data.states[k].len() && err < 1e-5, "state {k}: max difference {err}");
+        }
+        assert!(RecurrentRollout::replay(data.rollout.clone(), &initial[1..], &algo.model.valid()).is_err(), "a wrong state count is refused");
+    }
+
+    #[test]
+    fn a_restored_policy_acts_as_the_stored_one() {
+        use glidepath_actor::env::CartPole;
+        let (obs, act) = (CartPole::velocity_masked().observation_space().clone(), CartPole::velocity_masked().action_space().clone());
+        let mut trained = RecurrentPpo::new(RecurrentPpoConfig::cartpole_no_velocity(), &obs, &act, 1).unwrap();
+        let mut env = VecEnv::new((0..8).map(|_| CartPole::velocity_masked()).collect()).unwrap();
+        let data = trained.collect(&mut env, 0).unwrap();
+        trained.update(&data).unwrap();
+        let stored = trained.policy().unwrap();
+        let mut fresh = RecurrentPpo::new(RecurrentPpoConfig::cartpole_no_velocity(), &obs, &act, 2).unwrap();
+        fresh.restore_policy(&stored).unwrap();
+        assert_eq!(fresh.timesteps, trained.timesteps);
+        assert_eq!(fresh.policy().unwrap().tensors(), stored.tensors());
+        let other = RecurrentPpoConfig { lstm_hidden_size: 8, ..RecurrentPpoConfig::cartpole_no_velocity() };
+        assert!(RecurrentPpo::new(other, &obs, &act, 2).unwrap().restore_policy(&stored).is_err(), "another network is refused");
+    }
 
     #[test]
     fn sequences_cut_at_episode_starts_and_bptt_length() {

@@ -144,8 +144,8 @@ fn validate_batch(b: &TransitionBatch, limits: &Limits) -> Result<(), Rejection>
     expect_len("bootstrap", &b.bootstrap, len)?;
     expect_len("episode_starts", &b.episode_starts, len)?;
     expect_len("last_values", &b.last_values, n_envs)?;
-    if b.recurrent_state.len() % len != 0 {
-        return Err(invalid("recurrent_state", format!("has {} values, not a multiple of len {len}", b.recurrent_state.len())));
+    if b.recurrent_state.len() % (4 * n_envs) != 0 {
+        return Err(invalid("recurrent_state", format!("has {} values, not 4 states × {n_envs} environments × a hidden size", b.recurrent_state.len())));
     }
     for (field, values) in
         [("log_probs", &b.log_probs), ("values", &b.values), ("bootstrap", &b.bootstrap), ("last_values", &b.last_values), ("recurrent_state", &b.recurrent_state)]
@@ -234,6 +234,12 @@ mod tests {
         assert!(matches!(decode(&encode_batch(raw.clone()), &Limits::default()).unwrap_err(), Rejection::Invalid { field: "raw_obs", .. }));
         raw.raw_obs.push(f32::NAN);
         assert_eq!(decode(&encode_batch(raw), &Limits::default()).unwrap_err(), Rejection::NonFinite { field: "raw_obs", index: 7 });
+        // Recurrent rollouts carry 4 LSTM states per environment (hidden size 3 here).
+        let mut recurrent = b.clone();
+        recurrent.recurrent_state = vec![0.0; 4 * 2 * 3];
+        assert!(decode(&encode_batch(recurrent.clone()), &Limits::default()).is_ok());
+        recurrent.recurrent_state.pop();
+        assert!(matches!(decode(&encode_batch(recurrent), &Limits::default()).unwrap_err(), Rejection::Invalid { field: "recurrent_state", .. }));
         b.n_envs = 3;
         assert_eq!(decode(&encode_batch(b.clone()), &Limits::default()).unwrap_err().reason(), "invalid");
         b.n_envs = 0;

@@ -60,6 +60,7 @@ fn main() -> Result<()> {
         }
         EnvSpec::Pendulum => session.run((0..config.actors.envs_per_actor).map(|_| Pendulum::new()).collect()),
         EnvSpec::CartPole => session.run((0..config.actors.envs_per_actor).map(|_| CartPole::new()).collect()),
+        EnvSpec::CartPoleNoVelocity => session.run((0..config.actors.envs_per_actor).map(|_| CartPole::velocity_masked()).collect()),
     }
 }
 
@@ -160,6 +161,7 @@ impl Session {
                 Box::new(OffPolicyActor::new(env, first, &self.config.algorithm.td3()?, self.seed, self.config.actors.batch_len)?.pace(paced))
             }
             AlgorithmSpec::Ppo { max_policy_lag, .. } => Box::new(OnPolicyActor::new(env, first, &self.config.ppo()?, self.seed, *max_policy_lag)?),
+            AlgorithmSpec::RecurrentPpo { .. } => Box::new(OnPolicyActor::new(env, first, &self.config.on_policy_ppo()?, self.seed, 0)?),
         };
         self.drive(actor, policies)
     }

@@ -1,6 +1,9 @@
-//! The actor side of PPO: whole rollouts of `n_steps` steps of every environment,
-//! collected by [`RolloutCollector`] — the loop [`Ppo::collect`](crate::ppo::Ppo::collect)
-//! runs in one process — with the latest published policy.
+//! The actor side of PPO and recurrent PPO: whole rollouts of `n_steps` steps of every
+//! environment, collected by [`RolloutCollector`] — the loop
+//! [`Ppo::collect`](crate::ppo::Ppo::collect) runs in one process — or, for LSTM
+//! policies, by [`RecurrentRolloutCollector`] (the loop of
+//! [`RecurrentPpo::collect`](crate::recurrent_ppo::RecurrentPpo::collect)), with the latest
+//! published policy. A recurrent rollout carries the LSTM states it started from.
 //!
 //! Pacing (Sample Factory's bounded policy lag, seen from the actor): the replay service
 //! drops rollouts more than `max_policy_lag` versions older than the learner's policy, so
@@ -24,12 +27,19 @@ use crate::checkpoint::{CheckpointError, Policy};
 use crate::error::TrainError;
 use crate::normalize::RewardScaler;
 use crate::ppo::PpoConfig;
+use crate::recurrent_ppo::RecurrentRolloutCollector;
 use crate::rollout::{ObsNorm, RolloutCollector};
+
+/// The collection loop for the policy's network, chosen by the first policy.
+enum Collector {
+    FeedForward(RolloutCollector),
+    Recurrent(RecurrentRolloutCollector),
+}
 
 pub struct OnPolicyActor<E: Tunable> {
     env: VecEnv<E>,
     policy: Policy,
-    collector: RolloutCollector,
+    collector: Collector,
     rng: ChaCha8Rng,
     seed: u64,
     rollouts_per_version: u64,
@@ -38,25 +48,35 @@ pub struct OnPolicyActor<E: Tunable> {
     steps: u64,
 }
 
-/// Refuse a policy that is not an actor-critic over the environment's spaces.
-fn check(policy: &Policy, env: &VecEnv<impl Tunable>) -> Result<(), TrainError> {
+/// Refuse a policy over other spaces, or not of the network kind the actor collects
+/// with (an actor-critic for PPO, a recurrent one for recurrent PPO).
+fn check(policy: &Policy, env: &VecEnv<impl Tunable>, recurrent: bool) -> Result<(), TrainError> {
     if let Some(e) = env.envs().first() {
         policy.check_spaces(e.observation_space(), e.action_space())?;
     }
-    if policy.actor_critic().is_none() {
-        return Err(CheckpointError::SpaceMismatch { which: "network", expected: "an actor-critic (PPO)".into(), found: policy.meta.algorithm.clone() }.into());
+    let fits = if recurrent { policy.recurrent_actor_critic().is_some() } else { policy.actor_critic().is_some() };
+    if !fits {
+        let expected = if recurrent { "a recurrent actor-critic (recurrent PPO)" } else { "an actor-critic (PPO)" };
+        return Err(CheckpointError::SpaceMismatch { which: "network", expected: expected.into(), found: policy.meta.algorithm.clone() }.into());
     }
     Ok(())
 }
 
 impl<E: Tunable> OnPolicyActor<E> {
     /// Rollouts of `config.n_steps` steps of each of `env`'s environments, discounted
-    /// (for time-limit bootstraps and reward scaling) as `config` says.
+    /// (for time-limit bootstraps and reward scaling) as `config` says; recurrent if
+    /// `policy` is.
     pub fn new(env: VecEnv<E>, policy: Policy, config: &PpoConfig, seed: u64, max_policy_lag: u64) -> Result<Self, TrainError> {
-        check(&policy, &env)?;
+        let recurrent = policy.recurrent_actor_critic().is_some();
+        check(&policy, &env, recurrent)?;
         let scaler = config.normalize_reward.then(|| RewardScaler::new(env.num_envs(), config.gamma as f64));
+        let collector = if recurrent {
+            Collector::Recurrent(RecurrentRolloutCollector::new(config.n_steps, config.gamma, scaler))
+        } else {
+            Collector::FeedForward(RolloutCollector::new(config.n_steps, config.gamma, scaler))
+        };
         Ok(Self {
-            collector: RolloutCollector::new(config.n_steps, config.gamma, scaler),
+            collector,
             rng: ChaCha8Rng::seed_from_u64(seed ^ 0x0b_9011c7),
             seed,
             rollouts_per_version: 1 + max_policy_lag,
@@ -83,7 +103,7 @@ impl<E: Tunable> ServiceActor for OnPolicyActor<E> {
     }
 
     fn set_policy(&mut self, policy: Policy) -> Result<Option<TransitionBatch>, TrainError> {
-        check(&policy, &self.env)?;
+        check(&policy, &self.env, matches!(self.collector, Collector::Recurrent(_)))?;
         self.policy = policy;
         self.rollouts_with_version = 0;
         // Rollouts are sent whole: nothing is pending between them.
@@ -97,19 +117,29 @@ impl<E: Tunable> ServiceActor for OnPolicyActor<E> {
     }
 
     fn act(&mut self) -> Result<ActorOutput, TrainError> {
-        let Some((model, net)) = self.policy.actor_critic() else {
-            unreachable!("set_policy and new accept actor-critic policies only")
-        };
         let norm = ObsNorm::frozen(self.policy.meta.obs_normalizer.as_ref());
         let normalized = !norm.is_off();
         let mut outcomes = Vec::new();
-        let rollout = self.collector.collect(&mut self.env, self.seed, model, &net.head, norm, &mut self.rng, |step| {
+        let on_step = |step: &glidepath_actor::env::VecStep<E::Info>| {
             for (e, info) in step.infos.iter().enumerate() {
                 if step.terminated[e] || step.truncated[e] {
                     outcomes.push(E::outcome(info).unwrap_or(("", false)));
                 }
             }
-        })?;
+        };
+        const CHECKED: &str = "new and set_policy accept only policies of the collector's network kind";
+        let (rollout, initial_states) = match &mut self.collector {
+            Collector::FeedForward(c) => {
+                let Some((model, net)) = self.policy.actor_critic() else { unreachable!("{CHECKED}") };
+                (c.collect(&mut self.env, self.seed, model, &net.head, norm, &mut self.rng, on_step)?, Vec::new())
+            }
+            Collector::Recurrent(c) => {
+                let Some((model, net)) = self.policy.recurrent_actor_critic() else { unreachable!("{CHECKED}") };
+                let data = c.collect(&mut self.env, self.seed, model, &net.head, norm, &mut self.rng, on_step)?;
+                let states = data.initial_states();
+                (data.rollout, states)
+            }
+        };
         let version = self.policy_version();
         // The collector records episodes in the order they end, as `on_step` saw them.
         let episodes = rollout
@@ -128,7 +158,9 @@ impl<E: Tunable> ServiceActor for OnPolicyActor<E> {
             .collect();
         self.steps += rollout.len() as u64;
         self.rollouts_with_version += 1;
-        Ok(ActorOutput { batch: Some(rollout.to_batch(version, normalized)), episodes })
+        let mut batch = rollout.to_batch(version, normalized);
+        batch.recurrent_state = initial_states;
+        Ok(ActorOutput { batch: Some(batch), episodes })
     }
 
     fn flush(&mut self) -> Option<TransitionBatch> {

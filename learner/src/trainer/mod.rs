@@ -4,7 +4,7 @@
 //! and new policies come out, each with the next policy version.
 //!
 //! - [`Td3Trainer`]: TD3/DDPG gradient steps on sampled minibatches.
-//! - [`PpoTrainer`]: PPO updates on rollouts from the on-policy queue.
+//! - [`PpoTrainer`]: PPO and recurrent-PPO updates on rollouts from the on-policy queue.
 
 mod ppo;
 mod td3;
@@ -13,7 +13,7 @@ use glidepath_proto::v1::EpisodeSummary;
 use glidepath_proto::wire::Rejection;
 use glidepath_replay::AccessError;
 
-pub use ppo::{PpoTrainer, ppo_replay_service};
+pub use ppo::{OnPolicy, PpoTrainer, ppo_replay_service};
 pub use td3::{Td3Trainer, td3_replay_service};
 
 use crate::checkpoint::Policy;

@@ -1,7 +1,9 @@
-//! The learner side of a PPO job: rollouts from the replay service's on-policy queue,
-//! the environments of several actors side by side ([`Rollout::concat`]), one update —
-//! [`Ppo::update`], the code the in-process [`Ppo::learn`] runs — once they cover the
-//! configuration's `n_envs` environments, and a new policy after every update.
+//! The learner side of a PPO or recurrent-PPO job: rollouts from the replay service's
+//! on-policy queue, the environments of several actors side by side ([`Rollout::concat`]),
+//! one update — [`Ppo::update`] or [`RecurrentPpo::update`], the code the in-process
+//! `learn` loops run — once they cover the configuration's `n_envs` environments, and a
+//! new policy after every update. A recurrent rollout's per-step LSTM states are rebuilt
+//! from the states it started from ([`RecurrentRollout::replay`]).
 //!
 //! A synchronous job would stall if fewer environments than an update needs are acting
 //! (an actor restarting, or fewer actors joined than planned): an update also starts
@@ -16,7 +18,8 @@
 
 use std::time::{Duration, Instant};
 
-use glidepath_proto::wire::Limits;
+use burn::module::Module;
+use glidepath_proto::wire::{Limits, Rejection};
 use glidepath_replay::{ReplayAccess, ReplayService, Storage};
 
 use super::{TrainerError, TrainerStats, TrainerTick};
@@ -24,6 +27,7 @@ use crate::adversarial::{Discriminator, DiscriminatorStats};
 use crate::checkpoint::Policy;
 use crate::error::TrainError;
 use crate::ppo::Ppo;
+use crate::recurrent_ppo::{RecurrentPpo, RecurrentRollout};
 use crate::rollout::Rollout;
 
 /// How long pending rollouts wait for more before an update starts without them.
@@ -35,15 +39,44 @@ pub fn ppo_replay_service(max_policy_lag: u64, max_queued: usize, obs_dim: usize
     ReplayService::new(&Storage::OnPolicy { max_policy_lag, max_queued }, obs_dim, act_dim, limits).map_err(TrainError::Replay)
 }
 
+/// What the trainer updates.
+pub enum OnPolicy {
+    Ppo(Ppo),
+    Recurrent(RecurrentPpo),
+}
+
+impl OnPolicy {
+    fn config(&self) -> &crate::ppo::PpoConfig {
+        match self {
+            OnPolicy::Ppo(p) => &p.config,
+            OnPolicy::Recurrent(r) => &r.config.ppo,
+        }
+    }
+    fn obs_act_dims(&self) -> (usize, usize) {
+        match self {
+            OnPolicy::Ppo(p) => (p.net.obs_dim, p.net.head.action_dim()),
+            OnPolicy::Recurrent(r) => (r.net.obs_dim, r.net.head.action_dim()),
+        }
+    }
+    pub fn updates(&self) -> u64 {
+        match self {
+            OnPolicy::Ppo(p) => p.updates,
+            OnPolicy::Recurrent(r) => r.updates,
+        }
+    }
+}
+
 pub struct PpoTrainer<R: ReplayAccess> {
-    pub ppo: Ppo,
-    /// GAIL / AIRL: the discriminator whose reward replaces the environment's.
+    pub algorithm: OnPolicy,
+    /// GAIL / AIRL (feed-forward PPO only): the discriminator whose reward replaces the
+    /// environment's.
     pub discriminator: Option<Discriminator>,
     /// What the discriminator's latest round did.
     pub last_round: Option<DiscriminatorStats>,
     pub replay: R,
     version: u64,
-    pending: Vec<Rollout>,
+    /// Rollouts waiting for an update, with the LSTM states they started from (recurrent).
+    pending: Vec<(Rollout, Vec<f32>)>,
     last_arrival: Instant,
     /// Transitions the updates trained on.
     trained: u64,
@@ -52,9 +85,12 @@ pub struct PpoTrainer<R: ReplayAccess> {
 impl<R: ReplayAccess> PpoTrainer<R> {
     /// `first_version` is the version of the policy the actors start with; the linear
     /// schedules run over `total_timesteps` environment steps (the job's budget).
-    pub fn new(mut ppo: Ppo, replay: R, first_version: u64, total_timesteps: u64) -> Self {
-        ppo.total_timesteps = total_timesteps;
-        Self { ppo, discriminator: None, last_round: None, replay, version: first_version, pending: Vec::new(), last_arrival: Instant::now(), trained: 0 }
+    pub fn new(mut algorithm: OnPolicy, replay: R, first_version: u64, total_timesteps: u64) -> Self {
+        match &mut algorithm {
+            OnPolicy::Ppo(p) => p.total_timesteps = total_timesteps,
+            OnPolicy::Recurrent(r) => r.total_timesteps = total_timesteps,
+        }
+        Self { algorithm, discriminator: None, last_round: None, replay, version: first_version, pending: Vec::new(), last_arrival: Instant::now(), trained: 0 }
     }
 
     /// Train on the discriminator's reward instead of the environment's (GAIL / AIRL).
@@ -65,35 +101,47 @@ impl<R: ReplayAccess> PpoTrainer<R> {
 
     /// The policy to hand to actors now, tagged with the current version.
     pub fn current_policy(&self) -> Result<Policy, TrainError> {
-        let mut p = self.ppo.policy()?;
+        let mut p = match &self.algorithm {
+            OnPolicy::Ppo(ppo) => ppo.policy()?,
+            OnPolicy::Recurrent(r) => r.policy()?,
+        };
         p.meta.policy_version = self.version;
         Ok(p)
     }
 
     pub fn stats(&self) -> TrainerStats {
         let transitions = self.replay.progress().received;
-        TrainerStats { transitions, gradient_steps: self.ppo.updates, policy_version: self.version, replay_ratio: self.trained as f64 / transitions.max(1) as f64 }
+        TrainerStats { transitions, gradient_steps: self.algorithm.updates(), policy_version: self.version, replay_ratio: self.trained as f64 / transitions.max(1) as f64 }
     }
 
     fn pending_envs(&self) -> usize {
-        self.pending.iter().map(|r| r.n_envs).sum()
+        self.pending.iter().map(|(r, _)| r.n_envs).sum()
     }
 
     /// Receive rollouts and update for about `budget` of wall time.
     pub fn run_for(&mut self, budget: Duration) -> Result<TrainerTick, TrainerError> {
         let start = Instant::now();
         let mut tick = TrainerTick::default();
-        let c = &self.ppo.config;
-        let (obs_dim, act_dim, n_steps, n_envs) = (self.ppo.net.obs_dim, self.ppo.net.head.action_dim(), c.n_steps, c.n_envs);
+        let ((obs_dim, act_dim), c) = (self.algorithm.obs_act_dims(), self.algorithm.config());
+        let (n_steps, n_envs) = (c.n_steps, c.n_envs);
         while start.elapsed() < budget {
             let pumped = self.replay.pump(Duration::from_millis(if self.pending.is_empty() { 20 } else { 2 }))?;
             tick.episodes.extend(pumped.episodes);
             tick.rejected.extend(pumped.rejected);
             while self.pending_envs() < n_envs {
-                let Some(batch) = self.replay.next_rollout(self.version)? else { break };
+                let Some(mut batch) = self.replay.next_rollout(self.version)? else { break };
+                let states = std::mem::take(&mut batch.recurrent_state);
+                let expected_states = |n_envs: usize| match &self.algorithm {
+                    OnPolicy::Ppo(_) => 0,
+                    OnPolicy::Recurrent(r) => 4 * n_envs * r.net.lstm_hidden,
+                };
                 match Rollout::from_batch(batch, obs_dim, act_dim, n_steps) {
+                    Ok(r) if states.len() != expected_states(r.n_envs) => tick.rejected.push(Rejection::Invalid {
+                        field: "recurrent_state",
+                        problem: format!("has {} values; this learner needs {} for {} environments", states.len(), expected_states(r.n_envs), r.n_envs),
+                    }),
                     Ok(r) => {
-                        self.pending.push(r);
+                        self.pending.push((r, states));
                         self.last_arrival = Instant::now();
                     }
                     Err(rejection) => tick.rejected.push(rejection),
@@ -109,18 +157,38 @@ impl<R: ReplayAccess> PpoTrainer<R> {
     }
 
     fn update(&mut self) -> Result<(), TrainError> {
+        let (parts, states): (Vec<Rollout>, Vec<Vec<f32>>) = std::mem::take(&mut self.pending).into_iter().unzip();
         // Every pending rollout passed `from_batch` with this learner's `n_steps`, so they
         // always concatenate.
-        let Some(mut rollout) = Rollout::concat(std::mem::take(&mut self.pending)) else { return Ok(()) };
-        if let Some(norm) = &mut self.ppo.obs_norm {
-            norm.stats.update(&rollout.env_obs);
+        let Some(mut rollout) = Rollout::concat(parts) else { return Ok(()) };
+        let len = rollout.len() as u64;
+        match &mut self.algorithm {
+            OnPolicy::Ppo(ppo) => {
+                if let Some(norm) = &mut ppo.obs_norm {
+                    norm.stats.update(&rollout.env_obs);
+                }
+                ppo.timesteps += len;
+                if let Some(d) = &mut self.discriminator {
+                    self.last_round = Some(d.round(ppo, &mut rollout)?);
+                }
+                ppo.update(&rollout)?;
+            }
+            OnPolicy::Recurrent(rppo) => {
+                if let Some(norm) = &mut rppo.obs_norm {
+                    norm.stats.update(&rollout.env_obs);
+                }
+                rppo.timesteps += len;
+                // The model has not changed since the actors collected with it (synchronous
+                // PPO), so the rebuilt states are the ones they acted from.
+                // Side by side as `Rollout::concat` puts the environments: for each of the
+                // four states, every part's rows in turn.
+                let per_state: Vec<usize> = states.iter().map(|s| s.len() / 4).collect();
+                let initial: Vec<f32> = (0..4).flat_map(|k| states.iter().zip(&per_state).flat_map(move |(s, m)| s[k * m..(k + 1) * m].iter().copied())).collect();
+                let data = RecurrentRollout::replay(rollout, &initial, &rppo.model.valid()).map_err(TrainError::Rollout)?;
+                rppo.update(&data)?;
+            }
         }
-        self.ppo.timesteps += rollout.len() as u64;
-        if let Some(d) = &mut self.discriminator {
-            self.last_round = Some(d.round(&self.ppo, &mut rollout)?);
-        }
-        self.ppo.update(&rollout)?;
-        self.trained += rollout.len() as u64;
+        self.trained += len;
         self.version += 1;
         Ok(())
     }

@@ -13,8 +13,9 @@ use glidepath_coordinator::config::{AlgorithmSpec, EnvSpec, RunConfig};
 use glidepath_learner::Policy;
 use glidepath_learner::adversarial::Discriminator;
 use glidepath_learner::ppo::Ppo;
+use glidepath_learner::recurrent_ppo::RecurrentPpo;
 use glidepath_learner::td3::Td3;
-use glidepath_learner::trainer::{PpoTrainer, Td3Trainer, TrainerStats, ppo_replay_service, td3_replay_service};
+use glidepath_learner::trainer::{OnPolicy, PpoTrainer, Td3Trainer, TrainerStats, ppo_replay_service, td3_replay_service};
 use glidepath_proto::v1::LearnerReport;
 use glidepath_proto::v1::coordinator_client::CoordinatorClient;
 use glidepath_proto::wire::Limits;
@@ -39,6 +40,10 @@ pub fn spaces(env: &EnvSpec) -> Result<(Space, Space)> {
             let e = CartPole::new();
             (e.observation_space().clone(), e.action_space().clone())
         }
+        EnvSpec::CartPoleNoVelocity => {
+            let e = CartPole::velocity_masked();
+            (e.observation_space().clone(), e.action_space().clone())
+        }
     })
 }
 
@@ -51,6 +56,8 @@ pub fn replay(run_dir: &Path) -> Result<()> {
     let service = match &config.algorithm {
         AlgorithmSpec::Td3 { .. } => td3_replay_service(&config.algorithm.td3()?, obs, act, Limits::default())?,
         AlgorithmSpec::Ppo { max_policy_lag, max_queued, .. } => ppo_replay_service(*max_policy_lag, *max_queued, obs, act, Limits::default())?,
+        // Synchronous: rollouts of an older policy than the learner's are stale.
+        AlgorithmSpec::RecurrentPpo { max_queued, .. } => ppo_replay_service(0, *max_queued, obs, act, Limits::default())?,
     };
     let service = match config.imitation()? {
         Some((_, path)) => {
@@ -105,7 +112,7 @@ pub fn learner(run_dir: &Path, coordinator: &str, threads: usize) -> Result<()> 
     let mut link = Link { runtime, checkpoints, coord, last_report: Instant::now() };
     match &config.algorithm {
         AlgorithmSpec::Td3 { publish_every, .. } => td3_learner(&config, run_dir, *publish_every, latest.map_or(0, |i| i.version), replay, &mut link),
-        AlgorithmSpec::Ppo { .. } => {
+        AlgorithmSpec::Ppo { .. } | AlgorithmSpec::RecurrentPpo { .. } => {
             let restart_from = match latest {
                 Some(info) => Some(link.runtime.block_on(link.checkpoints.fetch(info.version)).with_context(|| format!("fetching version {} to continue from", info.version))?),
                 None => None,
@@ -175,16 +182,23 @@ fn td3_learner(config: &RunConfig, run_dir: &Path, publish_every: u64, latest: u
     }
 }
 
-/// PPO. A restarted or resumed PPO learner continues from the newest stored policy —
+/// PPO and recurrent PPO. A restarted or resumed learner continues from the newest stored policy —
 /// its actor-critic, observation statistics and step count; Adam's moments start afresh
 /// (deploy/run-config.md).
 fn ppo_learner(config: &RunConfig, restart_from: Option<Policy>, mut replay: RemoteReplay, link: &mut Link) -> Result<()> {
     let (obs, act) = spaces(&config.env)?;
-    let mut ppo = Ppo::new(config.ppo()?, &obs, &act, config.job.seed)?;
+    let mut algorithm = match &config.algorithm {
+        AlgorithmSpec::RecurrentPpo { .. } => OnPolicy::Recurrent(RecurrentPpo::new(config.recurrent_ppo()?, &obs, &act, config.job.seed)?),
+        _ => OnPolicy::Ppo(Ppo::new(config.ppo()?, &obs, &act, config.job.seed)?),
+    };
     let first = match &restart_from {
         Some(p) => {
-            ppo.restore_policy(p).with_context(|| format!("continuing from version {}", p.meta.policy_version))?;
-            eprintln!("learner: continuing from version {} ({} steps)", p.meta.policy_version, ppo.timesteps);
+            let restored = match &mut algorithm {
+                OnPolicy::Ppo(ppo) => ppo.restore_policy(p).map(|_| ppo.timesteps),
+                OnPolicy::Recurrent(rppo) => rppo.restore_policy(p).map(|_| rppo.timesteps),
+            };
+            let steps = restored.with_context(|| format!("continuing from version {}", p.meta.policy_version))?;
+            eprintln!("learner: continuing from version {} ({steps} steps)", p.meta.policy_version);
             p.meta.policy_version + 1
         }
         None => 1,
@@ -198,7 +212,7 @@ fn ppo_learner(config: &RunConfig, restart_from: Option<Policy>, mut replay: Rem
         }
         None => None,
     };
-    let mut trainer = PpoTrainer::new(ppo, replay, first, config.job.total_steps);
+    let mut trainer = PpoTrainer::new(algorithm, replay, first, config.job.total_steps);
     if let Some(d) = discriminator {
         trainer = trainer.with_discriminator(d);
     }
