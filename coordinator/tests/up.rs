@@ -12,9 +12,8 @@ use glidepath_coordinator::store::CheckpointStore;
 use glidepath_proto::v1::JobStatus;
 use prost::Message;
 
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0").and_then(|l| l.local_addr()).map(|a| a.port()).expect("free port")
-}
+mod common;
+use common::free_port;
 
 fn run_dir(tag: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("glidepath-up-{tag}-{}", std::process::id()));
