@@ -238,6 +238,16 @@ impl Policy {
         }
     }
 
+    /// This policy's weights loaded into `model` — a learner's network `spec` over these
+    /// spaces — for a learner continuing from it; another network or spaces are refused.
+    pub(crate) fn weights_for<M: Module>(&self, observation: &Space, action: &Space, spec: &NetworkSpec, model: M) -> Result<M, CheckpointError> {
+        self.check_spaces(observation, action)?;
+        if self.meta.network != *spec {
+            return Err(CheckpointError::SpaceMismatch { which: "network", expected: format!("{spec:?}"), found: format!("{:?}", self.meta.network) });
+        }
+        Ok(import(model, &self.tensors())?)
+    }
+
     /// The network of a recurrent-PPO policy; `None` for other networks.
     pub(crate) fn recurrent_actor_critic(&self) -> Option<(&RecurrentActorCritic, &RecurrentActorCriticConfig)> {
         match (&self.net, &self.meta.network) {

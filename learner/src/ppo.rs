@@ -18,7 +18,6 @@ use serde::{Deserialize, Serialize};
 use crate::checkpoint::{CheckpointError, NetworkSpec, Policy};
 use crate::error::{ConfigError, TrainError, check};
 use crate::networks::{ActionHead, ActorCritic, ActorCriticConfig};
-use crate::nn::params::import;
 use crate::nn::{Activation, Categorical, DiagGaussian, Tensor, clip_grad_norm, matrix, scalar, train_device, values, vector};
 use crate::normalize::{ObsNormalizer, RewardScaler};
 use crate::rollout::{ObsNorm, Rollout, RolloutCollector, explained_variance};
@@ -436,11 +435,8 @@ impl Ppo {
     /// Continue from a published policy of this configuration: its actor-critic, its
     /// observation statistics and its step count (the optimiser's moments start afresh).
     pub fn restore_policy(&mut self, policy: &Policy) -> Result<(), CheckpointError> {
-        policy.check_spaces(&self.observation_space, &self.action_space)?;
-        if policy.meta.network != NetworkSpec::ActorCritic(self.net.clone()) {
-            return Err(CheckpointError::SpaceMismatch { which: "network", expected: format!("{:?}", self.net), found: format!("{:?}", policy.meta.network) });
-        }
-        self.model = import(self.model.clone(), &policy.tensors())?;
+        let spec = NetworkSpec::ActorCritic(self.net.clone());
+        self.model = policy.weights_for(&self.observation_space, &self.action_space, &spec, self.model.clone())?;
         if self.obs_norm.is_some() {
             self.obs_norm = policy.meta.obs_normalizer.clone();
         }

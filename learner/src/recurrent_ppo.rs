@@ -21,7 +21,6 @@ use serde::{Deserialize, Serialize};
 use crate::checkpoint::{CheckpointError, NetworkSpec, Policy};
 use crate::error::{ConfigError, TrainError, check};
 use crate::networks::{ActionHead, RecurrentActorCriticConfig, RecurrentActorCritic, RecurrentState};
-use crate::nn::params::import;
 use crate::nn::{Activation, LstmState, Tensor, matrix, train_device, values, vector};
 use crate::normalize::{ObsNormalizer, RewardScaler};
 use crate::ppo::{Accumulator, KlStop, Minibatch, PpoConfig, PpoStats, optimize_minibatch};
@@ -411,11 +410,8 @@ impl RecurrentPpo {
     /// Continue from a stored policy of this configuration, as [`Ppo::restore_policy`](crate::ppo::Ppo::restore_policy)
     /// does: network, observation statistics and step count; Adam starts afresh.
     pub fn restore_policy(&mut self, policy: &Policy) -> Result<(), CheckpointError> {
-        policy.check_spaces(&self.observation_space, &self.action_space)?;
-        if policy.meta.network != NetworkSpec::RecurrentActorCritic(self.net.clone()) {
-            return Err(CheckpointError::SpaceMismatch { which: "network", expected: format!("{:?}", self.net), found: format!("{:?}", policy.meta.network) });
-        }
-        self.model = import(self.model.clone(), &policy.tensors())?;
+        let spec = NetworkSpec::RecurrentActorCritic(self.net.clone());
+        self.model = policy.weights_for(&self.observation_space, &self.action_space, &spec, self.model.clone())?;
         if self.obs_norm.is_some() {
             self.obs_norm = policy.meta.obs_normalizer.clone();
         }

@@ -58,6 +58,15 @@ impl OnPolicy {
             OnPolicy::Recurrent(r) => (r.net.obs_dim, r.net.head.action_dim()),
         }
     }
+    /// Continue from a stored policy of this configuration (`restore_policy` of either
+    /// algorithm); returns the step count it carries.
+    pub fn restore_policy(&mut self, policy: &Policy) -> Result<u64, crate::checkpoint::CheckpointError> {
+        match self {
+            OnPolicy::Ppo(p) => p.restore_policy(policy).map(|_| p.timesteps),
+            OnPolicy::Recurrent(r) => r.restore_policy(policy).map(|_| r.timesteps),
+        }
+    }
+
     pub fn updates(&self) -> u64 {
         match self {
             OnPolicy::Ppo(p) => p.updates,

@@ -193,11 +193,7 @@ fn ppo_learner(config: &RunConfig, restart_from: Option<Policy>, mut replay: Rem
     };
     let first = match &restart_from {
         Some(p) => {
-            let restored = match &mut algorithm {
-                OnPolicy::Ppo(ppo) => ppo.restore_policy(p).map(|_| ppo.timesteps),
-                OnPolicy::Recurrent(rppo) => rppo.restore_policy(p).map(|_| rppo.timesteps),
-            };
-            let steps = restored.with_context(|| format!("continuing from version {}", p.meta.policy_version))?;
+            let steps = algorithm.restore_policy(p).with_context(|| format!("continuing from version {}", p.meta.policy_version))?;
             eprintln!("learner: continuing from version {} ({steps} steps)", p.meta.policy_version);
             p.meta.policy_version + 1
         }
