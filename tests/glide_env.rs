@@ -3,7 +3,7 @@
 
 use glidepath_actor::demo::{evaluate, run_demo, DemoArgs};
 use glidepath_actor::env::{
-    Env, EnvError, GlideConfig, GlideEnv, GlideSettings, GlideVariant, Interval, Outcome, Space, VecEnv,
+    Env, EnvError, GlideConfig, GlideEnv, GlideReward, GlideSettings, GlideVariant, Interval, Outcome, Space, VecEnv,
 };
 use glidepath_actor::guidance::DubinsGuidance;
 use glidepath_actor::record::{EpisodeRecorder, EPISODE_TOPIC, LOCATION_TOPIC, STEP_TOPIC};
@@ -241,6 +241,55 @@ fn an_aligned_arrival_earns_the_target_bonus() {
     let m = last.info.metrics.unwrap();
     assert!(m.at_target && last.info.area == 1 && m.heading_error_deg < 2.0, "{m:?}");
     assert!(last.reward > 9.0 && last.reward < 12.0, "final reward {}", last.reward);
+}
+
+/// The potential-shaped reward with γ = 1 telescopes: an episode's return is the paper's
+/// sparse reward plus per_km · (d_0 − d_T). Flying away from the target costs reward
+/// every step once turned away; the baseline's landing earns more than the crash.
+#[test]
+fn potential_reward_telescopes_and_pays_only_for_closing_on_the_target() {
+    let per_km = 10.0;
+    let shaped = |gamma| {
+        GlideEnv::new(GlideConfig { reward: GlideReward::Potential { gamma, per_km }, ..GlideConfig::default() }).unwrap()
+    };
+    let mut e = shaped(1.0);
+    e.reset(Some(4), None).unwrap();
+    let d0 = e.geometry().distance_km;
+    let (mut ret, mut step) = (0.0, 0);
+    // Fly the bearing pointing away from the target.
+    let m = loop {
+        let g = e.geometry();
+        let s = e.step(&e.action_for_heading(g.y_m.atan2(g.x_m))).unwrap();
+        ret += s.reward;
+        step += 1;
+        if let Some(m) = s.info.metrics {
+            break m;
+        }
+        // After the first 30 s (turned away, and far enough that the sink no longer
+        // shortens the 3-D distance) every step costs reward.
+        assert!(step < 150 || s.reward < 0.0, "step {step}: moving away earned {}", s.reward);
+    };
+    assert_eq!(m.outcome, Outcome::GroundContact);
+    let sparse = -6.0 * m.distance_km;
+    assert!((ret - (sparse + per_km * (d0 - m.distance_km))).abs() < 1e-6, "return {ret} vs telescoped sum");
+    assert!(ret < 0.0);
+
+    // The Dubins baseline's landing, scored the same way, beats the crash.
+    let mut e = shaped(1.0);
+    let guidance = DubinsGuidance::default();
+    e.reset(Some(4), None).unwrap();
+    let mut landed = 0.0;
+    let m = loop {
+        let s = e.step(&guidance.act(&e)).unwrap();
+        landed += s.reward;
+        if let Some(m) = s.info.metrics {
+            break m;
+        }
+    };
+    assert!(m.at_target && landed > ret + 9.0, "landing {landed} vs crash {ret}");
+
+    let bad = GlideConfig { reward: GlideReward::Potential { gamma: 1.5, per_km }, ..GlideConfig::default() };
+    assert!(GlideEnv::new(bad).err().unwrap().to_string().contains("reward.gamma"));
 }
 
 /// Random in-space actions under severe turbulence and the strongest paper wind never

@@ -152,6 +152,46 @@ impl GlideSettings {
     }
 }
 
+/// What an episode's steps are scored with.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "kind", deny_unknown_fields)]
+pub enum GlideReward {
+    /// Paper 004 §5.12: the sparse terminal rewards (Eq. 6–8) plus the dense track,
+    /// on-track, Area 2 and heading terms (Eq. 15).
+    Paper,
+    /// The paper's sparse terminal rewards plus potential-based shaping
+    /// F = γ·Φ(s') − Φ(s) with Φ = −`per_km` · d_3D (Ng, Harada and Russell 1999, the
+    /// remedy paper 004 §8 proposes). Such shaping cannot change which policy is
+    /// optimal, so the return cannot be raised without closing on the target — the
+    /// paper's dense terms pay for flying the approach line away from it. Φ keeps its
+    /// value at terminal states, so with γ = 1 an episode's shaping sums to
+    /// `per_km` · (d_0 − d_T): it only strengthens the paper's own −6 · d_T for ending away
+    /// from the target, and no policy earns more than by reaching it.
+    Potential {
+        /// The shaping's discount. Use 1: below 1 every step pays (1 − γ) · `per_km` · d
+        /// for merely staying away (Φ < 0), and a PPO job learned to prolong episodes
+        /// instead of ending them at the target (return +340, 0 % at-target; BENCHMARKS.md).
+        gamma: f64,
+        /// Shaping weight per km of 3-D distance to the target.
+        per_km: f64,
+    },
+}
+
+impl GlideReward {
+    fn validate(&self) -> Result<(), EnvError> {
+        let bad = |field: &str, reason: String| Err(EnvError::InvalidSetting { field: field.into(), reason });
+        if let GlideReward::Potential { gamma, per_km } = *self {
+            if !(gamma > 0.0 && gamma <= 1.0) {
+                return bad("reward.gamma", format!("must be a discount in (0, 1], got {gamma}"));
+            }
+            if !(per_km.is_finite() && per_km > 0.0) {
+                return bad("reward.per_km", format!("must be a positive weight, got {per_km}"));
+            }
+        }
+        Ok(())
+    }
+}
+
 /// Fixed environment configuration (rebuild the env to change it).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -173,6 +213,8 @@ pub struct GlideConfig {
     pub heading_tolerance_deg: f64,
     /// Runway (landing) heading, degrees true: 0 in training, any value when deployed.
     pub runway_heading_deg: f64,
+    /// Paper 004's reward (the default) or its potential-shaped variant.
+    pub reward: GlideReward,
     /// Geodetic position and elevation of the target.
     pub target: Geodetic,
     pub autopilot: AutopilotConfig,
@@ -191,6 +233,7 @@ impl Default for GlideConfig {
             on_track_km: 0.1,
             heading_tolerance_deg: 10.0,
             runway_heading_deg: 0.0,
+            reward: GlideReward::Paper,
             target: Geodetic { lat_deg: 0.0, lon_deg: 0.0, alt_m: 0.0 },
             autopilot: AutopilotConfig::default(),
             settings: GlideSettings::default(),
@@ -225,6 +268,7 @@ impl GlideConfig {
             return bad("runway_heading_deg", "must be finite".into());
         }
         self.autopilot.validate().map_err(|reason| EnvError::InvalidSetting { field: "autopilot".into(), reason })?;
+        self.reward.validate()?;
         self.settings.validate()
     }
 }
@@ -583,7 +627,10 @@ impl Env for GlideEnv {
         // A non-finite state cannot be stepped further: end the episode with the error.
         let obs = self.observe(&g).inspect_err(|_| self.done = true)?;
         let on_track = self.on_track(&g);
-        let mut reward = self.dense_reward(&g, on_track);
+        let mut reward = match self.config.reward {
+            GlideReward::Paper => self.dense_reward(&g, on_track),
+            GlideReward::Potential { gamma, per_km } => per_km * (self.previous.distance_km - gamma * g.distance_km),
+        };
         if let Some(o) = outcome {
             reward += self.sparse_reward(&g, o);
         }
