@@ -5,9 +5,11 @@
 //!   of paper 004, and the vectorised runner.
 //! - [`guidance`]: the classical (non-learning) baseline guidance.
 //! - [`record`]: MCAP episode recording.
+//! - [`pilot`]: PILOT's ADS-B import (paper 000).
 
 pub mod env;
 pub mod fdm;
 pub mod demo;
 pub mod guidance;
+pub mod pilot;
 pub mod record;

@@ -4,9 +4,11 @@
 //! - `coordinator status`: where a job stands (live over gRPC, or from its run directory).
 //! - `coordinator eval --checkpoint …`: paper 004's metrics of a glide policy beside the
 //!   classical baseline, with MCAP recordings and plots.
+//! - `coordinator pilot import`: recorded ADS-B approaches to a runway → a PILOT data set.
 //! - `coordinator learner` / `coordinator replay`: the processes `up` starts.
 
 mod eval;
+mod pilot;
 mod roles;
 mod up;
 
@@ -71,6 +73,11 @@ enum Command {
         #[arg(long, default_value_t = 8)]
         record: usize,
     },
+    /// PILOT (paper 000) data preparation.
+    Pilot {
+        #[command(subcommand)]
+        command: PilotCommand,
+    },
     /// The learner process (started by `up`).
     Learner {
         #[arg(long)]
@@ -87,11 +94,42 @@ enum Command {
     },
 }
 
+#[derive(Subcommand)]
+enum PilotCommand {
+    /// Cut the approaches to one runway out of an ADS-B file (OpenSky / `traffic` CSV,
+    /// gzip allowed), clean and resample them, split them by flight, and write
+    /// OUT/dataset.json and OUT/import-report.txt (what was kept and dropped, and why).
+    Import {
+        #[arg(long, default_value = "data/adsb/paris_2021-10-07_lfpg.csv.gz")]
+        adsb: PathBuf,
+        /// Runway definitions: TOML `[[runway]]` tables or an ILS nav.dat CSV.
+        #[arg(long, default_value = "data/adsb/lfpg_ils_navdat2013.csv")]
+        runways: PathBuf,
+        /// The runway to approach, e.g. `26L` or `LFPG 26L`.
+        #[arg(long)]
+        runway: String,
+        #[arg(long)]
+        out: PathBuf,
+        /// Correct barometric altitudes with this QNH instead of the ground readings.
+        #[arg(long)]
+        qnh_hpa: Option<f64>,
+        /// Or add this many feet to barometric altitudes.
+        #[arg(long)]
+        altitude_offset_ft: Option<f64>,
+        /// Seed of the train / validation / test split.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
+}
+
 fn main() -> Result<()> {
     match Cli::parse().command {
         Command::Up { config, run_dir, resume, learner_threads } => up::up(up::UpArgs { config, run_dir, resume, learner_threads }),
         Command::Status { coordinator, run_dir } => status(&coordinator, run_dir),
         Command::Eval { checkpoint, config, episodes, seeds, out, record } => eval::eval(eval::EvalArgs { checkpoint, config, episodes, seeds, out, record }),
+        Command::Pilot { command: PilotCommand::Import { adsb, runways, runway, out, qnh_hpa, altitude_offset_ft, seed } } => {
+            pilot::import(pilot::ImportArgs { adsb, runways, runway, out, qnh_hpa, altitude_offset_ft, seed })
+        }
         Command::Learner { run_dir, coordinator, threads } => roles::learner(&run_dir, &coordinator, threads),
         Command::Replay { run_dir } => roles::replay(&run_dir),
     }

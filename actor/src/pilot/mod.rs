@@ -1,0 +1,14 @@
+//! PILOT (paper 000): learning an airport's approach from recorded ADS-B tracks.
+//!
+//! - [`adsb`]: reading state vectors (OpenSky / `traffic` CSV, gzip allowed).
+//! - [`runway`]: runway definitions (TOML or ILS nav.dat CSV) and the runway frame.
+//! - [`approach`]: cleaning flights and cutting them into 1 Hz approaches to one runway,
+//!   with a per-flight report; the train / validation / test split by flight.
+//! - [`dataset`]: an imported data set (approaches, split, settings) as one file.
+//! - [`features`]: the 9-D state of Eq. 1 / Table 2.
+
+pub mod adsb;
+pub mod approach;
+pub mod dataset;
+pub mod features;
+pub mod runway;
