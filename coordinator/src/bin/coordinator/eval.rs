@@ -124,10 +124,18 @@ fn print_table(args: &EvalArgs, checkpoint: &Path, policy: &Policy, agent: &[Vec
     let names = ["At-target (%)", "On-track, incl. at-target (%)", "Distance to target when on-track (km)", "Heading error (°)", "Reward"];
     let per_seed_rates = |runs: &[Vec<Flight>]| runs.iter().map(|r| rates(r)).collect::<Vec<_>>();
     let (a, b) = (per_seed_rates(agent), per_seed_rates(baseline));
+    // A seed without an on-track episode has no on-track distance: it is left out of that
+    // row's mean, and a row no seed has reads "—".
+    let cell = |runs: &[[f64; 5]], i: usize| {
+        let values: Vec<f64> = runs.iter().map(|r| r[i]).filter(|v| v.is_finite()).collect();
+        if values.is_empty() {
+            return "—".to_string();
+        }
+        let (m, sd) = mean_std(&values);
+        if values.len() < runs.len() { format!("{m:.2} ± {sd:.2} ({} of {} seeds)", values.len(), runs.len()) } else { format!("{m:.2} ± {sd:.2}") }
+    };
     for (i, name) in names.iter().enumerate() {
-        let (am, asd) = mean_std(&a.iter().map(|r| r[i]).collect::<Vec<_>>());
-        let (bm, bsd) = mean_std(&b.iter().map(|r| r[i]).collect::<Vec<_>>());
-        println!("| {name} | {am:.2} ± {asd:.2} | {bm:.2} ± {bsd:.2} |");
+        println!("| {name} | {} | {} |", cell(&a, i), cell(&b, i));
     }
 }
 
