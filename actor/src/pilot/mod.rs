@@ -6,9 +6,13 @@
 //!   with a per-flight report; the train / validation / test split by flight.
 //! - [`dataset`]: an imported data set (approaches, split, settings) as one file.
 //! - [`features`]: the 9-D state of Eq. 1 / Table 2.
+//! - [`grid`]: the uniform state grid (quantile bounds, Freedman–Diaconis widths, §5.2).
+//! - [`labels`]: the nine expert action labels (Eq. 3–4).
 
 pub mod adsb;
 pub mod approach;
 pub mod dataset;
 pub mod features;
+pub mod grid;
+pub mod labels;
 pub mod runway;

@@ -5,6 +5,9 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use glidepath_actor::pilot::approach::{AltitudeCorrection, ImportConfig};
 use glidepath_actor::pilot::dataset::{PilotDataset, SplitConfig};
+use glidepath_actor::pilot::features::{approach_states, STATE_NAMES, STATE_UNITS};
+use glidepath_actor::pilot::grid::{GridConfig, StateGrid};
+use glidepath_actor::pilot::labels::{label_approach, ApproachAction, N_ACTIONS};
 
 pub struct ImportArgs {
     pub adsb: PathBuf,
@@ -33,9 +36,40 @@ pub fn import(a: ImportArgs) -> Result<()> {
         "{}: {read}\n{report}split: {} train, {} validation, {} test flights\n",
         a.adsb.display(), dataset.split.train.len(), dataset.split.validation.len(), dataset.split.test.len()
     );
+    let text = text + &grid_summary(&dataset)?;
     let report_file = a.out.join("import-report.txt");
     std::fs::write(&report_file, &text).with_context(|| format!("cannot write {}", report_file.display()))?;
     print!("{text}");
     println!("wrote {} and {}", file.display(), report_file.display());
     Ok(())
+}
+
+/// The state grid and the expert action labels of the training flights.
+fn grid_summary(d: &PilotDataset) -> Result<String> {
+    let train: Vec<Vec<[f64; 9]>> = d.set(&d.split.train).map(|a| approach_states(a, d.runway.course_deg)).collect();
+    let all: Vec<[f64; 9]> = train.iter().flatten().copied().collect();
+    let grid = StateGrid::fit(&all, &GridConfig::default())?;
+    let mut out = format!("grid of the {} training states (bounds at the 0.5 / 99.5 % quantiles):\n", all.len());
+    for i in 0..9 {
+        out += &format!(
+            "  {:<8} [{:>9.2}, {:>9.2}] {:<6} Freedman–Diaconis {:>8.3}, width {:>7.3}, {} bins\n",
+            STATE_NAMES[i], grid.lower[i], grid.upper[i], STATE_UNITS[i], grid.freedman_diaconis[i], grid.width[i], grid.bins[i]
+        );
+    }
+    let mut counts = [0usize; N_ACTIONS];
+    for states in &train {
+        for a in label_approach(states, grid.width[2]) {
+            counts[a.index()] += 1;
+        }
+    }
+    let total: usize = counts.iter().sum();
+    out += &format!("expert action labels ({total} steps):");
+    for (i, n) in counts.iter().enumerate() {
+        if let Some(a) = ApproachAction::from_index(i) {
+            out += &format!(" {} {:.1} %,", a.name(), 100.0 * *n as f64 / total.max(1) as f64);
+        }
+    }
+    out.pop();
+    out.push('\n');
+    Ok(out)
 }
