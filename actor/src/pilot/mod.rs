@@ -8,6 +8,8 @@
 //! - [`features`]: the 9-D state of Eq. 1 / Table 2.
 //! - [`grid`]: the uniform state grid (quantile bounds, Freedman–Diaconis widths, §5.2).
 //! - [`labels`]: the nine expert action labels (Eq. 3–4).
+//! - [`mdp`]: the empirical MDP (§6.1): kernel of observed transitions, fallback and
+//!   out-of-distribution rule, safety envelopes, success.
 
 pub mod adsb;
 pub mod approach;
@@ -15,4 +17,5 @@ pub mod dataset;
 pub mod features;
 pub mod grid;
 pub mod labels;
+pub mod mdp;
 pub mod runway;

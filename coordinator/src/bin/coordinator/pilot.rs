@@ -8,6 +8,7 @@ use glidepath_actor::pilot::dataset::{PilotDataset, SplitConfig};
 use glidepath_actor::pilot::features::{approach_states, STATE_NAMES, STATE_UNITS};
 use glidepath_actor::pilot::grid::{GridConfig, StateGrid};
 use glidepath_actor::pilot::labels::{label_approach, ApproachAction, N_ACTIONS};
+use glidepath_actor::pilot::mdp::{EmpiricalMdp, MdpConfig};
 
 pub struct ImportArgs {
     pub adsb: PathBuf,
@@ -71,5 +72,10 @@ fn grid_summary(d: &PilotDataset) -> Result<String> {
     }
     out.pop();
     out.push('\n');
+    let mdp = EmpiricalMdp::build(d.set(&d.split.train).map(|a| (a, d.runway.course_deg)), MdpConfig::default())?;
+    out += &format!(
+        "empirical MDP: {} observed transitions in {} (cell, action) pairs, {} start states, {} distance bands of safety envelopes\n",
+        mdp.steps.len(), mdp.observed_pairs(), mdp.starts.len(), mdp.envelopes.len()
+    );
     Ok(out)
 }
