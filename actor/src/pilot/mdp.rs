@@ -10,8 +10,8 @@
 //!   μ(s, a → s') — the mean continuous next state per (cell, action, next cell) — is kept
 //!   for the report and the reward wrapper.
 //! - A (cell, action) pair never observed borrows the transitions of the nearest cell
-//!   observed with that action (distance in bins), if one lies within
-//!   `fallback_radius_bins`; otherwise the episode ends as out of distribution. Both are
+//!   observed with that action, if one lies within `fallback_radius` (distance in shares
+//!   of each dimension's robust range); otherwise the episode ends as out of distribution. Both are
 //!   counted ([`MdpCounters`]).
 //! - Safety envelopes per 1 NM distance band, from the data's quantiles widened by
 //!   `envelope_margin`: groundspeed (airspeed stand-in), sink rate, |XTE| and |ψ_err|. A
@@ -46,12 +46,14 @@ pub struct MdpConfig {
     pub envelope_quantile: f64,
     /// Each bound is moved out by this share of the band's range.
     pub envelope_margin: f64,
-    pub fallback_radius_bins: f64,
+    /// How far the nearest observed cell may be, as a share of the robust range (the
+    /// Euclidean norm over the dimensions of each one's distance / range).
+    pub fallback_radius: f64,
 }
 
 impl Default for MdpConfig {
     fn default() -> Self {
-        Self { grid: GridConfig::default(), envelope_band_nm: 1.0, envelope_quantile: 0.005, envelope_margin: 0.1, fallback_radius_bins: 3.0 }
+        Self { grid: GridConfig::default(), envelope_band_nm: 1.0, envelope_quantile: 0.005, envelope_margin: 0.1, fallback_radius: 0.1 }
     }
 }
 
@@ -137,9 +139,9 @@ impl EmpiricalMdp {
     /// Build from training approaches to a runway of course `course_deg` (several
     /// runways may be pooled: the states are runway-relative).
     pub fn build<'a>(approaches: impl IntoIterator<Item = (&'a Approach, f64)>, config: MdpConfig) -> Result<Self, MdpError> {
-        if !(config.envelope_band_nm > 0.0 && (0.0..0.25).contains(&config.envelope_quantile) && config.envelope_margin >= 0.0 && config.fallback_radius_bins >= 0.0) {
+        if !(config.envelope_band_nm > 0.0 && (0.0..0.25).contains(&config.envelope_quantile) && config.envelope_margin >= 0.0 && config.fallback_radius >= 0.0) {
             return Err(MdpError::Config(format!(
-                "need envelope_band_nm > 0, envelope_quantile in [0, 0.25), envelope_margin ≥ 0, fallback_radius_bins ≥ 0; got {config:?}"
+                "need envelope_band_nm > 0, envelope_quantile in [0, 0.25), envelope_margin ≥ 0, fallback_radius ≥ 0; got {config:?}"
             )));
         }
         let trajectories: Vec<Vec<[f64; STATE_DIM]>> =
@@ -218,13 +220,17 @@ impl EmpiricalMdp {
         self.kernel.binary_search_by(|(k, _)| k.cmp(&(*cell, action))).ok().map(|i| self.kernel[i].1.as_slice())
     }
 
-    /// The nearest cell observed with `action`, within the fallback radius (in bins).
+    /// The nearest cell observed with `action`, within the fallback radius. Distances are
+    /// in shares of each dimension's robust range (bins alone would make the 392 XTE bins
+    /// of 26L weigh as much as the 22 groundspeed bins).
     fn nearest(&self, cell: &Cell, action: u8) -> Option<&[u32]> {
-        let r2 = self.config.fallback_radius_bins * self.config.fallback_radius_bins;
+        let r2 = self.config.fallback_radius * self.config.fallback_radius;
+        let scale: [f64; STATE_DIM] =
+            std::array::from_fn(|d| self.grid.width[d] / (self.grid.upper[d] - self.grid.lower[d]).max(self.grid.width[d]));
         self.kernel
             .iter()
             .filter(|((_, a), _)| *a == action)
-            .map(|((c, _), ids)| ((0..STATE_DIM).map(|d| (f64::from(c[d]) - f64::from(cell[d])).powi(2)).sum::<f64>(), ids))
+            .map(|((c, _), ids)| ((0..STATE_DIM).map(|d| ((f64::from(c[d]) - f64::from(cell[d])) * scale[d]).powi(2)).sum::<f64>(), ids))
             .filter(|(d2, _)| *d2 <= r2)
             .min_by(|a, b| a.0.total_cmp(&b.0))
             .map(|(_, ids)| ids.as_slice())
@@ -276,14 +282,14 @@ impl EmpiricalMdp {
     }
 }
 
+/// Small synthetic data sets for the tests of this module and of the environment.
 #[cfg(test)]
-mod tests {
+pub(crate) mod testdata {
     use super::*;
     use crate::pilot::approach::ApproachFix;
-    use rand::SeedableRng;
 
     /// A straight-in approach from `from` NM at 140 kt on the 3° path, `dh` ft above it.
-    fn approach(name: &str, from: f64, dh: f64) -> Approach {
+    pub fn approach(name: &str, from: f64, dh: f64) -> Approach {
         let n = (from / (140.0 / 3600.0)) as usize - 20;
         let fixes = (0..n)
             .map(|k| {
@@ -297,10 +303,18 @@ mod tests {
         Approach { flight: name.into(), callsign: None, runway: "T".into(), fixes }
     }
 
-    fn mdp() -> EmpiricalMdp {
+    /// Three straight-in experts (10, 9 and 8 NM out), runway course 090.
+    pub fn mdp() -> EmpiricalMdp {
         let aps = [approach("a", 10.0, 0.0), approach("b", 9.0, 30.0), approach("c", 8.0, -30.0)];
         EmpiricalMdp::build(aps.iter().map(|a| (a, 90.0)), MdpConfig::default()).unwrap()
     }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::testdata::{approach, mdp};
+    use super::*;
+    use rand::SeedableRng;
 
     #[test]
     fn stepping_follows_observed_transitions_to_a_successful_end() {

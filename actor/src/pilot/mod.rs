@@ -10,10 +10,13 @@
 //! - [`labels`]: the nine expert action labels (Eq. 3–4).
 //! - [`mdp`]: the empirical MDP (§6.1): kernel of observed transitions, fallback and
 //!   out-of-distribution rule, safety envelopes, success.
+//! - [`env`]: `ApproachEnv`, the MDP as a reward-free actor environment with the §6.2
+//!   curriculum settings.
 
 pub mod adsb;
 pub mod approach;
 pub mod dataset;
+pub mod env;
 pub mod features;
 pub mod grid;
 pub mod labels;

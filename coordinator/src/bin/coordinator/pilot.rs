@@ -8,7 +8,10 @@ use glidepath_actor::pilot::dataset::{PilotDataset, SplitConfig};
 use glidepath_actor::pilot::features::{approach_states, STATE_NAMES, STATE_UNITS};
 use glidepath_actor::pilot::grid::{GridConfig, StateGrid};
 use glidepath_actor::pilot::labels::{label_approach, ApproachAction, N_ACTIONS};
+use glidepath_actor::env::{Env, Tunable};
+use glidepath_actor::pilot::env::{ApproachEnv, ApproachSettings};
 use glidepath_actor::pilot::mdp::{EmpiricalMdp, MdpConfig};
+use rand::{Rng, SeedableRng};
 
 pub struct ImportArgs {
     pub adsb: PathBuf,
@@ -77,5 +80,41 @@ fn grid_summary(d: &PilotDataset) -> Result<String> {
         "empirical MDP: {} observed transitions in {} (cell, action) pairs, {} start states, {} distance bands of safety envelopes\n",
         mdp.steps.len(), mdp.observed_pairs(), mdp.starts.len(), mdp.envelopes.len()
     );
+    out += &random_play(mdp)?;
+    Ok(out)
+}
+
+/// How episodes of random actions end in the MDP (§6.2's first phase and the full 15 NM
+/// range), drawing from all nine actions and from those the experts use in ≥ 1 % of their
+/// steps: a measure of how often the kernel has no answer.
+fn random_play(mdp: EmpiricalMdp) -> Result<String> {
+    const EPISODES: u64 = 200;
+    let mut counts = [0usize; N_ACTIONS];
+    for s in &mdp.steps {
+        counts[usize::from(s.action)] += 1;
+    }
+    let common: Vec<usize> = (0..N_ACTIONS).filter(|&a| counts[a] * 100 >= mdp.steps.len()).collect();
+    let all: Vec<usize> = (0..N_ACTIONS).collect();
+    let mdp = std::sync::Arc::new(mdp);
+    let mut out = String::new();
+    for (name, ratio, actions) in [("all 9 actions, starts ≤ 5 NM", 1.0, &all), ("all 9 actions, starts ≤ 15 NM", 0.0, &all), ("the experts' common actions, starts ≤ 15 NM", 0.0, &common)] {
+        let mut env = ApproachEnv::new(mdp.clone(), ApproachSettings { near_start_ratio: ratio, ..ApproachSettings::default() }, 1200)?;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+        let mut ends = std::collections::BTreeMap::<&str, usize>::new();
+        let mut steps = 0usize;
+        for episode in 0..EPISODES {
+            env.reset(Some(episode), None)?;
+            loop {
+                let s = env.step(&[actions[rng.random_range(0..actions.len())] as f32])?;
+                steps += 1;
+                if let Some((end, _)) = ApproachEnv::outcome(&s.info) {
+                    *ends.entry(end).or_default() += 1;
+                    break;
+                }
+            }
+        }
+        let shares: Vec<String> = ends.iter().map(|(k, n)| format!("{k} {:.1} %", 100.0 * *n as f64 / EPISODES as f64)).collect();
+        out += &format!("random actions, {EPISODES} episodes, {name}: {:.1} steps per episode; {}\n", steps as f64 / EPISODES as f64, shares.join(", "));
+    }
     Ok(out)
 }

@@ -1,0 +1,278 @@
+//! `ApproachEnv`: the empirical MDP as an actor environment (paper 000 §6), with the
+//! curriculum settings of §6.2.
+//!
+//! Observations are the 9-D state; actions are Discrete(9) (the primitives of Eq. 3).
+//! The environment is reward-free — its reward is 0 — as the paper's is: AIRL supplies
+//! the reward (the learner's discriminator relabels every rollout).
+//!
+//! Starts are drawn from the experts' observed states: with probability
+//! `near_start_ratio` one within `near_start_nm` of touchdown, otherwise one within
+//! `max_start_nm` (Eq. 9 anneals the ratio; the coordinator's curriculum sets it).
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use super::features::STATE_DIM;
+use super::mdp::{EmpiricalMdp, StepOutcome, Violation};
+use crate::env::tunable::check_setting_names;
+use crate::env::{Env, EnvError, Space, Step, Tunable};
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ApproachSettings {
+    pub near_start_ratio: f64,
+    pub near_start_nm: f64,
+    pub max_start_nm: f64,
+    /// Success tolerance on |ψ_err| at the approach's end, deg (§6.2: 20 → 15 → 10).
+    pub heading_tolerance_deg: f64,
+}
+
+impl Default for ApproachSettings {
+    /// The first phase of §6.2: starts within 5 NM, 20° tolerance.
+    fn default() -> Self {
+        Self { near_start_ratio: 1.0, near_start_nm: 5.0, max_start_nm: 15.0, heading_tolerance_deg: 20.0 }
+    }
+}
+
+impl ApproachSettings {
+    pub fn validate(&self) -> Result<(), EnvError> {
+        let bad = |field: &str, reason: String| Err(EnvError::InvalidSetting { field: field.into(), reason });
+        if !(0.0..=1.0).contains(&self.near_start_ratio) {
+            return bad("near_start_ratio", format!("must be in [0, 1], got {}", self.near_start_ratio));
+        }
+        if !(self.near_start_nm > 0.0 && self.near_start_nm <= self.max_start_nm) {
+            return bad("near_start_nm", format!("must be in (0, max_start_nm = {}], got {}", self.max_start_nm, self.near_start_nm));
+        }
+        if !(self.heading_tolerance_deg > 0.0 && self.heading_tolerance_deg <= 180.0) {
+            return bad("heading_tolerance_deg", format!("must be in (0, 180], got {}", self.heading_tolerance_deg));
+        }
+        Ok(())
+    }
+}
+
+/// How an episode ended, in the last step's info.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ApproachOutcome {
+    Success,
+    Misaligned,
+    Violation(Violation),
+    OutOfDistribution,
+    TimeLimit,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct ApproachInfo {
+    pub outcome: Option<ApproachOutcome>,
+}
+
+pub struct ApproachEnv {
+    mdp: Arc<EmpiricalMdp>,
+    settings: ApproachSettings,
+    max_steps: usize,
+    obs_space: Space,
+    act_space: Space,
+    rng: ChaCha8Rng,
+    state: [f64; STATE_DIM],
+    steps: usize,
+    done: bool,
+    /// Indices of the observed steps whose state is within `near_start_nm` / `max_start_nm`.
+    near: Vec<usize>,
+    far: Vec<usize>,
+}
+
+fn obs(s: &[f64; STATE_DIM]) -> Vec<f32> {
+    s.iter().map(|&v| v as f32).collect()
+}
+
+impl ApproachEnv {
+    /// `max_steps`: the time limit, s (one step per second).
+    pub fn new(mdp: Arc<EmpiricalMdp>, settings: ApproachSettings, max_steps: usize) -> Result<Self, EnvError> {
+        if max_steps == 0 {
+            return Err(EnvError::InvalidSetting { field: "max_steps".into(), reason: "must be at least 1".into() });
+        }
+        let mut env = Self {
+            mdp,
+            settings: ApproachSettings::default(),
+            max_steps,
+            obs_space: Space::uniform_box(STATE_DIM, f32::NEG_INFINITY, f32::INFINITY),
+            act_space: Space::Discrete { n: 9 },
+            rng: ChaCha8Rng::seed_from_u64(0),
+            state: [0.0; STATE_DIM],
+            steps: 0,
+            done: true,
+            near: Vec::new(),
+            far: Vec::new(),
+        };
+        env.set_settings(settings)?;
+        Ok(env)
+    }
+
+    pub fn set_settings(&mut self, settings: ApproachSettings) -> Result<(), EnvError> {
+        settings.validate()?;
+        let within = |nm: f64| -> Vec<usize> { self.mdp.steps.iter().enumerate().filter(|(_, s)| s.state[0] <= nm).map(|(i, _)| i).collect() };
+        let (near, far) = (within(settings.near_start_nm), within(settings.max_start_nm));
+        if near.is_empty() {
+            return Err(EnvError::InvalidSetting { field: "near_start_nm".into(), reason: format!("no expert state lies within {} NM", settings.near_start_nm) });
+        }
+        self.near = near;
+        self.far = far;
+        self.settings = settings;
+        Ok(())
+    }
+
+    pub fn settings(&self) -> &ApproachSettings {
+        &self.settings
+    }
+    pub fn mdp(&self) -> &EmpiricalMdp {
+        &self.mdp
+    }
+    pub fn state(&self) -> &[f64; STATE_DIM] {
+        &self.state
+    }
+}
+
+impl Env for ApproachEnv {
+    type Options = ApproachSettings;
+    type Info = ApproachInfo;
+
+    fn observation_space(&self) -> &Space {
+        &self.obs_space
+    }
+    fn action_space(&self) -> &Space {
+        &self.act_space
+    }
+
+    fn reset(&mut self, seed: Option<u64>, options: Option<&ApproachSettings>) -> Result<Vec<f32>, EnvError> {
+        if let Some(s) = options {
+            self.set_settings(s.clone())?;
+        }
+        if let Some(seed) = seed {
+            self.rng = ChaCha8Rng::seed_from_u64(seed);
+        }
+        let pool = if self.rng.random::<f64>() < self.settings.near_start_ratio { &self.near } else { &self.far };
+        self.state = self.mdp.steps[pool[self.rng.random_range(0..pool.len())]].state;
+        self.steps = 0;
+        self.done = false;
+        Ok(obs(&self.state))
+    }
+
+    fn step(&mut self, action: &[f32]) -> Result<Step<ApproachInfo>, EnvError> {
+        if self.done {
+            return Err(EnvError::NeedsReset);
+        }
+        if let Some(reason) = self.act_space.violation(action) {
+            return Err(EnvError::InvalidAction { action: action.to_vec(), space: self.act_space.to_string(), reason });
+        }
+        let (next, outcome) = self.mdp.step(&self.state, action[0] as usize, self.settings.heading_tolerance_deg, &mut self.rng);
+        self.state = next;
+        self.steps += 1;
+        let terminal = match outcome {
+            StepOutcome::Continue => None,
+            StepOutcome::Success => Some(ApproachOutcome::Success),
+            StepOutcome::Misaligned => Some(ApproachOutcome::Misaligned),
+            StepOutcome::Violation(v) => Some(ApproachOutcome::Violation(v)),
+            StepOutcome::OutOfDistribution => Some(ApproachOutcome::OutOfDistribution),
+        };
+        let truncated = terminal.is_none() && self.steps >= self.max_steps;
+        let outcome = terminal.or(truncated.then_some(ApproachOutcome::TimeLimit));
+        self.done = outcome.is_some();
+        Ok(Step { obs: obs(&self.state), reward: 0.0, terminated: terminal.is_some(), truncated, info: ApproachInfo { outcome } })
+    }
+}
+
+impl Tunable for ApproachEnv {
+    const SETTINGS: &'static [&'static str] = &["near_start_ratio", "near_start_nm", "max_start_nm", "heading_tolerance_deg"];
+
+    fn apply_settings(&mut self, settings: &BTreeMap<String, f64>) -> Result<(), EnvError> {
+        check_setting_names(settings.keys(), Self::SETTINGS)?;
+        let mut s = self.settings.clone();
+        for (name, &v) in settings {
+            match name.as_str() {
+                "near_start_ratio" => s.near_start_ratio = v,
+                "near_start_nm" => s.near_start_nm = v,
+                "max_start_nm" => s.max_start_nm = v,
+                _ => s.heading_tolerance_deg = v,
+            }
+        }
+        self.set_settings(s)
+    }
+
+    fn outcome(info: &ApproachInfo) -> Option<(&'static str, bool)> {
+        info.outcome.map(|o| match o {
+            ApproachOutcome::Success => ("success", true),
+            ApproachOutcome::Misaligned => ("misaligned", false),
+            ApproachOutcome::Violation(Violation::Airspeed) => ("airspeed", false),
+            ApproachOutcome::Violation(Violation::SinkRate) => ("sink_rate", false),
+            ApproachOutcome::Violation(Violation::Alignment) => ("alignment", false),
+            ApproachOutcome::OutOfDistribution => ("out_of_distribution", false),
+            ApproachOutcome::TimeLimit => ("time_limit", false),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::pilot::mdp::testdata::mdp;
+
+    fn env(settings: ApproachSettings, max_steps: usize) -> ApproachEnv {
+        ApproachEnv::new(Arc::new(mdp()), settings, max_steps).unwrap()
+    }
+
+    #[test]
+    fn starts_follow_the_near_start_ratio_and_seeds_repeat() {
+        let mut e = env(ApproachSettings::default(), 1000);
+        assert_eq!((e.observation_space().flat_dim(), e.action_space().clone()), (9, Space::Discrete { n: 9 }));
+        for seed in 0..50 {
+            assert!(e.reset(Some(seed), None).unwrap()[0] <= 5.0, "ratio 1: every start within 5 NM");
+        }
+        let far = ApproachSettings { near_start_ratio: 0.0, ..ApproachSettings::default() };
+        let starts: Vec<f32> = (0..50).map(|seed| e.reset(Some(seed), Some(&far)).unwrap()[0]).collect();
+        assert!(starts.iter().any(|&d| d > 5.0), "{starts:?}");
+        assert_eq!(e.reset(Some(3), None).unwrap(), e.reset(Some(3), None).unwrap());
+    }
+
+    #[test]
+    fn episodes_end_in_success_out_of_distribution_or_the_time_limit() {
+        let mut e = env(ApproachSettings::default(), 10_000);
+        e.reset(Some(0), None).unwrap();
+        let last = loop {
+            let s = e.step(&[7.0]).unwrap();
+            assert_eq!(s.reward, 0.0, "reward-free");
+            if s.terminated || s.truncated {
+                break s;
+            }
+        };
+        assert_eq!(ApproachEnv::outcome(&last.info), Some(("success", true)));
+        assert_eq!(e.step(&[7.0]).unwrap_err(), EnvError::NeedsReset);
+
+        e.reset(Some(0), None).unwrap();
+        let s = e.step(&[0.0]).unwrap();
+        assert!(s.terminated && ApproachEnv::outcome(&s.info) == Some(("out_of_distribution", false)));
+
+        let mut short = env(ApproachSettings::default(), 3);
+        short.reset(Some(1), None).unwrap();
+        let steps: Vec<_> = (0..3).map(|_| short.step(&[7.0]).unwrap()).collect();
+        assert!(steps[2].truncated && !steps[2].terminated && steps[2].info.outcome == Some(ApproachOutcome::TimeLimit));
+        assert!(matches!(short.step(&[7.0]), Err(EnvError::NeedsReset)));
+        short.reset(None, None).unwrap();
+        assert!(matches!(short.step(&[9.0]), Err(EnvError::InvalidAction { .. })));
+    }
+
+    #[test]
+    fn curriculum_settings_are_applied_by_name_and_bad_ones_refused() {
+        let mut e = env(ApproachSettings::default(), 100);
+        let set = |pairs: &[(&str, f64)]| pairs.iter().map(|(k, v)| (k.to_string(), *v)).collect::<BTreeMap<_, _>>();
+        e.apply_settings(&set(&[("heading_tolerance_deg", 10.0), ("near_start_ratio", 0.3)])).unwrap();
+        assert_eq!((e.settings().heading_tolerance_deg, e.settings().near_start_ratio), (10.0, 0.3));
+        assert!(e.apply_settings(&set(&[("wind", 1.0)])).unwrap_err().to_string().contains("wind"));
+        assert!(e.apply_settings(&set(&[("near_start_ratio", 1.5)])).unwrap_err().to_string().contains("near_start_ratio"));
+        assert!(e.apply_settings(&set(&[("near_start_nm", 0.1)])).unwrap_err().to_string().contains("no expert state"));
+        assert_eq!(e.settings().near_start_ratio, 0.3, "a refused change changes nothing");
+    }
+}
