@@ -27,7 +27,7 @@ use serde::{Deserialize, Serialize};
 
 use super::approach::Approach;
 use super::features::{approach_states, STATE_DIM};
-use super::grid::{Cell, GridConfig, GridError, StateGrid};
+use super::grid::{quantile, Cell, GridConfig, GridError, StateGrid};
 use super::labels::{label_approach, N_ACTIONS};
 
 const D: usize = 0;
@@ -127,12 +127,6 @@ pub enum MdpError {
     Config(String),
     #[error("mdp: no training approach has two fixes")]
     NoData,
-}
-
-fn quantile(sorted: &[f64], q: f64) -> f64 {
-    let pos = q * (sorted.len() - 1) as f64;
-    let (i, f) = (pos.floor() as usize, pos.fract());
-    if i + 1 < sorted.len() { sorted[i] + f * (sorted[i + 1] - sorted[i]) } else { sorted[i] }
 }
 
 impl EmpiricalMdp {
