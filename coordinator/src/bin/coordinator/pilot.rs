@@ -5,9 +5,8 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use glidepath_actor::pilot::approach::{AltitudeCorrection, ImportConfig};
 use glidepath_actor::pilot::dataset::{PilotDataset, SplitConfig};
-use glidepath_actor::pilot::features::{approach_states, STATE_NAMES, STATE_UNITS};
-use glidepath_actor::pilot::grid::{GridConfig, StateGrid};
-use glidepath_actor::pilot::labels::{label_approach, ApproachAction, N_ACTIONS};
+use glidepath_actor::pilot::features::{STATE_NAMES, STATE_UNITS};
+use glidepath_actor::pilot::labels::{ApproachAction, N_ACTIONS};
 use glidepath_actor::env::{Env, Tunable};
 use glidepath_actor::pilot::env::{ApproachEnv, ApproachSettings};
 use glidepath_actor::pilot::mdp::{EmpiricalMdp, MdpConfig};
@@ -48,12 +47,13 @@ pub fn import(a: ImportArgs) -> Result<()> {
     Ok(())
 }
 
-/// The state grid and the expert action labels of the training flights.
+/// The empirical MDP of the training flights: its grid, the expert action labels, its
+/// size, and how random play fares in it.
 fn grid_summary(d: &PilotDataset) -> Result<String> {
-    let train: Vec<Vec<[f64; 9]>> = d.set(&d.split.train).map(|a| approach_states(a, d.runway.course_deg)).collect();
-    let all: Vec<[f64; 9]> = train.iter().flatten().copied().collect();
-    let grid = StateGrid::fit(&all, &GridConfig::default())?;
-    let mut out = format!("grid of the {} training states (bounds at the 0.5 / 99.5 % quantiles):\n", all.len());
+    let mdp = EmpiricalMdp::build(d.set(&d.split.train).map(|a| (a, d.runway.course_deg)), MdpConfig::default())?;
+    let grid = &mdp.grid;
+    let states = mdp.steps.len() + mdp.starts.len();
+    let mut out = format!("grid of the {states} training states (bounds at the 0.5 / 99.5 % quantiles):\n");
     for i in 0..9 {
         out += &format!(
             "  {:<8} [{:>9.2}, {:>9.2}] {:<6} Freedman–Diaconis {:>8.3}, width {:>7.3}, {} bins\n",
@@ -61,12 +61,10 @@ fn grid_summary(d: &PilotDataset) -> Result<String> {
         );
     }
     let mut counts = [0usize; N_ACTIONS];
-    for states in &train {
-        for a in label_approach(states, grid.width[2]) {
-            counts[a.index()] += 1;
-        }
+    for s in &mdp.steps {
+        counts[usize::from(s.action)] += 1;
     }
-    let total: usize = counts.iter().sum();
+    let total = mdp.steps.len();
     out += &format!("expert action labels ({total} steps):");
     for (i, n) in counts.iter().enumerate() {
         if let Some(a) = ApproachAction::from_index(i) {
@@ -75,24 +73,19 @@ fn grid_summary(d: &PilotDataset) -> Result<String> {
     }
     out.pop();
     out.push('\n');
-    let mdp = EmpiricalMdp::build(d.set(&d.split.train).map(|a| (a, d.runway.course_deg)), MdpConfig::default())?;
     out += &format!(
         "empirical MDP: {} observed transitions in {} (cell, action) pairs, {} start states, {} distance bands of safety envelopes\n",
         mdp.steps.len(), mdp.observed_pairs(), mdp.starts.len(), mdp.envelopes.len()
     );
-    out += &random_play(mdp)?;
+    out += &random_play(mdp, &counts)?;
     Ok(out)
 }
 
 /// How episodes of random actions end in the MDP (§6.2's first phase and the full 15 NM
 /// range), drawing from all nine actions and from those the experts use in ≥ 1 % of their
 /// steps: a measure of how often the kernel has no answer.
-fn random_play(mdp: EmpiricalMdp) -> Result<String> {
+fn random_play(mdp: EmpiricalMdp, counts: &[usize; N_ACTIONS]) -> Result<String> {
     const EPISODES: u64 = 200;
-    let mut counts = [0usize; N_ACTIONS];
-    for s in &mdp.steps {
-        counts[usize::from(s.action)] += 1;
-    }
     let common: Vec<usize> = (0..N_ACTIONS).filter(|&a| counts[a] * 100 >= mdp.steps.len()).collect();
     let all: Vec<usize> = (0..N_ACTIONS).collect();
     let mdp = std::sync::Arc::new(mdp);
