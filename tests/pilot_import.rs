@@ -188,15 +188,19 @@ fn flights_split_three_ways_without_sharing_a_flight() {
 /// Rows along straight legs between runway-frame waypoints (distance to go NM, cross NM,
 /// height ft) at 140 kt, one per second.
 fn path_rows(icao: &str, start: i64, waypoints: &[(f64, f64, f64)]) -> Vec<String> {
-    let frame = runway().frame();
+    path_rows_to(&runway(), icao, start, waypoints)
+}
+
+fn path_rows_to(runway: &Runway, icao: &str, start: i64, waypoints: &[(f64, f64, f64)]) -> Vec<String> {
+    let frame = runway.frame();
     let step_nm = 140.0 / 3600.0;
     let mut rows = Vec::new();
     let mut t = start;
     for w in waypoints.windows(2) {
         let ((a0, c0, h0), (a1, c1, h1)) = (w[0], w[1]);
         let len = (a1 - a0).hypot(c1 - c0);
-        // Track of the leg in the runway frame: distance to go shrinking is the course 270.
-        let track = (270.0 + (c1 - c0).atan2(a0 - a1).to_degrees()).rem_euclid(360.0);
+        // Track of the leg in the runway frame: distance to go shrinking is the course.
+        let track = (runway.course_deg + (c1 - c0).atan2(a0 - a1).to_degrees()).rem_euclid(360.0);
         let n = (len / step_nm).round() as i64;
         for k in 0..n {
             let f = k as f64 / n as f64;
@@ -235,4 +239,48 @@ fn a_downwind_leg_is_not_part_of_the_approach_and_a_gap_on_final_ends_it() {
     let s = approaches.iter().find(|a| a.flight.starts_with("ssssss")).unwrap();
     let last = s.fixes.last().unwrap().along_nm;
     assert!((last - 1.5).abs() < 0.05, "ends at the fix before the gap on final: {last}");
+}
+
+#[test]
+fn pooled_runways_split_each_runways_flights_on_their_own() {
+    use glidepath_actor::pilot::dataset::{PilotDataset, SplitConfig};
+    use glidepath_actor::pilot::mdp::{EmpiricalMdp, MdpConfig};
+    // The reciprocal runway, its touchdown point 0.8 NM east.
+    let east = Runway { name: "TEST 09".into(), lon_deg: 2.52, course_deg: 90.0, ..runway() };
+    let mut runways = String::new();
+    for r in [runway(), east.clone()] {
+        writeln!(runways, "[[runway]]\n{}", toml::to_string(&r).unwrap()).unwrap();
+    }
+    let runways = write("pool-runways.toml", &runways);
+    let mut text = String::from(HEADER);
+    text += &ground_rows();
+    for i in 0..5 {
+        for r in path_rows(&format!("w{i:05}"), T0 + 1000 * i, &[(16.0, 0.0, 5093.0), (1.0, 0.0, 318.0)]) {
+            text += &r;
+        }
+    }
+    for i in 0..2 {
+        for r in path_rows_to(&east, &format!("e{i:05}"), T0 + 10_000 + 1000 * i, &[(16.0, 0.0, 5093.0), (1.0, 0.0, 318.0)]) {
+            text += &r;
+        }
+    }
+    let adsb = write("pool.csv", &text);
+    let names = ["27".to_owned(), "TEST 09".to_owned()];
+    let (d, _, reports) = PilotDataset::import(&adsb, &runways, &names, ImportConfig::default(), SplitConfig::default()).unwrap();
+    assert_eq!((d.runways.len(), reports.len(), d.approaches.len()), (2, 2, 7));
+    let count = |set: &[String], r: &str| d.set_on(set, r).count();
+    // 27's five flights split three ways; 09's two, too few to split, all train.
+    assert_eq!((count(&d.split.train, "TEST 27"), count(&d.split.validation, "TEST 27"), count(&d.split.test, "TEST 27")), (3, 1, 1));
+    assert_eq!((count(&d.split.train, "TEST 09"), count(&d.split.validation, "TEST 09"), count(&d.split.test, "TEST 09")), (2, 0, 0));
+    // Each approach is runway-relative with its own course: both fly a track error of 0.
+    let train = d.with_courses(&d.split.train).unwrap();
+    assert_eq!(train.iter().filter(|(_, c)| *c == 90.0).count(), 2);
+    for (a, course) in &train {
+        assert!(approach_states(a, *course).iter().all(|s| s[6].abs() < 0.5), "{} against {course}", a.flight);
+    }
+    let mdp = EmpiricalMdp::build(train, MdpConfig::default()).unwrap();
+    assert_eq!(mdp.starts.len(), 5);
+    // A runway named that nobody flew to, or one not defined, is refused by name.
+    let e = PilotDataset::import(&adsb, &runways, &["27".to_owned(), "09".to_owned(), "TEST 99".to_owned()], ImportConfig::default(), SplitConfig::default()).unwrap_err();
+    assert!(e.to_string().contains("TEST 99") && e.to_string().contains("TEST 27, TEST 09"), "{e}");
 }

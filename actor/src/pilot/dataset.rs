@@ -1,5 +1,10 @@
-//! An imported PILOT data set: the approaches to one runway, their split by flight and
-//! the settings that produced them, saved as one JSON file.
+//! An imported PILOT data set: the approaches to one or more runways, their split by
+//! flight and the settings that produced them, saved as one JSON file.
+//!
+//! Several runways may be pooled (paper 000's state is runway-relative, and one day of
+//! ADS-B holds about 20 approaches per runway end): each runway's flights are split on
+//! their own, so every runway keeps held-out flights to be evaluated on; a runway with
+//! fewer than three flights gives them all to the training set.
 
 use std::path::Path;
 
@@ -11,7 +16,7 @@ use super::approach::{cut_approaches, split_by_flight, Approach, FlightSplit, Im
 use super::runway::{find_runway, load_runways, Runway, RunwayError};
 
 /// Version of the data set file; a file of another version is refused.
-pub const DATASET_VERSION: u32 = 1;
+pub const DATASET_VERSION: u32 = 2;
 
 #[derive(Debug, Error)]
 pub enum DatasetError {
@@ -43,7 +48,8 @@ impl Default for SplitConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PilotDataset {
     pub version: u32,
-    pub runway: Runway,
+    /// The runways the approaches were cut to (each approach names its own).
+    pub runways: Vec<Runway>,
     pub import: ImportConfig,
     pub split_config: SplitConfig,
     pub split: FlightSplit,
@@ -51,21 +57,57 @@ pub struct PilotDataset {
 }
 
 impl PilotDataset {
-    /// Read an ADS-B file, cut the approaches to `runway` (a name in `runways_file`) and
-    /// split them by flight.
+    /// Read an ADS-B file, cut the approaches to each of `runways` (names in
+    /// `runways_file`) and split them by flight, runway by runway. The reports come per
+    /// runway, in the order given.
     pub fn import(
         adsb: &Path,
         runways_file: &Path,
-        runway: &str,
+        runways: &[String],
         import: ImportConfig,
         split_config: SplitConfig,
-    ) -> Result<(Self, ReadReport, ImportReport), DatasetError> {
-        let runways = load_runways(runways_file)?;
-        let runway = find_runway(&runways, runway)?.clone();
+    ) -> Result<(Self, ReadReport, Vec<ImportReport>), DatasetError> {
+        if runways.is_empty() {
+            return Err(DatasetError::File { path: runways_file.display().to_string(), reason: "no runway named".into() });
+        }
+        let known = load_runways(runways_file)?;
+        let chosen = runways.iter().map(|name| find_runway(&known, name).cloned()).collect::<Result<Vec<_>, _>>()?;
         let (vectors, read) = read_state_vectors(adsb)?;
-        let (approaches, report) = cut_approaches(&vectors, &runway, &import)?;
-        let split = split_by_flight(&approaches, split_config.train, split_config.validation, split_config.seed)?;
-        Ok((Self { version: DATASET_VERSION, runway, import, split_config, split, approaches }, read, report))
+        let (mut approaches, mut reports) = (Vec::new(), Vec::new());
+        let mut split = FlightSplit { train: Vec::new(), validation: Vec::new(), test: Vec::new() };
+        for runway in &chosen {
+            let (cut, report) = cut_approaches(&vectors, runway, &import)?;
+            if cut.len() < 3 {
+                split.train.extend(cut.iter().map(|a| a.flight.clone()));
+            } else {
+                let s = split_by_flight(&cut, split_config.train, split_config.validation, split_config.seed)?;
+                split.train.extend(s.train);
+                split.validation.extend(s.validation);
+                split.test.extend(s.test);
+            }
+            approaches.extend(cut);
+            reports.push(report);
+        }
+        Ok((Self { version: DATASET_VERSION, runways: chosen, import, split_config, split, approaches }, read, reports))
+    }
+
+    /// The course of the runway an approach was cut to.
+    pub fn course_of(&self, approach: &Approach) -> Result<f64, DatasetError> {
+        self.runways.iter().find(|r| r.name == approach.runway).map(|r| r.course_deg).ok_or_else(|| DatasetError::File {
+            path: approach.flight.clone(),
+            reason: format!("approach to runway {} which the data set does not define", approach.runway),
+        })
+    }
+
+    /// The approaches of one set with their runway's course, as `EmpiricalMdp::build`
+    /// takes them.
+    pub fn with_courses<'a>(&'a self, names: &'a [String]) -> Result<Vec<(&'a Approach, f64)>, DatasetError> {
+        self.set(names).map(|a| Ok((a, self.course_of(a)?))).collect()
+    }
+
+    /// The approaches of one set to one runway.
+    pub fn set_on<'a>(&'a self, names: &'a [String], runway: &'a str) -> impl Iterator<Item = &'a Approach> + 'a {
+        self.set(names).filter(move |a| a.runway == runway)
     }
 
     /// The approaches of one set.

@@ -114,10 +114,14 @@ impl ApproachEnv {
 
     pub fn set_settings(&mut self, settings: ApproachSettings) -> Result<(), EnvError> {
         settings.validate()?;
-        let within = |nm: f64| -> Vec<usize> { self.mdp.steps.iter().enumerate().filter(|(_, s)| s.state[0] <= nm).map(|(i, _)| i).collect() };
+        // States already within the success distance would end before the first decision.
+        let success = self.mdp.success_nm;
+        let within = |nm: f64| -> Vec<usize> {
+            self.mdp.steps.iter().enumerate().filter(|(_, s)| s.state[0] <= nm && s.state[0] > success).map(|(i, _)| i).collect()
+        };
         let (near, far) = (within(settings.near_start_nm), within(settings.max_start_nm));
         if near.is_empty() {
-            return Err(EnvError::InvalidSetting { field: "near_start_nm".into(), reason: format!("no expert state lies within {} NM", settings.near_start_nm) });
+            return Err(EnvError::InvalidSetting { field: "near_start_nm".into(), reason: format!("no expert state lies between the success distance {:.2} NM and {} NM", success, settings.near_start_nm) });
         }
         self.near = near;
         self.far = far;

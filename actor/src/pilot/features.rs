@@ -46,19 +46,14 @@ pub fn approach_states(approach: &Approach, course_deg: f64) -> Vec<[f64; STATE_
 
 pub fn state_of(x: &ApproachFix, course_deg: f64, turn_rate_dps: f64) -> [f64; STATE_DIM] {
     let d = x.along_nm.hypot(x.cross_nm);
-    let gradient = -x.vertical_rate_fpm / (x.groundspeed_kt.max(MIN_GS_KT) / 60.0);
-    let v_fps = x.groundspeed_kt * KT_TO_FPS;
-    [
-        d,
-        x.cross_nm,
-        x.height_ft,
-        x.groundspeed_kt,
-        x.vertical_rate_fpm,
-        gradient,
-        wrap_180(x.track_deg - course_deg),
-        turn_rate_dps,
-        x.height_ft + v_fps * v_fps / (2.0 * G_FPS2),
-    ]
+    let (gradient, energy_height) = derived(x.height_ft, x.groundspeed_kt, x.vertical_rate_fpm);
+    [d, x.cross_nm, x.height_ft, x.groundspeed_kt, x.vertical_rate_fpm, gradient, wrap_180(x.track_deg - course_deg), turn_rate_dps, energy_height]
+}
+
+/// G/S (ft/NM) and h_e (ft) from height (ft), groundspeed (kt) and vertical rate (fpm).
+pub(super) fn derived(height_ft: f64, groundspeed_kt: f64, vertical_rate_fpm: f64) -> (f64, f64) {
+    let v_fps = groundspeed_kt * KT_TO_FPS;
+    (-vertical_rate_fpm / (groundspeed_kt.max(MIN_GS_KT) / 60.0), height_ft + v_fps * v_fps / (2.0 * G_FPS2))
 }
 
 #[cfg(test)]

@@ -2,6 +2,12 @@
 //! {climb, level, descend} × {left, straight, right} (Eq. 3), read from the altitude and
 //! track change over each 1 Hz step with the thresholds ε_H = max(0.25 · H_bin, 2 ft)
 //! (Eq. 4) and ε_ψ = 2°.
+//!
+//! The height change over a step is the mean of its two fixes' reported vertical rates
+//! times the step, not the difference of the altitudes: ADS-B altitudes come in 25 ft
+//! steps, more than an airliner sinks in a second on a 3° path (≈ 12 ft), so altitude
+//! differences read 0 or −25 ft at random on a steady descent (37 % of the LFPG steps
+//! were labelled "level" that way). The vertical rate comes in 64 fpm steps (≈ 1 ft/s).
 
 use serde::{Deserialize, Serialize};
 
@@ -13,8 +19,10 @@ pub const TURN_THRESHOLD_DEG: f64 = 2.0;
 /// The floor of ε_H (Eq. 4), ft per step.
 pub const MIN_VERTICAL_THRESHOLD_FT: f64 = 2.0;
 
-const H: usize = 2;
+const VZ: usize = 4;
 const PSI_ERR: usize = 6;
+/// The data's step, s (1 Hz).
+const STEP_S: f64 = 1.0;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Vertical {
@@ -58,11 +66,11 @@ pub fn vertical_threshold_ft(h_bin_ft: f64) -> f64 {
     (0.25 * h_bin_ft).max(MIN_VERTICAL_THRESHOLD_FT)
 }
 
-/// The action that took state `s` to `next`: the height change against ε_H, the track
-/// change (heading error difference, wrapped) against ε_ψ.
+/// The action that took state `s` to `next`: the height change (from the vertical
+/// rates) against ε_H, the track change (heading error difference, wrapped) against ε_ψ.
 pub fn label(s: &[f64; STATE_DIM], next: &[f64; STATE_DIM], h_bin_ft: f64) -> ApproachAction {
     let eps_h = vertical_threshold_ft(h_bin_ft);
-    let dh = next[H] - s[H];
+    let dh = 0.5 * (s[VZ] + next[VZ]) / 60.0 * STEP_S;
     let vertical = if dh > eps_h {
         Vertical::Climb
     } else if dh < -eps_h {
@@ -90,9 +98,9 @@ pub fn label_approach(states: &[[f64; STATE_DIM]], h_bin_ft: f64) -> Vec<Approac
 mod tests {
     use super::*;
 
-    fn state(h: f64, psi_err: f64) -> [f64; STATE_DIM] {
+    fn state(vz_fpm: f64, psi_err: f64) -> [f64; STATE_DIM] {
         let mut s = [0.0; STATE_DIM];
-        s[H] = h;
+        s[VZ] = vz_fpm;
         s[PSI_ERR] = psi_err;
         s
     }
@@ -101,11 +109,16 @@ mod tests {
     fn thresholds_follow_eq_4() {
         assert_eq!(vertical_threshold_ft(5.0), 2.0);
         assert_eq!(vertical_threshold_ft(20.0), 5.0);
-        // A 3° descent at 140 kt sinks 12.4 ft per second: "descend" with 20 ft bins.
-        assert_eq!(label(&state(1000.0, 0.0), &state(987.6, 0.5), 20.0), ApproachAction { vertical: Vertical::Descend, lateral: Lateral::Straight });
-        // Within ε_H and ε_ψ both ways: level, straight.
-        assert_eq!(label(&state(1000.0, 0.0), &state(1004.9, -1.9), 20.0).index(), 4);
-        assert_eq!(label(&state(1000.0, 0.0), &state(1005.1, 2.1), 20.0), ApproachAction { vertical: Vertical::Climb, lateral: Lateral::Right });
+        // A 3° descent at 140 kt sinks 742 ft/min, 12.4 ft per second: "descend" with 20 ft
+        // bins.
+        assert_eq!(label(&state(-742.0, 0.0), &state(-742.0, 0.5), 20.0), ApproachAction { vertical: Vertical::Descend, lateral: Lateral::Straight });
+        // Within ε_H (5 ft per second = 300 fpm) and ε_ψ both ways: level, straight.
+        assert_eq!(label(&state(290.0, 0.0), &state(298.0, -1.9), 20.0).index(), 4);
+        assert_eq!(label(&state(-290.0, 0.0), &state(-298.0, 1.9), 20.0).index(), 4);
+        assert_eq!(label(&state(300.0, 0.0), &state(320.0, 2.1), 20.0), ApproachAction { vertical: Vertical::Climb, lateral: Lateral::Right });
+        // The mean of the two rates decides: a level-off in mid-step.
+        assert_eq!(label(&state(-742.0, 0.0), &state(0.0, 0.0), 20.0).vertical, Vertical::Descend);
+        assert_eq!(label(&state(-500.0, 0.0), &state(0.0, 0.0), 20.0).vertical, Vertical::Level);
         // Across ±180° the turn is the short way round.
         assert_eq!(label(&state(0.0, 179.0), &state(0.0, -178.0), 20.0).lateral, Lateral::Right);
         assert_eq!(label(&state(0.0, -179.0), &state(0.0, 178.0), 20.0).lateral, Lateral::Left);
@@ -118,6 +131,6 @@ mod tests {
         }
         assert_eq!(ApproachAction::from_index(9), None);
         assert_eq!(ApproachAction::from_index(8).unwrap().name(), "descend-right");
-        assert_eq!(label_approach(&[state(0.0, 0.0), state(-10.0, -5.0), state(-10.0, -5.0)], 5.0).iter().map(|a| a.index()).collect::<Vec<_>>(), vec![6, 4]);
+        assert_eq!(label_approach(&[state(0.0, 0.0), state(-1200.0, -5.0), state(-1200.0, -5.0)], 5.0).iter().map(|a| a.index()).collect::<Vec<_>>(), vec![6, 7]);
     }
 }

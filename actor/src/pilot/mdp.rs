@@ -1,23 +1,28 @@
 //! The empirical MDP of paper 000 §6.1, built from the training approaches alone.
 //!
-//! - States are the 9-D continuous states of the data; their grid cell ([`StateGrid`]) is
-//!   the discrete state. The transition kernel P(s' | s, a) is the set of observed
-//!   transitions from a cell under an action label, sampled with equal weight each (so
-//!   with the observed frequencies); stepping returns the *observed* next state, as the
-//!   paper does ("next state samples are drawn directly from observed transitions"). A
-//!   successor drawn from anywhere in the cell may lie up to a cell behind the current
-//!   state; on average the chain leaves a cell at the experts' pace.
-//!   μ(s, a → s') — the mean continuous next state per (cell, action, next cell) — is kept
-//!   for the report and the reward wrapper.
-//! - A (cell, action) pair never observed borrows the transitions of the nearest cell
-//!   observed with that action, if one lies within `fallback_radius` (distance in shares
-//!   of each dimension's robust range); otherwise the episode ends as out of distribution. Both are
-//!   counted ([`MdpCounters`]).
+//! - The discrete state is a state's grid cell ([`StateGrid`]); the transition kernel
+//!   P(s' | s, a) is the set of observed transitions from a cell under an action label,
+//!   each drawn with equal weight (so with the observed frequencies). μ(s, a → s') — the
+//!   mean continuous next state per (cell, action, next cell) — is kept for the report.
+//! - Stepping draws one observed transition and applies it to the agent's own state:
+//!   the position (D, XTE, H) moves by the observed displacement, speed, vertical rate,
+//!   track and turn rate (V, V_z, ψ_err, ψ̇) take the observed next values, and G/S and
+//!   h_e are recomputed from them. (Integrating the track changes instead let ψ_err
+//!   random-walk: changes drawn from different flights lose each flight's own correction.)
+//!   From an expert's state this is exactly the expert's next state ("next state samples
+//!   are drawn directly from observed transitions"); from anywhere else it is what an
+//!   expert did under that action from the nearest place — so a policy's own choices move
+//!   it through the state space instead of teleporting it onto an expert's track.
+//! - A (cell, action) pair never observed draws from the `neighbours` observed
+//!   transitions under that action whose states lie nearest (distance in grid cells), if
+//!   the nearest is within `fallback_radius`; otherwise the
+//!   episode ends as out of distribution. Both are counted ([`MdpCounters`]).
 //! - Safety envelopes per 1 NM distance band, from the data's quantiles widened by
 //!   `envelope_margin`: groundspeed (airspeed stand-in), sink rate, |XTE| and |ψ_err|. A
 //!   next state outside is a violation, named by its cause.
-//! - Success: the last fix of an approach is reached (the data end within `final_max_nm`
-//!   of touchdown) with |ψ_err| within the heading tolerance the curriculum sets.
+//! - Success: within `success_nm` of touchdown — the `success_quantile` of where the
+//!   training approaches' data end (receiver coverage ends ≈ 1 NM out at LFPG) — with
+//!   |ψ_err| within the heading tolerance the curriculum sets; outside it, misaligned.
 
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -26,15 +31,17 @@ use rand::Rng;
 use serde::{Deserialize, Serialize};
 
 use super::approach::Approach;
-use super::features::{approach_states, STATE_DIM};
+use super::features::{approach_states, derived, STATE_DIM};
 use super::grid::{quantile, Cell, GridConfig, GridError, StateGrid};
 use super::labels::{label_approach, N_ACTIONS};
 
 const D: usize = 0;
 const XTE: usize = 1;
+const H: usize = 2;
 const V: usize = 3;
 const VZ: usize = 4;
 const PSI_ERR: usize = 6;
+const PSI_DOT: usize = 7;
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -44,16 +51,34 @@ pub struct MdpConfig {
     pub envelope_band_nm: f64,
     /// Envelope bounds are these quantiles of the band's data (and 1 − it).
     pub envelope_quantile: f64,
-    /// Each bound is moved out by this share of the band's range.
+    /// Each bound is moved out by this share of the band's range (|XTE| and |ψ_err|: of
+    /// the bound). The quantiles of a few dozen flights are the experts' own precision —
+    /// 80 ft of XTE and 1.7° of track at 3 NM on LFPG — not a safety limit: with a 10 %
+    /// margin, a copy of the experts' actions broke them on 46 % of the approaches from
+    /// 15 NM, with 100 % on 0.5 %.
     pub envelope_margin: f64,
-    /// How far the nearest observed cell may be, as a share of the robust range (the
-    /// Euclidean norm over the dimensions of each one's distance / range).
+    /// How far the nearest observed state may be for a pair never observed, in grid
+    /// cells (the Euclidean norm over the dimensions of each one's distance / bin width).
     pub fallback_radius: f64,
+    /// The nearest observed transitions a pair never observed draws from. More than one
+    /// lets the position random-walk (displacements of different flights): 1 → 0.5 %,
+    /// 3 → 8 % alignment ends under a copy of the experts' actions from 15 NM on LFPG.
+    pub neighbours: usize,
+    /// Success lies within this quantile of the training approaches' last distances.
+    pub success_quantile: f64,
 }
 
 impl Default for MdpConfig {
     fn default() -> Self {
-        Self { grid: GridConfig::default(), envelope_band_nm: 1.0, envelope_quantile: 0.005, envelope_margin: 0.1, fallback_radius: 0.1 }
+        Self {
+            grid: GridConfig::default(),
+            envelope_band_nm: 1.0,
+            envelope_quantile: 0.005,
+            envelope_margin: 1.0,
+            fallback_radius: 5.0,
+            neighbours: 1,
+            success_quantile: 0.9,
+        }
     }
 }
 
@@ -63,8 +88,6 @@ pub struct ObservedStep {
     pub state: [f64; STATE_DIM],
     pub action: u8,
     pub next: [f64; STATE_DIM],
-    /// `next` is the last fix of its approach.
-    pub last: bool,
 }
 
 /// Bounds of one distance band.
@@ -90,7 +113,7 @@ pub enum Violation {
 pub enum StepOutcome {
     Continue,
     Success,
-    /// The approach ended (its last fix) outside the heading tolerance.
+    /// Reached the success distance outside the heading tolerance.
     Misaligned,
     Violation(Violation),
     OutOfDistribution,
@@ -110,6 +133,9 @@ pub struct EmpiricalMdp {
     pub steps: Vec<ObservedStep>,
     /// (cell, action) → indices into `steps`; a sorted list (JSON has no tuple keys).
     kernel: Vec<((Cell, u8), Vec<u32>)>,
+    /// Success within this distance of touchdown, NM.
+    pub success_nm: f64,
+
     /// Start states: the first state of every training approach.
     pub starts: Vec<[f64; STATE_DIM]>,
     pub envelopes: Vec<Envelope>,
@@ -133,9 +159,15 @@ impl EmpiricalMdp {
     /// Build from training approaches to a runway of course `course_deg` (several
     /// runways may be pooled: the states are runway-relative).
     pub fn build<'a>(approaches: impl IntoIterator<Item = (&'a Approach, f64)>, config: MdpConfig) -> Result<Self, MdpError> {
-        if !(config.envelope_band_nm > 0.0 && (0.0..0.25).contains(&config.envelope_quantile) && config.envelope_margin >= 0.0 && config.fallback_radius >= 0.0) {
+        if !(config.envelope_band_nm > 0.0
+            && (0.0..0.25).contains(&config.envelope_quantile)
+            && config.envelope_margin >= 0.0
+            && config.fallback_radius >= 0.0
+            && config.neighbours >= 1
+            && (0.0..=1.0).contains(&config.success_quantile))
+        {
             return Err(MdpError::Config(format!(
-                "need envelope_band_nm > 0, envelope_quantile in [0, 0.25), envelope_margin ≥ 0, fallback_radius ≥ 0; got {config:?}"
+                "need envelope_band_nm > 0, envelope_quantile in [0, 0.25), envelope_margin ≥ 0, fallback_radius ≥ 0, neighbours ≥ 1, success_quantile in [0, 1]; got {config:?}"
             )));
         }
         let trajectories: Vec<Vec<[f64; STATE_DIM]>> =
@@ -149,7 +181,7 @@ impl EmpiricalMdp {
         for states in &trajectories {
             let labels = label_approach(states, grid.width[2]);
             for (t, a) in labels.iter().enumerate() {
-                steps.push(ObservedStep { state: states[t], action: a.index() as u8, next: states[t + 1], last: t + 2 == states.len() });
+                steps.push(ObservedStep { state: states[t], action: a.index() as u8, next: states[t + 1] });
             }
         }
         let mut kernel: BTreeMap<(Cell, u8), Vec<u32>> = BTreeMap::new();
@@ -165,7 +197,11 @@ impl EmpiricalMdp {
         }
         let conditional_means = means.into_iter().map(|(k, (sum, n))| (k, sum.map(|v| v / f64::from(n)), n)).collect();
         let envelopes = Self::envelopes(&all, &config);
+        let mut ends: Vec<f64> = trajectories.iter().map(|s| s[s.len() - 1][D]).collect();
+        ends.sort_by(f64::total_cmp);
+        let success_nm = quantile(&ends, config.success_quantile);
         Ok(Self {
+            success_nm,
             starts: trajectories.iter().map(|s| s[0]).collect(),
             config,
             grid,
@@ -214,20 +250,32 @@ impl EmpiricalMdp {
         self.kernel.binary_search_by(|(k, _)| k.cmp(&(*cell, action))).ok().map(|i| self.kernel[i].1.as_slice())
     }
 
-    /// The nearest cell observed with `action`, within the fallback radius. Distances are
-    /// in shares of each dimension's robust range (bins alone would make the 392 XTE bins
-    /// of 26L weigh as much as the 22 groundspeed bins).
-    fn nearest(&self, cell: &Cell, action: u8) -> Option<&[u32]> {
+    /// The squared distance between two states in grid cells: each dimension counts in
+    /// its physical resolution, so a neighbour is one flying the same part of the
+    /// approach at the same height and speed. (In shares of the robust range or the IQR,
+    /// the base legs' miles of XTE and the 7 NM IQR of D let neighbours half a mile and
+    /// 150 ft away count as close: 12–28 % airspeed violations under a copy of the
+    /// experts' actions on LFPG, against 5 % in cells.)
+    pub fn distance2(&self, a: &[f64; STATE_DIM], b: &[f64; STATE_DIM]) -> f64 {
+        (0..STATE_DIM).map(|d| ((a[d] - b[d]) / self.grid.width[d]).powi(2)).sum()
+    }
+
+    /// The `neighbours` observed transitions under `action` whose states lie nearest
+    /// `state`, if the nearest is within the fallback radius ([`Self::distance2`]).
+    fn nearest(&self, state: &[f64; STATE_DIM], action: u8) -> Vec<u32> {
+        let mut near: Vec<(f64, u32)> =
+            self.steps.iter().enumerate().filter(|(_, t)| t.action == action).map(|(i, t)| (self.distance2(&t.state, state), i as u32)).collect();
+        let k = self.config.neighbours.min(near.len());
+        if k == 0 {
+            return Vec::new();
+        }
+        near.select_nth_unstable_by(k - 1, |a, b| a.0.total_cmp(&b.0));
+        near.truncate(k);
         let r2 = self.config.fallback_radius * self.config.fallback_radius;
-        let scale: [f64; STATE_DIM] =
-            std::array::from_fn(|d| self.grid.width[d] / (self.grid.upper[d] - self.grid.lower[d]).max(self.grid.width[d]));
-        self.kernel
-            .iter()
-            .filter(|((_, a), _)| *a == action)
-            .map(|((c, _), ids)| ((0..STATE_DIM).map(|d| ((f64::from(c[d]) - f64::from(cell[d])) * scale[d]).powi(2)).sum::<f64>(), ids))
-            .filter(|(d2, _)| *d2 <= r2)
-            .min_by(|a, b| a.0.total_cmp(&b.0))
-            .map(|(_, ids)| ids.as_slice())
+        if near.iter().all(|(d2, _)| *d2 > r2) {
+            return Vec::new();
+        }
+        near.into_iter().map(|(_, i)| i).collect()
     }
 
     /// The (cell, action) pairs observed.
@@ -244,22 +292,21 @@ impl EmpiricalMdp {
     pub fn step(&self, state: &[f64; STATE_DIM], action: usize, heading_tolerance_deg: f64, rng: &mut impl Rng) -> ([f64; STATE_DIM], StepOutcome) {
         self.counters.steps.fetch_add(1, Ordering::Relaxed);
         let a = action.min(N_ACTIONS - 1) as u8;
-        let cell = self.grid.cell(state);
-        let ids = match self.transitions(&cell, a) {
+        let fallback;
+        let ids = match self.transitions(&self.grid.cell(state), a) {
             Some(ids) => ids,
-            None => match self.nearest(&cell, a) {
-                Some(ids) => {
-                    self.counters.fallbacks.fetch_add(1, Ordering::Relaxed);
-                    ids
-                }
-                None => {
+            None => {
+                fallback = self.nearest(state, a);
+                if fallback.is_empty() {
                     self.counters.out_of_distribution.fetch_add(1, Ordering::Relaxed);
                     return (*state, StepOutcome::OutOfDistribution);
                 }
-            },
+                self.counters.fallbacks.fetch_add(1, Ordering::Relaxed);
+                &fallback[..]
+            }
         };
-        let step = &self.steps[ids[rng.random_range(0..ids.len())] as usize];
-        let next = step.next;
+        let t = &self.steps[ids[rng.random_range(0..ids.len())] as usize];
+        let next = apply(state, t);
         let env = self.envelope_at(next[D]);
         let outcome = if next[V] < env.speed_kt.0 || next[V] > env.speed_kt.1 {
             StepOutcome::Violation(Violation::Airspeed)
@@ -267,13 +314,23 @@ impl EmpiricalMdp {
             StepOutcome::Violation(Violation::SinkRate)
         } else if next[XTE].abs() > env.max_abs_xte_nm || next[PSI_ERR].abs() > env.max_abs_heading_error_deg {
             StepOutcome::Violation(Violation::Alignment)
-        } else if step.last {
+        } else if next[D] <= self.success_nm {
             if next[PSI_ERR].abs() <= heading_tolerance_deg { StepOutcome::Success } else { StepOutcome::Misaligned }
         } else {
             StepOutcome::Continue
         };
         (next, outcome)
     }
+}
+
+/// An observed transition applied to another state: D, XTE and H move by the observed
+/// displacement, V, V_z, ψ_err and ψ̇ take the observed next values, G/S and h_e follow.
+fn apply(state: &[f64; STATE_DIM], t: &ObservedStep) -> [f64; STATE_DIM] {
+    let moved = |d: usize| state[d] + (t.next[d] - t.state[d]);
+    let (d, xte, h) = (moved(D).max(0.0), moved(XTE), moved(H));
+    let (v, vz, psi, psi_dot) = (t.next[V], t.next[VZ], t.next[PSI_ERR], t.next[PSI_DOT]);
+    let (gradient, energy_height) = derived(h, v, vz);
+    [d, xte, h, v, vz, gradient, psi, psi_dot, energy_height]
 }
 
 /// Small synthetic data sets for the tests of this module and of the environment.
@@ -315,6 +372,8 @@ mod tests {
         let m = mdp();
         assert_eq!(m.starts.len(), 3);
         assert!(m.observed_pairs() > 100);
+        // The experts' data end 0.82–0.85 NM out: success at the 90 % quantile of the ends.
+        assert!((0.83..0.85).contains(&m.success_nm), "{}", m.success_nm);
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
         let mut s = m.sample_start(&mut rng);
         // The experts only descend straight: following their action reaches the end.
@@ -322,10 +381,9 @@ mod tests {
         let mut outcome = StepOutcome::Continue;
         for _ in 0..2000 {
             let (next, o) = m.step(&s, descend_straight, 10.0, &mut rng);
-            // Any observed successor in the cell may be drawn, so the distance can step
-            // back, but by less than a cell.
-            assert!(next[D] < s[D] + m.grid.width[D], "distance grew by more than a cell");
-            assert!(m.steps.iter().any(|t| t.next == next), "every next state is an observed one");
+            // 140 kt is 0.039 NM and 12.4 ft of the 3° path per second.
+            assert!((s[D] - next[D] - 0.0389).abs() < 1e-3, "D {} → {}", s[D], next[D]);
+            assert!((s[H] - next[H] - 12.37).abs() < 0.1, "H {} → {}", s[H], next[H]);
             s = next;
             outcome = o;
             if o != StepOutcome::Continue {
@@ -333,8 +391,28 @@ mod tests {
             }
         }
         assert_eq!(outcome, StepOutcome::Success);
-        assert!(s[D] < 1.0, "ended at the data's last fix: {}", s[D]);
+        assert!(s[D] <= m.success_nm, "ended within the success distance: {}", s[D]);
         assert_eq!(m.counters.out_of_distribution.load(Ordering::Relaxed), 0);
+    }
+
+    #[test]
+    fn a_transition_applied_to_its_own_state_gives_its_observed_next_state() {
+        let m = mdp();
+        let t = &m.steps[40];
+        let next = apply(&t.state, t);
+        for d in 0..STATE_DIM {
+            assert!((next[d] - t.next[d]).abs() < 1e-9, "dimension {d}: {} vs {}", next[d], t.next[d]);
+        }
+        // Elsewhere, position and heading move by the observed change and the rates are
+        // the observed ones; the derived G/S and h_e follow the new values.
+        let mut other = t.state;
+        other[H] += 100.0;
+        other[PSI_ERR] = 12.0;
+        other[V] = 120.0;
+        let moved = apply(&other, t);
+        assert!((moved[H] - (t.next[H] + 100.0)).abs() < 1e-9);
+        assert_eq!((moved[V], moved[VZ], moved[PSI_ERR]), (t.next[V], t.next[VZ], t.next[PSI_ERR]));
+        assert!((moved[8] - (t.next[8] + 100.0)).abs() < 1e-6, "h_e = H + V²/2g: {} vs {}", moved[8], t.next[8]);
     }
 
     #[test]
@@ -346,11 +424,17 @@ mod tests {
         let (next, o) = m.step(&s, climb_left, 10.0, &mut rng);
         assert_eq!((next, o), (s, StepOutcome::OutOfDistribution));
         assert_eq!(m.counters.out_of_distribution.load(Ordering::Relaxed), 1);
-        // A state between the observed ones borrows its nearest observed cell.
+        // A state between the observed ones borrows its nearest observed transitions…
         let mut between = s;
-        between[2] += 11.0;
-        let (_, o) = m.step(&between, 7, 10.0, &mut rng);
-        assert_ne!(o, StepOutcome::OutOfDistribution);
+        between[H] += m.grid.width[H] + 1.0;
+        let (next, o) = m.step(&between, 7, 10.0, &mut rng);
+        assert_eq!(o, StepOutcome::Continue);
+        assert_eq!(m.counters.fallbacks.load(Ordering::Relaxed), 1);
+        assert!(next[H] < between[H] && next[H] > s[H], "it descends from where it is: {} → {}", between[H], next[H]);
+        // …but not from beyond the fallback radius: far above every expert.
+        let mut far = s;
+        far[H] = m.grid.upper[H] + 2.0 * m.config.fallback_radius * m.grid.width[H];
+        assert_eq!(m.step(&far, 7, 10.0, &mut rng).1, StepOutcome::OutOfDistribution);
     }
 
     #[test]

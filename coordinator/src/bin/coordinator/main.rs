@@ -96,18 +96,20 @@ enum Command {
 
 #[derive(Subcommand)]
 enum PilotCommand {
-    /// Cut the approaches to one runway out of an ADS-B file (OpenSky / `traffic` CSV,
-    /// gzip allowed), clean and resample them, split them by flight, and write
-    /// OUT/dataset.json and OUT/import-report.txt (what was kept and dropped, and why).
+    /// Cut the approaches to one or more runways out of an ADS-B file (OpenSky /
+    /// `traffic` CSV, gzip allowed), clean and resample them, split them by flight, and
+    /// write OUT/dataset.json and OUT/import-report.txt (what was kept and dropped, and
+    /// why, the grid, the empirical MDP and how random play fares in it).
     Import {
         #[arg(long, default_value = "data/adsb/paris_2021-10-07_lfpg.csv.gz")]
         adsb: PathBuf,
         /// Runway definitions: TOML `[[runway]]` tables or an ILS nav.dat CSV.
         #[arg(long, default_value = "data/adsb/lfpg_ils_navdat2013.csv")]
         runways: PathBuf,
-        /// The runway to approach, e.g. `26L` or `LFPG 26L`.
-        #[arg(long)]
-        runway: String,
+        /// The runway to approach, e.g. `26L` or `LFPG 26L`; several (`--runway 26L
+        /// --runway 08R`, or `26L,08R`) pool their approaches in the runway frame.
+        #[arg(long, required = true, value_delimiter = ',')]
+        runway: Vec<String>,
         #[arg(long)]
         out: PathBuf,
         /// Correct barometric altitudes with this QNH instead of the ground readings.

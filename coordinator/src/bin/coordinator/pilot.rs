@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use glidepath_actor::pilot::approach::{AltitudeCorrection, ImportConfig};
 use glidepath_actor::pilot::dataset::{PilotDataset, SplitConfig};
-use glidepath_actor::pilot::features::{STATE_NAMES, STATE_UNITS};
+use glidepath_actor::pilot::features::{STATE_DIM, STATE_NAMES, STATE_UNITS};
 use glidepath_actor::pilot::labels::{ApproachAction, N_ACTIONS};
 use glidepath_actor::env::{Env, Tunable};
 use glidepath_actor::pilot::env::{ApproachEnv, ApproachSettings};
@@ -15,7 +15,7 @@ use rand::{Rng, SeedableRng};
 pub struct ImportArgs {
     pub adsb: PathBuf,
     pub runways: PathBuf,
-    pub runway: String,
+    pub runway: Vec<String>,
     pub out: PathBuf,
     pub qnh_hpa: Option<f64>,
     pub altitude_offset_ft: Option<f64>,
@@ -31,14 +31,16 @@ pub fn import(a: ImportArgs) -> Result<()> {
     };
     let config = ImportConfig { altitude, ..ImportConfig::default() };
     let split = SplitConfig { seed: a.seed, ..SplitConfig::default() };
-    let (dataset, read, report) = PilotDataset::import(&a.adsb, &a.runways, &a.runway, config, split)?;
+    let (dataset, read, reports) = PilotDataset::import(&a.adsb, &a.runways, &a.runway, config, split)?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
     let file = a.out.join("dataset.json");
     dataset.save(&file)?;
-    let text = format!(
-        "{}: {read}\n{report}split: {} train, {} validation, {} test flights\n",
-        a.adsb.display(), dataset.split.train.len(), dataset.split.validation.len(), dataset.split.test.len()
-    );
+    let mut text = format!("{}: {read}\n", a.adsb.display());
+    for (runway, report) in dataset.runways.iter().zip(&reports) {
+        let count = |set: &[String]| dataset.set_on(set, &runway.name).count();
+        let (train, validation, test) = (count(&dataset.split.train), count(&dataset.split.validation), count(&dataset.split.test));
+        text += &format!("{report}split: {train} train, {validation} validation, {test} test flights\n");
+    }
     let text = text + &grid_summary(&dataset)?;
     let report_file = a.out.join("import-report.txt");
     std::fs::write(&report_file, &text).with_context(|| format!("cannot write {}", report_file.display()))?;
@@ -50,7 +52,7 @@ pub fn import(a: ImportArgs) -> Result<()> {
 /// The empirical MDP of the training flights: its grid, the expert action labels, its
 /// size, and how random play fares in it.
 fn grid_summary(d: &PilotDataset) -> Result<String> {
-    let mdp = EmpiricalMdp::build(d.set(&d.split.train).map(|a| (a, d.runway.course_deg)), MdpConfig::default())?;
+    let mdp = EmpiricalMdp::build(d.with_courses(&d.split.train)?, MdpConfig::default())?;
     let grid = &mdp.grid;
     let states = mdp.steps.len() + mdp.starts.len();
     let mut out = format!("grid of the {states} training states (bounds at the 0.5 / 99.5 % quantiles):\n");
@@ -74,40 +76,50 @@ fn grid_summary(d: &PilotDataset) -> Result<String> {
     out.pop();
     out.push('\n');
     out += &format!(
-        "empirical MDP: {} observed transitions in {} (cell, action) pairs, {} start states, {} distance bands of safety envelopes\n",
-        mdp.steps.len(), mdp.observed_pairs(), mdp.starts.len(), mdp.envelopes.len()
+        "empirical MDP: {} observed transitions in {} (cell, action) pairs, {} start states, {} distance bands of safety envelopes, success within {:.2} NM\n",
+        mdp.steps.len(), mdp.observed_pairs(), mdp.starts.len(), mdp.envelopes.len(), mdp.success_nm
     );
-    out += &random_play(mdp, &counts)?;
+    out += &random_play(mdp)?;
     Ok(out)
 }
 
-/// How episodes of random actions end in the MDP (§6.2's first phase and the full 15 NM
-/// range), drawing from all nine actions and from those the experts use in ≥ 1 % of their
-/// steps: a measure of how often the kernel has no answer.
-fn random_play(mdp: EmpiricalMdp, counts: &[usize; N_ACTIONS]) -> Result<String> {
+/// How episodes end in the MDP (§6.2's first phase and the full 15 NM range) under
+/// random actions, and under the action of the nearest expert state (a 1-nearest-neighbour
+/// copy of the experts): the first measures how much of the action space the data cover,
+/// the second whether the MDP carries an expert-like policy through whole approaches.
+fn random_play(mdp: EmpiricalMdp) -> Result<String> {
     const EPISODES: u64 = 200;
-    let common: Vec<usize> = (0..N_ACTIONS).filter(|&a| counts[a] * 100 >= mdp.steps.len()).collect();
-    let all: Vec<usize> = (0..N_ACTIONS).collect();
     let mdp = std::sync::Arc::new(mdp);
+    let nearest_expert = |s: &[f32]| -> usize {
+        let s: [f64; STATE_DIM] = std::array::from_fn(|d| f64::from(s[d]));
+        mdp.steps.iter().min_by(|a, b| mdp.distance2(&a.state, &s).total_cmp(&mdp.distance2(&b.state, &s))).map_or(0, |t| usize::from(t.action))
+    };
     let mut out = String::new();
-    for (name, ratio, actions) in [("all 9 actions, starts ≤ 5 NM", 1.0, &all), ("all 9 actions, starts ≤ 15 NM", 0.0, &all), ("the experts' common actions, starts ≤ 15 NM", 0.0, &common)] {
+    for (name, ratio, copy) in [
+        ("random actions, starts ≤ 5 NM", 1.0, false),
+        ("random actions, starts ≤ 15 NM", 0.0, false),
+        ("nearest expert's action, starts ≤ 5 NM", 1.0, true),
+        ("nearest expert's action, starts ≤ 15 NM", 0.0, true),
+    ] {
         let mut env = ApproachEnv::new(mdp.clone(), ApproachSettings { near_start_ratio: ratio, ..ApproachSettings::default() }, 1200)?;
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
         let mut ends = std::collections::BTreeMap::<&str, usize>::new();
         let mut steps = 0usize;
         for episode in 0..EPISODES {
-            env.reset(Some(episode), None)?;
+            let mut obs = env.reset(Some(episode), None)?;
             loop {
-                let s = env.step(&[actions[rng.random_range(0..actions.len())] as f32])?;
+                let action = if copy { nearest_expert(&obs) } else { rng.random_range(0..N_ACTIONS) };
+                let s = env.step(&[action as f32])?;
                 steps += 1;
                 if let Some((end, _)) = ApproachEnv::outcome(&s.info) {
                     *ends.entry(end).or_default() += 1;
                     break;
                 }
+                obs = s.obs;
             }
         }
         let shares: Vec<String> = ends.iter().map(|(k, n)| format!("{k} {:.1} %", 100.0 * *n as f64 / EPISODES as f64)).collect();
-        out += &format!("random actions, {EPISODES} episodes, {name}: {:.1} steps per episode; {}\n", steps as f64 / EPISODES as f64, shares.join(", "));
+        out += &format!("{name}, {EPISODES} episodes: {:.1} steps per episode; {}\n", steps as f64 / EPISODES as f64, shares.join(", "));
     }
     Ok(out)
 }
