@@ -124,9 +124,14 @@ impl PilotDataset {
     }
 
     pub fn load(path: &Path) -> Result<Self, DatasetError> {
+        let bytes = std::fs::read(path).map_err(|e| DatasetError::File { path: path.display().to_string(), reason: e.to_string() })?;
+        Self::from_json(&bytes, path)
+    }
+
+    /// A data set from the bytes of its file; `path` names it in errors.
+    pub fn from_json(bytes: &[u8], path: &Path) -> Result<Self, DatasetError> {
         let p = path.display().to_string();
-        let bytes = std::fs::read(path).map_err(|e| DatasetError::File { path: p.clone(), reason: e.to_string() })?;
-        let d: Self = serde_json::from_slice(&bytes).map_err(|e| DatasetError::File { path: p.clone(), reason: format!("not a PILOT data set: {e}") })?;
+        let d: Self = serde_json::from_slice(bytes).map_err(|e| DatasetError::File { path: p.clone(), reason: format!("not a PILOT data set: {e}") })?;
         if d.version != DATASET_VERSION {
             return Err(DatasetError::File { path: p, reason: format!("data set version {} (this build reads {DATASET_VERSION})", d.version) });
         }

@@ -25,12 +25,14 @@
 //!   |ψ_err| within the heading tolerance the curriculum sets; outside it, misaligned.
 
 use std::collections::BTreeMap;
+use std::path::Path;
 use std::sync::atomic::{AtomicU64, Ordering};
 
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
 use super::approach::Approach;
+use super::dataset::PilotDataset;
 use super::features::{approach_states, derived, STATE_DIM};
 use super::grid::{quantile, Cell, GridConfig, GridError, StateGrid};
 use super::labels::{label_approach, N_ACTIONS};
@@ -153,6 +155,37 @@ pub enum MdpError {
     Config(String),
     #[error("mdp: no training approach has two fixes")]
     NoData,
+    #[error("mdp file {path}: {reason}")]
+    File { path: String, reason: String },
+}
+
+/// Bumped whenever what `build` makes from the same data and settings changes, so that a
+/// saved MDP of an older build is rebuilt rather than used.
+const MDP_FORMAT: u32 = 2;
+
+/// What `EmpiricalMdp::load_or_build` writes: the MDP and the key of what it was built from.
+#[derive(Serialize, Deserialize)]
+struct SavedMdp {
+    key: String,
+    mdp: EmpiricalMdp,
+}
+
+/// SHA-256 over the format, the data set file's bytes and the settings.
+fn build_key(dataset_bytes: &[u8], config: &MdpConfig) -> String {
+    use sha2::{Digest, Sha256};
+    let mut h = Sha256::new();
+    h.update(MDP_FORMAT.to_le_bytes());
+    h.update((dataset_bytes.len() as u64).to_le_bytes());
+    h.update(dataset_bytes);
+    h.update(serde_json::to_vec(config).unwrap_or_default());
+    h.finalize().iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// Whether `load_or_build` read the saved MDP or built (and saved) a new one.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MdpSource {
+    Saved,
+    Built,
 }
 
 impl EmpiricalMdp {
@@ -239,6 +272,33 @@ impl EmpiricalMdp {
         // Bands without data take the nearest band's envelope.
         let filled: Vec<(usize, Envelope)> = out.iter().enumerate().filter_map(|(i, e)| e.map(|e| (i, e))).collect();
         (0..n_bands).map(|i| out[i].unwrap_or_else(|| filled.iter().min_by_key(|(j, _)| j.abs_diff(i)).map(|(_, e)| *e).expect("one band has data"))).collect()
+    }
+
+    /// The MDP of a data set's training flights under `config`: read from `cache` when it
+    /// was built from the same data set file and settings, else built and saved there
+    /// (written beside and renamed, so a failed write leaves the previous file intact).
+    pub fn load_or_build(dataset: &Path, config: &MdpConfig, cache: &Path) -> Result<(Self, MdpSource), MdpError> {
+        let file_error = |path: &Path, reason: String| MdpError::File { path: path.display().to_string(), reason };
+        let bytes = std::fs::read(dataset).map_err(|e| file_error(dataset, e.to_string()))?;
+        let key = build_key(&bytes, config);
+        if let Ok(saved) = std::fs::read(cache) {
+            match serde_json::from_slice::<SavedMdp>(&saved) {
+                Ok(s) if s.key == key => return Ok((s.mdp, MdpSource::Saved)),
+                // Another data set, other settings, an older build or a damaged file:
+                // rebuild.
+                _ => {}
+            }
+        }
+        let data = PilotDataset::from_json(&bytes, dataset).map_err(|e| file_error(dataset, e.to_string()))?;
+        let train = data.with_courses(&data.split.train).map_err(|e| file_error(dataset, e.to_string()))?;
+        let mdp = Self::build(train, config.clone())?;
+        let json = serde_json::to_vec(&SavedMdp { key, mdp }).map_err(|e| file_error(cache, e.to_string()))?;
+        let tmp = cache.with_extension("json.tmp");
+        std::fs::write(&tmp, &json).and_then(|()| std::fs::rename(&tmp, cache)).map_err(|e| file_error(cache, e.to_string()))?;
+        // Return what the file holds: JSON does not carry every f64 bit for bit, and a
+        // job's processes must all step the same MDP whether they built it or read it.
+        let saved: SavedMdp = serde_json::from_slice(&json).map_err(|e| file_error(cache, e.to_string()))?;
+        Ok((saved.mdp, MdpSource::Built))
     }
 
     pub fn envelope_at(&self, distance_nm: f64) -> &Envelope {
@@ -435,6 +495,43 @@ mod tests {
         let mut far = s;
         far[H] = m.grid.upper[H] + 2.0 * m.config.fallback_radius * m.grid.width[H];
         assert_eq!(m.step(&far, 7, 10.0, &mut rng).1, StepOutcome::OutOfDistribution);
+    }
+
+    #[test]
+    fn a_saved_mdp_is_used_until_the_data_or_the_settings_change() {
+        use crate::pilot::approach::{FlightSplit, ImportConfig};
+        use crate::pilot::dataset::{SplitConfig, DATASET_VERSION};
+        use crate::pilot::runway::Runway;
+        let dir = std::env::temp_dir().join(format!("glidepath-mdp-cache-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let runway = Runway { name: "T".into(), lat_deg: 0.0, lon_deg: 0.0, elevation_ft: 0.0, course_deg: 90.0, glide_path_deg: 3.0 };
+        let approaches = vec![approach("a", 10.0, 0.0), approach("b", 9.0, 30.0), approach("c", 8.0, -30.0)];
+        let split = FlightSplit { train: vec!["a".into(), "b".into()], validation: vec![], test: vec!["c".into()] };
+        let data = PilotDataset { version: DATASET_VERSION, runways: vec![runway], import: ImportConfig::default(), split_config: SplitConfig::default(), split, approaches };
+        let (dataset, cache) = (dir.join("dataset.json"), dir.join("mdp.json"));
+        data.save(&dataset).unwrap();
+        let config = MdpConfig::default();
+        let (built, source) = EmpiricalMdp::load_or_build(&dataset, &config, &cache).unwrap();
+        assert_eq!((source, built.starts.len()), (MdpSource::Built, 2), "the training flights only");
+        let (saved, source) = EmpiricalMdp::load_or_build(&dataset, &config, &cache).unwrap();
+        assert_eq!(source, MdpSource::Saved);
+        assert_eq!((saved.steps, saved.kernel, saved.envelopes), (built.steps.clone(), built.kernel.clone(), built.envelopes.clone()));
+        // Other settings, or another data set, rebuild.
+        let other = MdpConfig { fallback_radius: 2.0, ..MdpConfig::default() };
+        assert_eq!(EmpiricalMdp::load_or_build(&dataset, &other, &cache).unwrap().1, MdpSource::Built);
+        assert_eq!(EmpiricalMdp::load_or_build(&dataset, &other, &cache).unwrap().1, MdpSource::Saved);
+        let mut more = data.clone();
+        more.split.train.push("c".into());
+        more.save(&dataset).unwrap();
+        let (rebuilt, source) = EmpiricalMdp::load_or_build(&dataset, &other, &cache).unwrap();
+        assert_eq!((source, rebuilt.starts.len()), (MdpSource::Built, 3));
+        // A damaged file is rebuilt, not used; a data set that is not one is refused by name.
+        std::fs::write(&cache, b"{ not json").unwrap();
+        assert_eq!(EmpiricalMdp::load_or_build(&dataset, &other, &cache).unwrap().1, MdpSource::Built);
+        std::fs::write(&dataset, b"[]").unwrap();
+        let e = EmpiricalMdp::load_or_build(&dataset, &other, &cache).unwrap_err().to_string();
+        assert!(e.contains("dataset.json") && e.contains("not a PILOT data set"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

@@ -5,8 +5,9 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use glidepath_actor::pilot::approach::{AltitudeCorrection, ImportConfig};
 use glidepath_actor::pilot::dataset::{PilotDataset, SplitConfig};
-use glidepath_actor::pilot::features::{STATE_DIM, STATE_NAMES, STATE_UNITS};
-use glidepath_actor::pilot::labels::{ApproachAction, N_ACTIONS};
+use glidepath_actor::pilot::features::{approach_states, STATE_DIM, STATE_NAMES, STATE_UNITS};
+use glidepath_actor::pilot::labels::{label_approach, ApproachAction, N_ACTIONS};
+use glidepath_learner::demonstrations::Demonstrations;
 use glidepath_actor::env::{Env, Tunable};
 use glidepath_actor::pilot::env::{ApproachEnv, ApproachSettings};
 use glidepath_actor::pilot::mdp::{EmpiricalMdp, MdpConfig};
@@ -41,18 +42,46 @@ pub fn import(a: ImportArgs) -> Result<()> {
         let (train, validation, test) = (count(&dataset.split.train), count(&dataset.split.validation), count(&dataset.split.test));
         text += &format!("{report}split: {train} train, {validation} validation, {test} test flights\n");
     }
-    let text = text + &grid_summary(&dataset)?;
+    let mdp_file = a.out.join("mdp.json");
+    let (mdp, _) = EmpiricalMdp::load_or_build(&file, &MdpConfig::default(), &mdp_file)?;
+    let demos = expert_demonstrations(&dataset, &mdp)?;
+    let demos_file = a.out.join("demonstrations.mcap");
+    demos.save(&demos_file)?;
+    let text = text + &format!("expert demonstrations: {} transitions of {} training approaches, each to the success distance\n", demos.len(), demos.episodes());
+    let text = text + &grid_summary(mdp)?;
     let report_file = a.out.join("import-report.txt");
     std::fs::write(&report_file, &text).with_context(|| format!("cannot write {}", report_file.display()))?;
     print!("{text}");
-    println!("wrote {} and {}", file.display(), report_file.display());
+    println!("wrote {}, {}, {} and {}", file.display(), mdp_file.display(), demos_file.display(), report_file.display());
     Ok(())
 }
 
+/// The training approaches as AIRL's expert demonstrations: the 9-D states, the labelled
+/// action index, and an end where the MDP's episodes end — the first step that reaches
+/// the success distance (an expert state beyond it is one no generator can visit).
+fn expert_demonstrations(d: &PilotDataset, mdp: &EmpiricalMdp) -> Result<Demonstrations> {
+    let mut demos = Demonstrations::new(STATE_DIM, 1);
+    let f32s = |s: &[f64; STATE_DIM]| s.map(|v| v as f32);
+    for (approach, course) in d.with_courses(&d.split.train)? {
+        let states = approach_states(approach, course);
+        let labels = label_approach(&states, mdp.grid.width[2]);
+        for (t, action) in labels.iter().enumerate() {
+            if states[t][0] <= mdp.success_nm {
+                break;
+            }
+            let end = states[t + 1][0] <= mdp.success_nm || t + 2 == states.len();
+            demos.push(&f32s(&states[t]), &[action.index() as f32], &f32s(&states[t + 1]), end, end);
+            if end {
+                break;
+            }
+        }
+    }
+    Ok(demos)
+}
+
 /// The empirical MDP of the training flights: its grid, the expert action labels, its
-/// size, and how random play fares in it.
-fn grid_summary(d: &PilotDataset) -> Result<String> {
-    let mdp = EmpiricalMdp::build(d.with_courses(&d.split.train)?, MdpConfig::default())?;
+/// size, and how play fares in it.
+fn grid_summary(mdp: EmpiricalMdp) -> Result<String> {
     let grid = &mdp.grid;
     let states = mdp.steps.len() + mdp.starts.len();
     let mut out = format!("grid of the {states} training states (bounds at the 0.5 / 99.5 % quantiles):\n");
