@@ -6,6 +6,8 @@
 use std::path::{Path, PathBuf};
 
 use glidepath_actor::env::{CartPole, GlideConfig, GlideEnv, Pendulum, Tunable};
+use glidepath_actor::pilot::env::{ApproachEnv, ApproachSettings};
+use glidepath_actor::pilot::mdp::MdpConfig;
 use glidepath_learner::adversarial::{AdversarialConfig, Adversary};
 use glidepath_learner::ppo::PpoConfig;
 use glidepath_learner::recurrent_ppo::RecurrentPpoConfig;
@@ -136,6 +138,34 @@ pub enum EnvSpec {
     /// reference task of recurrent-PPO jobs.
     #[serde(rename = "cartpole_no_velocity")]
     CartPoleNoVelocity,
+    /// PILOT (paper 000): the empirical approach MDP of an imported data set,
+    /// reward-free (AIRL supplies the reward).
+    Approach {
+        /// `dataset.json` as `coordinator pilot import` writes it; a relative path is
+        /// relative to the configuration file. The MDP is saved beside it (`mdp.json`)
+        /// and rebuilt when the data set or `mdp` change.
+        dataset: PathBuf,
+        #[serde(default)]
+        mdp: MdpConfig,
+        /// Settings of the first episodes (the curriculum changes them by name).
+        #[serde(default)]
+        settings: ApproachSettings,
+        /// Time limit of an episode, s (one step per second).
+        #[serde(default = "default_approach_max_steps")]
+        max_steps: usize,
+    },
+}
+
+/// Ten minutes: twice what a 15 NM approach takes at 180 kt.
+fn default_approach_max_steps() -> usize {
+    600
+}
+
+impl EnvSpec {
+    /// Where a PILOT job's MDP is saved: beside its data set.
+    pub fn mdp_file(dataset: &Path) -> PathBuf {
+        dataset.with_file_name("mdp.json")
+    }
 }
 
 impl EnvSpec {
@@ -145,6 +175,7 @@ impl EnvSpec {
             EnvSpec::Pendulum => "pendulum",
             EnvSpec::CartPole => "cartpole",
             EnvSpec::CartPoleNoVelocity => "cartpole_no_velocity",
+            EnvSpec::Approach { .. } => "approach",
         }
     }
 
@@ -153,6 +184,7 @@ impl EnvSpec {
             EnvSpec::Glide { .. } => GlideEnv::SETTINGS,
             EnvSpec::Pendulum => Pendulum::SETTINGS,
             EnvSpec::CartPole | EnvSpec::CartPoleNoVelocity => CartPole::SETTINGS,
+            EnvSpec::Approach { .. } => ApproachEnv::SETTINGS,
         }
     }
 }
@@ -268,8 +300,14 @@ fn default_publish_every() -> u64 {
 fn with_overrides<C: Serialize + serde::de::DeserializeOwned>(base: &C, set: &toml::Table, key: &str, what: &str) -> Result<C, ConfigError> {
     let mut table = toml::Table::try_from(base).map_err(|e| invalid("algorithm", e.to_string()))?;
     for (k, v) in set {
-        if !table.contains_key(k) {
-            return Err(invalid(&format!("{key}.{k}"), format!("is not a {what} hyper-parameter")));
+        // A field the preset leaves unset (`None`) is absent from its table: whether
+        // the name exists is for the config type (every one refuses unknown fields) to say.
+        let mut probe = toml::Table::try_from(base).map_err(|e| invalid("algorithm", e.to_string()))?;
+        probe.insert(k.clone(), v.clone());
+        if let Err(e) = probe.try_into::<C>() {
+            if e.message().starts_with("unknown field") {
+                return Err(invalid(&format!("{key}.{k}"), format!("is not a {what} hyper-parameter")));
+            }
         }
         table.insert(k.clone(), v.clone());
     }
@@ -340,10 +378,19 @@ impl RunConfig {
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read { path: path.display().to_string(), source })?;
         let mut config = Self::parse(&text, &path.display().to_string())?;
-        if let AlgorithmSpec::Ppo { imitation: Some(i), .. } = &mut config.algorithm {
-            if i.demonstrations.is_relative() {
-                i.demonstrations = path.parent().unwrap_or(Path::new(".")).join(&i.demonstrations);
+        // Absolute, so that run.toml (written into the run directory) and the processes
+        // that read it find the same file.
+        let beside = |p: &mut PathBuf| {
+            if p.is_relative() {
+                let joined = path.parent().unwrap_or(Path::new(".")).join(&*p);
+                *p = std::path::absolute(&joined).unwrap_or(joined);
             }
+        };
+        if let AlgorithmSpec::Ppo { imitation: Some(i), .. } = &mut config.algorithm {
+            beside(&mut i.demonstrations);
+        }
+        if let EnvSpec::Approach { dataset, .. } = &mut config.env {
+            beside(dataset);
         }
         Ok(config)
     }
@@ -494,6 +541,12 @@ impl RunConfig {
         if let EnvSpec::Glide { glide } = &self.env {
             glide.validate().map_err(|e| invalid("env.glide", e.to_string()))?;
         }
+        if let EnvSpec::Approach { settings, max_steps, .. } = &self.env {
+            settings.validate().map_err(|e| invalid("env.settings", e.to_string()))?;
+            if *max_steps == 0 {
+                return Err(invalid("env.max_steps", "must be at least 1"));
+            }
+        }
         match &self.algorithm {
             AlgorithmSpec::Td3 { publish_every, .. } => {
                 if self.algorithm.td3()?.n_step != 1 {
@@ -527,6 +580,7 @@ impl RunConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use glidepath_learner::adversarial::AirlReward;
 
     #[test]
     fn embedded_default_is_td3_on_glide_default_with_the_paper_004_curriculum() {
@@ -552,6 +606,9 @@ mod tests {
         assert_eq!(RunConfig::parse(&set, "t").expect("parses").ppo().expect("ppo").n_envs, 3);
         let bad = text.replace("normalize_obs = true", "normalize_obs = true\nlearning_rat = 1.0");
         assert!(RunConfig::parse(&bad, "t").expect_err("unknown").to_string().contains("algorithm.set.learning_rat"));
+        // A field the preset leaves unset (SB3: no target KL) can be set.
+        let set = text.replace("normalize_obs = true", "normalize_obs = true\ntarget_kl = 0.02");
+        assert_eq!(RunConfig::parse(&set, "t").expect("parses").ppo().expect("ppo").target_kl, Some(0.02));
         let bad = text.replace("preset = \"sb3\"", "preset = \"atari\"");
         assert!(RunConfig::parse(&bad, "t").expect_err("preset").to_string().contains("algorithm.preset"));
         let bad = text.replace("[algorithm.set]", "max_queued = 0\n\n[algorithm.set]");
@@ -609,6 +666,23 @@ mod tests {
         let loaded = RunConfig::load(&dir.join("run.toml")).expect("loads");
         assert_eq!(loaded.imitation().expect("valid").expect("imitation").1, dir.join("experts.mcap"));
         let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn the_shipped_pilot_airl_job_parses_with_table_3_and_the_paper_000_curriculum() {
+        let text = include_str!("../../deploy/pilot-airl.toml");
+        let c = RunConfig::parse(text, "deploy/pilot-airl.toml").expect("parses");
+        let ppo = c.ppo().expect("ppo");
+        assert_eq!((ppo.n_steps, ppo.batch_size, ppo.n_epochs, ppo.gamma, ppo.gae_lambda, ppo.target_kl), (2048, 64, 5, 0.995, 0.97, Some(0.02)));
+        let (airl, _) = c.imitation().expect("valid").expect("imitation");
+        assert_eq!((airl.hidden.clone(), airl.disc_updates_per_round, airl.airl_reward), (vec![256, 128, 64], 2, AirlReward::SurvivalBonus));
+        let curriculum = c.curriculum().expect("valid").expect("preset");
+        curriculum.validate(c.env.setting_names()).expect("the preset's settings are the approach environment's");
+        assert_eq!(c.env.name(), "approach");
+        let bad = text.replace("kind = \"approach\"", "kind = \"approach\"\nmax_steps = 0");
+        assert!(RunConfig::parse(&bad, "t").expect_err("limit").to_string().contains("env.max_steps"));
+        let bad = text.replace("kind = \"approach\"", "kind = \"approach\"\nsettings = { near_start_ratio = 2.0 }");
+        assert!(RunConfig::parse(&bad, "t").expect_err("ratio").to_string().contains("near_start_ratio"));
     }
 
     #[test]

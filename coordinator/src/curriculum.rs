@@ -98,7 +98,7 @@ impl Curriculum {
     pub fn paper_000() -> Self {
         let phase = |name: &str, nm: f64, tol: f64, near: f64, anneal_steps: u64, advance: Option<f64>| Phase {
             name: name.to_owned(),
-            settings: settings(&[("start_distance_max_nm", nm), ("heading_tolerance_deg", tol), ("near_start_ratio", near)]),
+            settings: settings(&[("max_start_nm", nm), ("heading_tolerance_deg", tol), ("near_start_ratio", near)]),
             advance: advance.map(Advance::SuccessRateAtLeast),
             anneal_steps,
         };

@@ -420,3 +420,72 @@ preset = "paper_004"
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// PILOT through the processes: `pilot import` on the shipped LFPG day, then an AIRL job
+/// whose actors fly the empirical MDP (saved beside the data set by `up` before anything
+/// starts) and whose learner trains the discriminator on the imported demonstrations. A
+/// data set that cannot be read is refused before a run directory exists.
+#[test]
+fn pilot_airl_up_flies_the_empirical_mdp_of_an_imported_runway() {
+    let dir = run_dir("pilot");
+    let data = dir.with_extension("data");
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let out = coordinator().current_dir(&root).args(["pilot", "import", "--runway", "26L", "--out"]).arg(&data).output().expect("import");
+    assert!(out.status.success(), "pilot import failed\n{}", show(&out));
+    let (dataset, mdp) = (data.join("dataset.json"), data.join("mdp.json"));
+    assert!(mdp.exists() && data.join("demonstrations.mcap").exists());
+    std::fs::remove_file(&mdp).expect("the job rebuilds it");
+    let body = format!(
+        r#"
+[actors]
+count = 2
+envs_per_actor = 2
+
+[env]
+kind = "approach"
+dataset = "{}"
+
+[algorithm]
+kind = "ppo"
+preset = "sb3"
+set = {{ n_steps = 512, batch_size = 64, n_epochs = 2, normalize_obs = true }}
+
+[algorithm.imitation]
+adversary = "airl"
+preset = "paper_000"
+demonstrations = "{}"
+set = {{ airl_reward = "survival_bonus" }}
+
+[curriculum]
+preset = "paper_000"
+"#,
+        dataset.display(),
+        data.join("demonstrations.mcap").display()
+    );
+    // Ten updates of 2 actors × 2 environments × 512 steps: the learner logs the
+    // discriminator's accuracy every ten.
+    let cfg = config_with(&dir, "iceoryx2", 24_576, &body);
+    let text = std::fs::read_to_string(&cfg).expect("cfg");
+    std::fs::write(&cfg, text.replace(&dataset.display().to_string(), "/nonexistent/dataset.json")).expect("write");
+    let out = coordinator().args(["up", "--config"]).arg(&cfg).arg("--run-dir").arg(&dir).output().expect("up");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("env.dataset") && err.contains("/nonexistent/dataset.json"), "{}", show(&out));
+    assert!(!dir.exists(), "a run directory was created for a missing data set");
+
+    std::fs::write(&cfg, text).expect("write");
+    let out = coordinator().args(["up", "--config"]).arg(&cfg).arg("--run-dir").arg(&dir).output().expect("coordinator up");
+    assert!(out.status.success(), "coordinator up failed\n{}", show(&out));
+    assert!(mdp.exists(), "up saved the MDP beside the data set");
+    let s = status_of(&dir);
+    assert!(s.finished && s.env_steps >= 24_576 && s.learner_updates >= 10 && s.episodes > 20, "{s:?}");
+    let a = s.accounting.expect("accounting");
+    assert_eq!(a.produced, a.consumed + a.buffered + a.dropped_stale + a.dropped_overflow + a.dropped_actor_died + a.dropped_malformed, "{a:?}");
+    let log = |name: &str| std::fs::read_to_string(dir.join("logs").join(name)).expect("log");
+    assert!(log("learner.log").contains("airl discriminator on"), "{}", log("learner.log"));
+    assert!(log("learner.log").contains("accuracy expert"), "{}", log("learner.log"));
+    let left = processes_of(&dir, &coordinator_url(&cfg));
+    assert!(left.is_empty(), "processes left running: {left:?}");
+    for f in [&dir, &data] {
+        let _ = std::fs::remove_dir_all(f);
+    }
+}

@@ -90,17 +90,23 @@ fn obs(s: &[f64; STATE_DIM]) -> Vec<f32> {
 }
 
 impl ApproachEnv {
+    /// The observation (9-D state) and action (Discrete(9)) spaces.
+    pub fn spaces() -> (Space, Space) {
+        (Space::uniform_box(STATE_DIM, f32::NEG_INFINITY, f32::INFINITY), Space::Discrete { n: 9 })
+    }
+
     /// `max_steps`: the time limit, s (one step per second).
     pub fn new(mdp: Arc<EmpiricalMdp>, settings: ApproachSettings, max_steps: usize) -> Result<Self, EnvError> {
         if max_steps == 0 {
             return Err(EnvError::InvalidSetting { field: "max_steps".into(), reason: "must be at least 1".into() });
         }
+        let (obs_space, act_space) = Self::spaces();
         let mut env = Self {
             mdp,
             settings: ApproachSettings::default(),
             max_steps,
-            obs_space: Space::uniform_box(STATE_DIM, f32::NEG_INFINITY, f32::INFINITY),
-            act_space: Space::Discrete { n: 9 },
+            obs_space,
+            act_space,
             rng: ChaCha8Rng::seed_from_u64(0),
             state: [0.0; STATE_DIM],
             steps: 0,

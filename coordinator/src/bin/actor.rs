@@ -6,12 +6,14 @@
 //! and switches policy as soon as the checkpoint service announces a new version.
 
 use std::collections::BTreeMap;
-use std::sync::mpsc;
+use std::sync::{mpsc, Arc};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use clap::Parser;
 use glidepath_actor::env::{CartPole, GlideEnv, Pendulum, Tunable, VecEnv};
+use glidepath_actor::pilot::env::ApproachEnv;
+use glidepath_actor::pilot::mdp::EmpiricalMdp;
 use glidepath_coordinator::checkpoints::CheckpointClient;
 use glidepath_coordinator::config::{AlgorithmSpec, EnvSpec, RunConfig};
 use glidepath_learner::Policy;
@@ -61,6 +63,15 @@ fn main() -> Result<()> {
         EnvSpec::Pendulum => session.run((0..config.actors.envs_per_actor).map(|_| Pendulum::new()).collect()),
         EnvSpec::CartPole => session.run((0..config.actors.envs_per_actor).map(|_| CartPole::new()).collect()),
         EnvSpec::CartPoleNoVelocity => session.run((0..config.actors.envs_per_actor).map(|_| CartPole::velocity_masked()).collect()),
+        EnvSpec::Approach { dataset, mdp, settings, max_steps } => {
+            // `coordinator up` saved the MDP before starting actors; an actor on another
+            // host with a copy of the data set builds the same one.
+            let (mdp, _) = EmpiricalMdp::load_or_build(dataset, mdp, &EnvSpec::mdp_file(dataset))
+                .with_context(|| format!("env.dataset: the PILOT data set {}", dataset.display()))?;
+            let mdp = Arc::new(mdp);
+            let envs = (0..config.actors.envs_per_actor).map(|_| ApproachEnv::new(mdp.clone(), settings.clone(), *max_steps)).collect::<Result<Vec<_>, _>>()?;
+            session.run(envs)
+        }
     }
 }
 

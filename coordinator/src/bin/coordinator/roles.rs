@@ -9,6 +9,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result};
 use glidepath_actor::env::{CartPole, Env, GlideEnv, Pendulum, Space};
 use glidepath_coordinator::checkpoints::CheckpointClient;
+use glidepath_actor::pilot::env::ApproachEnv;
 use glidepath_coordinator::config::{AlgorithmSpec, EnvSpec, RunConfig};
 use glidepath_learner::Policy;
 use glidepath_learner::adversarial::Discriminator;
@@ -44,6 +45,7 @@ pub fn spaces(env: &EnvSpec) -> Result<(Space, Space)> {
             let e = CartPole::velocity_masked();
             (e.observation_space().clone(), e.action_space().clone())
         }
+        EnvSpec::Approach { .. } => ApproachEnv::spaces(),
     })
 }
 

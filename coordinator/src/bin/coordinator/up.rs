@@ -12,7 +12,8 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use glidepath_coordinator::checkpoints::CheckpointHub;
-use glidepath_coordinator::config::RunConfig;
+use glidepath_actor::pilot::mdp::EmpiricalMdp;
+use glidepath_coordinator::config::{EnvSpec, RunConfig};
 use glidepath_coordinator::job::{CoordinatorService, JobProgress, JobState, render_status};
 use glidepath_coordinator::metrics::MetricsWriter;
 use glidepath_coordinator::store::CheckpointStore;
@@ -58,6 +59,20 @@ impl RunDir {
     }
 }
 
+/// A PILOT job's MDP is built (or found saved) before any actor starts, so that a bad
+/// data set fails here, once, and the actors only read the saved file.
+fn prepare_environment(config: &RunConfig) -> Result<()> {
+    if let EnvSpec::Approach { dataset, mdp, .. } = &config.env {
+        let (built, source) = EmpiricalMdp::load_or_build(dataset, mdp, &EnvSpec::mdp_file(dataset))
+            .with_context(|| format!("env.dataset: the PILOT data set {}", dataset.display()))?;
+        eprintln!(
+            "PILOT MDP ({:?}, {}): {} observed transitions, {} start states",
+            source, EnvSpec::mdp_file(dataset).display(), built.steps.len(), built.starts.len()
+        );
+    }
+    check_demonstrations(config)
+}
+
 /// A GAIL / AIRL job's demonstrations must load and fit its environment before
 /// anything starts.
 fn check_demonstrations(config: &RunConfig) -> Result<()> {
@@ -81,7 +96,7 @@ pub fn up(args: UpArgs) -> Result<()> {
             }
             let run = RunDir::claim(dir)?;
             let config = RunConfig::load(&dir.join("run.toml"))?;
-            check_demonstrations(&config)?;
+            prepare_environment(&config)?;
             let progress: JobProgress = serde_json::from_slice(&std::fs::read(dir.join("job.json")).with_context(|| format!("{} holds no job to resume (job.json)", dir.display()))?)
                 .with_context(|| format!("reading {}", dir.join("job.json").display()))?;
             (config, run, progress)
@@ -91,7 +106,7 @@ pub fn up(args: UpArgs) -> Result<()> {
                 Some(path) => RunConfig::load(path)?,
                 None => RunConfig::glide_default()?,
             };
-            check_demonstrations(&config)?;
+            prepare_environment(&config)?;
             let dir = args.run_dir.clone().unwrap_or_else(|| PathBuf::from("runs").join(&config.job.name));
             let run = RunDir::claim(&dir)?;
             if dir.join("job.json").exists() {
