@@ -485,7 +485,17 @@ preset = "paper_000"
     assert!(log("learner.log").contains("accuracy expert"), "{}", log("learner.log"));
     let left = processes_of(&dir, &coordinator_url(&cfg));
     assert!(left.is_empty(), "processes left running: {left:?}");
-    for f in [&dir, &data] {
+
+    // §7 on the held-out flights of 26L; a runway the data set does not hold is named.
+    let report = dir.with_extension("eval");
+    let out = coordinator().args(["pilot", "eval", "--checkpoint"]).arg(&dir).args(["--runway", "26L", "--rollouts", "20", "--out"]).arg(&report).output().expect("eval");
+    assert!(out.status.success(), "pilot eval failed\n{}", show(&out));
+    let text = std::fs::read_to_string(report.join("pilot-eval.md")).expect("report");
+    assert!(text.contains("20 rollouts per controller") && text.contains("behaviour cloning") && text.contains("how rollouts ended"), "{text}");
+    assert!(report.join("altitude.png").exists() && report.join("vertical.png").exists());
+    let out = coordinator().args(["pilot", "eval", "--checkpoint"]).arg(&dir).args(["--runway", "27R", "--out"]).arg(&report).output().expect("eval");
+    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("LFPG 26L"), "{}", show(&out));
+    for f in [&dir, &data, &report] {
         let _ = std::fs::remove_dir_all(f);
     }
 }

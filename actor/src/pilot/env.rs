@@ -135,6 +135,16 @@ impl ApproachEnv {
         Ok(())
     }
 
+    /// Begin an episode at `state` (an evaluation start from a held-out flight) instead of
+    /// a drawn one.
+    pub fn reset_to(&mut self, state: [f64; STATE_DIM], seed: u64) -> Vec<f32> {
+        self.rng = ChaCha8Rng::seed_from_u64(seed);
+        self.state = state;
+        self.steps = 0;
+        self.done = false;
+        obs(&self.state)
+    }
+
     pub fn settings(&self) -> &ApproachSettings {
         &self.settings
     }

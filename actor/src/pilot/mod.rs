@@ -12,6 +12,7 @@
 //!   out-of-distribution rule, safety envelopes, success.
 //! - [`env`]: `ApproachEnv`, the MDP as a reward-free actor environment with the §6.2
 //!   curriculum settings.
+//! - [`profile`]: §7's comparison by distance to the threshold (bands, coverage, KS).
 
 pub mod adsb;
 pub mod approach;
@@ -21,4 +22,5 @@ pub mod features;
 pub mod grid;
 pub mod labels;
 pub mod mdp;
+pub mod profile;
 pub mod runway;

@@ -33,7 +33,7 @@ const EVAL_SEED: u64 = 1_000_000;
 
 /// A checkpoint directory, or a run directory (its best-scored checkpoint, else its
 /// latest), and the run configuration beside it.
-fn locate(checkpoint: &Path, config: Option<&Path>) -> Result<(PathBuf, RunConfig)> {
+pub fn locate(checkpoint: &Path, config: Option<&Path>) -> Result<(PathBuf, RunConfig)> {
     let (dir, run_dir) = if checkpoint.join("metadata.toml").exists() {
         (checkpoint.to_path_buf(), checkpoint.parent().and_then(Path::parent).map(Path::to_path_buf))
     } else if checkpoint.join("checkpoints").is_dir() {

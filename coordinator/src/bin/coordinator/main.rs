@@ -122,6 +122,28 @@ enum PilotCommand {
         #[arg(long, default_value_t = 0)]
         seed: u64,
     },
+    /// Paper 000 §7 on one runway's held-out flights: rollouts of a trained PILOT policy
+    /// and of the behaviour-cloning baseline, their altitude, speed, vertical-speed and
+    /// glide-slope profiles against the recorded approaches' P10–P90 bands, and how the
+    /// rollouts ended. Writes OUT/pilot-eval.md and one PNG per variable.
+    Eval {
+        /// A checkpoint directory, or a run directory (its best-scored checkpoint, else
+        /// its latest).
+        #[arg(long)]
+        checkpoint: PathBuf,
+        /// The run configuration (default: run.toml of the checkpoint's run).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        #[arg(long)]
+        runway: String,
+        #[arg(long, default_value_t = 500)]
+        rollouts: usize,
+        #[arg(long, default_value = "pilot-eval")]
+        out: PathBuf,
+        /// Sample the policy's actions (default: the most likely one).
+        #[arg(long)]
+        stochastic: bool,
+    },
 }
 
 fn main() -> Result<()> {
@@ -131,6 +153,9 @@ fn main() -> Result<()> {
         Command::Eval { checkpoint, config, episodes, seeds, out, record } => eval::eval(eval::EvalArgs { checkpoint, config, episodes, seeds, out, record }),
         Command::Pilot { command: PilotCommand::Import { adsb, runways, runway, out, qnh_hpa, altitude_offset_ft, seed } } => {
             pilot::import(pilot::ImportArgs { adsb, runways, runway, out, qnh_hpa, altitude_offset_ft, seed })
+        }
+        Command::Pilot { command: PilotCommand::Eval { checkpoint, config, runway, rollouts, out, stochastic } } => {
+            pilot::eval(pilot::EvalArgs { checkpoint, config, runway, rollouts, out, stochastic })
         }
         Command::Learner { run_dir, coordinator, threads } => roles::learner(&run_dir, &coordinator, threads),
         Command::Replay { run_dir } => roles::replay(&run_dir),

@@ -152,3 +152,135 @@ fn random_play(mdp: EmpiricalMdp) -> Result<String> {
     }
     Ok(out)
 }
+
+pub struct EvalArgs {
+    pub checkpoint: PathBuf,
+    pub config: Option<PathBuf>,
+    pub runway: String,
+    pub rollouts: usize,
+    pub out: PathBuf,
+    /// Sample the policy's actions instead of taking the most likely one.
+    pub stochastic: bool,
+}
+
+/// A controller's rollouts: the states flown and how each ended.
+struct Rollouts {
+    name: &'static str,
+    states: Vec<Vec<[f64; STATE_DIM]>>,
+    ends: std::collections::BTreeMap<&'static str, usize>,
+}
+
+/// `coordinator pilot eval`: paper 000 §7 on one runway's held-out flights — Monte-Carlo
+/// rollouts of the trained policy and of the behaviour-cloning baseline (the action of the
+/// nearest expert state, a 1-nearest-neighbour classifier of the expert labels) from the
+/// test flights' first states, compared with that runway's recorded approaches by distance
+/// to the threshold.
+pub fn eval(a: EvalArgs) -> Result<()> {
+    use glidepath_actor::pilot::profile::{bands, coverage, distance_grid, ks_statistic, resample, COMPARED};
+    use glidepath_coordinator::config::EnvSpec;
+    use glidepath_learner::Policy;
+    if a.rollouts == 0 {
+        anyhow::bail!("--rollouts must be at least 1");
+    }
+    let (checkpoint, config) = crate::eval::locate(&a.checkpoint, a.config.as_deref())?;
+    let EnvSpec::Approach { dataset, mdp: mdp_config, max_steps, settings } = &config.env else {
+        anyhow::bail!("coordinator pilot eval flies PILOT policies; this run's environment is {}", config.env.name())
+    };
+    let data = PilotDataset::load(dataset)?;
+    let runway = glidepath_actor::pilot::runway::find_runway(&data.runways, &a.runway)?.clone();
+    let (mdp, _) = EmpiricalMdp::load_or_build(dataset, mdp_config, &EnvSpec::mdp_file(dataset))?;
+    let policy = Policy::load(&checkpoint).with_context(|| format!("loading {}", checkpoint.display()))?;
+    let (obs_space, act_space) = ApproachEnv::spaces();
+    policy.check_spaces(&obs_space, &act_space)?;
+    let starts: Vec<[f64; STATE_DIM]> = data.set_on(&data.split.test, &runway.name).map(|ap| approach_states(ap, runway.course_deg)[0]).collect();
+    if starts.is_empty() {
+        anyhow::bail!("{} has no held-out (test) flight to {}", dataset.display(), runway.name);
+    }
+    // The curriculum's final (tightest) settings, as in training's last phase.
+    let mut tolerance = settings.heading_tolerance_deg;
+    if let Some(c) = config.curriculum()? {
+        if let Some(t) = c.phases.last().and_then(|p| p.settings.get("heading_tolerance_deg")) {
+            tolerance = *t;
+        }
+    }
+    let mdp = std::sync::Arc::new(mdp);
+    let mut env = ApproachEnv::new(mdp.clone(), ApproachSettings { heading_tolerance_deg: tolerance, ..ApproachSettings::default() }, *max_steps)?;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+    let nearest_expert = |s: &[f32]| -> f32 {
+        let s: [f64; STATE_DIM] = std::array::from_fn(|d| f64::from(s[d]));
+        mdp.steps.iter().min_by(|a, b| mdp.distance2(&a.state, &s).total_cmp(&mdp.distance2(&b.state, &s))).map_or(0.0, |t| f32::from(t.action))
+    };
+    let mut fly = |name: &'static str, act: &mut dyn FnMut(&[f32], bool) -> Result<f32>| -> Result<Rollouts> {
+        let mut r = Rollouts { name, states: Vec::new(), ends: Default::default() };
+        for i in 0..a.rollouts {
+            let mut obs = env.reset_to(starts[i % starts.len()], EVAL_SEED + i as u64);
+            let mut states = vec![*env.state()];
+            let mut first = true;
+            loop {
+                let action = act(&obs, first)?;
+                first = false;
+                let s = env.step(&[action])?;
+                states.push(*env.state());
+                if let Some((end, _)) = ApproachEnv::outcome(&s.info) {
+                    *r.ends.entry(end).or_default() += 1;
+                    break;
+                }
+                obs = s.obs;
+            }
+            r.states.push(states);
+        }
+        Ok(r)
+    };
+    let mut state = policy.initial_state();
+    let agent = fly("AIRL policy", &mut |obs, start| Ok(policy.act(obs, &mut state, start, !a.stochastic, &mut rng)?[0]))?;
+    let clone = fly("behaviour cloning (nearest expert)", &mut |obs, _| Ok(nearest_expert(obs)))?;
+    let experts: Vec<Vec<[f64; STATE_DIM]>> = data.approaches.iter().filter(|ap| ap.runway == runway.name).map(|ap| approach_states(ap, runway.course_deg)).collect();
+
+    std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
+    let grid = distance_grid(15.0, 0.25);
+    let mut text = format!(
+        "PILOT evaluation of {} (policy version {}, {} actions) on {}: {} rollouts per controller from the first states of {} held-out flights, against {} recorded approaches to {}\n\n",
+        checkpoint.display(), policy.meta.policy_version, if a.stochastic { "sampled" } else { "most likely" }, runway.name, a.rollouts, starts.len(), experts.len(), runway.name
+    );
+    text += "| variable | controller | share of the grid inside the expert P10–P90 | mean abs. difference of means | KS at 1 / 3 / 5 / 10 NM |\n|---|---|---|---|---|\n";
+    for (dim, label) in COMPARED {
+        let expert_r: Vec<Vec<Option<f64>>> = experts.iter().map(|s| resample(s, dim, &grid)).collect();
+        let expert_b = bands(&expert_r, 3);
+        let mut series = vec![
+            ("expert mean".to_owned(), grid.iter().zip(&expert_b).filter_map(|(g, b)| b.map(|b| (*g, b.mean))).collect::<Vec<_>>()),
+            ("expert P10".to_owned(), grid.iter().zip(&expert_b).filter_map(|(g, b)| b.map(|b| (*g, b.p10))).collect()),
+            ("expert P90".to_owned(), grid.iter().zip(&expert_b).filter_map(|(g, b)| b.map(|b| (*g, b.p90))).collect()),
+        ];
+        for r in [&agent, &clone] {
+            let resampled: Vec<Vec<Option<f64>>> = r.states.iter().map(|s| resample(s, dim, &grid)).collect();
+            let b = bands(&resampled, 10);
+            let (inside, mad, n) = coverage(&b, &expert_b);
+            let ks: Vec<String> = [1.0, 3.0, 5.0, 10.0]
+                .iter()
+                .map(|nm| {
+                    let i = grid.iter().position(|g| (g - nm).abs() < 1e-9).unwrap_or(0);
+                    let x: Vec<f64> = resampled.iter().filter_map(|v| v[i]).collect();
+                    let y: Vec<f64> = expert_r.iter().filter_map(|v| v[i]).collect();
+                    ks_statistic(&x, &y).map_or("—".into(), |k| format!("{k:.2}"))
+                })
+                .collect();
+            text += &format!("| {label} | {} | {:.1} % of {n} distances | {mad:.1} | {} |\n", r.name, 100.0 * inside, ks.join(" / "));
+            series.push((format!("{} mean", r.name), grid.iter().zip(&b).filter_map(|(g, b)| b.map(|b| (*g, b.mean))).collect()));
+        }
+        let file = a.out.join(format!("{}.png", label.split(' ').next().unwrap_or("profile")));
+        glidepath_learner::plots::curves(&file, &format!("{} by distance to the threshold, {}", label, runway.name), "distance to the threshold (NM)", label, &series, None)?;
+    }
+    text += "\n| controller | how rollouts ended |\n|---|---|\n";
+    for r in [&agent, &clone] {
+        let shares: Vec<String> = r.ends.iter().map(|(k, n)| format!("{k} {:.1} %", 100.0 * *n as f64 / a.rollouts as f64)).collect();
+        text += &format!("| {} | {} |\n", r.name, shares.join(", "));
+    }
+    let report = a.out.join("pilot-eval.md");
+    std::fs::write(&report, &text).with_context(|| format!("cannot write {}", report.display()))?;
+    print!("{text}");
+    println!("\nwrote {} and the profile plots (altitude.png, groundspeed.png, vertical.png, glide.png)", report.display());
+    Ok(())
+}
+
+/// Evaluation episodes are seeded far from any training seed.
+const EVAL_SEED: u64 = 1_000_000;
