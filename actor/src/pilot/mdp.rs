@@ -320,6 +320,13 @@ impl EmpiricalMdp {
         (0..STATE_DIM).map(|d| ((a[d] - b[d]) / self.grid.width[d]).powi(2)).sum()
     }
 
+    /// The action the experts took from the observed state nearest `state`: a
+    /// 1-nearest-neighbour classifier of the expert labels, the behaviour-cloning
+    /// baseline of the evaluation.
+    pub fn nearest_expert_action(&self, state: &[f64; STATE_DIM]) -> u8 {
+        self.steps.iter().min_by(|a, b| self.distance2(&a.state, state).total_cmp(&self.distance2(&b.state, state))).map_or(0, |t| t.action)
+    }
+
     /// The `neighbours` observed transitions under `action` whose states lie nearest
     /// `state`, if the nearest is within the fallback radius ([`Self::distance2`]).
     fn nearest(&self, state: &[f64; STATE_DIM], action: u8) -> Vec<u32> {

@@ -119,10 +119,7 @@ fn grid_summary(mdp: EmpiricalMdp) -> Result<String> {
 fn random_play(mdp: EmpiricalMdp) -> Result<String> {
     const EPISODES: u64 = 200;
     let mdp = std::sync::Arc::new(mdp);
-    let nearest_expert = |s: &[f32]| -> usize {
-        let s: [f64; STATE_DIM] = std::array::from_fn(|d| f64::from(s[d]));
-        mdp.steps.iter().min_by(|a, b| mdp.distance2(&a.state, &s).total_cmp(&mdp.distance2(&b.state, &s))).map_or(0, |t| usize::from(t.action))
-    };
+    let nearest_expert = |s: &[f32]| usize::from(mdp.nearest_expert_action(&std::array::from_fn(|d| f64::from(s[d]))));
     let mut out = String::new();
     for (name, ratio, copy) in [
         ("random actions, starts ≤ 5 NM", 1.0, false),
@@ -206,10 +203,7 @@ pub fn eval(a: EvalArgs) -> Result<()> {
     let mdp = std::sync::Arc::new(mdp);
     let mut env = ApproachEnv::new(mdp.clone(), ApproachSettings { heading_tolerance_deg: tolerance, ..ApproachSettings::default() }, *max_steps)?;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
-    let nearest_expert = |s: &[f32]| -> f32 {
-        let s: [f64; STATE_DIM] = std::array::from_fn(|d| f64::from(s[d]));
-        mdp.steps.iter().min_by(|a, b| mdp.distance2(&a.state, &s).total_cmp(&mdp.distance2(&b.state, &s))).map_or(0.0, |t| f32::from(t.action))
-    };
+    let nearest_expert = |s: &[f32]| f32::from(mdp.nearest_expert_action(&std::array::from_fn(|d| f64::from(s[d]))));
     let mut fly = |name: &'static str, act: &mut dyn FnMut(&[f32], bool) -> Result<f32>| -> Result<Rollouts> {
         let mut r = Rollouts { name, states: Vec::new(), ends: Default::default() };
         for i in 0..a.rollouts {
