@@ -302,7 +302,7 @@ fn with_overrides<C: Serialize + serde::de::DeserializeOwned>(base: &C, set: &to
     for (k, v) in set {
         // A field the preset leaves unset (`None`) is absent from its table: whether
         // the name exists is for the config type (every one refuses unknown fields) to say.
-        let mut probe = toml::Table::try_from(base).map_err(|e| invalid("algorithm", e.to_string()))?;
+        let mut probe = table.clone();
         probe.insert(k.clone(), v.clone());
         if let Err(e) = probe.try_into::<C>() {
             if e.message().starts_with("unknown field") {
