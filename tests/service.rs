@@ -322,7 +322,7 @@ fn ppo_job_learns_and_actors_follow_new_policies<R: ReplayUnderTest>(t: Transpor
     let stats = trainer.stats();
     assert!(stats.gradient_steps >= 60, "{what}: {stats:?}");
     if let Some(d) = &trainer.discriminator {
-        assert_eq!(d.rounds, stats.gradient_steps, "{what}: one discriminator round per update");
+        assert_eq!(d.rounds(), stats.gradient_steps, "{what}: one discriminator round per update");
         // The reward the generator trained on tells the expert's behaviour from random
         // play (CartPole's survival bonus alone would teach balancing, so the returns
         // below do not show that the discriminator learned).

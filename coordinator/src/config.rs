@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use glidepath_actor::env::{CartPole, GlideConfig, GlideEnv, Pendulum, Tunable};
 use glidepath_actor::pilot::env::{ApproachEnv, ApproachSettings};
 use glidepath_actor::pilot::mdp::MdpConfig;
-use glidepath_learner::adversarial::{AdversarialConfig, Adversary};
+use glidepath_learner::adversarial::{AdversarialConfig, Adversary, AirlReward};
 use glidepath_learner::ppo::PpoConfig;
 use glidepath_learner::recurrent_ppo::RecurrentPpoConfig;
 use glidepath_learner::td3::Td3Config;
@@ -233,6 +233,9 @@ pub enum AlgorithmSpec {
         /// PPO trains on; the environment's reward is only reported.
         #[serde(default, skip_serializing_if = "Option::is_none")]
         imitation: Option<ImitationSpec>,
+        /// Train on the reward an earlier GAIL / AIRL job learned, frozen.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        learned_reward: Option<LearnedRewardSpec>,
     },
     /// Recurrent PPO (LSTM policies) through the replay service's on-policy queue,
     /// synchronously: the learner rebuilds each rollout's LSTM states with the model the
@@ -250,7 +253,25 @@ pub enum AlgorithmSpec {
         /// Rollout batches the replay service queues at most (the oldest is dropped).
         #[serde(default = "default_max_queued")]
         max_queued: usize,
+        /// Train on the reward an earlier GAIL / AIRL job learned, frozen (paper 000's
+        /// R-PPO stage).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        learned_reward: Option<LearnedRewardSpec>,
     },
+}
+
+/// `[algorithm.learned_reward]`: the reward network a GAIL / AIRL job saved, applied to
+/// every rollout in place of the environment's reward, never trained further.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LearnedRewardSpec {
+    /// The file a GAIL / AIRL job writes, `RUN_DIR/reward.safetensors`; a relative path is
+    /// relative to the configuration file.
+    pub file: PathBuf,
+    /// AIRL: `shaped` (f(s, a, s'), paper 000's R_θ) or `survival_bonus` (softplus f,
+    /// positive, for episodes that end early). Left out: the form the AIRL job trained with.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub form: Option<AirlReward>,
 }
 
 fn default_recurrent_preset() -> String {
@@ -389,6 +410,9 @@ impl RunConfig {
         if let AlgorithmSpec::Ppo { imitation: Some(i), .. } = &mut config.algorithm {
             beside(&mut i.demonstrations);
         }
+        if let AlgorithmSpec::Ppo { learned_reward: Some(r), .. } | AlgorithmSpec::RecurrentPpo { learned_reward: Some(r), .. } = &mut config.algorithm {
+            beside(&mut r.file);
+        }
         if let EnvSpec::Approach { dataset, .. } = &mut config.env {
             beside(dataset);
         }
@@ -466,6 +490,14 @@ impl RunConfig {
         match &self.algorithm {
             AlgorithmSpec::RecurrentPpo { .. } => Ok(self.recurrent_ppo()?.ppo),
             _ => self.ppo(),
+        }
+    }
+
+    /// `[algorithm.learned_reward]` of a PPO or recurrent-PPO job.
+    pub fn learned_reward(&self) -> Option<&LearnedRewardSpec> {
+        match &self.algorithm {
+            AlgorithmSpec::Ppo { learned_reward, .. } | AlgorithmSpec::RecurrentPpo { learned_reward, .. } => learned_reward.as_ref(),
+            AlgorithmSpec::Td3 { .. } => None,
         }
     }
 
@@ -556,9 +588,12 @@ impl RunConfig {
                     return Err(invalid("algorithm.publish_every", "must be at least 1"));
                 }
             }
-            AlgorithmSpec::Ppo { max_queued, .. } => {
+            AlgorithmSpec::Ppo { max_queued, imitation, learned_reward, .. } => {
                 self.ppo()?;
                 self.imitation()?;
+                if imitation.is_some() && learned_reward.is_some() {
+                    return Err(invalid("algorithm.learned_reward", "a GAIL / AIRL job learns its reward; a frozen one is for a later stage"));
+                }
                 if *max_queued == 0 {
                     return Err(invalid("algorithm.max_queued", "must be at least 1"));
                 }
@@ -580,7 +615,6 @@ impl RunConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use glidepath_learner::adversarial::AirlReward;
 
     #[test]
     fn embedded_default_is_td3_on_glide_default_with_the_paper_004_curriculum() {
@@ -683,6 +717,31 @@ mod tests {
         assert!(RunConfig::parse(&bad, "t").expect_err("limit").to_string().contains("env.max_steps"));
         let bad = text.replace("kind = \"approach\"", "kind = \"approach\"\nsettings = { near_start_ratio = 2.0 }");
         assert!(RunConfig::parse(&bad, "t").expect_err("ratio").to_string().contains("near_start_ratio"));
+    }
+
+    #[test]
+    fn the_shipped_pilot_rppo_job_takes_table_3_and_the_airl_stages_reward_file() {
+        let text = include_str!("../../deploy/pilot-rppo.toml");
+        let c = RunConfig::parse(text, "deploy/pilot-rppo.toml").expect("parses");
+        let r = c.recurrent_ppo().expect("recurrent ppo");
+        assert_eq!((r.lstm_hidden_size, r.ppo.n_epochs, r.ppo.gamma, r.ppo.target_kl, r.ppo.normalize_obs), (256, 10, 0.99, Some(0.03), true));
+        let spec = c.learned_reward().expect("a learned reward");
+        assert_eq!((spec.file.as_path(), spec.form), (Path::new("../runs/pilot-airl/reward.safetensors"), None));
+        // The form is one a frozen reward has; a typo is named.
+        let shaped = text.replace("reward.safetensors\"", "reward.safetensors\"\nform = \"shaped\"");
+        assert_eq!(RunConfig::parse(&shaped, "t").expect("parses").learned_reward().and_then(|s| s.form), Some(AirlReward::Shaped));
+        let bad = text.replace("reward.safetensors\"", "reward.safetensors\"\nform = \"shapd\"");
+        assert!(RunConfig::parse(&bad, "t").expect_err("form").to_string().contains("shapd"));
+        // Relative to the configuration file, as the data set is.
+        let dir = std::env::temp_dir().join(format!("rppo-config-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        std::fs::write(dir.join("run.toml"), text).expect("write");
+        let loaded = RunConfig::load(&dir.join("run.toml")).expect("loads");
+        assert_eq!(loaded.learned_reward().map(|s| s.file.clone()), Some(std::path::absolute(dir.join("../runs/pilot-airl/reward.safetensors")).expect("absolute")));
+        let _ = std::fs::remove_dir_all(&dir);
+        // An AIRL job learns its reward: it cannot also train on a frozen one.
+        let airl = include_str!("../../deploy/pilot-airl.toml").replace("[curriculum]", "[algorithm.learned_reward]\nfile = \"r.safetensors\"\n\n[curriculum]");
+        assert!(RunConfig::parse(&airl, "t").expect_err("both").to_string().contains("algorithm.learned_reward"));
     }
 
     #[test]

@@ -31,8 +31,8 @@ use serde::{Deserialize, Serialize};
 use crate::demonstrations::Demonstrations;
 use crate::error::{ConfigError, TrainError, check};
 use crate::networks::ActionHead;
-use crate::nn::{Activation, Device, Mlp, MlpConfig, Tensor, infer_device, matrix, scalar, train_device, values, vector};
-use crate::normalize::ObsNormalizer;
+use crate::learned_reward::{LearnedReward, Transitions};
+use crate::nn::{Activation, infer_device, scalar, train_device, values};
 use crate::ppo::{Ppo, PpoConfig, PpoStats};
 use crate::rollout::Rollout;
 use crate::schedule::Schedule;
@@ -184,23 +184,6 @@ impl AdversarialConfig {
     }
 }
 
-/// g(s, a) (or g(s)) and, for AIRL, the shaping potential h(s).
-#[derive(Module, Debug)]
-pub struct RewardNet {
-    pub g: Mlp,
-    pub h: Option<Mlp>,
-}
-
-/// Transitions as the discriminator sees them, row-major and raw.
-struct Transitions<'a> {
-    obs: &'a [f32],
-    actions: &'a [f32],
-    next_obs: &'a [f32],
-    terminated: Vec<f32>,
-    /// log π(a|s) of the generator (AIRL only).
-    log_pi: Vec<f32>,
-}
-
 #[derive(Clone, Debug, Default, PartialEq, Serialize)]
 pub struct AdversarialStats {
     pub round: u64,
@@ -217,14 +200,11 @@ pub struct AdversarialStats {
 /// adversarial imitation that sits beside a PPO generator, in [`AdversarialTrainer`]'s
 /// in-process loop and in the service's PPO learner alike.
 pub struct Discriminator {
-    pub config: AdversarialConfig,
-    pub reward_net: RewardNet,
+    /// The reward network being trained, with its input statistics.
+    pub model: LearnedReward,
     optimizer: ModuleOptimizer,
-    head: ActionHead,
-    pub input_norm: ObsNormalizer,
     expert: Demonstrations,
     rng: ChaCha8Rng,
-    pub rounds: u64,
 }
 
 /// What one discriminator round did.
@@ -254,15 +234,30 @@ impl Discriminator {
             return Err(ConfigError::new("disc_batch_size", format!("{} is larger than the {} expert transitions", config.disc_batch_size, expert.len())).into());
         }
         let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_d15c);
-        let device = train_device();
-        // One-hot discrete actions have `n` inputs; continuous ones their dimension.
-        let g_in = if matches!(config.adversary, Adversary::Airl { state_only: true }) { obs_dim } else { obs_dim + head.outputs() };
-        let mlp = |input: usize, rng: &mut ChaCha8Rng| MlpConfig::new(input, &config.hidden, 1, config.activation).init(&device, rng);
-        let reward_net = RewardNet {
-            g: mlp(g_in, &mut rng),
-            h: matches!(config.adversary, Adversary::Airl { .. }).then(|| mlp(obs_dim, &mut rng)),
-        };
-        Ok(Self { optimizer: AdamConfig::new().init(), input_norm: ObsNormalizer::new(obs_dim), head, reward_net, expert, rng, rounds: 0, config })
+        let model = LearnedReward::new(config, obs_dim, head, &train_device(), &mut rng);
+        Ok(Self { optimizer: AdamConfig::new().init(), model, expert, rng })
+    }
+
+    /// Continue from a saved reward (a restarted learner): its network, input statistics
+    /// and round count; Adam's moments start afresh. Its settings must be this job's.
+    pub fn restore(&mut self, saved: LearnedReward) -> Result<(), TrainError> {
+        if saved.config != self.model.config || saved.head != self.model.head || saved.obs_dim() != self.model.obs_dim() {
+            return Err(ConfigError::new("discriminator", "the saved learned reward was trained with other settings or spaces than this job's").into());
+        }
+        let tensors = crate::nn::params::export(&saved.net);
+        self.model.net = crate::nn::params::import(self.model.net.clone(), &tensors).map_err(|e| ConfigError::new("discriminator", e.to_string()))?;
+        self.model.input_norm = saved.input_norm;
+        self.model.rounds = saved.rounds;
+        Ok(())
+    }
+
+    pub fn rounds(&self) -> u64 {
+        self.model.rounds
+    }
+
+    /// AIRL's g (see [`LearnedReward::recovered_reward`]).
+    pub fn recovered_reward(&self, obs: &[f32], actions: &[f32]) -> Vec<f32> {
+        self.model.recovered_reward(obs, actions)
     }
 
     /// One round on a generator rollout: train on it and the expert data, then write the
@@ -271,66 +266,14 @@ impl Discriminator {
         let (disc_loss, expert_accuracy, generator_accuracy) = self.train(generator, rollout)?;
         rollout.rewards = self.learned_reward(rollout);
         rollout.episode_returns.clear();
-        self.rounds += 1;
+        self.model.rounds += 1;
         let mean_learned_reward = rollout.rewards.iter().sum::<f32>() / rollout.len().max(1) as f32;
         Ok(DiscriminatorStats { disc_loss, expert_accuracy, generator_accuracy, mean_learned_reward })
     }
 
-    /// Discriminator input for g: normalised observation, then the action (one-hot for
-    /// discrete actions, clipped to the box for continuous ones) unless g is state-only.
-    fn g_input(&self, obs: &[f32], actions: &[f32], rows: usize) -> (Vec<f32>, usize) {
-        let d = self.input_norm.stats.dim();
-        let mut o = obs.to_vec();
-        if self.config.normalize_inputs {
-            self.input_norm.normalize(&mut o);
-        }
-        if matches!(self.config.adversary, Adversary::Airl { state_only: true }) {
-            return (o, d);
-        }
-        let (width, mut out) = (d + self.head.outputs(), Vec::with_capacity(rows * (d + self.head.outputs())));
-        for i in 0..rows {
-            out.extend_from_slice(&o[i * d..(i + 1) * d]);
-            match &self.head {
-                ActionHead::Categorical { n } => out.extend((0..*n).map(|k| if actions[i] as usize == k { 1.0 } else { 0.0 })),
-                ActionHead::Gaussian { low, high } => {
-                    let a = &actions[i * low.len()..(i + 1) * low.len()];
-                    out.extend(a.iter().zip(low.iter().zip(high)).map(|(a, (l, h))| a.clamp(*l, *h)))
-                }
-            }
-        }
-        (out, width)
-    }
-
-    fn normalized(&self, obs: &[f32]) -> Vec<f32> {
-        let mut o = obs.to_vec();
-        if self.config.normalize_inputs {
-            self.input_norm.normalize(&mut o);
-        }
-        o
-    }
-
-    /// The discriminator's expert logit d for each transition, and f (AIRL) or g (GAIL).
-    fn logits(&self, net: &RewardNet, t: &Transitions, device: &Device) -> (Tensor<1>, Tensor<1>) {
-        let d = self.input_norm.stats.dim();
-        let rows = t.obs.len() / d;
-        let (gx, width) = self.g_input(t.obs, t.actions, rows);
-        let g = net.g.forward(matrix(&gx, rows, width, device)).reshape([rows]);
-        match (&net.h, self.config.adversary) {
-            (Some(h), Adversary::Airl { .. }) => {
-                let gamma = self.config.generator.gamma;
-                let hs = h.forward(matrix(&self.normalized(t.obs), rows, d, device)).reshape([rows]);
-                let hn = h.forward(matrix(&self.normalized(t.next_obs), rows, d, device)).reshape([rows]);
-                let live: Vec<f32> = t.terminated.iter().map(|x| gamma * (1.0 - x)).collect();
-                let f = g + hn.mul(vector(&live, device)) - hs;
-                (f.clone() - vector(&t.log_pi, device), f)
-            }
-            _ => (g.clone(), g),
-        }
-    }
-
     /// The reward the generator is trained on, for rollout transitions.
     fn learned_reward(&self, r: &Rollout) -> Vec<f32> {
-        let net = self.reward_net.valid();
+        let net = self.model.net.valid();
         let t = Transitions {
             obs: &r.env_obs,
             actions: &r.actions,
@@ -338,34 +281,25 @@ impl Discriminator {
             terminated: r.terminated.iter().map(|x| if *x { 1.0 } else { 0.0 }).collect(),
             log_pi: r.log_probs.clone(),
         };
-        let (logit, f) = self.logits(&net, &t, &infer_device());
-        match (self.config.adversary, self.config.airl_reward) {
+        let (logit, f) = self.model.logits(&net, &t, &infer_device());
+        match (self.model.config.adversary, self.model.config.airl_reward) {
             (Adversary::Airl { .. }, AirlReward::LogitRatio) => values(logit),
             (Adversary::Airl { .. }, AirlReward::Shaped) => values(f),
             _ => values(softplus(logit, 1.0)),
         }
     }
 
-    /// AIRL's g for observations (state-only g) or observation-action pairs: the
-    /// recovered reward, for heat maps and correlation with the true reward.
-    pub fn recovered_reward(&self, obs: &[f32], actions: &[f32]) -> Vec<f32> {
-        let net = self.reward_net.valid();
-        let rows = obs.len() / self.input_norm.stats.dim();
-        let (gx, width) = self.g_input(obs, actions, rows);
-        values(net.g.forward(matrix(&gx, rows, width, &infer_device())))
-    }
-
     /// Discriminator steps on expert data and the rollout; returns loss and accuracies.
     fn train(&mut self, generator: &Ppo, r: &Rollout) -> Result<(f32, f32, f32), TrainError> {
-        let (d, a) = (self.input_norm.stats.dim(), self.head.action_dim());
-        if self.config.normalize_inputs {
-            self.input_norm.stats.update(&r.env_obs);
-            self.input_norm.stats.update(&self.expert.obs);
+        let (d, a) = (self.model.obs_dim(), self.model.head.action_dim());
+        if self.model.config.normalize_inputs {
+            self.model.input_norm.stats.update(&r.env_obs);
+            self.model.input_norm.stats.update(&self.expert.obs);
         }
         let device = train_device();
-        let b = self.config.disc_batch_size;
+        let b = self.model.config.disc_batch_size;
         let (mut loss_sum, mut acc_e, mut acc_g) = (0.0, 0.0, 0.0);
-        for _ in 0..self.config.disc_updates_per_round {
+        for _ in 0..self.model.config.disc_updates_per_round {
             let pick = |n: usize, rng: &mut ChaCha8Rng| -> Vec<usize> { (0..b).map(|_| rng.random_range(0..n)).collect() };
             let ei = pick(self.expert.len(), &mut self.rng);
             let gi = pick(r.len(), &mut self.rng);
@@ -376,7 +310,7 @@ impl Discriminator {
             let g_obs = rows(&r.env_obs, d, &gi);
             let g_act = rows(&r.actions, a, &gi);
             let g_next = rows(&r.next_obs, d, &gi);
-            let airl = matches!(self.config.adversary, Adversary::Airl { .. });
+            let airl = matches!(self.model.config.adversary, Adversary::Airl { .. });
             let expert = Transitions {
                 obs: &e_obs,
                 actions: &e_act,
@@ -391,21 +325,21 @@ impl Discriminator {
                 terminated: gi.iter().map(|i| if r.terminated[*i] { 1.0 } else { 0.0 }).collect(),
                 log_pi: gi.iter().map(|i| r.log_probs[*i]).collect(),
             };
-            let (le, _) = self.logits(&self.reward_net, &expert, &device);
-            let (lg, _) = self.logits(&self.reward_net, &generated, &device);
+            let (le, _) = self.model.logits(&self.model.net, &expert, &device);
+            let (lg, _) = self.model.logits(&self.model.net, &generated, &device);
             // BCE with logits, expert = 1: −log σ(d_E) − log(1 − σ(d_G)) = softplus(−d_E) + softplus(d_G).
             let loss = softplus(le.clone().neg(), 1.0).mean() + softplus(lg.clone(), 1.0).mean();
             let v = scalar(loss.clone().detach());
             if !v.is_finite() {
-                return Err(TrainError::NonFinite { what: "discriminator loss", value: v, update: self.rounds + 1 });
+                return Err(TrainError::NonFinite { what: "discriminator loss", value: v, update: self.model.rounds + 1 });
             }
-            let grads = GradientsParams::from_grads(loss.backward(), &self.reward_net);
-            self.reward_net = self.optimizer.step(self.config.disc_lr, self.reward_net.clone(), grads);
+            let grads = GradientsParams::from_grads(loss.backward(), &self.model.net);
+            self.model.net = self.optimizer.step(self.model.config.disc_lr, self.model.net.clone(), grads);
             loss_sum += v;
             acc_e += values(le.detach()).iter().filter(|x| **x > 0.0).count() as f32 / b as f32;
             acc_g += values(lg.detach()).iter().filter(|x| **x < 0.0).count() as f32 / b as f32;
         }
-        let k = self.config.disc_updates_per_round as f32;
+        let k = self.model.config.disc_updates_per_round as f32;
         Ok((loss_sum / k, acc_e / k, acc_g / k))
     }
 
@@ -430,7 +364,7 @@ impl AdversarialTrainer {
         let d = self.discriminator.round(&self.generator, &mut rollout)?;
         let generator = self.generator.update(&rollout)?;
         Ok(AdversarialStats {
-            round: self.discriminator.rounds,
+            round: self.discriminator.rounds(),
             disc_loss: d.disc_loss,
             expert_accuracy: d.expert_accuracy,
             generator_accuracy: d.generator_accuracy,

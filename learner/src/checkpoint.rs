@@ -173,28 +173,22 @@ impl Policy {
 
     /// The checkpoint as one byte string (see the module documentation).
     pub fn to_bundle(&self) -> Result<Vec<u8>, CheckpointError> {
-        let tensors = self.tensors();
-        let mut meta = self.meta.clone();
-        meta.weights_sha256 = sha256_hex(&encode_weights(&tensors)?);
-        let text = toml::to_string(&meta).map_err(|e| CheckpointError::Metadata { path: PathBuf::from(BUNDLE_METADATA_KEY), reason: e.to_string() })?;
-        encode_tensors(&tensors, Some(text))
+        let (bytes, _) = write_bundle(&self.tensors(), |weights_sha256| {
+            let meta = CheckpointMeta { weights_sha256, ..self.meta.clone() };
+            toml::to_string(&meta).map_err(|e| CheckpointError::Metadata { path: PathBuf::from(BUNDLE_METADATA_KEY), reason: e.to_string() })
+        })?;
+        Ok(bytes)
     }
 
     /// Read a bundle, verifying format, the weights hash and every tensor's shape.
     pub fn from_bundle(bytes: &[u8]) -> Result<Self, CheckpointError> {
         let where_ = || PathBuf::from(BUNDLE_METADATA_KEY);
-        let (_, header) = SafeTensors::read_metadata(bytes).map_err(|e| CheckpointError::Weights { path: where_(), reason: e.to_string() })?;
-        let text = header
-            .metadata()
-            .as_ref()
-            .and_then(|m| m.get(BUNDLE_METADATA_KEY))
-            .ok_or_else(|| CheckpointError::Metadata { path: where_(), reason: "the bundle carries no metadata".into() })?;
-        let meta: CheckpointMeta = toml::from_str(text).map_err(|e| CheckpointError::Metadata { path: where_(), reason: e.to_string() })?;
+        let (text, tensors) = read_bundle(bytes, &where_())?;
+        let meta: CheckpointMeta = toml::from_str(&text).map_err(|e| CheckpointError::Metadata { path: where_(), reason: e.to_string() })?;
         if meta.format != FORMAT_VERSION {
             return Err(CheckpointError::Format { found: meta.format });
         }
-        let tensors = decode_weights(bytes).map_err(|reason| CheckpointError::Weights { path: where_(), reason })?;
-        let found = sha256_hex(&encode_weights(&tensors)?);
+        let found = weights_hash(&tensors)?;
         if found != meta.weights_sha256 {
             return Err(CheckpointError::HashMismatch { expected: meta.weights_sha256.clone(), found });
         }
@@ -343,6 +337,35 @@ fn encode_weights(tensors: &BTreeMap<String, NamedTensor>) -> Result<Vec<u8>, Ch
     encode_tensors(tensors, None)
 }
 
+/// SHA-256 of the weights file these tensors make: what metadata ties itself to.
+pub(crate) fn weights_hash(tensors: &BTreeMap<String, NamedTensor>) -> Result<String, CheckpointError> {
+    Ok(sha256_hex(&encode_weights(tensors)?))
+}
+
+/// Tensors with a metadata text in the safetensors header (bundles, learned-reward files);
+/// `metadata` gets the weights' hash to record. Returns the bytes and that hash.
+pub(crate) fn write_bundle(
+    tensors: &BTreeMap<String, NamedTensor>,
+    metadata: impl FnOnce(String) -> Result<String, CheckpointError>,
+) -> Result<(Vec<u8>, String), CheckpointError> {
+    let hash = weights_hash(tensors)?;
+    let text = metadata(hash.clone())?;
+    Ok((encode_tensors(tensors, Some(text))?, hash))
+}
+
+/// The metadata text and the tensors of what `write_bundle` wrote; `path` names it in errors.
+pub(crate) fn read_bundle(bytes: &[u8], path: &Path) -> Result<(String, BTreeMap<String, NamedTensor>), CheckpointError> {
+    let (_, header) = SafeTensors::read_metadata(bytes).map_err(|e| CheckpointError::Weights { path: path.to_path_buf(), reason: e.to_string() })?;
+    let text = header
+        .metadata()
+        .as_ref()
+        .and_then(|m| m.get(BUNDLE_METADATA_KEY))
+        .cloned()
+        .ok_or_else(|| CheckpointError::Metadata { path: path.to_path_buf(), reason: "the file carries no metadata".into() })?;
+    let tensors = decode_weights(bytes).map_err(|reason| CheckpointError::Weights { path: path.to_path_buf(), reason })?;
+    Ok((text, tensors))
+}
+
 pub(crate) fn encode_tensors(tensors: &BTreeMap<String, NamedTensor>, metadata: Option<String>) -> Result<Vec<u8>, CheckpointError> {
     let raw: Vec<(String, Vec<usize>, Vec<u8>)> =
         tensors.iter().map(|(name, t)| (name.clone(), t.shape.clone(), t.values.iter().flat_map(|v| v.to_le_bytes()).collect())).collect();
@@ -377,7 +400,7 @@ pub fn decode_weights(bytes: &[u8]) -> Result<BTreeMap<String, NamedTensor>, Str
     Ok(out)
 }
 
-fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), CheckpointError> {
+pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), CheckpointError> {
     let tmp = path.with_extension("tmp");
     let io = |source| CheckpointError::Io { path: path.to_path_buf(), source };
     std::fs::write(&tmp, bytes).map_err(io)?;

@@ -23,6 +23,7 @@ pub mod checkpoint;
 pub mod demonstrations;
 pub mod error;
 pub mod eval;
+pub mod learned_reward;
 pub mod networks;
 pub mod nn;
 pub mod normalize;

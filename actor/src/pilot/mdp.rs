@@ -320,6 +320,12 @@ impl EmpiricalMdp {
         (0..STATE_DIM).map(|d| ((a[d] - b[d]) / self.grid.width[d]).powi(2)).sum()
     }
 
+    /// How far `state` lies from the nearest observed state, in grid cells
+    /// ([`Self::distance2`]): beyond `fallback_radius` no action can be stepped from it.
+    pub fn support_distance(&self, state: &[f64; STATE_DIM]) -> f64 {
+        self.steps.iter().map(|t| self.distance2(&t.state, state)).fold(f64::INFINITY, f64::min).sqrt()
+    }
+
     /// The action the experts took from the observed state nearest `state`: a
     /// 1-nearest-neighbour classifier of the expert labels, the behaviour-cloning
     /// baseline of the evaluation.
@@ -501,6 +507,9 @@ mod tests {
         // …but not from beyond the fallback radius: far above every expert.
         let mut far = s;
         far[H] = m.grid.upper[H] + 2.0 * m.config.fallback_radius * m.grid.width[H];
+        assert!(m.support_distance(&far) > m.config.fallback_radius);
+        assert!(m.support_distance(&between) < m.config.fallback_radius);
+        assert_eq!(m.support_distance(&m.steps[3].state), 0.0);
         assert_eq!(m.step(&far, 7, 10.0, &mut rng).1, StepOutcome::OutOfDistribution);
     }
 

@@ -14,7 +14,8 @@
 //!
 //! GAIL / AIRL jobs add a [`Discriminator`]: each assembled rollout trains it and gets
 //! its learned reward before the update — [`Discriminator::round`], which the in-process
-//! [`AdversarialTrainer`](crate::adversarial::AdversarialTrainer) runs too.
+//! [`AdversarialTrainer`](crate::adversarial::AdversarialTrainer) runs too. A later stage
+//! trains on that reward frozen ([`LearnedReward::frozen_reward`]), PPO or recurrent PPO.
 
 use std::time::{Duration, Instant};
 
@@ -26,6 +27,7 @@ use super::{TrainerError, TrainerStats, TrainerTick};
 use crate::adversarial::{Discriminator, DiscriminatorStats};
 use crate::checkpoint::Policy;
 use crate::error::TrainError;
+use crate::learned_reward::LearnedReward;
 use crate::ppo::Ppo;
 use crate::recurrent_ppo::{RecurrentPpo, RecurrentRollout};
 use crate::rollout::Rollout;
@@ -82,6 +84,8 @@ pub struct PpoTrainer<R: ReplayAccess> {
     pub discriminator: Option<Discriminator>,
     /// What the discriminator's latest round did.
     pub last_round: Option<DiscriminatorStats>,
+    /// A learned reward, frozen, in place of the environment's.
+    pub frozen_reward: Option<LearnedReward>,
     pub replay: R,
     version: u64,
     /// Rollouts waiting for an update, with the LSTM states they started from (recurrent).
@@ -99,12 +103,18 @@ impl<R: ReplayAccess> PpoTrainer<R> {
             OnPolicy::Ppo(p) => p.total_timesteps = total_timesteps,
             OnPolicy::Recurrent(r) => r.total_timesteps = total_timesteps,
         }
-        Self { algorithm, discriminator: None, last_round: None, replay, version: first_version, pending: Vec::new(), last_arrival: Instant::now(), trained: 0 }
+        Self { algorithm, discriminator: None, last_round: None, frozen_reward: None, replay, version: first_version, pending: Vec::new(), last_arrival: Instant::now(), trained: 0 }
     }
 
     /// Train on the discriminator's reward instead of the environment's (GAIL / AIRL).
     pub fn with_discriminator(mut self, discriminator: Discriminator) -> Self {
         self.discriminator = Some(discriminator);
+        self
+    }
+
+    /// Train on a learned reward, frozen, instead of the environment's.
+    pub fn with_frozen_reward(mut self, reward: LearnedReward) -> Self {
+        self.frozen_reward = Some(reward);
         self
     }
 
@@ -171,6 +181,9 @@ impl<R: ReplayAccess> PpoTrainer<R> {
         // always concatenate.
         let Some(mut rollout) = Rollout::concat(parts) else { return Ok(()) };
         let len = rollout.len() as u64;
+        if let Some(reward) = &self.frozen_reward {
+            rollout.rewards = reward.frozen_reward(&rollout);
+        }
         match &mut self.algorithm {
             OnPolicy::Ppo(ppo) => {
                 if let Some(norm) = &mut ppo.obs_norm {

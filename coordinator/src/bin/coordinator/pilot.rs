@@ -165,6 +165,8 @@ struct Rollouts {
     name: &'static str,
     states: Vec<Vec<[f64; STATE_DIM]>>,
     ends: std::collections::BTreeMap<&'static str, usize>,
+    /// How often each of the 9 actions was taken.
+    actions: [usize; N_ACTIONS],
 }
 
 /// `coordinator pilot eval`: paper 000 §7 on one runway's held-out flights — Monte-Carlo
@@ -189,9 +191,31 @@ pub fn eval(a: EvalArgs) -> Result<()> {
     let policy = Policy::load(&checkpoint).with_context(|| format!("loading {}", checkpoint.display()))?;
     let (obs_space, act_space) = ApproachEnv::spaces();
     policy.check_spaces(&obs_space, &act_space)?;
-    let starts: Vec<[f64; STATE_DIM]> = data.set_on(&data.split.test, &runway.name).map(|ap| approach_states(ap, runway.course_deg)[0]).collect();
-    if starts.is_empty() {
+    // Each held-out flight's first state inside the MDP's support: an empirical MDP
+    // steps nothing from a state farther than the fallback radius from every observed
+    // one, so a rollout from there would end at once whatever the controller does.
+    let held_out: Vec<_> = data.set_on(&data.split.test, &runway.name).collect();
+    if held_out.is_empty() {
         anyhow::bail!("{} has no held-out (test) flight to {}", dataset.display(), runway.name);
+    }
+    let mut starts: Vec<[f64; STATE_DIM]> = Vec::new();
+    let mut start_lines = String::new();
+    for ap in &held_out {
+        let states = approach_states(ap, runway.course_deg);
+        let first = states.iter().find(|s| s[0] > mdp.success_nm && mdp.support_distance(s) <= mdp_config.fallback_radius);
+        start_lines += &match first {
+            Some(s) => {
+                starts.push(*s);
+                format!(
+                    "- {}: recorded from {:.2} NM ({:.1} cells from the nearest training state); rollouts start at {:.2} NM, {:.0} ft, {:.0} kt ({:.1} cells)\n",
+                    ap.flight, states[0][0], mdp.support_distance(&states[0]), s[0], s[2], s[3], mdp.support_distance(s)
+                )
+            }
+            None => format!("- {}: no state within {} cells of a training state; not used\n", ap.flight, mdp_config.fallback_radius),
+        };
+    }
+    if starts.is_empty() {
+        anyhow::bail!("no held-out flight to {} comes within the MDP's fallback radius ({} cells) of a training state:\n{start_lines}", runway.name, mdp_config.fallback_radius);
     }
     // The curriculum's final (tightest) settings, as in training's last phase.
     let mut tolerance = settings.heading_tolerance_deg;
@@ -205,7 +229,7 @@ pub fn eval(a: EvalArgs) -> Result<()> {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
     let nearest_expert = |s: &[f32]| f32::from(mdp.nearest_expert_action(&std::array::from_fn(|d| f64::from(s[d]))));
     let mut fly = |name: &'static str, act: &mut dyn FnMut(&[f32], bool) -> Result<f32>| -> Result<Rollouts> {
-        let mut r = Rollouts { name, states: Vec::new(), ends: Default::default() };
+        let mut r = Rollouts { name, states: Vec::new(), ends: Default::default(), actions: [0; N_ACTIONS] };
         for i in 0..a.rollouts {
             let mut obs = env.reset_to(starts[i % starts.len()], EVAL_SEED + i as u64);
             let mut states = vec![*env.state()];
@@ -213,6 +237,7 @@ pub fn eval(a: EvalArgs) -> Result<()> {
             loop {
                 let action = act(&obs, first)?;
                 first = false;
+                r.actions[(action.max(0.0) as usize).min(N_ACTIONS - 1)] += 1;
                 let s = env.step(&[action])?;
                 states.push(*env.state());
                 if let Some((end, _)) = ApproachEnv::outcome(&s.info) {
@@ -233,10 +258,14 @@ pub fn eval(a: EvalArgs) -> Result<()> {
     std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
     let grid = distance_grid(15.0, 0.25);
     let mut text = format!(
-        "PILOT evaluation of {} (policy version {}, {} actions) on {}: {} rollouts per controller from the first states of {} held-out flights, against {} recorded approaches to {}\n\n",
+        "PILOT evaluation of {} (policy version {}, {} actions) on {}: {} rollouts per controller from {} held-out flights, against {} recorded approaches to {}\n\n{start_lines}\n",
         checkpoint.display(), policy.meta.policy_version, if a.stochastic { "sampled" } else { "most likely" }, runway.name, a.rollouts, starts.len(), experts.len(), runway.name
     );
-    text += "| variable | controller | share of the grid inside the expert P10–P90 | mean abs. difference of means | KS at 1 / 3 / 5 / 10 NM |\n|---|---|---|---|---|\n";
+    // Rollouts end at the success distance (1.10 NM on LFPG), so the nearest distance the
+    // distributions are compared at is the first grid point beyond it, not 1 NM.
+    let near = grid.iter().rev().copied().find(|g| *g >= mdp.success_nm.max(1.0)).unwrap_or(1.0);
+    let ks_at = [near, 3.0, 5.0, 10.0];
+    text += &format!("| variable | controller | share of the grid inside the expert P10–P90 | mean abs. difference of means | KS at {near} / 3 / 5 / 10 NM |\n|---|---|---|---|---|\n");
     for (dim, label) in COMPARED {
         let expert_r: Vec<Vec<Option<f64>>> = experts.iter().map(|s| resample(s, dim, &grid)).collect();
         let expert_b = bands(&expert_r, 3);
@@ -249,7 +278,7 @@ pub fn eval(a: EvalArgs) -> Result<()> {
             let resampled: Vec<Vec<Option<f64>>> = r.states.iter().map(|s| resample(s, dim, &grid)).collect();
             let b = bands(&resampled, 10);
             let (inside, mad, n) = coverage(&b, &expert_b);
-            let ks: Vec<String> = [1.0, 3.0, 5.0, 10.0]
+            let ks: Vec<String> = ks_at
                 .iter()
                 .map(|nm| {
                     let i = grid.iter().position(|g| (g - nm).abs() < 1e-9).unwrap_or(0);
@@ -264,10 +293,15 @@ pub fn eval(a: EvalArgs) -> Result<()> {
         let file = a.out.join(format!("{}.png", label.split(' ').next().unwrap_or("profile")));
         glidepath_learner::plots::curves(&file, &format!("{} by distance to the threshold, {}", label, runway.name), "distance to the threshold (NM)", label, &series, None)?;
     }
-    text += "\n| controller | how rollouts ended |\n|---|---|\n";
+    text += "\n| controller | how rollouts ended | actions taken |\n|---|---|---|\n";
     for r in [&agent, &clone] {
         let shares: Vec<String> = r.ends.iter().map(|(k, n)| format!("{k} {:.1} %", 100.0 * *n as f64 / a.rollouts as f64)).collect();
-        text += &format!("| {} | {} |\n", r.name, shares.join(", "));
+        let total = r.actions.iter().sum::<usize>().max(1) as f64;
+        let actions: Vec<String> = (0..N_ACTIONS)
+            .filter(|&i| r.actions[i] > 0)
+            .filter_map(|i| ApproachAction::from_index(i).map(|act| format!("{} {:.1} %", act.name(), 100.0 * r.actions[i] as f64 / total)))
+            .collect();
+        text += &format!("| {} | {} | {} |\n", r.name, shares.join(", "), actions.join(", "));
     }
     let report = a.out.join("pilot-eval.md");
     std::fs::write(&report, &text).with_context(|| format!("cannot write {}", report.display()))?;

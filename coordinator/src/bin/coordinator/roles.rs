@@ -6,13 +6,14 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use anyhow::{Context, Result};
+use anyhow::{Context, Result, bail};
 use glidepath_actor::env::{CartPole, Env, GlideEnv, Pendulum, Space};
 use glidepath_coordinator::checkpoints::CheckpointClient;
 use glidepath_actor::pilot::env::ApproachEnv;
 use glidepath_coordinator::config::{AlgorithmSpec, EnvSpec, RunConfig};
 use glidepath_learner::Policy;
 use glidepath_learner::adversarial::Discriminator;
+use glidepath_learner::learned_reward::LearnedReward;
 use glidepath_learner::ppo::Ppo;
 use glidepath_learner::recurrent_ppo::RecurrentPpo;
 use glidepath_learner::td3::Td3;
@@ -119,7 +120,7 @@ pub fn learner(run_dir: &Path, coordinator: &str, threads: usize) -> Result<()> 
                 Some(info) => Some(link.runtime.block_on(link.checkpoints.fetch(info.version)).with_context(|| format!("fetching version {} to continue from", info.version))?),
                 None => None,
             };
-            ppo_learner(&config, restart_from, replay, &mut link)
+            ppo_learner(&config, run_dir, restart_from, replay, &mut link)
         }
     }
 }
@@ -184,10 +185,37 @@ fn td3_learner(config: &RunConfig, run_dir: &Path, publish_every: u64, latest: u
     }
 }
 
+/// Where a GAIL / AIRL job's learner keeps its discriminator's reward network: what a
+/// later stage's `[algorithm.learned_reward]` names, and what a restarted learner
+/// continues from.
+pub fn reward_file(run_dir: &Path) -> std::path::PathBuf {
+    run_dir.join("reward.safetensors")
+}
+
+/// How often a GAIL / AIRL learner saves its reward network (and at its stop).
+const REWARD_EVERY: Duration = Duration::from_secs(10);
+
+/// A job's `[algorithm.learned_reward]`, loaded and checked against its environment.
+pub fn frozen_reward(config: &RunConfig) -> Result<Option<LearnedReward>> {
+    let Some(spec) = config.learned_reward() else { return Ok(None) };
+    let what = || format!("algorithm.learned_reward.file: {}", spec.file.display());
+    let mut reward = LearnedReward::load(&spec.file).with_context(what)?;
+    if let Some(form) = spec.form {
+        reward.config.airl_reward = form;
+    }
+    reward.check_frozen_form().map_err(|e| anyhow::anyhow!("algorithm.learned_reward.form: {e}"))?;
+    let (obs, act) = spaces(&config.env)?;
+    let head = glidepath_learner::networks::ActionHead::for_space(&act, "learned reward")?;
+    if reward.obs_dim() != obs.flat_dim() || reward.head != head {
+        bail!("{}: learned for {} observations and actions {:?}, the {} environment has {} and {:?}", what(), reward.obs_dim(), reward.head, config.env.name(), obs.flat_dim(), head);
+    }
+    Ok(Some(reward))
+}
+
 /// PPO and recurrent PPO. A restarted or resumed learner continues from the newest stored policy —
-/// its actor-critic, observation statistics and step count; Adam's moments start afresh
-/// (deploy/run-config.md).
-fn ppo_learner(config: &RunConfig, restart_from: Option<Policy>, mut replay: RemoteReplay, link: &mut Link) -> Result<()> {
+/// its actor-critic, observation statistics and step count — and a GAIL / AIRL one from
+/// its saved reward network; Adam's moments start afresh (deploy/run-config.md).
+fn ppo_learner(config: &RunConfig, run_dir: &Path, restart_from: Option<Policy>, mut replay: RemoteReplay, link: &mut Link) -> Result<()> {
     let (obs, act) = spaces(&config.env)?;
     let mut algorithm = match &config.algorithm {
         AlgorithmSpec::RecurrentPpo { .. } => OnPolicy::Recurrent(RecurrentPpo::new(config.recurrent_ppo()?, &obs, &act, config.job.seed)?),
@@ -201,12 +229,17 @@ fn ppo_learner(config: &RunConfig, restart_from: Option<Policy>, mut replay: Rem
         }
         None => 1,
     };
-    // GAIL / AIRL: the discriminator starts afresh on a restart (it is not checkpointed).
     let discriminator = match config.imitation()? {
         Some((adversarial, _)) => {
             let demos = replay.demonstrations()?.context("the replay service holds no expert demonstrations for this GAIL/AIRL job")?;
             eprintln!("learner: {} discriminator on {} expert transitions", config.algorithm.name(), demos.len());
-            Some(Discriminator::new(adversarial, &obs, &act, demos, config.job.seed)?)
+            let mut d = Discriminator::new(adversarial, &obs, &act, demos, config.job.seed)?;
+            let saved = reward_file(run_dir);
+            if restart_from.is_some() && saved.exists() {
+                d.restore(LearnedReward::load(&saved).with_context(|| format!("restoring the discriminator from {}", saved.display()))?)?;
+                eprintln!("learner: discriminator continues from {} ({} rounds)", saved.display(), d.rounds());
+            }
+            Some(d)
         }
         None => None,
     };
@@ -214,6 +247,11 @@ fn ppo_learner(config: &RunConfig, restart_from: Option<Policy>, mut replay: Rem
     if let Some(d) = discriminator {
         trainer = trainer.with_discriminator(d);
     }
+    if let Some(r) = frozen_reward(config)? {
+        eprintln!("learner: training on the frozen learned reward of {} ({} discriminator rounds, {:?})", config.learned_reward().map_or(String::new(), |s| s.file.display().to_string()), r.rounds, r.config.airl_reward);
+        trainer = trainer.with_frozen_reward(r);
+    }
+    let mut last_reward_save = Instant::now();
     link.publish(&trainer.current_policy()?).context("publishing the first policy")?;
     eprintln!("learner: published version {first}; training");
     let mut logged = std::collections::BTreeSet::new();
@@ -235,7 +273,12 @@ fn ppo_learner(config: &RunConfig, restart_from: Option<Policy>, mut replay: Rem
                 );
             }
         }
-        if link.report(s.clone())? {
+        let stop = link.report(s.clone())?;
+        if let Some(d) = trainer.discriminator.as_ref().filter(|_| stop || last_reward_save.elapsed() >= REWARD_EVERY) {
+            last_reward_save = Instant::now();
+            d.model.save(&reward_file(run_dir)).context("saving the learned reward")?;
+        }
+        if stop {
             eprintln!("learner: stopping after {} updates (version {})", s.gradient_steps, s.policy_version);
             return Ok(());
         }

@@ -70,7 +70,9 @@ fn prepare_environment(config: &RunConfig) -> Result<()> {
             source, EnvSpec::mdp_file(dataset).display(), built.steps.len(), built.starts.len()
         );
     }
-    check_demonstrations(config)
+    check_demonstrations(config)?;
+    crate::roles::frozen_reward(config)?;
+    Ok(())
 }
 
 /// A GAIL / AIRL job's demonstrations must load and fit its environment before
