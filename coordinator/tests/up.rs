@@ -426,76 +426,55 @@ preset = "paper_004"
 /// starts) and whose learner trains the discriminator on the imported demonstrations. A
 /// data set that cannot be read is refused before a run directory exists.
 #[test]
-fn pilot_airl_up_flies_the_empirical_mdp_of_an_imported_runway() {
-    let dir = run_dir("pilot");
-    let data = dir.with_extension("data");
+fn pilot_run_imports_trains_airl_then_rppo_on_the_frozen_reward_and_evaluates() {
+    let data = run_dir("pilot");
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let out = coordinator().current_dir(&root).args(["pilot", "import", "--runway", "26L", "--out"]).arg(&data).output().expect("import");
-    assert!(out.status.success(), "pilot import failed\n{}", show(&out));
-    let (dataset, mdp) = (data.join("dataset.json"), data.join("mdp.json"));
-    assert!(mdp.exists() && data.join("demonstrations.mcap").exists());
-    std::fs::remove_file(&mdp).expect("the job rebuilds it");
-    let body = format!(
-        r#"
-[actors]
-count = 2
-envs_per_actor = 2
-
-[env]
-kind = "approach"
-dataset = "{}"
-
-[algorithm]
-kind = "ppo"
-preset = "sb3"
-set = {{ n_steps = 512, batch_size = 64, n_epochs = 2, normalize_obs = true }}
-
-[algorithm.imitation]
-adversary = "airl"
-preset = "paper_000"
-demonstrations = "{}"
-set = {{ airl_reward = "survival_bonus" }}
-
-[curriculum]
-preset = "paper_000"
-"#,
-        dataset.display(),
-        data.join("demonstrations.mcap").display()
-    );
-    // Ten updates of 2 actors × 2 environments × 512 steps: the learner logs the
-    // discriminator's accuracy every ten.
-    let cfg = config_with(&dir, "iceoryx2", 24_576, &body);
-    let text = std::fs::read_to_string(&cfg).expect("cfg");
-    std::fs::write(&cfg, text.replace(&dataset.display().to_string(), "/nonexistent/dataset.json")).expect("write");
-    let out = coordinator().args(["up", "--config"]).arg(&cfg).arg("--run-dir").arg(&dir).output().expect("up");
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success() && err.contains("env.dataset") && err.contains("/nonexistent/dataset.json"), "{}", show(&out));
-    assert!(!dir.exists(), "a run directory was created for a missing data set");
-
-    std::fs::write(&cfg, text).expect("write");
-    let out = coordinator().args(["up", "--config"]).arg(&cfg).arg("--run-dir").arg(&dir).output().expect("coordinator up");
-    assert!(out.status.success(), "coordinator up failed\n{}", show(&out));
-    assert!(mdp.exists(), "up saved the MDP beside the data set");
-    let s = status_of(&dir);
-    assert!(s.finished && s.env_steps >= 24_576 && s.learner_updates >= 10 && s.episodes > 20, "{s:?}");
-    let a = s.accounting.expect("accounting");
-    assert_eq!(a.produced, a.consumed + a.buffered + a.dropped_stale + a.dropped_overflow + a.dropped_actor_died + a.dropped_malformed, "{a:?}");
-    let log = |name: &str| std::fs::read_to_string(dir.join("logs").join(name)).expect("log");
-    assert!(log("learner.log").contains("airl discriminator on"), "{}", log("learner.log"));
-    assert!(log("learner.log").contains("accuracy expert"), "{}", log("learner.log"));
-    let left = processes_of(&dir, &coordinator_url(&cfg));
+    // Two updates of each stage's preset (2 actors × 4 environments × 2048 steps each).
+    let out = coordinator()
+        .current_dir(&root)
+        .args(["pilot", "run", "--runway", "26L", "--airl-steps", "32768", "--rppo-steps", "32768", "--rollouts", "10", "--out"])
+        .arg(&data)
+        .output()
+        .expect("pilot run");
+    assert!(out.status.success(), "pilot run failed\n{}", show(&out));
+    assert!(data.join("mdp.json").exists() && data.join("demonstrations.mcap").exists());
+    let log = |stage: &str, name: &str| std::fs::read_to_string(data.join(stage).join("logs").join(name)).expect("log");
+    for stage in ["airl", "rppo"] {
+        let s = status_of(&data.join(stage));
+        assert!(s.finished && s.env_steps >= 32_768 && s.learner_updates >= 2 && s.episodes > 20, "{stage}: {s:?}");
+        let a = s.accounting.expect("accounting");
+        assert_eq!(a.produced, a.consumed + a.buffered + a.dropped_stale + a.dropped_overflow + a.dropped_actor_died + a.dropped_malformed, "{stage}: {a:?}");
+    }
+    assert!(log("airl", "learner.log").contains("airl discriminator on"), "{}", log("airl", "learner.log"));
+    // The AIRL stage saved its reward network; the R-PPO stage trained on it, frozen.
+    let reward = glidepath_learner::learned_reward::LearnedReward::load(&data.join("airl").join("reward.safetensors")).expect("the AIRL stage's reward");
+    assert!(reward.rounds >= 2 && reward.obs_dim() == 9, "{} rounds", reward.rounds);
+    let rppo = log("rppo", "learner.log");
+    assert!(rppo.contains("frozen learned reward") && rppo.contains("reward.safetensors"), "{rppo}");
+    assert!(!rppo.contains("discriminator on"), "the R-PPO stage trains no discriminator: {rppo}");
+    let report = std::fs::read_to_string(data.join("pilot-report.md")).expect("report");
+    assert!(report.contains("R-PPO policy") && report.contains("behaviour cloning") && report.contains("10 rollouts per controller"), "{report}");
+    assert!(data.join("eval-LFPG_26L").join("altitude.png").exists() && data.join("eval-LFPG_26L").join("vertical.png").exists());
+    let left = processes_of(&data, "127.0.0.1:50051");
     assert!(left.is_empty(), "processes left running: {left:?}");
 
-    // §7 on the held-out flights of 26L; a runway the data set does not hold is named.
-    let report = dir.with_extension("eval");
-    let out = coordinator().args(["pilot", "eval", "--checkpoint"]).arg(&dir).args(["--runway", "26L", "--rollouts", "20", "--out"]).arg(&report).output().expect("eval");
-    assert!(out.status.success(), "pilot eval failed\n{}", show(&out));
-    let text = std::fs::read_to_string(report.join("pilot-eval.md")).expect("report");
-    assert!(text.contains("20 rollouts per controller") && text.contains("behaviour cloning") && text.contains("how rollouts ended"), "{text}");
-    assert!(report.join("altitude.png").exists() && report.join("vertical.png").exists());
-    let out = coordinator().args(["pilot", "eval", "--checkpoint"]).arg(&dir).args(["--runway", "27R", "--out"]).arg(&report).output().expect("eval");
-    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("LFPG 26L"), "{}", show(&out));
-    for f in [&dir, &data, &report] {
-        let _ = std::fs::remove_dir_all(f);
+    // A finished pipeline's directory is not run over; bad inputs are named before a job starts.
+    let out = coordinator().current_dir(&root).args(["pilot", "run", "--runway", "26L", "--out"]).arg(&data).output().expect("again");
+    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("already holds"), "{}", show(&out));
+    let stage = std::fs::read_to_string(data.join("rppo.toml")).expect("stage config");
+    let broken = data.join("broken.toml");
+    for (from, to, key) in [
+        (data.join("airl").join("reward.safetensors"), PathBuf::from("/nonexistent/reward.safetensors"), "algorithm.learned_reward.file"),
+        (data.join("dataset.json"), PathBuf::from("/nonexistent/dataset.json"), "env.dataset"),
+    ] {
+        std::fs::write(&broken, stage.replace(&from.display().to_string(), &to.display().to_string())).expect("write");
+        let dir = data.join("broken-run");
+        let out = coordinator().args(["up", "--config"]).arg(&broken).arg("--run-dir").arg(&dir).output().expect("up");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success() && err.contains(key) && err.contains(&to.display().to_string()), "{}", show(&out));
+        assert!(!dir.exists(), "a run directory was created for {key}");
     }
+    let out = coordinator().args(["pilot", "eval", "--checkpoint"]).arg(data.join("rppo")).args(["--runway", "27R", "--out"]).arg(data.join("e")).output().expect("eval");
+    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("LFPG 26L"), "{}", show(&out));
+    let _ = std::fs::remove_dir_all(&data);
 }

@@ -13,6 +13,8 @@
 //! - [`env`]: `ApproachEnv`, the MDP as a reward-free actor environment with the §6.2
 //!   curriculum settings.
 //! - [`profile`]: §7's comparison by distance to the threshold (bands, coverage, KS).
+//! - [`scene`]: Fig. 6's 3-D view of expert and agent approaches, as an MCAP file for
+//!   Foxglove.
 
 pub mod adsb;
 pub mod approach;
@@ -24,3 +26,4 @@ pub mod labels;
 pub mod mdp;
 pub mod profile;
 pub mod runway;
+pub mod scene;

@@ -122,6 +122,39 @@ enum PilotCommand {
         #[arg(long, default_value_t = 0)]
         seed: u64,
     },
+    /// The whole PILOT pipeline for one or more runways, each stage a `coordinator up`
+    /// job: import (OUT/dataset.json, the MDP, the expert demonstrations), AIRL
+    /// (deploy/pilot-airl.toml, in OUT/airl), recurrent PPO on the frozen learned reward
+    /// (deploy/pilot-rppo.toml, in OUT/rppo), then `pilot eval` of the R-PPO policy on
+    /// each evaluated runway (OUT/eval-RUNWAY) and OUT/pilot-report.md.
+    Run {
+        #[arg(long, default_value = "data/adsb/paris_2021-10-07_lfpg.csv.gz")]
+        adsb: PathBuf,
+        #[arg(long, default_value = "data/adsb/lfpg_ils_navdat2013.csv")]
+        runways: PathBuf,
+        /// The runways whose approaches are pooled, as for `pilot import`.
+        #[arg(long, required = true, value_delimiter = ',')]
+        runway: Vec<String>,
+        /// The runways evaluated (default: every pooled runway with held-out flights).
+        #[arg(long, value_delimiter = ',')]
+        evaluate: Vec<String>,
+        #[arg(long)]
+        out: PathBuf,
+        /// Environment steps of the AIRL stage (default: the preset's).
+        #[arg(long)]
+        airl_steps: Option<u64>,
+        /// Environment steps of the recurrent-PPO stage (default: the preset's).
+        #[arg(long)]
+        rppo_steps: Option<u64>,
+        #[arg(long, default_value_t = 500)]
+        rollouts: usize,
+        /// Seed of the split and of both training stages.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Compute threads of each stage's learner.
+        #[arg(long, default_value_t = 1)]
+        learner_threads: usize,
+    },
     /// Paper 000 §7 on one runway's held-out flights: rollouts of a trained PILOT policy
     /// and of the behaviour-cloning baseline, their altitude, speed, vertical-speed and
     /// glide-slope profiles against the recorded approaches' P10–P90 bands, and how the
@@ -148,14 +181,17 @@ enum PilotCommand {
 
 fn main() -> Result<()> {
     match Cli::parse().command {
-        Command::Up { config, run_dir, resume, learner_threads } => up::up(up::UpArgs { config, run_dir, resume, learner_threads }),
+        Command::Up { config, run_dir, resume, learner_threads } => up::up(up::UpArgs { config, run_dir, resume, learner_threads }).map(|_| ()),
         Command::Status { coordinator, run_dir } => status(&coordinator, run_dir),
         Command::Eval { checkpoint, config, episodes, seeds, out, record } => eval::eval(eval::EvalArgs { checkpoint, config, episodes, seeds, out, record }),
         Command::Pilot { command: PilotCommand::Import { adsb, runways, runway, out, qnh_hpa, altitude_offset_ft, seed } } => {
             pilot::import(pilot::ImportArgs { adsb, runways, runway, out, qnh_hpa, altitude_offset_ft, seed })
         }
+        Command::Pilot { command: PilotCommand::Run { adsb, runways, runway, evaluate, out, airl_steps, rppo_steps, rollouts, seed, learner_threads } } => {
+            pilot::run(pilot::RunArgs { adsb, runways, runway, evaluate, out, airl_steps, rppo_steps, rollouts, seed, learner_threads })
+        }
         Command::Pilot { command: PilotCommand::Eval { checkpoint, config, runway, rollouts, out, stochastic } } => {
-            pilot::eval(pilot::EvalArgs { checkpoint, config, runway, rollouts, out, stochastic })
+            pilot::eval(pilot::EvalArgs { checkpoint, config, runway, rollouts, out, stochastic }).map(|_| ())
         }
         Command::Learner { run_dir, coordinator, threads } => roles::learner(&run_dir, &coordinator, threads),
         Command::Replay { run_dir } => roles::replay(&run_dir),

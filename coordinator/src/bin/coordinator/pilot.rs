@@ -11,6 +11,7 @@ use glidepath_learner::demonstrations::Demonstrations;
 use glidepath_actor::env::{Env, Tunable};
 use glidepath_actor::pilot::env::{ApproachEnv, ApproachSettings};
 use glidepath_actor::pilot::mdp::{EmpiricalMdp, MdpConfig};
+use glidepath_actor::pilot::scene::{TrajectorySet, write_scene};
 use rand::{Rng, SeedableRng};
 
 pub struct ImportArgs {
@@ -108,6 +109,12 @@ fn grid_summary(mdp: EmpiricalMdp) -> Result<String> {
         "empirical MDP: {} observed transitions in {} (cell, action) pairs, {} start states, {} distance bands of safety envelopes, success within {:.2} NM\n",
         mdp.steps.len(), mdp.observed_pairs(), mdp.starts.len(), mdp.envelopes.len(), mdp.success_nm
     );
+    let triples = mdp.conditional_means.len();
+    let counts: usize = mdp.conditional_means.iter().map(|(_, _, n)| *n as usize).sum();
+    out += &format!(
+        "conditional feature statistics μ(s, a → s'): {triples} (cell, action, next cell) triples, {:.2} transitions each on average\n",
+        counts as f64 / triples.max(1) as f64
+    );
     out += &random_play(mdp)?;
     Ok(out)
 }
@@ -150,6 +157,88 @@ fn random_play(mdp: EmpiricalMdp) -> Result<String> {
     Ok(out)
 }
 
+pub struct RunArgs {
+    pub adsb: PathBuf,
+    pub runways: PathBuf,
+    pub runway: Vec<String>,
+    pub evaluate: Vec<String>,
+    pub out: PathBuf,
+    pub airl_steps: Option<u64>,
+    pub rppo_steps: Option<u64>,
+    pub rollouts: usize,
+    pub seed: u64,
+    pub learner_threads: usize,
+}
+
+/// The two training stages' presets, shipped in deploy/.
+const AIRL_STAGE: &str = include_str!("../../../../deploy/pilot-airl.toml");
+const RPPO_STAGE: &str = include_str!("../../../../deploy/pilot-rppo.toml");
+
+/// `coordinator pilot run`: import → AIRL → R-PPO → evaluation, each training stage a
+/// `coordinator up` job on a preset whose paths point into OUT.
+pub fn run(a: RunArgs) -> Result<()> {
+    use crate::up::{JobEnd, UpArgs, up};
+    let (airl_dir, rppo_dir) = (a.out.join("airl"), a.out.join("rppo"));
+    for dir in [&airl_dir, &rppo_dir] {
+        if dir.join("job.json").exists() {
+            anyhow::bail!("{} already holds a PILOT stage; choose another --out (or continue a stage with `coordinator up --resume {}`)", dir.display(), dir.display());
+        }
+    }
+    import(ImportArgs { adsb: a.adsb, runways: a.runways, runway: a.runway, out: a.out.clone(), qnh_hpa: None, altitude_offset_ft: None, seed: a.seed })?;
+    let out = std::path::absolute(&a.out).with_context(|| format!("resolving {}", a.out.display()))?;
+    let dataset = out.join("dataset.json");
+    let data = PilotDataset::load(&dataset)?;
+    let evaluate: Vec<String> = if a.evaluate.is_empty() {
+        data.runways.iter().filter(|r| data.set_on(&data.split.test, &r.name).next().is_some()).map(|r| r.name.clone()).collect()
+    } else {
+        a.evaluate
+    };
+    for name in &evaluate {
+        glidepath_actor::pilot::runway::find_runway(&data.runways, name)?;
+    }
+    let stage = |preset: &str, name: &str, steps: Option<u64>| -> Result<PathBuf> {
+        let mut t: toml::Table = toml::from_str(preset).context("a shipped PILOT preset")?;
+        let table = |t: &toml::Table, key: &str| -> Result<toml::Table> { t.get(key).and_then(|v| v.as_table()).cloned().with_context(|| format!("the {name} preset has no [{key}]")) };
+        let mut job = table(&t, "job")?;
+        job.insert("seed".into(), toml::Value::Integer(a.seed as i64));
+        if let Some(steps) = steps {
+            job.insert("total_steps".into(), toml::Value::Integer(i64::try_from(steps).context("the step budget")?));
+        }
+        t.insert("job".into(), job.into());
+        let mut env = table(&t, "env")?;
+        env.insert("dataset".into(), dataset.display().to_string().into());
+        t.insert("env".into(), env.into());
+        let mut algorithm = table(&t, "algorithm")?;
+        if let Some(toml::Value::Table(i)) = algorithm.get_mut("imitation") {
+            i.insert("demonstrations".into(), out.join("demonstrations.mcap").display().to_string().into());
+        }
+        if let Some(toml::Value::Table(r)) = algorithm.get_mut("learned_reward") {
+            r.insert("file".into(), crate::roles::reward_file(&airl_dir).display().to_string().into());
+        }
+        t.insert("algorithm".into(), algorithm.into());
+        let file = out.join(format!("{name}.toml"));
+        std::fs::write(&file, toml::to_string(&t)?).with_context(|| format!("writing {}", file.display()))?;
+        Ok(file)
+    };
+    for (preset, name, steps, dir) in [(AIRL_STAGE, "airl", a.airl_steps, &airl_dir), (RPPO_STAGE, "rppo", a.rppo_steps, &rppo_dir)] {
+        let config = stage(preset, name, steps)?;
+        println!("PILOT stage {name}: coordinator up --config {} --run-dir {}", config.display(), dir.display());
+        if up(UpArgs { config: Some(config), run_dir: Some(dir.clone()), resume: None, learner_threads: a.learner_threads })? == JobEnd::Interrupted {
+            anyhow::bail!("interrupted in the {name} stage; continue it with `coordinator up --resume {}`", dir.display());
+        }
+    }
+    let mut report = format!("# PILOT on {}\n\nProduced by `coordinator pilot run` into {}: import, AIRL ({}), recurrent PPO on the frozen reward ({}).\n", evaluate.join(", "), out.display(), airl_dir.display(), rppo_dir.display());
+    for runway in &evaluate {
+        let dir = out.join(format!("eval-{}", runway.replace(' ', "_")));
+        let text = eval(EvalArgs { checkpoint: rppo_dir.clone(), config: None, runway: runway.clone(), rollouts: a.rollouts, out: dir.clone(), stochastic: false })?;
+        report += &format!("\n## {runway} ({})\n\n{text}", dir.display());
+    }
+    let file = out.join("pilot-report.md");
+    std::fs::write(&file, report).with_context(|| format!("writing {}", file.display()))?;
+    println!("wrote {}", file.display());
+    Ok(())
+}
+
 pub struct EvalArgs {
     pub checkpoint: PathBuf,
     pub config: Option<PathBuf>,
@@ -174,7 +263,7 @@ struct Rollouts {
 /// nearest expert state, a 1-nearest-neighbour classifier of the expert labels) from the
 /// test flights' first states, compared with that runway's recorded approaches by distance
 /// to the threshold.
-pub fn eval(a: EvalArgs) -> Result<()> {
+pub fn eval(a: EvalArgs) -> Result<String> {
     use glidepath_actor::pilot::profile::{bands, coverage, distance_grid, ks_statistic, resample, COMPARED};
     use glidepath_coordinator::config::EnvSpec;
     use glidepath_learner::Policy;
@@ -251,7 +340,7 @@ pub fn eval(a: EvalArgs) -> Result<()> {
         Ok(r)
     };
     let mut state = policy.initial_state();
-    let agent = fly("AIRL policy", &mut |obs, start| Ok(policy.act(obs, &mut state, start, !a.stochastic, &mut rng)?[0]))?;
+    let agent = fly(if policy.meta.algorithm.contains("recurrent") { "R-PPO policy" } else { "PPO (AIRL generator) policy" }, &mut |obs, start| Ok(policy.act(obs, &mut state, start, !a.stochastic, &mut rng)?[0]))?;
     let clone = fly("behaviour cloning (nearest expert)", &mut |obs, _| Ok(nearest_expert(obs)))?;
     let experts: Vec<Vec<[f64; STATE_DIM]>> = data.approaches.iter().filter(|ap| ap.runway == runway.name).map(|ap| approach_states(ap, runway.course_deg)).collect();
 
@@ -303,11 +392,27 @@ pub fn eval(a: EvalArgs) -> Result<()> {
             .collect();
         text += &format!("| {} | {} | {} |\n", r.name, shares.join(", "), actions.join(", "));
     }
+    // Fig. 6: the recorded approaches and the first rollouts of each controller in 3-D.
+    const SCENE_ROLLOUTS: usize = 20;
+    let scene_file = a.out.join("approaches.mcap");
+    let first = |r: &Rollouts| r.states.iter().take(SCENE_ROLLOUTS).cloned().collect::<Vec<_>>();
+    let (agent_shown, clone_shown) = (first(&agent), first(&clone));
+    let sets = [
+        TrajectorySet { name: "recorded approaches", rgb: [0.25, 0.5, 1.0], trajectories: &experts },
+        TrajectorySet { name: agent.name, rgb: [1.0, 0.55, 0.0], trajectories: &agent_shown },
+        TrajectorySet { name: clone.name, rgb: [0.3, 0.85, 0.3], trajectories: &clone_shown },
+    ];
+    let scene = std::fs::File::create(&scene_file).with_context(|| format!("cannot create {}", scene_file.display()))?;
+    write_scene(std::io::BufWriter::new(scene), &sets).with_context(|| format!("writing {}", scene_file.display()))?;
+    text += &format!(
+        "\n3-D replay (Fig. 6): {} — the {} recorded approaches (blue), the first {SCENE_ROLLOUTS} rollouts of the policy (orange) and of behaviour cloning (green); open it in Foxglove (README)\n",
+        scene_file.display(), experts.len()
+    );
     let report = a.out.join("pilot-eval.md");
     std::fs::write(&report, &text).with_context(|| format!("cannot write {}", report.display()))?;
     print!("{text}");
-    println!("\nwrote {} and the profile plots (altitude.png, groundspeed.png, vertical.png, glide.png)", report.display());
-    Ok(())
+    println!("\nwrote {}, the profile plots (altitude.png, groundspeed.png, vertical.png, glide.png) and {}", report.display(), scene_file.display());
+    Ok(text)
 }
 
 /// Evaluation episodes are seeded far from any training seed.

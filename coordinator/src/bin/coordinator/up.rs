@@ -90,7 +90,16 @@ fn check_demonstrations(config: &RunConfig) -> Result<()> {
     Ok(())
 }
 
-pub fn up(args: UpArgs) -> Result<()> {
+/// How a job `up` ran came to its end.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum JobEnd {
+    /// The step budget or the success target.
+    Completed,
+    /// Ctrl-C.
+    Interrupted,
+}
+
+pub fn up(args: UpArgs) -> Result<JobEnd> {
     let (config, run_dir, progress) = match &args.resume {
         Some(dir) => {
             if args.config.is_some() {
@@ -202,7 +211,8 @@ pub fn up(args: UpArgs) -> Result<()> {
     write_status(&dir, &final_status)?;
     save_progress(&dir, &service.lock().progress())?;
     println!("{}", render_status(&final_status));
-    result
+    result?;
+    Ok(if interrupts.load(Ordering::Relaxed) > 0 { JobEnd::Interrupted } else { JobEnd::Completed })
 }
 
 fn save_progress(dir: &Path, progress: &JobProgress) -> Result<()> {
