@@ -724,8 +724,8 @@ mod tests {
         let text = include_str!("../../deploy/pilot-rppo.toml");
         let c = RunConfig::parse(text, "deploy/pilot-rppo.toml").expect("parses");
         let r = c.recurrent_ppo().expect("recurrent ppo");
-        assert_eq!((r.lstm_hidden_size, r.ppo.n_epochs, r.ppo.gamma, r.ppo.target_kl, r.ppo.normalize_obs), (256, 10, 0.99, Some(0.03), true));
-        assert_eq!((r.ppo.batch_size, r.bptt_len), (1024, 32), "the documented deviation from Table 3");
+        assert_eq!((r.ppo.n_epochs, r.ppo.gamma, r.ppo.target_kl, r.ppo.normalize_obs), (10, 0.99, Some(0.03), true));
+        assert_eq!((r.ppo.batch_size, r.bptt_len, r.lstm_hidden_size), (2048, 8, 64), "the documented deviations from Table 3");
         let spec = c.learned_reward().expect("a learned reward");
         assert_eq!((spec.file.as_path(), spec.form), (Path::new("../runs/pilot-airl/reward.safetensors"), None));
         // The form is one a frozen reward has; a typo is named.

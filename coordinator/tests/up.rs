@@ -429,7 +429,8 @@ preset = "paper_004"
 fn pilot_run_imports_trains_airl_then_rppo_on_the_frozen_reward_and_evaluates() {
     let data = run_dir("pilot");
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    // Two updates of each stage's preset (2 actors × 4 environments × 2048 steps each).
+    // Two rollouts of each stage's preset (2 actors × 4 environments × 2048 steps each): at
+    // least one update, the budget may stop the second.
     let out = coordinator()
         .current_dir(&root)
         .args(["pilot", "run", "--runway", "26L", "--airl-steps", "32768", "--rppo-steps", "32768", "--rollouts", "10", "--out"])
@@ -441,14 +442,14 @@ fn pilot_run_imports_trains_airl_then_rppo_on_the_frozen_reward_and_evaluates() 
     let log = |stage: &str, name: &str| std::fs::read_to_string(data.join(stage).join("logs").join(name)).expect("log");
     for stage in ["airl", "rppo"] {
         let s = status_of(&data.join(stage));
-        assert!(s.finished && s.env_steps >= 32_768 && s.learner_updates >= 2 && s.episodes > 20, "{stage}: {s:?}");
+        assert!(s.finished && s.env_steps >= 32_768 && s.learner_updates >= 1 && s.episodes > 20, "{stage}: {s:?}");
         let a = s.accounting.expect("accounting");
         assert_eq!(a.produced, a.consumed + a.buffered + a.dropped_stale + a.dropped_overflow + a.dropped_actor_died + a.dropped_malformed, "{stage}: {a:?}");
     }
     assert!(log("airl", "learner.log").contains("airl discriminator on"), "{}", log("airl", "learner.log"));
     // The AIRL stage saved its reward network; the R-PPO stage trained on it, frozen.
     let reward = glidepath_learner::learned_reward::LearnedReward::load(&data.join("airl").join("reward.safetensors")).expect("the AIRL stage's reward");
-    assert!(reward.rounds >= 2 && reward.obs_dim() == 9, "{} rounds", reward.rounds);
+    assert!(reward.rounds >= 1 && reward.obs_dim() == 9, "{} rounds", reward.rounds);
     let rppo = log("rppo", "learner.log");
     assert!(rppo.contains("frozen learned reward") && rppo.contains("reward.safetensors"), "{rppo}");
     assert!(!rppo.contains("discriminator on"), "the R-PPO stage trains no discriminator: {rppo}");
