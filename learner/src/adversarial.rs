@@ -382,3 +382,35 @@ impl AdversarialTrainer {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glidepath_actor::env::CartPole;
+
+    #[test]
+    fn a_restored_discriminator_continues_from_the_saved_reward_and_refuses_other_settings() {
+        let mut env = CartPole::new();
+        let (obs, act) = (env.observation_space().clone(), env.action_space().clone());
+        let (demos, _) = crate::demonstrations::record(&mut env, 2, 0, |_, _| vec![0.0]).expect("demonstrations");
+        let config = AdversarialConfig { hidden: vec![8], disc_batch_size: 8, ..AdversarialConfig::cartpole(Adversary::Airl { state_only: false }) };
+        let mut saved = Discriminator::new(config.clone(), &obs, &act, demos.clone(), 1).expect("discriminator");
+        saved.model.input_norm.stats.update(&demos.obs);
+        saved.model.rounds = 5;
+        let dir = std::env::temp_dir().join(format!("glidepath-disc-restore-{}", std::process::id()));
+        let path = dir.join("reward.safetensors");
+        saved.model.save(&path).expect("save");
+        let (probe_obs, probe_act) = (&demos.obs[..4 * 3], &demos.actions[..3]);
+        // Another seed, other weights: until restored it rates transitions differently.
+        let mut restarted = Discriminator::new(config.clone(), &obs, &act, demos.clone(), 2).expect("discriminator");
+        assert_ne!(restarted.recovered_reward(probe_obs, probe_act), saved.recovered_reward(probe_obs, probe_act));
+        restarted.restore(LearnedReward::load(&path).expect("load")).expect("same settings");
+        assert_eq!((restarted.rounds(), &restarted.model.input_norm), (5, &saved.model.input_norm));
+        for (a, b) in restarted.recovered_reward(probe_obs, probe_act).iter().zip(saved.recovered_reward(probe_obs, probe_act)) {
+            assert!((a - b).abs() < 1e-6, "{a} vs {b}");
+        }
+        let mut other = Discriminator::new(AdversarialConfig { hidden: vec![16], ..config }, &obs, &act, demos, 1).expect("discriminator");
+        assert!(other.restore(LearnedReward::load(&path).expect("load")).is_err(), "a reward of other settings is refused");
+        std::fs::remove_dir_all(&dir).expect("clean up");
+    }
+}
