@@ -173,11 +173,10 @@ impl Policy {
 
     /// The checkpoint as one byte string (see the module documentation).
     pub fn to_bundle(&self) -> Result<Vec<u8>, CheckpointError> {
-        let (bytes, _) = write_bundle(&self.tensors(), |weights_sha256| {
+        write_bundle(&self.tensors(), |weights_sha256| {
             let meta = CheckpointMeta { weights_sha256, ..self.meta.clone() };
             toml::to_string(&meta).map_err(|e| CheckpointError::Metadata { path: PathBuf::from(BUNDLE_METADATA_KEY), reason: e.to_string() })
-        })?;
-        Ok(bytes)
+        })
     }
 
     /// Read a bundle, verifying format, the weights hash and every tensor's shape.
@@ -343,14 +342,13 @@ pub(crate) fn weights_hash(tensors: &BTreeMap<String, NamedTensor>) -> Result<St
 }
 
 /// Tensors with a metadata text in the safetensors header (bundles, learned-reward files);
-/// `metadata` gets the weights' hash to record. Returns the bytes and that hash.
+/// `metadata` gets the weights' hash to record.
 pub(crate) fn write_bundle(
     tensors: &BTreeMap<String, NamedTensor>,
     metadata: impl FnOnce(String) -> Result<String, CheckpointError>,
-) -> Result<(Vec<u8>, String), CheckpointError> {
-    let hash = weights_hash(tensors)?;
-    let text = metadata(hash.clone())?;
-    Ok((encode_tensors(tensors, Some(text))?, hash))
+) -> Result<Vec<u8>, CheckpointError> {
+    let text = metadata(weights_hash(tensors)?)?;
+    encode_tensors(tensors, Some(text))
 }
 
 /// The metadata text and the tensors of what `write_bundle` wrote; `path` names it in errors.

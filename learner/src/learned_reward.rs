@@ -177,7 +177,7 @@ impl LearnedReward {
     /// Write to `path` (temporary file, then renamed: a reader never sees half of it).
     pub fn save(&self, path: &Path) -> Result<(), CheckpointError> {
         let tensors = export(&self.net);
-        let (bytes, weights_sha256) = write_bundle(&tensors, |weights_sha256| {
+        let bytes = write_bundle(&tensors, |weights_sha256| {
             let meta = RewardMeta {
                 format: REWARD_FORMAT,
                 config: self.config.clone(),
@@ -188,7 +188,6 @@ impl LearnedReward {
             };
             toml::to_string(&meta).map_err(|e| CheckpointError::Metadata { path: path.to_path_buf(), reason: e.to_string() })
         })?;
-        debug_assert!(!weights_sha256.is_empty());
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
             std::fs::create_dir_all(dir).map_err(|source| CheckpointError::Io { path: dir.to_path_buf(), source })?;
         }
