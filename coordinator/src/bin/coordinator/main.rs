@@ -100,46 +100,19 @@ enum PilotCommand {
     /// `traffic` CSV, gzip allowed), clean and resample them, split them by flight, and
     /// write OUT/dataset.json and OUT/import-report.txt (what was kept and dropped, and
     /// why, the grid, the empirical MDP and how random play fares in it).
-    Import {
-        #[arg(long, default_value = "data/adsb/paris_2021-10-07_lfpg.csv.gz")]
-        adsb: PathBuf,
-        /// Runway definitions: TOML `[[runway]]` tables or an ILS nav.dat CSV.
-        #[arg(long, default_value = "data/adsb/lfpg_ils_navdat2013.csv")]
-        runways: PathBuf,
-        /// The runway to approach, e.g. `26L` or `LFPG 26L`; several (`--runway 26L
-        /// --runway 08R`, or `26L,08R`) pool their approaches in the runway frame.
-        #[arg(long, required = true, value_delimiter = ',')]
-        runway: Vec<String>,
-        #[arg(long)]
-        out: PathBuf,
-        /// Correct barometric altitudes with this QNH instead of the ground readings.
-        #[arg(long)]
-        qnh_hpa: Option<f64>,
-        /// Or add this many feet to barometric altitudes.
-        #[arg(long)]
-        altitude_offset_ft: Option<f64>,
-        /// Seed of the train / validation / test split.
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
-    },
+    Import(pilot::ImportArgs),
     /// The whole PILOT pipeline for one or more runways, each stage a `coordinator up`
     /// job: import (OUT/dataset.json, the MDP, the expert demonstrations), AIRL
     /// (deploy/pilot-airl.toml, in OUT/airl), recurrent PPO on the frozen learned reward
     /// (deploy/pilot-rppo.toml, in OUT/rppo), then `pilot eval` of the R-PPO policy on
     /// each evaluated runway (OUT/eval-RUNWAY) and OUT/pilot-report.md.
     Run {
-        #[arg(long, default_value = "data/adsb/paris_2021-10-07_lfpg.csv.gz")]
-        adsb: PathBuf,
-        #[arg(long, default_value = "data/adsb/lfpg_ils_navdat2013.csv")]
-        runways: PathBuf,
-        /// The runways whose approaches are pooled, as for `pilot import`.
-        #[arg(long, required = true, value_delimiter = ',')]
-        runway: Vec<String>,
+        /// The import, as for `pilot import`.
+        #[command(flatten)]
+        import: pilot::ImportArgs,
         /// The runways evaluated (default: every pooled runway with held-out flights).
         #[arg(long, value_delimiter = ',')]
         evaluate: Vec<String>,
-        #[arg(long)]
-        out: PathBuf,
         /// Environment steps of the AIRL stage (default: the preset's).
         #[arg(long)]
         airl_steps: Option<u64>,
@@ -148,9 +121,6 @@ enum PilotCommand {
         rppo_steps: Option<u64>,
         #[arg(long, default_value_t = 500)]
         rollouts: usize,
-        /// Seed of the split and of both training stages.
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
         /// Compute threads of each stage's learner.
         #[arg(long, default_value_t = 1)]
         learner_threads: usize,
@@ -184,11 +154,9 @@ fn main() -> Result<()> {
         Command::Up { config, run_dir, resume, learner_threads } => up::up(up::UpArgs { config, run_dir, resume, learner_threads }).map(|_| ()),
         Command::Status { coordinator, run_dir } => status(&coordinator, run_dir),
         Command::Eval { checkpoint, config, episodes, seeds, out, record } => eval::eval(eval::EvalArgs { checkpoint, config, episodes, seeds, out, record }),
-        Command::Pilot { command: PilotCommand::Import { adsb, runways, runway, out, qnh_hpa, altitude_offset_ft, seed } } => {
-            pilot::import(pilot::ImportArgs { adsb, runways, runway, out, qnh_hpa, altitude_offset_ft, seed })
-        }
-        Command::Pilot { command: PilotCommand::Run { adsb, runways, runway, evaluate, out, airl_steps, rppo_steps, rollouts, seed, learner_threads } } => {
-            pilot::run(pilot::RunArgs { adsb, runways, runway, evaluate, out, airl_steps, rppo_steps, rollouts, seed, learner_threads })
+        Command::Pilot { command: PilotCommand::Import(args) } => pilot::import(args),
+        Command::Pilot { command: PilotCommand::Run { import, evaluate, airl_steps, rppo_steps, rollouts, learner_threads } } => {
+            pilot::run(pilot::RunArgs { import, evaluate, airl_steps, rppo_steps, rollouts, learner_threads })
         }
         Command::Pilot { command: PilotCommand::Eval { checkpoint, config, runway, rollouts, out, stochastic } } => {
             pilot::eval(pilot::EvalArgs { checkpoint, config, runway, rollouts, out, stochastic }).map(|_| ())

@@ -14,13 +14,29 @@ use glidepath_actor::pilot::mdp::{EmpiricalMdp, MdpConfig};
 use glidepath_actor::pilot::scene::{TrajectorySet, write_scene};
 use rand::{Rng, SeedableRng};
 
+/// `coordinator pilot import`'s arguments (and the import part of `pilot run`'s).
+#[derive(clap::Args)]
 pub struct ImportArgs {
+    #[arg(long, default_value = "data/adsb/paris_2021-10-07_lfpg.csv.gz")]
     pub adsb: PathBuf,
+    /// Runway definitions: TOML `[[runway]]` tables or an ILS nav.dat CSV.
+    #[arg(long, default_value = "data/adsb/lfpg_ils_navdat2013.csv")]
     pub runways: PathBuf,
+    /// The runway to approach, e.g. `26L` or `LFPG 26L`; several (`--runway 26L
+    /// --runway 08R`, or `26L,08R`) pool their approaches in the runway frame.
+    #[arg(long, required = true, value_delimiter = ',')]
     pub runway: Vec<String>,
+    #[arg(long)]
     pub out: PathBuf,
+    /// Correct barometric altitudes with this QNH instead of the ground readings.
+    #[arg(long)]
     pub qnh_hpa: Option<f64>,
+    /// Or add this many feet to barometric altitudes.
+    #[arg(long)]
     pub altitude_offset_ft: Option<f64>,
+    /// Seed of the train / validation / test split (and, in `pilot run`, of both
+    /// training stages).
+    #[arg(long, default_value_t = 0)]
     pub seed: u64,
 }
 
@@ -158,15 +174,11 @@ fn random_play(mdp: EmpiricalMdp) -> Result<String> {
 }
 
 pub struct RunArgs {
-    pub adsb: PathBuf,
-    pub runways: PathBuf,
-    pub runway: Vec<String>,
+    pub import: ImportArgs,
     pub evaluate: Vec<String>,
-    pub out: PathBuf,
     pub airl_steps: Option<u64>,
     pub rppo_steps: Option<u64>,
     pub rollouts: usize,
-    pub seed: u64,
     pub learner_threads: usize,
 }
 
@@ -178,14 +190,15 @@ const RPPO_STAGE: &str = include_str!("../../../../deploy/pilot-rppo.toml");
 /// `coordinator up` job on a preset whose paths point into OUT.
 pub fn run(a: RunArgs) -> Result<()> {
     use crate::up::{JobEnd, UpArgs, up};
-    let (airl_dir, rppo_dir) = (a.out.join("airl"), a.out.join("rppo"));
+    let (seed, out) = (a.import.seed, a.import.out.clone());
+    let (airl_dir, rppo_dir) = (out.join("airl"), out.join("rppo"));
     for dir in [&airl_dir, &rppo_dir] {
         if dir.join("job.json").exists() {
             anyhow::bail!("{} already holds a PILOT stage; choose another --out (or continue a stage with `coordinator up --resume {}`)", dir.display(), dir.display());
         }
     }
-    import(ImportArgs { adsb: a.adsb, runways: a.runways, runway: a.runway, out: a.out.clone(), qnh_hpa: None, altitude_offset_ft: None, seed: a.seed })?;
-    let out = std::path::absolute(&a.out).with_context(|| format!("resolving {}", a.out.display()))?;
+    import(a.import)?;
+    let out = std::path::absolute(&out).with_context(|| format!("resolving {}", out.display()))?;
     let dataset = out.join("dataset.json");
     let data = PilotDataset::load(&dataset)?;
     let evaluate: Vec<String> = if a.evaluate.is_empty() {
@@ -200,7 +213,7 @@ pub fn run(a: RunArgs) -> Result<()> {
         let mut t: toml::Table = toml::from_str(preset).context("a shipped PILOT preset")?;
         let table = |t: &toml::Table, key: &str| -> Result<toml::Table> { t.get(key).and_then(|v| v.as_table()).cloned().with_context(|| format!("the {name} preset has no [{key}]")) };
         let mut job = table(&t, "job")?;
-        job.insert("seed".into(), toml::Value::Integer(a.seed as i64));
+        job.insert("seed".into(), toml::Value::Integer(i64::try_from(seed).context("the seed")?));
         if let Some(steps) = steps {
             job.insert("total_steps".into(), toml::Value::Integer(i64::try_from(steps).context("the step budget")?));
         }
