@@ -380,11 +380,15 @@ pub struct CurriculumSpec {
 pub struct CheckpointsConfig {
     /// Newest versions kept on disk (the best by evaluation is kept as well).
     pub keep_last: usize,
+    /// How often the learner saves what a restarted learner continues from — TD3/DDPG's
+    /// whole training state, a GAIL / AIRL job's reward network — and at its stop, s.
+    /// A learner killed between saves repeats at most this much training.
+    pub learner_state_every_s: f64,
 }
 
 impl Default for CheckpointsConfig {
     fn default() -> Self {
-        Self { keep_last: 5 }
+        Self { keep_last: 5, learner_state_every_s: 10.0 }
     }
 }
 
@@ -563,6 +567,12 @@ impl RunConfig {
         }
         for (key, addr) in [("grpc.coordinator", &self.grpc.coordinator), ("grpc.replay", &self.grpc.replay)] {
             addr.parse::<std::net::SocketAddr>().map_err(|e| invalid(key, format!("`{addr}` is not an IP:port address ({e})")))?;
+        }
+        if self.checkpoints.keep_last == 0 {
+            return Err(invalid("checkpoints.keep_last", "must be at least 1"));
+        }
+        if !(self.checkpoints.learner_state_every_s.is_finite() && self.checkpoints.learner_state_every_s > 0.0) {
+            return Err(invalid("checkpoints.learner_state_every_s", format!("must be a positive number of seconds, got {}", self.checkpoints.learner_state_every_s)));
         }
         if self.actors.envs_per_actor == 0 {
             return Err(invalid("actors.envs_per_actor", "must be at least 1"));

@@ -8,11 +8,18 @@ use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 use std::time::{Duration, Instant};
 
 use glidepath_proto::v1::coordinator_server::{Coordinator, CoordinatorServer};
-use glidepath_proto::v1::{Accounting, Heartbeat, HeartbeatReply, JobStatus, LearnerReply, LearnerReport, RegisterActor, Registration, ReplayState, StatusRequest};
+use glidepath_proto::v1::{Accounting, ActorStatus, Heartbeat, HeartbeatReply, JobStatus, LearnerReply, LearnerReport, RegisterActor, Registration, ReplayState, Restarts, StatusRequest};
 use serde::{Deserialize, Serialize};
 use tonic::{Request, Response, Status};
 
 use crate::curriculum::{Curriculum, CurriculumState};
+
+/// The processes `coordinator up` supervises.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Role {
+    Actor,
+    Learner,
+}
 
 /// An actor that has not beaten for this long is counted dead.
 pub const HEARTBEAT_TIMEOUT: Duration = Duration::from_secs(10);
@@ -25,6 +32,10 @@ struct ActorRecord {
     policy_version: u64,
     waiting_for_policy: bool,
     alive: bool,
+    /// Its process has exited (it can never beat again); otherwise an actor counted dead
+    /// by the heartbeat timeout — stopped, stalled or cut off — that beats again is
+    /// counted alive again, so what it sends later is not counted lost as well.
+    exited: bool,
 }
 
 /// What survives a restart of the coordinator (written to the run directory).
@@ -48,6 +59,7 @@ pub struct JobState {
     success_window: usize,
     learner: LearnerReport,
     replay: Option<ReplayState>,
+    restarts: Restarts,
     rates: Rates,
     finished: Option<String>,
     /// (policy version, score) of versions whose episodes arrived since the last take.
@@ -82,6 +94,7 @@ impl JobState {
             success_window,
             learner: LearnerReport::default(),
             replay: None,
+            restarts: Restarts::default(),
             rates: Rates::default(),
             finished: None,
             scores: BTreeMap::new(),
@@ -89,7 +102,18 @@ impl JobState {
     }
 
     pub fn env_steps(&self) -> u64 {
-        self.progress.earlier_env_steps + self.actors.values().map(|a| a.produced).sum::<u64>()
+        self.progress.earlier_env_steps + self.actors.iter().map(|(id, a)| self.produced_by(id, a)).sum::<u64>()
+    }
+
+    /// Transitions the replay has received from an actor.
+    fn received_from(&self, actor_id: &str) -> u64 {
+        self.replay.as_ref().and_then(|r| r.received_by_actor.get(actor_id).copied()).unwrap_or(0)
+    }
+
+    /// What an actor stepped: its last heartbeat's count, or what the replay received
+    /// from it where that is more (an actor killed after sending, before its next beat).
+    fn produced_by(&self, actor_id: &str, a: &ActorRecord) -> u64 {
+        a.produced.max(self.received_from(actor_id))
     }
 
     pub fn progress(&self) -> JobProgress {
@@ -167,6 +191,16 @@ impl JobState {
     pub fn actor_exited(&mut self, actor_id: &str) {
         if let Some(a) = self.actors.get_mut(actor_id) {
             a.alive = false;
+            a.exited = true;
+        }
+    }
+
+    /// Count an unexpected exit of a supervised process that is being restarted.
+    pub fn count_restart(&mut self, role: Role) {
+        let r = &mut self.restarts;
+        match role {
+            Role::Actor => r.actors += 1,
+            Role::Learner => r.learner += 1,
         }
     }
 
@@ -189,9 +223,9 @@ impl JobState {
 
     pub fn accounting(&self) -> Accounting {
         let mut a = self.replay.as_ref().and_then(|r| r.accounting).unwrap_or_default();
-        a.produced = self.actors.values().map(|r| r.produced).sum();
-        // What a dead actor stepped but never handed to the transport is lost with it.
-        a.dropped_actor_died = self.actors.values().filter(|r| !r.alive).map(|r| r.produced - r.sent.min(r.produced)).sum();
+        a.produced = self.actors.iter().map(|(id, r)| self.produced_by(id, r)).sum();
+        // What a dead actor stepped but the replay never received is lost with it.
+        a.dropped_actor_died = self.actors.iter().filter(|(_, r)| !r.alive).map(|(id, r)| self.produced_by(id, r) - self.received_from(id)).sum();
         a
     }
 
@@ -216,6 +250,18 @@ impl JobState {
             curriculum_history_steps: self.progress.curriculum.history.iter().map(|h| h.env_step).collect(),
             finished: self.finished.is_some(),
             finish_reason: self.finished.clone().unwrap_or_default(),
+            restarts: Some(self.restarts),
+            actors: self
+                .actors
+                .iter()
+                .map(|(id, a)| ActorStatus {
+                    actor_id: id.clone(),
+                    alive: a.alive,
+                    silent_s: a.last_beat.elapsed().as_secs_f64(),
+                    policy_version: a.policy_version,
+                    transitions_produced: a.produced,
+                })
+                .collect(),
         }
     }
 }
@@ -256,7 +302,7 @@ impl Coordinator for CoordinatorService {
         }
         let actor_index = s.progress.next_actor_index;
         s.progress.next_actor_index += 1;
-        s.actors.insert(r.actor_id, ActorRecord { last_beat: Instant::now(), produced: 0, sent: 0, policy_version: 0, waiting_for_policy: false, alive: true });
+        s.actors.insert(r.actor_id, ActorRecord { last_beat: Instant::now(), produced: 0, sent: 0, policy_version: 0, waiting_for_policy: false, alive: true, exited: false });
         Ok(Response::new(Registration { job_id: s.job_id.clone(), run_config: s.run_config.clone(), actor_index, curriculum: s.settings() }))
     }
 
@@ -267,7 +313,7 @@ impl Coordinator for CoordinatorService {
         let Some(a) = s.actors.get_mut(&b.actor_id) else {
             return Err(Status::not_found(format!("actor {} is not registered (register first)", b.actor_id)));
         };
-        if !a.alive {
+        if a.exited {
             return Err(Status::failed_precondition(format!("actor {} was counted dead (no heartbeat for {HEARTBEAT_TIMEOUT:?}); register again", b.actor_id)));
         }
         // Counters only grow: a reordered old beat cannot take transitions back.
@@ -318,7 +364,15 @@ pub fn render_status(s: &JobStatus) -> String {
     let c = s.curriculum.clone().unwrap_or_default();
     let state = if s.finished { format!("finished ({})", s.finish_reason) } else { "running".to_owned() };
     let accounted = a.consumed + a.buffered + a.dropped_stale + a.dropped_overflow + a.dropped_actor_died + a.dropped_malformed;
-    format!(
+    let r = s.restarts.unwrap_or_default();
+    // Actors that lag: silent for over two heartbeats, or acting with an old policy.
+    let lagging: String = s
+        .actors
+        .iter()
+        .filter(|x| x.alive && (x.silent_s > 1.0 || x.policy_version + 2 < s.policy_version))
+        .map(|x| format!("\n\x20 {}: silent {:.1} s, policy v{} (learner v{})", x.actor_id, x.silent_s, x.policy_version, s.policy_version))
+        .collect();
+    let mut text = format!(
         "job {job}: {state}\n\
          env steps        {steps} ({sps:.0}/s), {episodes} episodes, {alive} actors alive\n\
          learner          {updates} updates ({ups:.1}/s), policy version {version}\n\
@@ -328,7 +382,8 @@ pub fn render_status(s: &JobStatus) -> String {
          \x20 consumed       {consumed}\n\
          \x20 buffered       {buffered}\n\
          \x20 dropped        stale {stale}, overflow {overflow}, actor died {died}, malformed {malformed}\n\
-         \x20 in flight      {in_flight}",
+         \x20 in flight      {in_flight}\n\
+         restarts         actors {ra}, learner {rl}",
         job = s.job_id,
         steps = s.env_steps,
         sps = s.steps_per_second,
@@ -350,7 +405,13 @@ pub fn render_status(s: &JobStatus) -> String {
         died = a.dropped_actor_died,
         malformed = a.dropped_malformed,
         in_flight = a.produced as i128 - accounted as i128,
-    )
+        ra = r.actors,
+        rl = r.learner,
+    );
+    if !lagging.is_empty() {
+        text += &format!("\nlagging actors{lagging}");
+    }
+    text
 }
 
 #[cfg(test)]

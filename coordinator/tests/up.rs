@@ -479,3 +479,106 @@ fn pilot_run_imports_trains_airl_then_rppo_on_the_frozen_reward_and_evaluates() 
     assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("LFPG 26L"), "{}", show(&out));
     let _ = std::fs::remove_dir_all(&data);
 }
+
+/// The job's live status over gRPC (`None` while the coordinator does not answer).
+fn live_status(url: &str) -> Option<JobStatus> {
+    let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build().expect("runtime");
+    runtime.block_on(async {
+        let mut client = glidepath_proto::v1::coordinator_client::CoordinatorClient::connect(format!("http://{url}")).await.ok()?;
+        client.status(glidepath_proto::v1::StatusRequest {}).await.ok().map(tonic::Response::into_inner)
+    })
+}
+
+/// Poll the live status until `done` holds; panics with the last status after `timeout`.
+fn wait_for(url: &str, what: &str, timeout: Duration, done: impl Fn(&JobStatus) -> bool) -> JobStatus {
+    let deadline = Instant::now() + timeout;
+    let mut last = None;
+    while Instant::now() < deadline {
+        if let Some(s) = live_status(url) {
+            if done(&s) {
+                return s;
+            }
+            last = Some(s);
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    panic!("waited {timeout:?} for {what}; last status: {last:?}");
+}
+
+/// Pids of the job's processes whose command line contains `needle`.
+fn pids_of(dir: &Path, url: &str, needle: &str) -> Vec<i32> {
+    processes_of(dir, url).iter().filter(|p| p.contains(needle)).filter_map(|p| p.split(':').next()?.parse().ok()).collect()
+}
+
+/// Pids of the job's actor processes.
+fn actor_pids(dir: &Path, url: &str) -> Vec<i32> {
+    let pids = pids_of(dir, url, "actor --coordinator");
+    assert!(!pids.is_empty(), "no actor process: {:?}", processes_of(dir, url));
+    pids
+}
+
+fn signal(pid: i32, signal: i32) {
+    // SAFETY: kill(2) on a process of the job this test started.
+    unsafe {
+        libc::kill(pid, signal);
+    }
+}
+
+/// Issue 6's faults, injected into one running TD3 job: an actor SIGKILLed mid-episode
+/// three times, an actor stopped (SIGSTOP) for longer than two heartbeats, then the
+/// learner SIGKILLed. The job must restart what died, report the stalled actor as
+/// lagging while the others go on, continue the learner from its saved state with
+/// versions above every one published before, and still account for every transition.
+#[test]
+fn killed_actors_a_stalled_actor_and_a_killed_learner_are_survived_with_every_transition_accounted() {
+    let dir = run_dir("faults");
+    let cfg = config(&dir, "iceoryx2", 14_000);
+    let text = std::fs::read_to_string(&cfg).expect("cfg") + "\n[checkpoints]\nlearner_state_every_s = 0.5\n";
+    std::fs::write(&cfg, text).expect("cfg");
+    let url = coordinator_url(&cfg);
+    let mut up = coordinator().args(["up", "--config"]).arg(&cfg).arg("--run-dir").arg(&dir).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::piped()).spawn().expect("up");
+    let minute = Duration::from_secs(60);
+    wait_for(&url, "the learner to train", minute, |s| s.learner_updates > 0 && s.actors_alive == 2);
+    for kill in 1..=3u32 {
+        let pid = actor_pids(&dir, &url)[0];
+        signal(pid, libc::SIGKILL);
+        wait_for(&url, "the killed actor to be restarted", minute, |s| s.restarts.is_some_and(|r| r.actors == kill) && s.actors_alive == 2);
+    }
+    // A stalled actor: the other goes on stepping, and status names the silent one.
+    let stalled = actor_pids(&dir, &url)[0];
+    let before = wait_for(&url, "a status", minute, |_| true);
+    signal(stalled, libc::SIGSTOP);
+    let during = wait_for(&url, "the stalled actor to be reported", minute, |s| s.actors.iter().any(|a| a.alive && a.silent_s > 2.0));
+    let text = glidepath_coordinator::job::render_status(&during);
+    signal(stalled, libc::SIGCONT);
+    assert!(text.contains("lagging actors") && text.contains("silent"), "{text}");
+    assert!(during.env_steps > before.env_steps, "the job stood still while one actor was stopped: {} then {}", before.env_steps, during.env_steps);
+    // The learner, killed once its training state is on disk.
+    wait_for(&url, "the learner's saved state", minute, |_| dir.join("learner-state").exists());
+    let learner = pids_of(&dir, &url, "coordinator learner");
+    assert_eq!(learner.len(), 1, "{:?}", processes_of(&dir, &url));
+    let killed_at = wait_for(&url, "a status", minute, |_| true).policy_version;
+    signal(learner[0], libc::SIGKILL);
+    wait_for(&url, "the learner to be restarted and publish", minute, |s| s.restarts.is_some_and(|r| r.learner == 1) && s.policy_version > killed_at);
+    let status = up.wait().expect("up exits");
+    let mut err = String::new();
+    use std::io::Read;
+    up.stderr.take().expect("stderr").read_to_string(&mut err).expect("stderr");
+    assert!(status.success(), "coordinator up: {status}\n{err}");
+    let s = status_of(&dir);
+    assert!(s.finish_reason.contains("step budget"), "{s:?}");
+    assert_eq!(s.restarts, Some(glidepath_proto::v1::Restarts { actors: 3, learner: 1 }), "{s:?}");
+    let a = s.accounting.expect("accounting");
+    let accounted = a.consumed + a.buffered + a.dropped_stale + a.dropped_overflow + a.dropped_actor_died + a.dropped_malformed;
+    assert_eq!(a.produced, s.env_steps, "{a:?}");
+    assert_eq!(accounted, a.produced, "unaccounted or double-counted transitions: {a:?}");
+    assert_eq!(a.dropped_malformed, 0, "{a:?}");
+    // The restarted learner continued from its saved state, above every earlier version.
+    let log = std::fs::read_to_string(dir.join("logs").join("learner.log")).expect("learner log");
+    assert!(log.contains("learner: restored from"), "{log}");
+    let published: Vec<u64> = log.lines().filter_map(|l| l.strip_prefix("learner: published version ")?.split(';').next()?.parse().ok()).collect();
+    assert!(published.len() == 2 && published[1] > killed_at, "first versions of the two learners {published:?}, killed at v{killed_at}");
+    let left = processes_of(&dir, &url);
+    assert!(left.is_empty(), "processes left running: {left:?}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -73,6 +73,7 @@ fn state_of(service: &ReplayService) -> ReplayState {
         accounting: Some(ledger.to_proto(0, 0)),
         missing_frames: ledger.missing_frames,
         rejected_frames: ledger.rejected_frames.iter().map(|(k, v)| ((*k).to_owned(), *v)).collect(),
+        received_by_actor: service.received_by_actor().into_iter().collect(),
     }
 }
 

@@ -50,10 +50,11 @@ pub enum Ingested {
     Rejected(Rejection),
 }
 
-/// Per-actor bookkeeping: which frame comes next from it.
+/// Per-actor bookkeeping: which frame comes next from it, and how many transitions came.
 #[derive(Debug, Default, Clone)]
 struct Sender {
     next_seq: u64,
+    transitions: u64,
 }
 
 /// Where transitions went; `received = consumed + retired + buffered + dropped`.
@@ -160,6 +161,12 @@ impl ReplayService {
         &self.ledger
     }
 
+    /// Transitions received from each actor (by its id), refused ones included: what the
+    /// coordinator counts an actor that died as having delivered.
+    pub fn received_by_actor(&self) -> BTreeMap<String, u64> {
+        self.senders.iter().map(|(id, s)| (id.clone(), s.transitions)).collect()
+    }
+
     pub fn policy_version(&self) -> u64 {
         self.policy_version
     }
@@ -182,6 +189,9 @@ impl ReplayService {
         }
         self.ledger.missing_frames += frame.seq - sender.next_seq;
         sender.next_seq = frame.seq + 1;
+        if let Some(Body::Transitions(b)) = &frame.body {
+            sender.transitions += u64::from(b.len);
+        }
         match frame.body {
             Some(Body::Transitions(batch)) => self.store_batch(batch),
             Some(Body::Episode(e)) => Ingested::Episode(e),

@@ -150,9 +150,6 @@ impl Link {
     }
 }
 
-/// How often the TD3 learner saves its training state (and at its stop).
-const STATE_EVERY: Duration = Duration::from_secs(60);
-
 /// TD3/DDPG; the training state is saved to `RUN_DIR/learner-state/` and restored from it.
 fn td3_learner(config: &RunConfig, run_dir: &Path, publish_every: u64, latest: u64, replay: RemoteReplay, link: &mut Link) -> Result<()> {
     let (obs, act) = spaces(&config.env)?;
@@ -165,6 +162,7 @@ fn td3_learner(config: &RunConfig, run_dir: &Path, publish_every: u64, latest: u
     let mut trainer = Td3Trainer::new(td3, replay, publish_every, latest + 1)?;
     link.publish(&trainer.current_policy()?).context("publishing the first policy")?;
     eprintln!("learner: published version {}; training", latest + 1);
+    let state_every = Duration::from_secs_f64(config.checkpoints.learner_state_every_s);
     let mut last_save = Instant::now();
     loop {
         let tick = trainer.run_for(Duration::from_millis(200))?;
@@ -172,7 +170,7 @@ fn td3_learner(config: &RunConfig, run_dir: &Path, publish_every: u64, latest: u
         if let Some(p) = tick.published.last() {
             link.publish(p)?;
         }
-        if last_save.elapsed() >= STATE_EVERY {
+        if last_save.elapsed() >= state_every {
             last_save = Instant::now();
             trainer.td3.save_training_state(&state_dir)?;
         }
@@ -191,9 +189,6 @@ fn td3_learner(config: &RunConfig, run_dir: &Path, publish_every: u64, latest: u
 pub fn reward_file(run_dir: &Path) -> std::path::PathBuf {
     run_dir.join("reward.safetensors")
 }
-
-/// How often a GAIL / AIRL learner saves its reward network (and at its stop).
-const REWARD_EVERY: Duration = Duration::from_secs(10);
 
 /// A job's `[algorithm.learned_reward]`, loaded and checked against its environment.
 pub fn frozen_reward(config: &RunConfig) -> Result<Option<LearnedReward>> {
@@ -251,6 +246,7 @@ fn ppo_learner(config: &RunConfig, run_dir: &Path, restart_from: Option<Policy>,
         eprintln!("learner: training on the frozen learned reward of {} ({} discriminator rounds, {:?})", config.learned_reward().map_or(String::new(), |s| s.file.display().to_string()), r.rounds, r.config.airl_reward);
         trainer = trainer.with_frozen_reward(r);
     }
+    let reward_every = Duration::from_secs_f64(config.checkpoints.learner_state_every_s);
     let mut last_reward_save = Instant::now();
     link.publish(&trainer.current_policy()?).context("publishing the first policy")?;
     eprintln!("learner: published version {first}; training");
@@ -274,7 +270,7 @@ fn ppo_learner(config: &RunConfig, run_dir: &Path, restart_from: Option<Policy>,
             }
         }
         let stop = link.report(s.clone())?;
-        if let Some(d) = trainer.discriminator.as_ref().filter(|_| stop || last_reward_save.elapsed() >= REWARD_EVERY) {
+        if let Some(d) = trainer.discriminator.as_ref().filter(|_| stop || last_reward_save.elapsed() >= reward_every) {
             last_reward_save = Instant::now();
             d.model.save(&reward_file(run_dir)).context("saving the learned reward")?;
         }

@@ -14,7 +14,7 @@ use anyhow::{Context, Result, bail};
 use glidepath_coordinator::checkpoints::CheckpointHub;
 use glidepath_actor::pilot::mdp::EmpiricalMdp;
 use glidepath_coordinator::config::{EnvSpec, RunConfig};
-use glidepath_coordinator::job::{CoordinatorService, JobProgress, JobState, render_status};
+use glidepath_coordinator::job::{CoordinatorService, JobProgress, JobState, Role, render_status};
 use glidepath_coordinator::metrics::MetricsWriter;
 use glidepath_coordinator::store::CheckpointStore;
 use glidepath_coordinator::supervisor::Supervised;
@@ -32,6 +32,10 @@ pub struct UpArgs {
 }
 
 const METRICS: [&str; 8] = ["steps_per_second", "policy_version", "curriculum_phase", "at_target_rate", "mean_return", "learner_updates_per_second", "transitions_dropped", "episodes"];
+
+/// A learner that exits unexpectedly more often than this ends the job (a learner that
+/// cannot start — a broken saved state, say — would otherwise restart forever).
+const MAX_LEARNER_RESTARTS: u32 = 5;
 
 /// How long children get to stop on their own before they are killed.
 const STOP_GRACE: Duration = Duration::from_secs(20);
@@ -273,13 +277,28 @@ fn supervise(config: &RunConfig, dir: &Path, service: &CoordinatorService, hub: 
         if interrupts.load(Ordering::Relaxed) > 0 {
             service.lock().finish("interrupted (Ctrl-C)");
         }
-        for (name, child) in [("replay", &mut *replay), ("learner", &mut *learner)] {
-            if let Some(status) = child.poll()? {
-                if service.lock().finished().is_none() {
-                    service.lock().finish(&format!("the {name} exited ({status})"));
-                    pending_failure = Some(anyhow::anyhow!("the {name} process exited unexpectedly ({status}); see {}", dir.join("logs").join(format!("{name}.log")).display()));
+        if let Some(status) = replay.poll()? {
+            if service.lock().finished().is_none() {
+                service.lock().finish(&format!("the replay exited ({status})"));
+                pending_failure = Some(anyhow::anyhow!("the replay process exited unexpectedly ({status}); see {}", dir.join("logs").join("replay.log").display()));
+            }
+        }
+        // A learner that dies is restarted: it continues from its saved training state
+        // (TD3/DDPG) or the newest stored policy (PPO), above the newest stored version.
+        if let Some(status) = learner.poll()? {
+            if service.lock().finished().is_none() {
+                if learner.restarts >= MAX_LEARNER_RESTARTS {
+                    service.lock().finish(&format!("the learner exited ({status}) after {} restarts", learner.restarts));
+                    pending_failure = Some(anyhow::anyhow!("the learner process exited unexpectedly ({status}) {} times; see {}", learner.restarts + 1, dir.join("logs").join("learner.log").display()));
+                } else {
+                    service.lock().count_restart(Role::Learner);
+                    let delay = learner.schedule_restart();
+                    eprintln!("the learner exited ({status}); restarting in {delay:?}");
                 }
             }
+        }
+        if service.lock().finished().is_none() {
+            learner.restart_if_due(now)?;
         }
         for a in actors.iter_mut() {
             let pid = a.pid();
@@ -288,6 +307,7 @@ fn supervise(config: &RunConfig, dir: &Path, service: &CoordinatorService, hub: 
                     service.lock().actor_exited(&format!("{host}/{pid}/0"));
                 }
                 if service.lock().finished().is_none() {
+                    service.lock().count_restart(Role::Actor);
                     let delay = a.schedule_restart();
                     eprintln!("{} exited ({status}); restarting in {delay:?}", a.name);
                 }
