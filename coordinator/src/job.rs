@@ -421,6 +421,29 @@ mod tests {
     use glidepath_proto::v1::EpisodeSummary;
 
     #[tokio::test]
+    async fn a_silent_actor_is_counted_dead_until_it_beats_again_and_an_exited_one_for_good() {
+        let service = CoordinatorService::new(JobState::new("t", String::new(), None, JobProgress::default(), 100));
+        for id in ["stalled", "killed"] {
+            service.register(Request::new(RegisterActor { actor_id: id.into(), ..Default::default() })).await.expect("register");
+        }
+        let beat = |id: &str, produced: u64, sent: u64| Heartbeat { actor_id: id.into(), transitions_produced: produced, transitions_sent: sent, ..Default::default() };
+        service.beat(Request::new(beat("stalled", 100, 64))).await.expect("beat");
+        service.beat(Request::new(beat("killed", 50, 0))).await.expect("beat");
+        // The replay received one more frame from the killed actor than its last beat said.
+        service.lock().set_replay_state(ReplayState { received_by_actor: [("killed".to_owned(), 64)].into(), ..Default::default() });
+        service.lock().actor_exited("killed");
+        let dead = service.lock().reap(Instant::now() + HEARTBEAT_TIMEOUT + Duration::from_secs(1));
+        assert_eq!(dead, vec!["stalled".to_owned()]);
+        let a = service.lock().accounting();
+        // produced = 100 + max(50, 64); lost: the stalled one's 100 not received, none of the killed one's.
+        assert_eq!((a.produced, a.dropped_actor_died, service.lock().actors_alive()), (164, 100, 0), "{a:?}");
+        service.beat(Request::new(beat("stalled", 128, 128))).await.expect("a stalled actor that beats again is taken back");
+        let a = service.lock().accounting();
+        assert_eq!((a.produced, a.dropped_actor_died, service.lock().actors_alive()), (192, 0, 1), "{a:?}");
+        assert!(service.beat(Request::new(beat("killed", 64, 64))).await.is_err(), "an exited actor's id stays dead");
+    }
+
+    #[tokio::test]
     async fn only_final_phase_episodes_score_versions() {
         let phase = |name: &str, advance| Phase { name: name.into(), settings: Default::default(), advance, anneal_steps: 0 };
         // Two phases; the first advances after two episodes with any return.
