@@ -582,3 +582,41 @@ fn killed_actors_a_stalled_actor_and_a_killed_learner_are_survived_with_every_tr
     assert!(left.is_empty(), "processes left running: {left:?}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The coordinator SIGKILLed: its children follow it (parent-death signal) instead of
+/// lingering, the run directory is free again, and `--resume` continues the job from
+/// disk with versions above every stored one.
+#[test]
+fn a_killed_coordinator_leaves_no_process_behind_and_resume_continues_the_job() {
+    let dir = run_dir("coordinator-kill");
+    let cfg = config(&dir, "iceoryx2", 6000);
+    let url = coordinator_url(&cfg);
+    let mut up = coordinator().args(["up", "--config"]).arg(&cfg).arg("--run-dir").arg(&dir).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).spawn().expect("up");
+    let minute = Duration::from_secs(60);
+    // Killed once a policy is stored and the job's progress has been saved.
+    wait_for(&url, "the job to train", minute, |s| s.policy_version >= 2 && s.actors_alive == 2 && dir.join("job.json").exists());
+    std::thread::sleep(Duration::from_secs(6));
+    let before = CheckpointStore::open(&dir.join("checkpoints"), 5).expect("store").latest().expect("a stored version").version;
+    signal(up.id() as i32, libc::SIGKILL);
+    up.wait().expect("reaped");
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while Instant::now() < deadline && !processes_of(&dir, &url).is_empty() {
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let left = processes_of(&dir, &url);
+    assert!(left.is_empty(), "children outlived the killed coordinator: {left:?}");
+    let resumed = coordinator().args(["up", "--resume"]).arg(&dir).output().expect("resume");
+    assert!(resumed.status.success(), "{}", show(&resumed));
+    let s = status_of(&dir);
+    assert!(s.finish_reason.contains("step budget") && s.env_steps >= 6000, "{s:?}");
+    let a = s.accounting.expect("accounting");
+    let accounted = a.consumed + a.buffered + a.dropped_stale + a.dropped_overflow + a.dropped_actor_died + a.dropped_malformed;
+    assert_eq!(accounted, a.produced, "{a:?}");
+    let log = std::fs::read_to_string(dir.join("logs").join("learner.log")).expect("learner log");
+    let published: Vec<u64> = log.lines().filter_map(|l| l.strip_prefix("learner: published version ")?.split(';').next()?.parse().ok()).collect();
+    assert!(published.len() == 2 && published[1] > before, "first versions of the two learners {published:?}, v{before} stored before the kill");
+    assert!(log.contains("learner: restored from"), "{log}");
+    let left = processes_of(&dir, &url);
+    assert!(left.is_empty(), "processes left running: {left:?}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -103,6 +103,10 @@ pub fn replay(run_dir: &Path) -> Result<()> {
 /// coordinator says stop.
 pub fn learner(run_dir: &Path, coordinator: &str, threads: usize) -> Result<()> {
     glidepath_learner::set_threads(threads)?;
+    // SIGTERM (a stop past its grace, or the coordinator's death by the parent-death
+    // signal) saves what a restarted learner continues from, then exits.
+    let terminated = Arc::new(AtomicBool::new(false));
+    signal_hook::flag::register(signal_hook::consts::SIGTERM, terminated.clone()).context("installing the SIGTERM handler")?;
     let config = run_config(run_dir)?;
     let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
     let mut checkpoints = runtime.block_on(CheckpointClient::connect(coordinator))?;
@@ -112,7 +116,7 @@ pub fn learner(run_dir: &Path, coordinator: &str, threads: usize) -> Result<()> 
     let latest = runtime.block_on(checkpoints.latest())?;
     let replay_url = format!("http://{}", config.grpc.replay);
     let replay = RemoteReplay::connect(&replay_url, Duration::from_secs(60))?;
-    let mut link = Link { runtime, checkpoints, coord, last_report: Instant::now() };
+    let mut link = Link { runtime, checkpoints, coord, last_report: Instant::now(), terminated };
     match &config.algorithm {
         AlgorithmSpec::Td3 { publish_every, .. } => td3_learner(&config, run_dir, *publish_every, latest.map_or(0, |i| i.version), replay, &mut link),
         AlgorithmSpec::Ppo { .. } | AlgorithmSpec::RecurrentPpo { .. } => {
@@ -131,12 +135,17 @@ struct Link {
     checkpoints: CheckpointClient,
     coord: CoordinatorClient<tonic::transport::Channel>,
     last_report: Instant,
+    terminated: Arc<AtomicBool>,
 }
 
 impl Link {
     fn publish(&mut self, policy: &Policy) -> Result<()> {
         self.runtime.block_on(self.checkpoints.publish(policy)).with_context(|| format!("publishing version {}", policy.meta.policy_version))?;
         Ok(())
+    }
+
+    fn terminated(&self) -> bool {
+        self.terminated.load(Ordering::Relaxed)
     }
 
     /// Report progress about once a second; true when the coordinator says stop.
@@ -165,7 +174,14 @@ fn td3_learner(config: &RunConfig, run_dir: &Path, publish_every: u64, latest: u
     let state_every = Duration::from_secs_f64(config.checkpoints.learner_state_every_s);
     let mut last_save = Instant::now();
     loop {
-        let tick = trainer.run_for(Duration::from_millis(200))?;
+        // Checked before the tick's result: the replay, terminated too, may have made it fail.
+        let tick = trainer.run_for(Duration::from_millis(200));
+        if link.terminated() {
+            trainer.td3.save_training_state(&state_dir)?;
+            eprintln!("learner: terminated after {} gradient steps; training state saved", trainer.td3.gradient_steps);
+            return Ok(());
+        }
+        let tick = tick?;
         // Only the newest matters to actors; versions may skip numbers but never repeat.
         if let Some(p) = tick.published.last() {
             link.publish(p)?;
@@ -252,7 +268,15 @@ fn ppo_learner(config: &RunConfig, run_dir: &Path, restart_from: Option<Policy>,
     eprintln!("learner: published version {first}; training");
     let mut logged = std::collections::BTreeSet::new();
     loop {
-        let tick = trainer.run_for(Duration::from_millis(200))?;
+        let tick = trainer.run_for(Duration::from_millis(200));
+        if link.terminated() {
+            if let Some(d) = &trainer.discriminator {
+                d.model.save(&reward_file(run_dir)).context("saving the learned reward")?;
+            }
+            eprintln!("learner: terminated after {} updates", trainer.stats().gradient_steps);
+            return Ok(());
+        }
+        let tick = tick?;
         // Once per cause, as the replay logs refused frames.
         for r in tick.rejected.iter().filter(|r| logged.insert(r.reason())) {
             eprintln!("learner: refused a rollout ({}): {r}", r.reason());
