@@ -40,12 +40,15 @@ pub struct CheckpointHub {
     store: Arc<Mutex<CheckpointStore>>,
     announce: watch::Sender<Option<CheckpointInfo>>,
     stamp: Option<Stamp>,
+    /// Why the last upload could not be stored (a full disk, an unwritable directory);
+    /// cleared by the next stored one.
+    failure: Arc<Mutex<Option<String>>>,
 }
 
 impl CheckpointHub {
     pub fn new(store: CheckpointStore) -> Self {
         let latest = store.latest().cloned();
-        Self { store: Arc::new(Mutex::new(store)), announce: watch::channel(latest).0, stamp: None }
+        Self { store: Arc::new(Mutex::new(store)), announce: watch::channel(latest).0, stamp: None, failure: Arc::new(Mutex::new(None)) }
     }
 
     /// Stamp every uploaded policy before storing it.
@@ -56,9 +59,21 @@ impl CheckpointHub {
 
     /// Store `policy` and announce it to every watcher.
     pub fn publish(&self, policy: &Policy) -> Result<CheckpointInfo, StoreError> {
-        let info = self.store.lock().unwrap_or_else(PoisonError::into_inner).publish(policy)?;
+        let stored = self.store.lock().unwrap_or_else(PoisonError::into_inner).publish(policy);
+        // A repeated version is the uploader's mistake, not the store's.
+        let failure = match &stored {
+            Ok(_) | Err(StoreError::VersionNotIncreasing { .. }) => None,
+            Err(e) => Some(error_chain(e)),
+        };
+        *self.failure.lock().unwrap_or_else(PoisonError::into_inner) = failure;
+        let info = stored?;
         self.announce.send_replace(Some(info.clone()));
         Ok(info)
+    }
+
+    /// Why the last upload could not be written to the store, if it could not.
+    pub fn store_failure(&self) -> Option<String> {
+        self.failure.lock().unwrap_or_else(PoisonError::into_inner).clone()
     }
 
     pub fn latest(&self) -> Option<CheckpointInfo> {
@@ -141,7 +156,7 @@ impl Checkpoints for CheckpointService {
             .map_err(|e| Status::internal(format!("storing the checkpoint: {e}")))?
             .map_err(|e| match e {
                 StoreError::VersionNotIncreasing { .. } => Status::failed_precondition(e.to_string()),
-                other => Status::internal(other.to_string()),
+                other => Status::internal(format!("storing the checkpoint failed: {}", error_chain(&other))),
             })?;
         Ok(Response::new(info))
     }
@@ -299,3 +314,16 @@ impl CheckpointClient {
         Ok(self.inner.watch(WatchRequest { after_version }).await?.into_inner())
     }
 }
+
+/// An error with its causes, for a gRPC status message (which carries text only): the
+/// learner then reports why — "No space left on device" — not only that storing failed.
+fn error_chain(e: &dyn std::error::Error) -> String {
+    let mut text = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        text += &format!(": {c}");
+        cause = c.source();
+    }
+    text
+}
+

@@ -118,8 +118,14 @@ impl CheckpointStore {
         let tmp = self.root.join(format!(".tmp-v{version:010}"));
         let dir = version_dir(&self.root, version);
         let checkpoint = |source| StoreError::Checkpoint { version, source };
-        policy.save(&tmp).map_err(checkpoint)?;
+        // A failed write (a full disk, a read-only directory) leaves the stored versions
+        // as they were and no temporary behind.
+        if let Err(e) = policy.save(&tmp) {
+            let _ = std::fs::remove_dir_all(&tmp);
+            return Err(checkpoint(e));
+        }
         std::fs::rename(&tmp, &dir).map_err(|source| StoreError::Io { path: dir.clone(), source })?;
+        glidepath_learner::checkpoint::sync_dir(&self.root).map_err(|source| StoreError::Io { path: self.root.clone(), source })?;
         let bundle = policy.to_bundle().map_err(checkpoint)?;
         let info = info_of(policy, &bundle);
         self.entries.insert(version, None);

@@ -105,3 +105,83 @@ async fn actors_watch_fetch_and_verify_checkpoints_over_grpc() {
     server.await.expect("server task").expect("server");
     std::fs::remove_dir_all(&root).expect("cleanup");
 }
+
+/// A small tmpfs mounted for one test (needs root, as CI runs); unmounted on drop.
+struct SmallDisk(PathBuf);
+
+impl SmallDisk {
+    fn mount(dir: PathBuf, bytes: usize) -> Self {
+        std::fs::create_dir_all(&dir).expect("mount point");
+        let ok = std::process::Command::new("mount").args(["-t", "tmpfs", "-o", &format!("size={bytes}"), "tmpfs"]).arg(&dir).status().is_ok_and(|s| s.success());
+        assert!(ok, "mounting a tmpfs at {} failed: this test needs root (CI runs as root)", dir.display());
+        Self(dir)
+    }
+
+    fn remount(&self, option: &str) {
+        let ok = std::process::Command::new("mount").args(["-o", &format!("remount,{option}")]).arg(&self.0).status().is_ok_and(|s| s.success());
+        assert!(ok, "remount {option}");
+    }
+}
+
+impl Drop for SmallDisk {
+    fn drop(&mut self) {
+        let _ = std::process::Command::new("umount").arg(&self.0).status();
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+fn causes(e: &dyn std::error::Error) -> String {
+    let mut text = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        text += &format!(": {c}");
+        cause = c.source();
+    }
+    text
+}
+
+/// A full disk and a read-only directory: publishing fails with an error naming the
+/// cause, the versions stored before still load (also after reopening), no temporary is
+/// left behind, and once there is room again the store goes on above them.
+#[test]
+fn a_full_disk_or_a_read_only_store_refuses_a_version_and_keeps_the_stored_ones() {
+    let disk = SmallDisk::mount(scratch("small-disk"), 1 << 20);
+    let root = disk.0.join("checkpoints");
+    let mut store = CheckpointStore::open(&root, 5).expect("store");
+    store.publish(&policy(1, vec![16], 1)).expect("v1 fits");
+    // Fill the disk.
+    let filler = disk.0.join("filler");
+    {
+        use std::io::Write;
+        let mut f = std::fs::File::create(&filler).expect("filler");
+        while f.write_all(&[0u8; 4096]).is_ok() {}
+    }
+    let err = store.publish(&policy(2, vec![16], 2)).expect_err("no room for v2");
+    assert!(causes(&err).contains("No space left on device"), "{}", causes(&err));
+    let intact = |store: &CheckpointStore| {
+        assert_eq!(store.latest().map(|i| i.version), Some(1));
+        assert!(store.load(1).is_ok_and(|p| p.meta.policy_version == 1), "v1 still loads");
+        let leftovers: Vec<_> = std::fs::read_dir(&root).expect("root").flatten().map(|e| e.file_name()).filter(|n| n.to_string_lossy().starts_with(".tmp")).collect();
+        assert!(leftovers.is_empty(), "temporaries left: {leftovers:?}");
+    };
+    intact(&store);
+    intact(&CheckpointStore::open(&root, 5).expect("reopens"));
+    // A read-only directory (root may write anywhere else, so the file system is remounted).
+    std::fs::remove_file(&filler).expect("room again");
+    disk.remount("ro");
+    let err = store.publish(&policy(3, vec![16], 3)).expect_err("read-only");
+    assert!(causes(&err).contains("Read-only file system"), "{}", causes(&err));
+    disk.remount("rw");
+    intact(&store);
+    store.publish(&policy(4, vec![16], 4)).expect("room again");
+    assert_eq!(store.versions(), vec![1, 4]);
+    // The service's hub keeps the cause for `coordinator up`, which then stops the job.
+    let hub = CheckpointHub::new(store);
+    disk.remount("ro");
+    assert!(hub.publish(&policy(5, vec![16], 5)).is_err());
+    assert!(hub.store_failure().is_some_and(|why| why.contains("Read-only file system")), "{:?}", hub.store_failure());
+    assert_eq!(hub.latest().map(|i| i.version), Some(4), "actors are not told of a version that was not stored");
+    disk.remount("rw");
+    hub.publish(&policy(6, vec![16], 6)).expect("stored");
+    assert_eq!(hub.store_failure(), None);
+}

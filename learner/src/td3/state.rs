@@ -84,6 +84,12 @@ impl Td3 {
         };
         let text = toml::to_string(&counters).map_err(|e| failed(&tmp.join(STATE), e))?;
         std::fs::write(tmp.join(STATE), text).map_err(|e| failed(&tmp.join(STATE), e))?;
+        // Every file on disk before the swap: a crash after it must not find short files.
+        for file in [NETWORKS, ACTOR_ADAM, CRITIC_ADAM, STATE] {
+            let path = tmp.join(file);
+            std::fs::File::open(&path).and_then(|f| f.sync_all()).map_err(|e| failed(&path, e))?;
+        }
+        crate::checkpoint::sync_dir(&tmp).map_err(|e| failed(&tmp, e))?;
         // Swap: the old state stays until the new one is in place.
         let old = dir.with_extension("old");
         let _ = std::fs::remove_dir_all(&old);
@@ -91,6 +97,8 @@ impl Td3 {
             std::fs::rename(dir, &old).map_err(|e| failed(dir, e))?;
         }
         std::fs::rename(&tmp, dir).map_err(|e| failed(dir, e))?;
+        let parent = dir.parent().unwrap_or(Path::new("."));
+        crate::checkpoint::sync_dir(parent).map_err(|e| failed(parent, e))?;
         let _ = std::fs::remove_dir_all(&old);
         Ok(())
     }

@@ -316,6 +316,14 @@ fn supervise(config: &RunConfig, dir: &Path, service: &CoordinatorService, hub: 
                 a.restart_if_due(now)?;
             }
         }
+        // Training on without storing checkpoints would lose the work: stop, with the
+        // stored versions as they were.
+        if let Some(why) = hub.store_failure() {
+            if service.lock().finished().is_none() {
+                service.lock().finish(&format!("cannot store checkpoints: {why}"));
+                pending_failure = Some(anyhow::anyhow!("cannot store checkpoints in {}: {why}; the versions stored before are intact", dir.join("checkpoints").display()));
+            }
+        }
         poll_replay(&runtime, config, service);
         let scores = service.lock().take_scores();
         for (version, score) in scores {
