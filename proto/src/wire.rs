@@ -43,6 +43,8 @@ pub enum Rejection {
     Invalid { field: &'static str, problem: String },
     #[error("field `{field}` holds a non-finite value at index {index}")]
     NonFinite { field: &'static str, index: usize },
+    #[error("field `{field}` holds {value} at index {index}, outside {allowed}")]
+    OutOfRange { field: &'static str, index: usize, value: f32, allowed: String },
 }
 
 impl Rejection {
@@ -55,6 +57,7 @@ impl Rejection {
             Rejection::Empty => "empty",
             Rejection::Invalid { .. } => "invalid",
             Rejection::NonFinite { .. } => "non_finite",
+            Rejection::OutOfRange { .. } => "out_of_range",
         }
     }
 }

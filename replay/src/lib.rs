@@ -26,6 +26,6 @@ pub use buffer::{Batch, Priority, ReplayBuffer, ReplayError, Transition, Transit
 pub use demonstrations::{DemoError, Demonstrations};
 pub use access::{AccessError, LocalReplay, Pumped, ReplayAccess, ReplayProgress};
 pub use remote::{RemoteReplay, ReplayServer};
-pub use service::{Ingested, Ledger, ReplayService, Storage};
+pub use service::{ActionCheck, Ingested, Ledger, ReplayService, Storage};
 pub use nstep::NStep;
 pub use sum_tree::SumTree;

@@ -98,6 +98,29 @@ impl Ledger {
     }
 }
 
+/// The actions a job's actors may send; a batch with any other is refused whole.
+#[derive(Clone, Debug, PartialEq)]
+pub enum ActionCheck {
+    /// Continuous actions in the normalised box [−1, 1] (TD3/DDPG actors send these).
+    UnitBox,
+    /// Indices 0 … n − 1 of a discrete action space.
+    Discrete(u32),
+    /// Any finite value (PPO's Gaussian samples, clipped to the box only when stepping).
+    Finite,
+}
+
+impl ActionCheck {
+    fn first_violation(&self, actions: &[f32]) -> Option<(usize, f32, String)> {
+        let bad = |ok: &dyn Fn(f32) -> bool| actions.iter().position(|a| !ok(*a)).map(|i| (i, actions[i]));
+        let (found, allowed) = match self {
+            ActionCheck::UnitBox => (bad(&|a| (-1.0..=1.0).contains(&a)), "[-1, 1] (the normalised action box)".to_owned()),
+            ActionCheck::Discrete(n) => (bad(&|a| a >= 0.0 && a < *n as f32 && a.fract() == 0.0), format!("the action indices 0 ..= {}", n.saturating_sub(1))),
+            ActionCheck::Finite => (None, String::new()),
+        };
+        found.map(|(i, v)| (i, v, allowed))
+    }
+}
+
 enum Store {
     OnPolicy { max_policy_lag: u64, max_queued: usize, queue: VecDeque<TransitionBatch> },
     OffPolicy { buffer: ReplayBuffer, gamma: f32 },
@@ -114,6 +137,7 @@ pub struct ReplayService {
     policy_version: u64,
     /// Expert transitions for a GAIL / AIRL learner.
     demonstrations: Option<Demonstrations>,
+    actions: ActionCheck,
 }
 
 impl ReplayService {
@@ -136,7 +160,14 @@ impl ReplayService {
                 Store::OffPolicy { buffer, gamma: *gamma }
             }
         };
-        Ok(Self { store, obs_dim, act_dim, limits, senders: HashMap::new(), ledger: Ledger::default(), policy_version: 0, demonstrations: None })
+        Ok(Self { store, obs_dim, act_dim, limits, senders: HashMap::new(), ledger: Ledger::default(), policy_version: 0, demonstrations: None, actions: ActionCheck::Finite })
+    }
+
+    /// Refuse batches whose actions the job's actors cannot have sent (default: any
+    /// finite value passes).
+    pub fn with_action_check(mut self, check: ActionCheck) -> Self {
+        self.actions = check;
+        self
     }
 
     /// Keep the job's expert demonstrations, which must have this service's observation
@@ -214,6 +245,9 @@ impl ReplayService {
         }
         if matches!(self.store, Store::OnPolicy { .. }) && batch.n_envs == 0 {
             return self.reject(Rejection::Invalid { field: "n_envs", problem: "is 0: on-policy jobs need rollout batches".into() }, len as u64);
+        }
+        if let Some((index, value, allowed)) = self.actions.first_violation(&batch.actions) {
+            return self.reject(Rejection::OutOfRange { field: "actions", index, value, allowed }, len as u64);
         }
         self.ledger.received += len as u64;
         match &mut self.store {
@@ -427,6 +461,30 @@ mod tests {
         assert_eq!(l.dropped_malformed, 5 + 3 + 2);
         assert_eq!(l.rejected_frames.values().sum::<u64>(), 4);
         assert!(l.balanced(), "{l:?}");
+    }
+
+    #[test]
+    fn actions_outside_what_the_actors_send_are_refused_by_reason() {
+        let mut s = off_policy(100).with_action_check(ActionCheck::UnitBox);
+        let mut wild = batch(4, 0, 0);
+        wild.actions[2] = 1.5;
+        let refused = s.ingest(&frame("a", 0, wild));
+        assert!(matches!(&refused, Ingested::Rejected(r @ Rejection::OutOfRange { field: "actions", index: 2, .. }) if r.reason() == "out_of_range"), "{refused:?}");
+        assert_eq!(s.ingest(&frame("a", 1, batch(4, 0, 0))), Ingested::Transitions(4), "0.5 is inside the box");
+        let mut d = on_policy(0, 4).with_action_check(ActionCheck::Discrete(9));
+        for (seq, bad) in [(0, 9.0), (1, 2.5), (2, -1.0)] {
+            let mut b = batch(4, 0, 2);
+            b.actions[0] = bad;
+            assert!(matches!(d.ingest(&frame("a", seq, b)), Ingested::Rejected(Rejection::OutOfRange { .. })), "{bad}");
+        }
+        let mut ok = batch(4, 0, 2);
+        ok.actions = vec![0.0, 8.0, 3.0, 3.0];
+        assert_eq!(d.ingest(&frame("a", 3, ok)), Ingested::Transitions(4));
+        for (svc, refused) in [(&s, 4), (&d, 12)] {
+            assert_eq!(svc.ledger().dropped_malformed, refused);
+            assert_eq!(svc.ledger().rejected_frames.get("out_of_range"), Some(&(refused / 4)));
+            assert!(svc.ledger().balanced());
+        }
     }
 
     #[test]

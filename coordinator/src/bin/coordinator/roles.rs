@@ -21,7 +21,7 @@ use glidepath_learner::trainer::{OnPolicy, PpoTrainer, Td3Trainer, TrainerStats,
 use glidepath_proto::v1::LearnerReport;
 use glidepath_proto::v1::coordinator_client::CoordinatorClient;
 use glidepath_proto::wire::Limits;
-use glidepath_replay::{Demonstrations, RemoteReplay, ReplayAccess, ReplayServer};
+use glidepath_replay::{ActionCheck, Demonstrations, RemoteReplay, ReplayAccess, ReplayServer};
 
 pub fn run_config(run_dir: &Path) -> Result<RunConfig> {
     Ok(RunConfig::load(&run_dir.join("run.toml"))?)
@@ -54,14 +54,22 @@ pub fn spaces(env: &EnvSpec) -> Result<(Space, Space)> {
 /// parent-death signal).
 pub fn replay(run_dir: &Path) -> Result<()> {
     let config = run_config(run_dir)?;
-    let (obs, act) = spaces(&config.env)?;
-    let (obs, act) = (obs.flat_dim(), act.flat_dim());
+    let (obs, act_space) = spaces(&config.env)?;
+    let (obs, act) = (obs.flat_dim(), act_space.flat_dim());
+    // What this job's actors send: TD3/DDPG the normalised box, PPO a discrete index or
+    // an unclipped Gaussian sample.
+    let check = match (&config.algorithm, &act_space) {
+        (AlgorithmSpec::Td3 { .. }, _) => ActionCheck::UnitBox,
+        (_, Space::Discrete { n }) => ActionCheck::Discrete(*n),
+        (_, Space::Box { .. }) => ActionCheck::Finite,
+    };
     let service = match &config.algorithm {
         AlgorithmSpec::Td3 { .. } => td3_replay_service(&config.algorithm.td3()?, obs, act, Limits::default())?,
         AlgorithmSpec::Ppo { max_policy_lag, max_queued, .. } => ppo_replay_service(*max_policy_lag, *max_queued, obs, act, Limits::default())?,
         // Synchronous: rollouts of an older policy than the learner's are stale.
         AlgorithmSpec::RecurrentPpo { max_queued, .. } => ppo_replay_service(0, *max_queued, obs, act, Limits::default())?,
-    };
+    }
+    .with_action_check(check);
     let service = match config.imitation()? {
         Some((_, path)) => {
             let demos = Demonstrations::load(path).with_context(|| format!("loading the expert demonstrations {}", path.display()))?;
