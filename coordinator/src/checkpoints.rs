@@ -23,9 +23,11 @@ use tokio::sync::watch;
 use tokio_stream::Stream;
 use tokio_stream::StreamExt;
 use tokio_stream::wrappers::{TcpListenerStream, WatchStream};
+use tonic::service::interceptor::InterceptedService;
 use tonic::transport::{Channel, Endpoint};
 use tonic::{Request, Response, Status};
 
+use crate::auth::{Credentials, Secret, is_learner};
 use crate::store::{CheckpointStore, StoreError};
 
 pub const CHUNK_BYTES: usize = 64 << 10;
@@ -43,12 +45,15 @@ pub struct CheckpointHub {
     /// Why the last upload could not be stored (a full disk, an unwritable directory);
     /// cleared by the next stored one.
     failure: Arc<Mutex<Option<String>>>,
+    /// Only a call carrying this token may publish (none: any caller may — tests that
+    /// serve a hub without `coordinator up`).
+    publisher: Option<Secret>,
 }
 
 impl CheckpointHub {
     pub fn new(store: CheckpointStore) -> Self {
         let latest = store.latest().cloned();
-        Self { store: Arc::new(Mutex::new(store)), announce: watch::channel(latest).0, stamp: None, failure: Arc::new(Mutex::new(None)) }
+        Self { store: Arc::new(Mutex::new(store)), announce: watch::channel(latest).0, stamp: None, failure: Arc::new(Mutex::new(None)), publisher: None }
     }
 
     /// Stamp every uploaded policy before storing it.
@@ -98,6 +103,12 @@ impl CheckpointHub {
         self.store.lock().unwrap_or_else(PoisonError::into_inner).bundle(version)
     }
 
+    /// Accept uploads only from a caller holding `token` (the learner's).
+    pub fn with_publisher(mut self, token: Secret) -> Self {
+        self.publisher = Some(token);
+        self
+    }
+
     /// The gRPC service over this hub, for a `tonic` server.
     pub fn service(&self) -> CheckpointsServer<CheckpointService> {
         CheckpointsServer::new(CheckpointService { hub: self.clone() })
@@ -145,6 +156,11 @@ async fn receive_upload(mut stream: tonic::Streaming<CheckpointChunk>) -> Result
 #[tonic::async_trait]
 impl Checkpoints for CheckpointService {
     async fn publish(&self, request: Request<tonic::Streaming<CheckpointChunk>>) -> Result<Response<CheckpointInfo>, Status> {
+        if let Some(token) = &self.hub.publisher {
+            if !is_learner(request.metadata(), token) {
+                return Err(Status::permission_denied("only the job's learner publishes checkpoints"));
+            }
+        }
         let bytes = receive_upload(request.into_inner()).await?;
         let mut policy = Policy::from_bundle(&bytes).map_err(|e| Status::invalid_argument(format!("the uploaded checkpoint does not load: {e}")))?;
         if let Some(stamp) = &self.hub.stamp {
@@ -200,9 +216,9 @@ pub const SHUTDOWN_GRACE: Duration = Duration::from_secs(2);
 /// Serve the checkpoint service on a bound listener until `shutdown` resolves. Watch
 /// streams never end on their own, so after [`SHUTDOWN_GRACE`] the remaining connections
 /// are closed rather than waited for.
-pub async fn serve(hub: CheckpointHub, listener: tokio::net::TcpListener, shutdown: impl std::future::Future<Output = ()> + Send) -> Result<(), tonic::transport::Error> {
+pub async fn serve(hub: CheckpointHub, gate: crate::auth::Gate, listener: tokio::net::TcpListener, shutdown: impl std::future::Future<Output = ()> + Send) -> Result<(), tonic::transport::Error> {
     let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
-    let server = tonic::transport::Server::builder().add_service(hub.service()).serve_with_incoming_shutdown(TcpListenerStream::new(listener), async {
+    let server = tonic::transport::Server::builder().add_service(InterceptedService::new(hub.service(), gate)).serve_with_incoming_shutdown(TcpListenerStream::new(listener), async {
         let _ = stopped.await;
     });
     tokio::pin!(server);
@@ -235,16 +251,16 @@ pub enum FetchError {
 /// What actors (and `coordinator eval`) use to pull policies.
 #[derive(Clone)]
 pub struct CheckpointClient {
-    inner: CheckpointsClient<Channel>,
+    inner: CheckpointsClient<InterceptedService<Channel, Credentials>>,
 }
 
 impl CheckpointClient {
-    /// Connect to `endpoint` (e.g. `http://127.0.0.1:50051`); keep the client, the first
-    /// call pays the connection.
-    pub async fn connect(endpoint: &str) -> Result<Self, FetchError> {
+    /// Connect to `endpoint` (e.g. `http://127.0.0.1:50051`), presenting `credentials`
+    /// on every call; keep the client, the first call pays the connection.
+    pub async fn connect(endpoint: &str, credentials: Credentials) -> Result<Self, FetchError> {
         let connect = |source| FetchError::Connect { endpoint: endpoint.to_owned(), source };
         let channel = Endpoint::from_shared(endpoint.to_owned()).map_err(connect)?.connect().await.map_err(connect)?;
-        Ok(Self { inner: CheckpointsClient::new(channel) })
+        Ok(Self { inner: CheckpointsClient::with_interceptor(channel, credentials) })
     }
 
     pub async fn latest(&mut self) -> Result<Option<CheckpointInfo>, FetchError> {

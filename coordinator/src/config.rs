@@ -85,13 +85,19 @@ pub struct GrpcConfig {
     /// Where the coordinator serves Checkpoints and Coordinator (127.0.0.1: this host
     /// only; bind a routable address to let actors on other hosts join).
     pub coordinator: String,
-    /// Where the replay process serves the learner.
+    /// Where the replay process serves the learner: a loopback address (the learner runs
+    /// on the coordinator's host).
     pub replay: String,
+    /// A file holding the job token every gRPC call must carry (the environment variable
+    /// `GLIDEPATH_TOKEN` takes precedence); required when `coordinator` is not a loopback
+    /// address (`crate::auth`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub token_file: Option<PathBuf>,
 }
 
 impl Default for GrpcConfig {
     fn default() -> Self {
-        Self { coordinator: "127.0.0.1:50051".into(), replay: "127.0.0.1:50052".into() }
+        Self { coordinator: "127.0.0.1:50051".into(), replay: "127.0.0.1:50052".into(), token_file: None }
     }
 }
 
@@ -420,6 +426,9 @@ impl RunConfig {
         if let EnvSpec::Approach { dataset, .. } = &mut config.env {
             beside(dataset);
         }
+        if let Some(f) = &mut config.grpc.token_file {
+            beside(f);
+        }
         Ok(config)
     }
 
@@ -566,7 +575,10 @@ impl RunConfig {
             return Err(invalid("job.success_window", "must be at least 1 episode"));
         }
         for (key, addr) in [("grpc.coordinator", &self.grpc.coordinator), ("grpc.replay", &self.grpc.replay)] {
-            addr.parse::<std::net::SocketAddr>().map_err(|e| invalid(key, format!("`{addr}` is not an IP:port address ({e})")))?;
+            let parsed = addr.parse::<std::net::SocketAddr>().map_err(|e| invalid(key, format!("`{addr}` is not an IP:port address ({e})")))?;
+            if key == "grpc.replay" && !parsed.ip().is_loopback() {
+                return Err(invalid(key, format!("`{addr}` is not a loopback address: the replay serves the learner on this host only")));
+            }
         }
         if self.checkpoints.keep_last == 0 {
             return Err(invalid("checkpoints.keep_last", "must be at least 1"));

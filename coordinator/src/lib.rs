@@ -5,6 +5,7 @@
 //! - [`checkpoints`]: the gRPC checkpoint service over a store (latest, fetch in chunks
 //!   with a content hash, watch for new versions) and `CheckpointClient`, which actors use
 //!   to pull and verify policies; learners publish through it.
+//! - [`auth`]: the job token every call carries and the learner's publishing token.
 //! - [`config`]: the run configuration (`run.toml`), validated before anything starts.
 //! - [`curriculum`]: curricula as data (phases, advance conditions, annealing) and their
 //!   state; presets of papers 004 and 000.
@@ -17,6 +18,7 @@
 //! The binaries: `coordinator` (up, status, and the learner and replay processes) and
 //! `actor`.
 
+pub mod auth;
 pub mod checkpoints;
 pub mod config;
 pub mod curriculum;

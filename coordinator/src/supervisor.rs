@@ -25,6 +25,8 @@ pub struct Supervised {
     pub name: String,
     program: PathBuf,
     args: Vec<String>,
+    /// Set in the child's environment (secrets go here, never on its command line).
+    envs: Vec<(String, String)>,
     log: PathBuf,
     child: Option<Child>,
     pub restarts: u32,
@@ -39,7 +41,13 @@ pub fn backoff(restarts: u32) -> Duration {
 impl Supervised {
     /// Stdout and stderr go to `log_dir/NAME.log` (appended across restarts).
     pub fn new(name: &str, program: &Path, args: Vec<String>, log_dir: &Path) -> Self {
-        Self { name: name.to_owned(), program: program.to_path_buf(), args, log: log_dir.join(format!("{name}.log")), child: None, restarts: 0, restart_at: None }
+        Self { name: name.to_owned(), program: program.to_path_buf(), args, envs: Vec::new(), log: log_dir.join(format!("{name}.log")), child: None, restarts: 0, restart_at: None }
+    }
+
+    /// Set `key` in the child's environment.
+    pub fn env(mut self, key: &str, value: &str) -> Self {
+        self.envs.push((key.to_owned(), value.to_owned()));
+        self
     }
 
     pub fn start(&mut self) -> Result<(), SuperviseError> {
@@ -47,7 +55,7 @@ impl Supervised {
         let out = File::options().create(true).append(true).open(&self.log).map_err(log_err)?;
         let err = out.try_clone().map_err(log_err)?;
         let mut command = Command::new(&self.program);
-        command.args(&self.args).stdin(Stdio::null()).stdout(out).stderr(err).process_group(0);
+        command.args(&self.args).envs(self.envs.iter().map(|(k, v)| (k, v))).stdin(Stdio::null()).stdout(out).stderr(err).process_group(0);
         // SAFETY: the closure runs in the forked child before exec and only makes two
         // async-signal-safe system calls.
         unsafe {

@@ -4,6 +4,7 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use glidepath_actor::env::{Env, Pendulum};
+use glidepath_coordinator::auth::{Credentials, Gate, Secret};
 use glidepath_coordinator::checkpoints::{CheckpointClient, CheckpointHub, FetchError, serve};
 use glidepath_coordinator::store::{CheckpointStore, StoreError};
 use glidepath_learner::Policy;
@@ -64,19 +65,30 @@ fn the_store_keeps_the_last_k_and_the_best_and_never_reuses_a_version() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn actors_watch_fetch_and_verify_checkpoints_over_grpc() {
     let root = scratch("grpc");
-    let hub = CheckpointHub::new(CheckpointStore::open(&root, 3).expect("store"));
+    let (job, learner) = (Secret::generate(), Secret::generate());
+    let hub = CheckpointHub::new(CheckpointStore::open(&root, 3).expect("store")).with_publisher(learner.clone());
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.expect("bind");
     let addr = listener.local_addr().expect("addr");
     let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
-    let server = tokio::spawn(serve(hub.clone(), listener, async {
+    let server = tokio::spawn(serve(hub.clone(), Gate::new(Some(job.clone())), listener, async {
         let _ = stopped.await;
     }));
-    let mut client = CheckpointClient::connect(&format!("http://{addr}")).await.expect("connect");
+    let url = format!("http://{addr}");
+    // Without the job token nothing is answered.
+    let mut stranger = CheckpointClient::connect(&url, Credentials::default()).await.expect("connect");
+    let err = stranger.latest().await.expect_err("refused");
+    assert!(matches!(&err, FetchError::Rpc(s) if s.code() == tonic::Code::Unauthenticated), "{err}");
+    let mut client = CheckpointClient::connect(&url, Credentials { job: Some(job.clone()), learner: None }).await.expect("connect");
     assert_eq!(client.latest().await.expect("latest"), None);
+    // An actor holds the job token, not the learner's: it cannot publish.
+    let err = client.publish(&policy(1, vec![8], 9)).await.expect_err("refused");
+    assert!(matches!(&err, FetchError::Rpc(s) if s.code() == tonic::Code::PermissionDenied), "{err}");
+    assert_eq!(client.latest().await.expect("latest"), None, "nothing was stored");
+    let mut publisher = CheckpointClient::connect(&url, Credentials { job: Some(job.clone()), learner: Some(learner.clone()) }).await.expect("connect");
 
     // A policy of ≈ 4.4 MB: above gRPC's default 4 MiB message limit, so chunking matters.
     let big = policy(1, vec![1024, 1024], 1);
-    let published = hub.publish(&big).expect("publish");
+    let published = publisher.publish(&big).await.expect("the learner publishes");
     assert!(published.size_bytes > 4 << 20, "{published:?}");
     // A watcher that joins late hears of the latest version at once.
     let mut watch = tokio::time::timeout(Duration::from_secs(5), client.watch(0)).await.expect("watch in time").expect("watch");

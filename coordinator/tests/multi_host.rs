@@ -103,6 +103,7 @@ total_steps = 2000
 [grpc]
 coordinator = "{host}:{grpc}"
 replay = "127.0.0.1:{replay}"
+token_file = "token"
 
 [transport]
 kind = "zenoh"
@@ -130,6 +131,15 @@ critic_hidden = [64, 64]
         pid = std::process::id()
     );
     let cfg: PathBuf = dir.join("run.in.toml");
+    // A job reachable from other hosts needs a token: refused without one, before
+    // anything starts.
+    let open = dir.join("open.toml");
+    std::fs::write(&open, config.replace("token_file = \"token\"\n", "")).expect("config");
+    let refused = Command::new(env!("CARGO_BIN_EXE_coordinator")).args(["up", "--config"]).arg(&open).arg("--run-dir").arg(dir.join("open")).env_remove("GLIDEPATH_TOKEN").output().expect("up");
+    let err = String::from_utf8_lossy(&refused.stderr);
+    assert!(!refused.status.success() && err.contains("GLIDEPATH_TOKEN") && !dir.join("open").exists(), "{err}");
+    let token = dir.join("token");
+    std::fs::write(&token, "multi-host-test-token\n").expect("token");
     std::fs::write(&cfg, config).expect("config");
     let run = dir.join("run");
     let mut up = in_ns(&hosts.coordinator, env!("CARGO_BIN_EXE_coordinator"))
@@ -147,11 +157,24 @@ critic_hidden = [64, 64]
         .actors
         .iter()
         .zip(&logs)
-        .map(|(ns, log)| {
+        .enumerate()
+        .map(|(i, (ns, log))| {
             let out = std::fs::File::create(log).expect("log");
-            in_ns(ns, env!("CARGO_BIN_EXE_actor")).args(["--coordinator", &url]).stdout(Stdio::null()).stderr(out).spawn().expect("actor")
+            // One actor reads the token from a file, the other from the environment.
+            let mut actor = in_ns(ns, env!("CARGO_BIN_EXE_actor"));
+            actor.args(["--coordinator", &url]).env_remove("GLIDEPATH_TOKEN");
+            if i == 0 {
+                actor.arg("--token-file").arg(&token);
+            } else {
+                actor.env("GLIDEPATH_TOKEN", "multi-host-test-token");
+            }
+            actor.stdout(Stdio::null()).stderr(out).spawn().expect("actor")
         })
         .collect();
+    // An actor without the token is turned away, told why.
+    let stranger = in_ns(&hosts.actors[0], env!("CARGO_BIN_EXE_actor")).args(["--coordinator", &url]).env_remove("GLIDEPATH_TOKEN").output().expect("actor");
+    let err = String::from_utf8_lossy(&stranger.stderr);
+    assert!(!stranger.status.success() && err.contains("needs its token"), "{err}");
     let up_status = wait(&mut up, Duration::from_secs(240));
     let actor_status: Vec<_> = actors.iter_mut().map(|a| wait(a, Duration::from_secs(30))).collect();
     let read_log = |p: &PathBuf| std::fs::read_to_string(p).unwrap_or_default();

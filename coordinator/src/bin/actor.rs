@@ -18,7 +18,9 @@ use glidepath_coordinator::checkpoints::CheckpointClient;
 use glidepath_coordinator::config::{AlgorithmSpec, EnvSpec, RunConfig};
 use glidepath_learner::Policy;
 use glidepath_learner::acting::{OffPolicyActor, OnPolicyActor, ServiceActor};
+use glidepath_coordinator::auth::{Credentials, Secret};
 use glidepath_proto::v1::coordinator_client::CoordinatorClient;
+use tonic::service::interceptor::InterceptedService;
 use glidepath_proto::v1::frame::Body;
 use glidepath_proto::v1::{CurriculumSettings, EpisodeSummary, Heartbeat, RegisterActor};
 use glidepath_proto::wire;
@@ -33,6 +35,10 @@ struct Args {
     /// Compute threads for policy inference.
     #[arg(long, default_value_t = 1)]
     threads: usize,
+    /// A file holding the job's token, for a coordinator reachable from other hosts
+    /// (the environment variable GLIDEPATH_TOKEN takes precedence).
+    #[arg(long)]
+    token_file: Option<std::path::PathBuf>,
 }
 
 const HEARTBEAT_EVERY: Duration = Duration::from_millis(500);
@@ -45,8 +51,9 @@ fn main() -> Result<()> {
     let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build().context("starting the async runtime")?;
     let host = std::fs::read_to_string("/proc/sys/kernel/hostname").map(|h| h.trim().to_owned()).unwrap_or_else(|_| "localhost".into());
     let actor_id = format!("{host}/{}/0", std::process::id());
+    let credentials = Credentials { job: Secret::job_token(args.token_file.as_deref())?, learner: None };
     let channel = runtime.block_on(connect(&args.coordinator))?;
-    let mut coordinator = CoordinatorClient::new(channel);
+    let mut coordinator = CoordinatorClient::with_interceptor(channel, credentials.clone());
     let registration = runtime
         .block_on(coordinator.register(RegisterActor { actor_id: actor_id.clone(), host: host.clone(), pid: std::process::id(), n_envs: 0, env_kind: String::new() }))
         .context("registering with the coordinator")?
@@ -54,7 +61,7 @@ fn main() -> Result<()> {
     let config = RunConfig::parse(&registration.run_config, "the coordinator's run configuration")?;
     let seed = config.job.seed.wrapping_mul(1_000_003).wrapping_add(u64::from(registration.actor_index));
     eprintln!("actor {actor_id}: job {} actor #{} ({} × {})", registration.job_id, registration.actor_index, config.actors.envs_per_actor, config.env.name());
-    let session = Session { runtime, coordinator, checkpoints_url: args.coordinator.clone(), actor_id, config: config.clone(), seed, curriculum: registration.curriculum };
+    let session = Session { runtime, coordinator, checkpoints_url: args.coordinator.clone(), credentials, actor_id, config: config.clone(), seed, curriculum: registration.curriculum };
     match &config.env {
         EnvSpec::Glide { glide } => {
             let envs = (0..config.actors.envs_per_actor).map(|_| GlideEnv::new(glide.clone())).collect::<Result<Vec<_>, _>>()?;
@@ -89,8 +96,9 @@ async fn connect(url: &str) -> Result<Channel> {
 
 struct Session {
     runtime: tokio::runtime::Runtime,
-    coordinator: CoordinatorClient<Channel>,
+    coordinator: CoordinatorClient<InterceptedService<Channel, Credentials>>,
     checkpoints_url: String,
+    credentials: Credentials,
     actor_id: String,
     config: RunConfig,
     seed: u64,
@@ -99,10 +107,10 @@ struct Session {
 
 /// Watch for new versions and fetch each; a policy that fails its checks is reported and
 /// skipped (the actor keeps the one it has). Ends when the actor stops listening.
-async fn follow_policies(url: String, mut after: u64, tx: mpsc::Sender<Policy>) {
+async fn follow_policies(url: String, credentials: Credentials, mut after: u64, tx: mpsc::Sender<Policy>) {
     loop {
         let result: Result<bool> = async {
-            let mut client = CheckpointClient::connect(&url).await?;
+            let mut client = CheckpointClient::connect(&url, credentials.clone()).await?;
             let mut stream = client.watch(after).await?;
             while let Some(info) = stream.message().await? {
                 match client.fetch(info.version).await {
@@ -151,7 +159,7 @@ impl Session {
     fn run<E: Tunable + 'static>(self, envs: Vec<E>) -> Result<()> {
         // The first policy: whatever the learner has published (it publishes one at start).
         let first = self.runtime.block_on(async {
-            let mut client = CheckpointClient::connect(&self.checkpoints_url).await?;
+            let mut client = CheckpointClient::connect(&self.checkpoints_url, self.credentials.clone()).await?;
             let deadline = Instant::now() + Duration::from_secs(300);
             loop {
                 if let Some(info) = client.latest().await? {
@@ -164,7 +172,7 @@ impl Session {
             }
         })?;
         let (tx, policies) = mpsc::channel();
-        self.runtime.spawn(follow_policies(self.checkpoints_url.clone(), first.meta.policy_version, tx));
+        self.runtime.spawn(follow_policies(self.checkpoints_url.clone(), self.credentials.clone(), first.meta.policy_version, tx));
         let env = VecEnv::new(envs)?;
         let actor: Box<dyn ServiceActor> = match &self.config.algorithm {
             AlgorithmSpec::Td3 { .. } => {

@@ -52,6 +52,9 @@ enum Command {
         coordinator: String,
         #[arg(long)]
         run_dir: Option<PathBuf>,
+        /// A file holding the job's token (`GLIDEPATH_TOKEN` takes precedence).
+        #[arg(long)]
+        token_file: Option<PathBuf>,
     },
     /// Fly a glide policy and the Dubins baseline on the same episodes: paper 004's
     /// metrics table (mean ± std over seeds), MCAP recordings and PNG plots.
@@ -152,7 +155,7 @@ enum PilotCommand {
 fn main() -> Result<()> {
     match Cli::parse().command {
         Command::Up { config, run_dir, resume, learner_threads } => up::up(up::UpArgs { config, run_dir, resume, learner_threads }).map(|_| ()),
-        Command::Status { coordinator, run_dir } => status(&coordinator, run_dir),
+        Command::Status { coordinator, run_dir, token_file } => status(&coordinator, run_dir, token_file.as_deref()),
         Command::Eval { checkpoint, config, episodes, seeds, out, record } => eval::eval(eval::EvalArgs { checkpoint, config, episodes, seeds, out, record }),
         Command::Pilot { command: PilotCommand::Import(args) } => pilot::import(args),
         Command::Pilot { command: PilotCommand::Run { import, evaluate, airl_steps, rppo_steps, rollouts, learner_threads } } => {
@@ -166,12 +169,20 @@ fn main() -> Result<()> {
     }
 }
 
-fn status(coordinator: &str, run_dir: Option<PathBuf>) -> Result<()> {
+fn status(coordinator: &str, run_dir: Option<PathBuf>, token_file: Option<&std::path::Path>) -> Result<()> {
+    let credentials = glidepath_coordinator::auth::Credentials { job: glidepath_coordinator::auth::Secret::job_token(token_file)?, learner: None };
     let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+    let endpoint = tonic::transport::Endpoint::from_shared(coordinator.to_owned()).with_context(|| format!("--coordinator {coordinator}"))?;
     let live = runtime.block_on(async {
-        let mut client = CoordinatorClient::connect(coordinator.to_owned()).await.ok()?;
-        client.status(StatusRequest {}).await.ok().map(tonic::Response::into_inner)
+        let channel = endpoint.connect().await.ok()?;
+        match CoordinatorClient::with_interceptor(channel, credentials).status(StatusRequest {}).await {
+            Ok(r) => Some(Ok(r.into_inner())),
+            // A coordinator that answers but refuses is not a stopped job.
+            Err(s) if s.code() == tonic::Code::Unauthenticated => Some(Err(anyhow::anyhow!("{coordinator}: {}", s.message()))),
+            Err(_) => None,
+        }
     });
+    let live = live.transpose()?;
     let status = match (live, run_dir) {
         (Some(s), _) => s,
         (None, Some(dir)) => {

@@ -8,6 +8,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use glidepath_actor::env::{CartPole, Env, GlideEnv, Pendulum, Space};
+use glidepath_coordinator::auth::Credentials;
 use glidepath_coordinator::checkpoints::CheckpointClient;
 use glidepath_actor::pilot::env::ApproachEnv;
 use glidepath_coordinator::config::{AlgorithmSpec, EnvSpec, RunConfig};
@@ -21,6 +22,7 @@ use glidepath_learner::trainer::{OnPolicy, PpoTrainer, Td3Trainer, TrainerStats,
 use glidepath_proto::v1::LearnerReport;
 use glidepath_proto::v1::coordinator_client::CoordinatorClient;
 use glidepath_proto::wire::Limits;
+use tonic::service::interceptor::InterceptedService;
 use glidepath_replay::{ActionCheck, Demonstrations, RemoteReplay, ReplayAccess, ReplayServer};
 
 pub fn run_config(run_dir: &Path) -> Result<RunConfig> {
@@ -117,8 +119,10 @@ pub fn learner(run_dir: &Path, coordinator: &str, threads: usize) -> Result<()> 
     signal_hook::flag::register(signal_hook::consts::SIGTERM, terminated.clone()).context("installing the SIGTERM handler")?;
     let config = run_config(run_dir)?;
     let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
-    let mut checkpoints = runtime.block_on(CheckpointClient::connect(coordinator))?;
-    let coord = runtime.block_on(CoordinatorClient::connect(coordinator.to_owned())).with_context(|| format!("connecting to the coordinator at {coordinator}"))?;
+    let credentials = Credentials::from_env(config.grpc.token_file.as_deref()).context("the learner's tokens")?;
+    let mut checkpoints = runtime.block_on(CheckpointClient::connect(coordinator, credentials.clone()))?;
+    let channel = runtime.block_on(tonic::transport::Endpoint::from_shared(coordinator.to_owned())?.connect()).with_context(|| format!("connecting to the coordinator at {coordinator}"))?;
+    let coord = CoordinatorClient::with_interceptor(channel, credentials);
     // Versions continue above whatever the run already stored (a resumed or restarted
     // learner never reuses one).
     let latest = runtime.block_on(checkpoints.latest())?;
@@ -141,7 +145,7 @@ pub fn learner(run_dir: &Path, coordinator: &str, threads: usize) -> Result<()> 
 struct Link {
     runtime: tokio::runtime::Runtime,
     checkpoints: CheckpointClient,
-    coord: CoordinatorClient<tonic::transport::Channel>,
+    coord: CoordinatorClient<InterceptedService<tonic::transport::Channel, Credentials>>,
     last_report: Instant,
     terminated: Arc<AtomicBool>,
 }

@@ -11,6 +11,7 @@ use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
+use glidepath_coordinator::auth::{Gate, LEARNER_TOKEN_ENV, Secret, TOKEN_ENV, is_loopback};
 use glidepath_coordinator::checkpoints::CheckpointHub;
 use glidepath_actor::pilot::mdp::EmpiricalMdp;
 use glidepath_coordinator::config::{EnvSpec, RunConfig};
@@ -23,6 +24,7 @@ use glidepath_replay::Demonstrations;
 use glidepath_proto::v1::{JobStatus, ReplayStateRequest};
 use indicatif::{ProgressBar, ProgressStyle};
 use prost::Message;
+use tonic::service::interceptor::InterceptedService;
 
 pub struct UpArgs {
     pub config: Option<PathBuf>,
@@ -63,9 +65,21 @@ impl RunDir {
     }
 }
 
-/// A PILOT job's MDP is built (or found saved) before any actor starts, so that a bad
-/// data set fails here, once, and the actors only read the saved file.
-fn prepare_environment(config: &RunConfig) -> Result<()> {
+/// The job token, required where the coordinator's address is reachable from other hosts.
+fn job_token(config: &RunConfig) -> Result<Option<Secret>> {
+    let addr: std::net::SocketAddr = config.grpc.coordinator.parse()?;
+    let token = Secret::job_token(config.grpc.token_file.as_deref()).context("grpc.token_file")?;
+    if token.is_none() && !is_loopback(&addr) {
+        bail!("grpc.coordinator {addr} is reachable from other hosts: give the job a token (${TOKEN_ENV}, or grpc.token_file) that its actors present");
+    }
+    Ok(token)
+}
+
+/// Checks before anything starts: the job token, and a PILOT job's MDP, built (or found
+/// saved) before any actor starts so that a bad data set fails here, once, and the
+/// actors only read the saved file.
+fn prepare_environment(config: &RunConfig) -> Result<Option<Secret>> {
+    let token = job_token(config)?;
     if let EnvSpec::Approach { dataset, mdp, .. } = &config.env {
         let (built, source) = EmpiricalMdp::load_or_build(dataset, mdp, &EnvSpec::mdp_file(dataset))
             .with_context(|| format!("env.dataset: the PILOT data set {}", dataset.display()))?;
@@ -76,7 +90,7 @@ fn prepare_environment(config: &RunConfig) -> Result<()> {
     }
     check_demonstrations(config)?;
     crate::roles::frozen_reward(config)?;
-    Ok(())
+    Ok(token)
 }
 
 /// A GAIL / AIRL job's demonstrations must load and fit its environment before
@@ -104,31 +118,31 @@ pub enum JobEnd {
 }
 
 pub fn up(args: UpArgs) -> Result<JobEnd> {
-    let (config, run_dir, progress) = match &args.resume {
+    let (config, run_dir, progress, job_token) = match &args.resume {
         Some(dir) => {
             if args.config.is_some() {
                 bail!("--resume continues the job in {} with its own run.toml; leave out --config", dir.display());
             }
             let run = RunDir::claim(dir)?;
             let config = RunConfig::load(&dir.join("run.toml"))?;
-            prepare_environment(&config)?;
+            let token = prepare_environment(&config)?;
             let progress: JobProgress = serde_json::from_slice(&std::fs::read(dir.join("job.json")).with_context(|| format!("{} holds no job to resume (job.json)", dir.display()))?)
                 .with_context(|| format!("reading {}", dir.join("job.json").display()))?;
-            (config, run, progress)
+            (config, run, progress, token)
         }
         None => {
             let config = match &args.config {
                 Some(path) => RunConfig::load(path)?,
                 None => RunConfig::glide_default()?,
             };
-            prepare_environment(&config)?;
+            let token = prepare_environment(&config)?;
             let dir = args.run_dir.clone().unwrap_or_else(|| PathBuf::from("runs").join(&config.job.name));
             let run = RunDir::claim(&dir)?;
             if dir.join("job.json").exists() {
                 bail!("{} already holds job `{}`: continue it with `coordinator up --resume {}`, or choose another --run-dir", dir.display(), config.job.name, dir.display());
             }
             std::fs::write(dir.join("run.toml"), config.to_toml()?).context("writing run.toml")?;
-            (config, run, JobProgress::default())
+            (config, run, JobProgress::default(), token)
         }
     };
     let dir = run_dir.path.clone();
@@ -143,16 +157,19 @@ pub fn up(args: UpArgs) -> Result<JobEnd> {
         hub = hub.with_stamp(Arc::new(move |p| p.meta.curriculum = Some(s.lock().curriculum_state().mark(&c))));
     }
 
-    let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?;
     let addr: std::net::SocketAddr = config.grpc.coordinator.parse()?;
+    let learner_token = Secret::generate();
+    hub = hub.with_publisher(learner_token.clone());
+    let gate = Gate::new(job_token.clone());
+    let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?;
     let listener = runtime.block_on(tokio::net::TcpListener::bind(addr)).with_context(|| format!("binding the coordinator's gRPC address {addr}"))?;
     let (stop_grpc, grpc_stopped) = tokio::sync::oneshot::channel::<()>();
     let grpc = {
         let (hub, service) = (hub.clone(), service.clone());
         runtime.spawn(async move {
             tonic::transport::Server::builder()
-                .add_service(hub.service())
-                .add_service(service.grpc())
+                .add_service(InterceptedService::new(hub.service(), gate.clone()))
+                .add_service(InterceptedService::new(service.grpc(), gate))
                 .serve_with_incoming_shutdown(tokio_stream::wrappers::TcpListenerStream::new(listener), async {
                     let _ = grpc_stopped.await;
                 })
@@ -178,10 +195,17 @@ pub fn up(args: UpArgs) -> Result<JobEnd> {
     }
     let url = format!("http://{addr}");
     let run = dir.display().to_string();
+    // Children inherit the job token through their environment; the learner alone gets
+    // the publishing token.
+    let with_token = |s: Supervised| match &job_token {
+        Some(t) => s.env(TOKEN_ENV, t.expose()),
+        None => s,
+    };
     let mut replay = Supervised::new("replay", &me, vec!["replay".into(), "--run-dir".into(), run.clone()], &logs);
-    let mut learner = Supervised::new("learner", &me, vec!["learner".into(), "--run-dir".into(), run.clone(), "--coordinator".into(), url.clone(), "--threads".into(), args.learner_threads.to_string()], &logs);
+    let mut learner = with_token(Supervised::new("learner", &me, vec!["learner".into(), "--run-dir".into(), run.clone(), "--coordinator".into(), url.clone(), "--threads".into(), args.learner_threads.to_string()], &logs))
+        .env(LEARNER_TOKEN_ENV, learner_token.expose());
     let n_actors = config.actors.processes();
-    let mut actors: Vec<Supervised> = (0..n_actors).map(|i| Supervised::new(&format!("actor-{i}"), &actor_exe, vec!["--coordinator".into(), url.clone()], &logs)).collect();
+    let mut actors: Vec<Supervised> = (0..n_actors).map(|i| with_token(Supervised::new(&format!("actor-{i}"), &actor_exe, vec!["--coordinator".into(), url.clone()], &logs))).collect();
     replay.start()?;
     learner.start()?;
     for a in &mut actors {

@@ -1,0 +1,181 @@
+//! Who may call a job's gRPC services.
+//!
+//! - The job token: every call to the coordinator's services (Coordinator, Checkpoints)
+//!   carries `authorization: Bearer TOKEN` when the job has one. A job whose gRPC address
+//!   is not a loopback address must have one (`RunConfig::validate`); it comes from the
+//!   environment variable [`TOKEN_ENV`] or from `grpc.token_file`, and is never printed.
+//! - The learner token: `coordinator up` makes a fresh one per run and hands it to its
+//!   learner alone (environment variable [`LEARNER_TOKEN_ENV`]); only a call carrying it
+//!   may publish a checkpoint, so an actor — which holds the job token — can fetch
+//!   policies and send transitions but never publish one.
+//! - Curricula change only inside the coordinator: no RPC sets them.
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+use rand::Rng;
+use tonic::metadata::MetadataMap;
+use tonic::{Request, Status};
+
+/// Where actors and tools read the job token from (before `grpc.token_file`).
+pub const TOKEN_ENV: &str = "GLIDEPATH_TOKEN";
+/// Where `coordinator up` hands its learner the publishing token.
+pub const LEARNER_TOKEN_ENV: &str = "GLIDEPATH_LEARNER_TOKEN";
+const LEARNER_HEADER: &str = "x-glidepath-learner";
+
+#[derive(Debug, thiserror::Error)]
+pub enum AuthError {
+    #[error("cannot read the token file {path}")]
+    Read { path: PathBuf, source: std::io::Error },
+    #[error("the token {origin} is empty")]
+    Empty { origin: String },
+    #[error("the token {origin} holds characters that cannot travel in a gRPC header (use printable ASCII)")]
+    NotPrintable { origin: String },
+}
+
+/// A shared secret. Its `Debug` and `Display` never show it.
+#[derive(Clone, PartialEq, Eq)]
+pub struct Secret(String);
+
+impl fmt::Debug for Secret {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str("Secret(redacted)")
+    }
+}
+
+impl Secret {
+    /// A token of 32 random bytes, hex.
+    pub fn generate() -> Self {
+        let bytes: [u8; 32] = rand::rng().random();
+        Self(bytes.iter().map(|b| format!("{b:02x}")).collect())
+    }
+
+    fn parse(text: &str, origin: String) -> Result<Self, AuthError> {
+        let token = text.trim();
+        if token.is_empty() {
+            return Err(AuthError::Empty { origin });
+        }
+        if !token.bytes().all(|b| b.is_ascii_graphic()) {
+            return Err(AuthError::NotPrintable { origin });
+        }
+        Ok(Self(token.to_owned()))
+    }
+
+    /// The job token: [`TOKEN_ENV`] if set, else the file, else none.
+    pub fn job_token(file: Option<&Path>) -> Result<Option<Self>, AuthError> {
+        if let Ok(value) = std::env::var(TOKEN_ENV) {
+            return Self::parse(&value, format!("in ${TOKEN_ENV}")).map(Some);
+        }
+        let Some(path) = file else { return Ok(None) };
+        let text = std::fs::read_to_string(path).map_err(|source| AuthError::Read { path: path.to_path_buf(), source })?;
+        Self::parse(&text, format!("in {}", path.display())).map(Some)
+    }
+
+    /// The learner's publishing token, if this process was given one.
+    pub fn learner_token() -> Result<Option<Self>, AuthError> {
+        match std::env::var(LEARNER_TOKEN_ENV) {
+            Ok(value) => Self::parse(&value, format!("in ${LEARNER_TOKEN_ENV}")).map(Some),
+            Err(_) => Ok(None),
+        }
+    }
+
+    /// For handing to a child process's environment.
+    pub fn expose(&self) -> &str {
+        &self.0
+    }
+
+    /// Compared in time independent of where the first difference lies.
+    fn matches(&self, presented: &[u8]) -> bool {
+        let expected = self.0.as_bytes();
+        expected.len() == presented.len() && expected.iter().zip(presented).fold(0u8, |acc, (a, b)| acc | (a ^ b)) == 0
+    }
+}
+
+/// What a client presents on every call.
+#[derive(Clone, Debug, Default)]
+pub struct Credentials {
+    pub job: Option<Secret>,
+    pub learner: Option<Secret>,
+}
+
+impl Credentials {
+    /// The job token from the environment or `token_file`, and the learner token if this
+    /// process is a learner started by `coordinator up`.
+    pub fn from_env(token_file: Option<&Path>) -> Result<Self, AuthError> {
+        Ok(Self { job: Secret::job_token(token_file)?, learner: Secret::learner_token()? })
+    }
+}
+
+impl tonic::service::Interceptor for Credentials {
+    fn call(&mut self, mut request: Request<()>) -> Result<Request<()>, Status> {
+        let header = |value: &str| value.parse().map_err(|_| Status::internal("a token does not fit in a gRPC header"));
+        if let Some(t) = &self.job {
+            request.metadata_mut().insert("authorization", header(&format!("Bearer {}", t.0))?);
+        }
+        if let Some(t) = &self.learner {
+            request.metadata_mut().insert(LEARNER_HEADER, header(&t.0)?);
+        }
+        Ok(request)
+    }
+}
+
+/// The server's check of the job token on every call (open when the job has none).
+#[derive(Clone, Debug, Default)]
+pub struct Gate {
+    job: Option<Secret>,
+}
+
+impl Gate {
+    pub fn new(job: Option<Secret>) -> Self {
+        Self { job }
+    }
+}
+
+impl tonic::service::Interceptor for Gate {
+    fn call(&mut self, request: Request<()>) -> Result<Request<()>, Status> {
+        let Some(expected) = &self.job else { return Ok(request) };
+        let presented = request.metadata().get("authorization").and_then(|v| v.as_bytes().strip_prefix(b"Bearer "));
+        match presented {
+            Some(p) if expected.matches(p) => Ok(request),
+            Some(_) => Err(Status::unauthenticated("the job token presented is wrong")),
+            None => Err(Status::unauthenticated(format!("this job needs its token: set ${TOKEN_ENV} or pass --token-file"))),
+        }
+    }
+}
+
+/// Whether a call carries the learner's publishing token.
+pub fn is_learner(metadata: &MetadataMap, expected: &Secret) -> bool {
+    metadata.get(LEARNER_HEADER).is_some_and(|v| expected.matches(v.as_bytes()))
+}
+
+/// Whether an address only this host can reach (`127.0.0.0/8`, `::1`).
+pub fn is_loopback(addr: &std::net::SocketAddr) -> bool {
+    addr.ip().is_loopback()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use tonic::service::Interceptor;
+
+    #[test]
+    fn the_gate_lets_through_only_the_job_token_and_secrets_never_print() {
+        let token = Secret::parse(" s3cret-token\n", "test".into()).expect("token");
+        assert_eq!(format!("{token:?} {:?}", Credentials { job: Some(token.clone()), learner: None }).matches("s3cret").count(), 0);
+        let mut gate = Gate::new(Some(token.clone()));
+        let signed = Credentials { job: Some(token.clone()), learner: None }.call(Request::new(())).expect("signed");
+        assert!(gate.call(signed).is_ok());
+        let wrong = Credentials { job: Some(Secret::generate()), learner: None }.call(Request::new(())).expect("signed");
+        assert_eq!(gate.call(wrong).map_err(|s| s.code()).err(), Some(tonic::Code::Unauthenticated));
+        let bare = gate.call(Request::new(())).expect_err("no token");
+        assert!(bare.code() == tonic::Code::Unauthenticated && bare.message().contains(TOKEN_ENV), "{bare:?}");
+        assert!(Gate::new(None).call(Request::new(())).is_ok(), "a job without a token is open (loopback only)");
+        // The learner header is a second secret.
+        let learner = Secret::generate();
+        let call = Credentials { job: None, learner: Some(learner.clone()) }.call(Request::new(())).expect("signed");
+        assert!(is_learner(call.metadata(), &learner) && !is_learner(call.metadata(), &token));
+        assert!(!is_learner(Request::new(()).metadata(), &learner));
+        assert!(matches!(Secret::parse("  \n", "in f".into()), Err(AuthError::Empty { .. })));
+        assert!(matches!(Secret::parse("a\u{7f}b", "in f".into()), Err(AuthError::NotPrintable { .. })));
+    }
+}
