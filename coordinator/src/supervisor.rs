@@ -30,8 +30,15 @@ pub struct Supervised {
     log: PathBuf,
     child: Option<Child>,
     pub restarts: u32,
+    /// Exits since the process last ran for [`STABLE_AFTER`]: what the backoff grows with.
+    pub failures_in_a_row: u32,
+    started_at: Option<Instant>,
     restart_at: Option<Instant>,
 }
+
+/// A process that ran this long before exiting starts its backoff from 1 s again: a job
+/// that loses an actor now and then over a night must not wait 30 s for each.
+pub const STABLE_AFTER: Duration = Duration::from_secs(60);
 
 /// Backoff before the n-th restart: 1 s, 2 s, 4 s … up to 30 s.
 pub fn backoff(restarts: u32) -> Duration {
@@ -41,7 +48,7 @@ pub fn backoff(restarts: u32) -> Duration {
 impl Supervised {
     /// Stdout and stderr go to `log_dir/NAME.log` (appended across restarts).
     pub fn new(name: &str, program: &Path, args: Vec<String>, log_dir: &Path) -> Self {
-        Self { name: name.to_owned(), program: program.to_path_buf(), args, envs: Vec::new(), log: log_dir.join(format!("{name}.log")), child: None, restarts: 0, restart_at: None }
+        Self { name: name.to_owned(), program: program.to_path_buf(), args, envs: Vec::new(), log: log_dir.join(format!("{name}.log")), child: None, restarts: 0, failures_in_a_row: 0, started_at: None, restart_at: None }
     }
 
     /// Set `key` in the child's environment.
@@ -72,6 +79,7 @@ impl Supervised {
         }
         let child = command.spawn().map_err(|source| SuperviseError::Spawn { name: self.name.clone(), program: self.program.clone(), source })?;
         self.child = Some(child);
+        self.started_at = Some(Instant::now());
         self.restart_at = None;
         Ok(())
     }
@@ -96,7 +104,11 @@ impl Supervised {
 
     /// Schedule a restart after the backoff; returns the delay.
     pub fn schedule_restart(&mut self) -> Duration {
-        let delay = backoff(self.restarts);
+        if self.started_at.is_some_and(|t| t.elapsed() >= STABLE_AFTER) {
+            self.failures_in_a_row = 0;
+        }
+        let delay = backoff(self.failures_in_a_row);
+        self.failures_in_a_row += 1;
         self.restarts += 1;
         self.restart_at = Some(Instant::now() + delay);
         delay

@@ -10,6 +10,7 @@
 mod eval;
 mod pilot;
 mod roles;
+mod soak;
 mod up;
 
 use std::path::PathBuf;
@@ -55,6 +56,36 @@ enum Command {
         /// A file holding the job's token (`GLIDEPATH_TOKEN` takes precedence).
         #[arg(long)]
         token_file: Option<PathBuf>,
+    },
+    /// Run a whole job on two cores for a set time with faults injected (an actor
+    /// SIGKILLed every --kill-actor-every-s, the learner once half-way), sampling every
+    /// process's RSS, the throughput and the accounting; fails on RSS growth over 10 %,
+    /// a throughput drop over 20 % between windows, unaccounted transitions or a panic.
+    /// Writes RUN_DIR/soak-report.md and soak.csv.
+    Soak {
+        /// The job (default: the embedded glide TD3 job).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        #[arg(long)]
+        run_dir: PathBuf,
+        #[arg(long, default_value_t = 1800.0)]
+        duration_s: f64,
+        /// Not judged: memory and throughput settle (buffers fill, the learner starts).
+        #[arg(long, default_value_t = 300.0)]
+        warmup_s: f64,
+        #[arg(long, default_value_t = 5.0)]
+        sample_every_s: f64,
+        /// Equal windows after the warm-up that RSS and throughput are compared over.
+        #[arg(long, default_value_t = 5)]
+        windows: usize,
+        #[arg(long, default_value_t = 120.0)]
+        kill_actor_every_s: f64,
+        /// Leave the learner alone.
+        #[arg(long)]
+        no_learner_kill: bool,
+        /// The cores the job is bound to.
+        #[arg(long, value_delimiter = ',', default_values_t = [0usize, 1])]
+        cpus: Vec<usize>,
     },
     /// Fly a glide policy and the Dubins baseline on the same episodes: paper 004's
     /// metrics table (mean ± std over seeds), MCAP recordings and PNG plots.
@@ -155,6 +186,13 @@ enum PilotCommand {
 fn main() -> Result<()> {
     match Cli::parse().command {
         Command::Up { config, run_dir, resume, learner_threads } => up::up(up::UpArgs { config, run_dir, resume, learner_threads }).map(|_| ()),
+        Command::Soak { config, run_dir, duration_s, warmup_s, sample_every_s, windows, kill_actor_every_s, no_learner_kill, cpus } => {
+            let passed = soak::soak(soak::SoakArgs { config, run_dir: run_dir.clone(), duration_s, warmup_s, sample_every_s, windows, kill_actor_every_s, kill_learner: !no_learner_kill, cpus })?;
+            if !passed {
+                anyhow::bail!("the soak failed: {}", run_dir.join("soak-report.md").display());
+            }
+            Ok(())
+        }
         Command::Status { coordinator, run_dir, token_file } => status(&coordinator, run_dir, token_file.as_deref()),
         Command::Eval { checkpoint, config, episodes, seeds, out, record } => eval::eval(eval::EvalArgs { checkpoint, config, episodes, seeds, out, record }),
         Command::Pilot { command: PilotCommand::Import(args) } => pilot::import(args),

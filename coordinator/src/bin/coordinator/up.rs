@@ -35,8 +35,9 @@ pub struct UpArgs {
 
 const METRICS: [&str; 8] = ["steps_per_second", "policy_version", "curriculum_phase", "at_target_rate", "mean_return", "learner_updates_per_second", "transitions_dropped", "episodes"];
 
-/// A learner that exits unexpectedly more often than this ends the job (a learner that
-/// cannot start — a broken saved state, say — would otherwise restart forever).
+/// A learner that exits unexpectedly more often than this in a row (without running a
+/// minute between) ends the job: one that cannot start — a broken saved state, say —
+/// would otherwise restart forever.
 const MAX_LEARNER_RESTARTS: u32 = 5;
 
 /// How long children get to stop on their own before they are killed.
@@ -311,9 +312,9 @@ fn supervise(config: &RunConfig, dir: &Path, service: &CoordinatorService, hub: 
         // (TD3/DDPG) or the newest stored policy (PPO), above the newest stored version.
         if let Some(status) = learner.poll()? {
             if service.lock().finished().is_none() {
-                if learner.restarts >= MAX_LEARNER_RESTARTS {
-                    service.lock().finish(&format!("the learner exited ({status}) after {} restarts", learner.restarts));
-                    pending_failure = Some(anyhow::anyhow!("the learner process exited unexpectedly ({status}) {} times; see {}", learner.restarts + 1, dir.join("logs").join("learner.log").display()));
+                if learner.failures_in_a_row >= MAX_LEARNER_RESTARTS {
+                    service.lock().finish(&format!("the learner exited ({status}) after {} restarts in a row", learner.failures_in_a_row));
+                    pending_failure = Some(anyhow::anyhow!("the learner process exited unexpectedly ({status}) {} times in a row; see {}", learner.failures_in_a_row + 1, dir.join("logs").join("learner.log").display()));
                 } else {
                     service.lock().count_restart(Role::Learner);
                     let delay = learner.schedule_restart();
