@@ -333,7 +333,7 @@ impl CheckpointClient {
 
 /// An error with its causes, for a gRPC status message (which carries text only): the
 /// learner then reports why — "No space left on device" — not only that storing failed.
-fn error_chain(e: &dyn std::error::Error) -> String {
+pub fn error_chain(e: &dyn std::error::Error) -> String {
     let mut text = e.to_string();
     let mut cause = e.source();
     while let Some(c) = cause {

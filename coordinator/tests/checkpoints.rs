@@ -5,7 +5,7 @@ use std::time::Duration;
 
 use glidepath_actor::env::{Env, Pendulum};
 use glidepath_coordinator::auth::{Credentials, Gate, Secret};
-use glidepath_coordinator::checkpoints::{CheckpointClient, CheckpointHub, FetchError, serve};
+use glidepath_coordinator::checkpoints::{CheckpointClient, CheckpointHub, FetchError, error_chain as causes, serve};
 use glidepath_coordinator::store::{CheckpointStore, StoreError};
 use glidepath_learner::Policy;
 use glidepath_learner::td3::{Td3, Td3Config};
@@ -142,15 +142,6 @@ impl Drop for SmallDisk {
     }
 }
 
-fn causes(e: &dyn std::error::Error) -> String {
-    let mut text = e.to_string();
-    let mut cause = e.source();
-    while let Some(c) = cause {
-        text += &format!(": {c}");
-        cause = c.source();
-    }
-    text
-}
 
 /// A full disk and a read-only directory: publishing fails with an error naming the
 /// cause, the versions stored before still load (also after reopening), no temporary is
