@@ -1,7 +1,7 @@
 //! The child processes of `coordinator up`: started in process groups of their own (a
 //! Ctrl-C at the terminal reaches the coordinator only, which then stops them in order)
 //! and bound to the coordinator's life (Linux's parent-death signal: if the coordinator
-//! is killed, its children get SIGTERM instead of lingering). An actor that exits
+//! is killed, its children get SIGTERM instead of lingering). An actor or learner that exits
 //! unexpectedly is restarted with exponential backoff.
 
 use std::fs::File;
