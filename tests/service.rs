@@ -55,10 +55,15 @@ struct ActorReport {
 /// `steps` steps.
 fn run_actor(t: TransportConfig, job: String, actor_id: &str, mut actor: Box<dyn ServiceActor>, policies: mpsc::Receiver<Policy>, steps: u64) -> ActorReport {
     let mut sender = t.sender(&job).expect("sender");
-    let mut seq = 0;
+    let (mut seq, mut sent) = (0, 0);
     let mut send = |body: Body| {
-        sender.send(&wire::encode(actor_id, seq, body)).expect("send");
+        let len = match &body {
+            Body::Transitions(b) => u64::from(b.len),
+            Body::Episode(_) => 0,
+        };
+        sender.send(&wire::encode(actor_id, seq, sent, body)).expect("send");
         seq += 1;
+        sent += len;
     };
     let mut report = ActorReport { steps: 0, versions_used: vec![actor.policy_version()], returns: Vec::new() };
     while actor.steps() < steps {

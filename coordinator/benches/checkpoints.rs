@@ -34,8 +34,8 @@ async fn main() {
     let hub = CheckpointHub::new(CheckpointStore::open(&root, 3).expect("store"));
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.expect("bind");
     let addr = listener.local_addr().expect("addr");
-    tokio::spawn(serve(hub.clone(), listener, std::future::pending()));
-    let mut client = CheckpointClient::connect(&format!("http://{addr}")).await.expect("connect");
+    tokio::spawn(serve(hub.clone(), glidepath_coordinator::auth::Gate::default(), None, listener, std::future::pending()));
+    let mut client = CheckpointClient::connect(&format!("http://{addr}"), glidepath_coordinator::auth::Credentials::default()).await.expect("connect");
 
     let rounds = 21;
     let (mut pull, mut disk, mut publish_to_act) = (Vec::new(), Vec::new(), Vec::new());

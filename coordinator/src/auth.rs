@@ -9,12 +9,17 @@
 //!   may publish a checkpoint, so an actor — which holds the job token — can fetch
 //!   policies and send transitions but never publish one.
 //! - Curricula change only inside the coordinator: no RPC sets them.
+//! - TLS (rustls): with `[grpc.tls]` the coordinator serves its certificate, and every
+//!   client — its learner and actors, actors on other hosts (`--tls-ca`), `coordinator
+//!   status` — verifies it against the job's certificate authority ([`Tls`]), so the
+//!   token and the policies cannot be read or altered on the way (deploy/tls.md).
 
 use std::fmt;
 use std::path::{Path, PathBuf};
 
 use rand::Rng;
 use tonic::metadata::MetadataMap;
+use tonic::transport::{Certificate, ClientTlsConfig, Endpoint, Identity, ServerTlsConfig};
 use tonic::{Request, Status};
 
 /// Where actors and tools read the job token from (before `grpc.token_file`).
@@ -31,6 +36,48 @@ pub enum AuthError {
     Empty { origin: String },
     #[error("the token {origin} holds characters that cannot travel in a gRPC header (use printable ASCII)")]
     NotPrintable { origin: String },
+    #[error("cannot read the TLS {what} {path}")]
+    TlsFile { what: &'static str, path: PathBuf, source: std::io::Error },
+    #[error("the TLS {what} {path} holds no PEM block (-----BEGIN …)")]
+    NotPem { what: &'static str, path: PathBuf },
+    #[error("{url} names no host to check the coordinator's certificate against: give the name it carries (--tls-server-name)")]
+    NoServerName { url: String },
+}
+
+/// The TLS material of a job, from PEM files (deploy/tls.md says how to make them).
+pub struct Tls;
+
+fn read_pem(what: &'static str, path: &Path) -> Result<Vec<u8>, AuthError> {
+    let bytes = std::fs::read(path).map_err(|source| AuthError::TlsFile { what, path: path.to_path_buf(), source })?;
+    // rustls would refuse it later, less clearly, at the first connection.
+    if !bytes.windows(11).any(|w| w == b"-----BEGIN ") {
+        return Err(AuthError::NotPem { what, path: path.to_path_buf() });
+    }
+    Ok(bytes)
+}
+
+impl Tls {
+    /// What the coordinator serves: its certificate (chain) and private key.
+    pub fn server(cert_file: &Path, key_file: &Path) -> Result<ServerTlsConfig, AuthError> {
+        let cert = read_pem("certificate", cert_file)?;
+        let key = read_pem("private key", key_file)?;
+        Ok(ServerTlsConfig::new().identity(Identity::from_pem(cert, key)))
+    }
+
+    /// What a client trusts: the certificate authority that signed the coordinator's
+    /// certificate, and the name that certificate must carry.
+    pub fn client(ca_file: &Path, server_name: &str) -> Result<ClientTlsConfig, AuthError> {
+        let ca = read_pem("certificate authority", ca_file)?;
+        Ok(ClientTlsConfig::new().ca_certificate(Certificate::from_pem(ca)).domain_name(server_name))
+    }
+
+    /// [`Tls::client`] for a coordinator URL: the name checked is `server_name` if given,
+    /// else the URL's host.
+    pub fn client_for(url: &str, ca_file: &Path, server_name: Option<&str>) -> Result<ClientTlsConfig, AuthError> {
+        let host = url.parse::<tonic::transport::Uri>().ok().and_then(|u| u.host().map(|h| h.trim_matches(['[', ']']).to_owned()));
+        let name = server_name.map(str::to_owned).or(host).ok_or_else(|| AuthError::NoServerName { url: url.to_owned() })?;
+        Self::client(ca_file, &name)
+    }
 }
 
 /// A shared secret. Its `Debug` and `Display` never show it.
@@ -91,18 +138,33 @@ impl Secret {
     }
 }
 
-/// What a client presents on every call.
+/// What a client presents on every call, and how it checks the coordinator (TLS).
 #[derive(Clone, Debug, Default)]
 pub struct Credentials {
     pub job: Option<Secret>,
     pub learner: Option<Secret>,
+    pub tls: Option<ClientTlsConfig>,
 }
 
 impl Credentials {
     /// The job token from the environment or `token_file`, and the learner token if this
     /// process is a learner started by `coordinator up`.
     pub fn from_env(token_file: Option<&Path>) -> Result<Self, AuthError> {
-        Ok(Self { job: Secret::job_token(token_file)?, learner: Secret::learner_token()? })
+        Ok(Self { job: Secret::job_token(token_file)?, learner: Secret::learner_token()?, tls: None })
+    }
+
+    pub fn with_tls(mut self, tls: Option<ClientTlsConfig>) -> Self {
+        self.tls = tls;
+        self
+    }
+
+    /// The endpoint for a coordinator URL (`https://…` with TLS), TLS applied.
+    pub fn endpoint(&self, url: &str) -> Result<Endpoint, tonic::transport::Error> {
+        let endpoint = Endpoint::from_shared(url.to_owned())?;
+        match &self.tls {
+            Some(tls) => endpoint.tls_config(tls.clone()),
+            None => Ok(endpoint),
+        }
     }
 }
 
@@ -161,18 +223,18 @@ mod tests {
     #[test]
     fn the_gate_lets_through_only_the_job_token_and_secrets_never_print() {
         let token = Secret::parse(" s3cret-token\n", "test".into()).expect("token");
-        assert_eq!(format!("{token:?} {:?}", Credentials { job: Some(token.clone()), learner: None }).matches("s3cret").count(), 0);
+        assert_eq!(format!("{token:?} {:?}", Credentials { job: Some(token.clone()), ..Default::default() }).matches("s3cret").count(), 0);
         let mut gate = Gate::new(Some(token.clone()));
-        let signed = Credentials { job: Some(token.clone()), learner: None }.call(Request::new(())).expect("signed");
+        let signed = Credentials { job: Some(token.clone()), ..Default::default() }.call(Request::new(())).expect("signed");
         assert!(gate.call(signed).is_ok());
-        let wrong = Credentials { job: Some(Secret::generate()), learner: None }.call(Request::new(())).expect("signed");
+        let wrong = Credentials { job: Some(Secret::generate()), ..Default::default() }.call(Request::new(())).expect("signed");
         assert_eq!(gate.call(wrong).map_err(|s| s.code()).err(), Some(tonic::Code::Unauthenticated));
         let bare = gate.call(Request::new(())).expect_err("no token");
         assert!(bare.code() == tonic::Code::Unauthenticated && bare.message().contains(TOKEN_ENV), "{bare:?}");
         assert!(Gate::new(None).call(Request::new(())).is_ok(), "a job without a token is open (loopback only)");
         // The learner header is a second secret.
         let learner = Secret::generate();
-        let call = Credentials { job: None, learner: Some(learner.clone()) }.call(Request::new(())).expect("signed");
+        let call = Credentials { learner: Some(learner.clone()), ..Default::default() }.call(Request::new(())).expect("signed");
         assert!(is_learner(call.metadata(), &learner) && !is_learner(call.metadata(), &token));
         assert!(!is_learner(Request::new(()).metadata(), &learner));
         assert!(matches!(Secret::parse("  \n", "in f".into()), Err(AuthError::Empty { .. })));

@@ -24,7 +24,7 @@ use tokio_stream::Stream;
 use tokio_stream::StreamExt;
 use tokio_stream::wrappers::{TcpListenerStream, WatchStream};
 use tonic::service::interceptor::InterceptedService;
-use tonic::transport::{Channel, Endpoint};
+use tonic::transport::Channel;
 use tonic::{Request, Response, Status};
 
 use crate::auth::{Credentials, Secret, is_learner};
@@ -213,12 +213,16 @@ impl Checkpoints for CheckpointService {
 /// How long in-flight calls get to finish once shutdown begins.
 pub const SHUTDOWN_GRACE: Duration = Duration::from_secs(2);
 
-/// Serve the checkpoint service on a bound listener until `shutdown` resolves. Watch
-/// streams never end on their own, so after [`SHUTDOWN_GRACE`] the remaining connections
-/// are closed rather than waited for.
-pub async fn serve(hub: CheckpointHub, gate: crate::auth::Gate, listener: tokio::net::TcpListener, shutdown: impl std::future::Future<Output = ()> + Send) -> Result<(), tonic::transport::Error> {
+/// Serve the checkpoint service on a bound listener (over TLS where given) until
+/// `shutdown` resolves. Watch streams never end on their own, so after
+/// [`SHUTDOWN_GRACE`] the remaining connections are closed rather than waited for.
+pub async fn serve(hub: CheckpointHub, gate: crate::auth::Gate, tls: Option<tonic::transport::ServerTlsConfig>, listener: tokio::net::TcpListener, shutdown: impl std::future::Future<Output = ()> + Send) -> Result<(), tonic::transport::Error> {
     let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
-    let server = tonic::transport::Server::builder().add_service(InterceptedService::new(hub.service(), gate)).serve_with_incoming_shutdown(TcpListenerStream::new(listener), async {
+    let mut builder = tonic::transport::Server::builder();
+    if let Some(tls) = tls {
+        builder = builder.tls_config(tls)?;
+    }
+    let server = builder.add_service(InterceptedService::new(hub.service(), gate)).serve_with_incoming_shutdown(TcpListenerStream::new(listener), async {
         let _ = stopped.await;
     });
     tokio::pin!(server);
@@ -259,7 +263,7 @@ impl CheckpointClient {
     /// on every call; keep the client, the first call pays the connection.
     pub async fn connect(endpoint: &str, credentials: Credentials) -> Result<Self, FetchError> {
         let connect = |source| FetchError::Connect { endpoint: endpoint.to_owned(), source };
-        let channel = Endpoint::from_shared(endpoint.to_owned()).map_err(connect)?.connect().await.map_err(connect)?;
+        let channel = credentials.endpoint(endpoint).map_err(connect)?.connect().await.map_err(connect)?;
         Ok(Self { inner: CheckpointsClient::with_interceptor(channel, credentials) })
     }
 

@@ -14,6 +14,7 @@ use glidepath_learner::recurrent_ppo::RecurrentPpoConfig;
 use glidepath_learner::td3::Td3Config;
 use glidepath_proto::transport::TransportConfig;
 use glidepath_proto::transport::iceoryx2::Iceoryx2Config;
+use glidepath_proto::transport::zenoh::ZenohConfig;
 use serde::{Deserialize, Serialize};
 
 use crate::curriculum::{Curriculum, CurriculumError};
@@ -93,11 +94,36 @@ pub struct GrpcConfig {
     /// address (`crate::auth`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub token_file: Option<PathBuf>,
+    /// Serve the coordinator's gRPC over TLS (deploy/tls.md); absent: plain HTTP/2.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tls: Option<TlsConfig>,
 }
 
 impl Default for GrpcConfig {
     fn default() -> Self {
-        Self { coordinator: "127.0.0.1:50051".into(), replay: "127.0.0.1:50052".into(), token_file: None }
+        Self { coordinator: "127.0.0.1:50051".into(), replay: "127.0.0.1:50052".into(), token_file: None, tls: None }
+    }
+}
+
+/// TLS for the coordinator's gRPC. Paths are resolved beside the run configuration.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TlsConfig {
+    /// The coordinator's certificate (chain), PEM.
+    pub cert_file: PathBuf,
+    /// Its private key, PEM.
+    pub key_file: PathBuf,
+    /// The certificate authority the job's own learner and actors verify it against.
+    pub ca_file: PathBuf,
+    /// The name the certificate carries (a DNS name or an IP address in its
+    /// subjectAltName) that local clients check.
+    #[serde(default = "TlsConfig::default_server_name")]
+    pub server_name: String,
+}
+
+impl TlsConfig {
+    fn default_server_name() -> String {
+        "localhost".into()
     }
 }
 
@@ -429,7 +455,20 @@ impl RunConfig {
         if let Some(f) = &mut config.grpc.token_file {
             beside(f);
         }
+        if let Some(t) = &mut config.grpc.tls {
+            for f in [&mut t.cert_file, &mut t.key_file, &mut t.ca_file] {
+                beside(f);
+            }
+        }
+        if let TransportConfig::Zenoh(ZenohConfig { config_file: Some(f), .. }) = &mut config.transport {
+            beside(f);
+        }
         Ok(config)
+    }
+
+    /// The URL the job's own processes reach the coordinator at (`https` with TLS).
+    pub fn coordinator_url(&self) -> String {
+        format!("{}://{}", if self.grpc.tls.is_some() { "https" } else { "http" }, self.grpc.coordinator)
     }
 
     /// Parse and validate; `origin` names the text in errors.

@@ -19,6 +19,7 @@ use crate::curriculum::{Curriculum, CurriculumState};
 pub enum Role {
     Actor,
     Learner,
+    Replay,
 }
 
 /// An actor that has not beaten for this long is counted dead.
@@ -36,6 +37,50 @@ struct ActorRecord {
     /// by the heartbeat timeout — stopped, stalled or cut off — that beats again is
     /// counted alive again, so what it sends later is not counted lost as well.
     exited: bool,
+    /// It said goodbye (a last beat) after sending everything.
+    left: bool,
+}
+
+/// The replay processes of this job that died (the coordinator restarted them): what
+/// they had accounted for at their last report.
+#[derive(Clone, Debug, Default)]
+struct EarlierReplays {
+    count: u32,
+    /// Their ledgers summed; what they held (`buffered`) is lost with them.
+    accounting: Accounting,
+    /// Per actor: up to where in its stream the latest of them that heard it had received.
+    end_by_actor: BTreeMap<String, u64>,
+}
+
+/// Up to where in an actor's stream a replay process has received, if it heard from it.
+fn received_up_to(r: &ReplayState, actor_id: &str) -> Option<u64> {
+    let received = r.received_by_actor.get(actor_id)?;
+    Some(r.first_position_by_actor.get(actor_id).copied().unwrap_or(0) + received + r.skipped_by_actor.get(actor_id).copied().unwrap_or(0))
+}
+
+impl EarlierReplays {
+    /// A replay process's losses, given the ones before it: transitions of each actor it
+    /// never received before the first frame it heard from it — sent while a predecessor
+    /// was down, or, with no predecessor, before it received — and frames it missed
+    /// after that one. Returns (replay restart, undelivered).
+    fn losses_of(&self, r: &ReplayState) -> (u64, u64) {
+        let before: u64 = r.first_position_by_actor.iter().map(|(id, first)| first.saturating_sub(self.end_by_actor.get(id).copied().unwrap_or(0))).sum();
+        let skipped: u64 = r.skipped_by_actor.values().sum();
+        if self.count > 0 { (before, skipped) } else { (0, before + skipped) }
+    }
+
+    /// Add a replay process that died, as last reported.
+    fn retire(&mut self, r: &ReplayState) {
+        let (restart, undelivered) = self.losses_of(r);
+        let a = r.accounting.unwrap_or_default();
+        self.accounting.add(&Accounting { produced: 0, buffered: 0, dropped_replay_restart: a.buffered + restart, dropped_undelivered: undelivered, ..a });
+        for id in r.received_by_actor.keys() {
+            if let Some(end) = received_up_to(r, id) {
+                self.end_by_actor.insert(id.clone(), end);
+            }
+        }
+        self.count += 1;
+    }
 }
 
 /// What survives a restart of the coordinator (written to the run directory).
@@ -59,6 +104,7 @@ pub struct JobState {
     success_window: usize,
     learner: LearnerReport,
     replay: Option<ReplayState>,
+    earlier_replays: EarlierReplays,
     restarts: Restarts,
     rates: Rates,
     finished: Option<String>,
@@ -94,6 +140,7 @@ impl JobState {
             success_window,
             learner: LearnerReport::default(),
             replay: None,
+            earlier_replays: EarlierReplays::default(),
             restarts: Restarts::default(),
             rates: Rates::default(),
             finished: None,
@@ -105,15 +152,16 @@ impl JobState {
         self.progress.earlier_env_steps + self.actors.iter().map(|(id, a)| self.produced_by(id, a)).sum::<u64>()
     }
 
-    /// Transitions the replay has received from an actor.
-    fn received_from(&self, actor_id: &str) -> u64 {
-        self.replay.as_ref().and_then(|r| r.received_by_actor.get(actor_id).copied()).unwrap_or(0)
+    /// Up to where in an actor's stream the replay processes have received (refused
+    /// frames and frames skipped in between included): what it delivered.
+    fn delivered_by(&self, actor_id: &str) -> u64 {
+        self.replay.as_ref().and_then(|r| received_up_to(r, actor_id)).or_else(|| self.earlier_replays.end_by_actor.get(actor_id).copied()).unwrap_or(0)
     }
 
     /// What an actor stepped: its last heartbeat's count, or what the replay received
     /// from it where that is more (an actor killed after sending, before its next beat).
     fn produced_by(&self, actor_id: &str, a: &ActorRecord) -> u64 {
-        a.produced.max(self.received_from(actor_id))
+        a.produced.max(self.delivered_by(actor_id))
     }
 
     pub fn progress(&self) -> JobProgress {
@@ -162,13 +210,20 @@ impl JobState {
         self.finished.as_deref()
     }
 
+    /// The replay's latest report. One from another replay process (another
+    /// incarnation: the coordinator restarted it) retires the previous one: its counts
+    /// stay, what it held is counted lost with it.
     pub fn set_replay_state(&mut self, state: ReplayState) {
+        if let Some(old) = self.replay.take_if(|old| old.incarnation != state.incarnation) {
+            self.earlier_replays.retire(&old);
+        }
         self.replay = Some(state);
     }
 
-    /// Transitions sent by all actors of this run (for draining the replay at the end).
-    pub fn transitions_sent(&self) -> u64 {
-        self.actors.values().map(|a| a.sent).sum()
+    /// Transitions the actors of this run have sent that the replay has not yet received
+    /// (for draining it at the end).
+    pub fn undelivered_yet(&self) -> u64 {
+        self.actors.iter().map(|(id, a)| a.sent.saturating_sub(self.delivered_by(id))).sum()
     }
 
     pub fn actors_alive(&self) -> usize {
@@ -201,6 +256,7 @@ impl JobState {
         match role {
             Role::Actor => r.actors += 1,
             Role::Learner => r.learner += 1,
+            Role::Replay => r.replay += 1,
         }
     }
 
@@ -222,10 +278,17 @@ impl JobState {
     }
 
     pub fn accounting(&self) -> Accounting {
-        let mut a = self.replay.as_ref().and_then(|r| r.accounting).unwrap_or_default();
+        let mut a = self.earlier_replays.accounting;
+        a.add(&self.replay.as_ref().and_then(|r| r.accounting).unwrap_or_default());
+        let (restart, undelivered) = self.replay.as_ref().map_or((0, 0), |r| self.earlier_replays.losses_of(r));
+        a.dropped_replay_restart += restart;
+        a.dropped_undelivered += undelivered;
         a.produced = self.actors.iter().map(|(id, r)| self.produced_by(id, r)).sum();
-        // What a dead actor stepped but the replay never received is lost with it.
-        a.dropped_actor_died = self.actors.iter().filter(|(_, r)| !r.alive).map(|(id, r)| self.produced_by(id, r) - self.received_from(id)).sum();
+        // What an actor stepped after the last transition a replay received: lost with
+        // the actor if it died, not delivered if it left having sent everything.
+        let tail = |left: bool| -> u64 { self.actors.iter().filter(|(_, r)| !r.alive && r.left == left).map(|(id, r)| self.produced_by(id, r) - self.delivered_by(id)).sum() };
+        a.dropped_actor_died = tail(false);
+        a.dropped_undelivered += tail(true);
         a
     }
 
@@ -302,7 +365,7 @@ impl Coordinator for CoordinatorService {
         }
         let actor_index = s.progress.next_actor_index;
         s.progress.next_actor_index += 1;
-        s.actors.insert(r.actor_id, ActorRecord { last_beat: Instant::now(), produced: 0, sent: 0, policy_version: 0, waiting_for_policy: false, alive: true, exited: false });
+        s.actors.insert(r.actor_id, ActorRecord { last_beat: Instant::now(), produced: 0, sent: 0, policy_version: 0, waiting_for_policy: false, alive: true, exited: false, left: false });
         Ok(Response::new(Registration { job_id: s.job_id.clone(), run_config: s.run_config.clone(), actor_index, curriculum: s.settings() }))
     }
 
@@ -324,6 +387,7 @@ impl Coordinator for CoordinatorService {
         a.last_beat = Instant::now();
         // A last beat: the actor has flushed everything and leaves the job.
         a.alive = !b.last;
+        a.left = b.last;
         let env_steps = s.env_steps();
         for e in &b.episodes {
             s.progress.episodes += 1;
@@ -363,7 +427,6 @@ pub fn render_status(s: &JobStatus) -> String {
     let a = s.accounting.unwrap_or_default();
     let c = s.curriculum.clone().unwrap_or_default();
     let state = if s.finished { format!("finished ({})", s.finish_reason) } else { "running".to_owned() };
-    let accounted = a.consumed + a.buffered + a.dropped_stale + a.dropped_overflow + a.dropped_actor_died + a.dropped_malformed;
     let r = s.restarts.unwrap_or_default();
     // Actors that lag: silent for over two heartbeats, or acting with an old policy.
     let lagging: String = s
@@ -381,9 +444,9 @@ pub fn render_status(s: &JobStatus) -> String {
          transitions      produced {produced}\n\
          \x20 consumed       {consumed}\n\
          \x20 buffered       {buffered}\n\
-         \x20 dropped        stale {stale}, overflow {overflow}, actor died {died}, malformed {malformed}\n\
+         \x20 dropped        stale {stale}, overflow {overflow}, actor died {died}, malformed {malformed}, replay restart {restart}, undelivered {undelivered}\n\
          \x20 in flight      {in_flight}\n\
-         restarts         actors {ra}, learner {rl}",
+         restarts         actors {ra}, learner {rl}, replay {rr}",
         job = s.job_id,
         steps = s.env_steps,
         sps = s.steps_per_second,
@@ -404,9 +467,12 @@ pub fn render_status(s: &JobStatus) -> String {
         overflow = a.dropped_overflow,
         died = a.dropped_actor_died,
         malformed = a.dropped_malformed,
-        in_flight = a.produced as i128 - accounted as i128,
+        restart = a.dropped_replay_restart,
+        undelivered = a.dropped_undelivered,
+        in_flight = a.in_flight(),
         ra = r.actors,
         rl = r.learner,
+        rr = r.replay,
     );
     if !lagging.is_empty() {
         text += &format!("\nlagging actors{lagging}");
@@ -441,6 +507,46 @@ mod tests {
         let a = service.lock().accounting();
         assert_eq!((a.produced, a.dropped_actor_died, service.lock().actors_alive()), (192, 0, 1), "{a:?}");
         assert!(service.beat(Request::new(beat("killed", 64, 64))).await.is_err(), "an exited actor's id stays dead");
+    }
+
+    #[tokio::test]
+    async fn a_restarted_replay_counts_what_the_dead_one_held_and_what_was_sent_meanwhile_as_lost() {
+        let service = CoordinatorService::new(JobState::new("t", String::new(), None, JobProgress::default(), 100));
+        for id in ["a", "b"] {
+            service.register(Request::new(RegisterActor { actor_id: id.into(), ..Default::default() })).await.expect("register");
+        }
+        let beat = |id: &str, n: u64| Heartbeat { actor_id: id.into(), transitions_produced: n, transitions_sent: n, ..Default::default() };
+        let map = |v: &[(&str, u64)]| v.iter().map(|(k, n)| ((*k).to_owned(), *n)).collect();
+        let replay = |incarnation, consumed, buffered, received: &[(&str, u64)], first: &[(&str, u64)], skipped: &[(&str, u64)]| ReplayState {
+            incarnation,
+            accounting: Some(Accounting { consumed, buffered, ..Default::default() }),
+            received_by_actor: map(received),
+            first_position_by_actor: map(first),
+            skipped_by_actor: map(skipped),
+            ..Default::default()
+        };
+        // The first replay took a's first 80 transitions and b's 60, and trained on 100.
+        service.lock().set_replay_state(replay(1, 100, 40, &[("a", 80), ("b", 60)], &[("a", 0), ("b", 0)], &[]));
+        service.beat(Request::new(beat("a", 100))).await.expect("beat");
+        service.beat(Request::new(beat("b", 60))).await.expect("beat");
+        assert_eq!(service.lock().accounting().in_flight(), 20, "a's last 20 are on the way");
+        // It died. Its successor first heard a at 120 (80 … 120 went to the dead one or to
+        // no one), b where it left off, and missed one 8-transition frame of b's later; c
+        // joined while it was down.
+        service.register(Request::new(RegisterActor { actor_id: "c".into(), ..Default::default() })).await.expect("register");
+        service.lock().set_replay_state(replay(2, 0, 74, &[("a", 30), ("b", 20), ("c", 24)], &[("a", 120), ("b", 60), ("c", 16)], &[("b", 8)]));
+        service.beat(Request::new(beat("a", 150))).await.expect("beat");
+        service.beat(Request::new(beat("b", 88))).await.expect("beat");
+        service.beat(Request::new(beat("c", 40))).await.expect("beat");
+        let a = service.lock().accounting();
+        assert_eq!((a.produced, a.consumed, a.buffered), (278, 100, 74), "{a:?}");
+        // Lost with the restart: the 40 the dead replay held, a's 40 and c's 16.
+        assert_eq!((a.dropped_replay_restart, a.dropped_undelivered), (96, 8), "{a:?}");
+        assert_eq!(a.in_flight(), 0, "{a:?}");
+        assert_eq!(service.lock().undelivered_yet(), 0);
+        // The same replay reporting again changes nothing.
+        service.lock().set_replay_state(replay(2, 0, 74, &[("a", 30), ("b", 20), ("c", 24)], &[("a", 120), ("b", 60), ("c", 16)], &[("b", 8)]));
+        assert_eq!(service.lock().accounting(), a);
     }
 
     #[tokio::test]

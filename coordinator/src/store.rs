@@ -33,6 +33,8 @@ pub enum StoreError {
     KeepLast,
     #[error("checkpoint scores {path}: {reason}")]
     Scores { path: PathBuf, reason: String },
+    #[error("checkpoint store entry {path} is not a directory of the store's own (a symbolic link, or a file): refused")]
+    Foreign { path: PathBuf },
 }
 
 pub struct CheckpointStore {
@@ -80,7 +82,13 @@ impl CheckpointStore {
                 std::fs::remove_dir_all(item.path()).map_err(io)?;
                 continue;
             }
-            let Some(version) = name.strip_prefix('v').and_then(|v| v.parse::<u64>().ok()) else { continue };
+            // Only the names the store writes count as versions ("v" and ten digits): "v1",
+            // "v+1" or "v0000000001.bak" are someone else's, and never read.
+            let Some(version) = name.strip_prefix('v').filter(|d| d.len() == 10 && d.bytes().all(|b| b.is_ascii_digit())).and_then(|d| d.parse::<u64>().ok()) else { continue };
+            // A version that leads out of the store (a link) is refused, not followed.
+            if !item.file_type().map_err(io)?.is_dir() {
+                return Err(StoreError::Foreign { path: item.path() });
+            }
             Policy::load(&item.path()).map_err(|source| StoreError::Checkpoint { version, source })?;
             store.entries.insert(version, None);
         }

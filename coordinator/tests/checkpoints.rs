@@ -4,11 +4,13 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use glidepath_actor::env::{Env, Pendulum};
-use glidepath_coordinator::auth::{Credentials, Gate, Secret};
+use glidepath_coordinator::auth::{Credentials, Gate, Secret, Tls};
 use glidepath_coordinator::checkpoints::{CheckpointClient, CheckpointHub, FetchError, error_chain as causes, serve};
 use glidepath_coordinator::store::{CheckpointStore, StoreError};
 use glidepath_learner::Policy;
 use glidepath_learner::td3::{Td3, Td3Config};
+
+mod common;
 
 fn scratch(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("glidepath-coord-{name}-{}", std::process::id()));
@@ -26,6 +28,29 @@ fn policy(version: u64, hidden: Vec<usize>, seed: u64) -> Policy {
 }
 
 const OBS: [f32; 6] = [0.3, -0.9, 0.5, -0.2, 0.4, 1.5];
+
+/// Versions are numbers, and the store reads only the directories it wrote: other names
+/// are never taken for versions, and a version that is a link out of the store (a
+/// `v0000000009 -> ../elsewhere`) is refused rather than followed.
+#[test]
+fn the_store_reads_only_its_own_version_directories() {
+    let root = scratch("foreign");
+    let mut store = CheckpointStore::open(&root, 5).expect("open");
+    store.publish(&policy(1, vec![8], 1)).expect("publish");
+    let outside = scratch("foreign-outside");
+    policy(9, vec![8], 9).save(&outside).expect("save outside");
+    for name in ["v1", "v+2", "v0000000003.bak", "v00000000004", "notes"] {
+        policy(7, vec![8], 7).save(&root.join(name)).expect("a stray directory");
+    }
+    assert_eq!(CheckpointStore::open(&root, 5).expect("reopen").versions(), vec![1], "stray names are not versions");
+    std::os::unix::fs::symlink(&outside, root.join("v0000000009")).expect("symlink");
+    let err = CheckpointStore::open(&root, 5).err().expect("a linked version is refused");
+    assert!(matches!(&err, StoreError::Foreign { path } if path.ends_with("v0000000009")), "{err}");
+    std::fs::remove_file(root.join("v0000000009")).expect("unlink");
+    assert_eq!(CheckpointStore::open(&root, 5).expect("reopen").latest().map(|i| i.version), Some(1));
+    let _ = std::fs::remove_dir_all(&root);
+    let _ = std::fs::remove_dir_all(&outside);
+}
 
 #[test]
 fn the_store_keeps_the_last_k_and_the_best_and_never_reuses_a_version() {
@@ -62,6 +87,55 @@ fn the_store_keeps_the_last_k_and_the_best_and_never_reuses_a_version() {
     std::fs::remove_dir_all(&root).expect("cleanup");
 }
 
+/// A client that must not be answered: it fails to connect or its first call fails.
+async fn refused(why: &str, result: Result<CheckpointClient, FetchError>) {
+    let outcome = match result {
+        Err(e) => Err(e),
+        Ok(mut c) => c.latest().await.map(|_| ()),
+    };
+    assert!(outcome.is_err(), "{why}: answered");
+}
+
+/// With `[grpc.tls]`, checkpoints travel over TLS: a client that trusts the job's
+/// certificate authority fetches them; a plain client, one that trusts another
+/// authority, and one that expects another name are refused.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn checkpoints_over_tls_reach_only_clients_that_verify_the_coordinator() {
+    let root = scratch("tls");
+    let pki = common::test_pki(&root.join("pki"), &["localhost", "127.0.0.1"]);
+    let other = common::test_pki(&root.join("other-pki"), &["localhost"]);
+    let hub = CheckpointHub::new(CheckpointStore::open(&root.join("store"), 3).expect("store"));
+    hub.publish(&policy(1, vec![8], 1)).expect("publish");
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.expect("bind");
+    let port = listener.local_addr().expect("addr").port();
+    let tls = Tls::server(&pki.cert, &pki.key).expect("server TLS");
+    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+    let server = tokio::spawn(serve(hub, Gate::default(), Some(tls), listener, async {
+        let _ = stopped.await;
+    }));
+    let url = format!("https://127.0.0.1:{port}");
+    for name in ["localhost", "127.0.0.1"] {
+        let trusted = Credentials { tls: Some(Tls::client(&pki.ca, name).expect("client TLS")), ..Default::default() };
+        let mut client = CheckpointClient::connect(&url, trusted).await.expect("a client trusting the job's authority connects");
+        assert_eq!(client.latest().await.expect("latest").map(|i| i.version), Some(1), "{name}");
+        assert_eq!(client.fetch(1).await.expect("fetch").meta.policy_version, 1);
+    }
+    refused("plain HTTP/2", CheckpointClient::connect(&format!("http://127.0.0.1:{port}"), Credentials::default()).await).await;
+    let strange_ca = Credentials { tls: Some(Tls::client(&other.ca, "localhost").expect("client TLS")), ..Default::default() };
+    refused("another authority", CheckpointClient::connect(&url, strange_ca).await).await;
+    let wrong_name = Credentials { tls: Some(Tls::client(&pki.ca, "coordinator.example").expect("client TLS")), ..Default::default() };
+    refused("another name", CheckpointClient::connect(&url, wrong_name).await).await;
+    // Files that are not PEM are refused by name before anything is served.
+    let err = Tls::server(&pki.key.with_extension("missing"), &pki.key).expect_err("missing");
+    assert!(err.to_string().contains("coordinator.missing"), "{err}");
+    std::fs::write(root.join("junk.pem"), "not a certificate").expect("write");
+    let err = Tls::client(&root.join("junk.pem"), "localhost").expect_err("not PEM");
+    assert!(err.to_string().contains("junk.pem") && err.to_string().contains("PEM"), "{err}");
+    let _ = stop.send(());
+    let _ = server.await;
+    let _ = std::fs::remove_dir_all(&root);
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn actors_watch_fetch_and_verify_checkpoints_over_grpc() {
     let root = scratch("grpc");
@@ -70,7 +144,7 @@ async fn actors_watch_fetch_and_verify_checkpoints_over_grpc() {
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.expect("bind");
     let addr = listener.local_addr().expect("addr");
     let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
-    let server = tokio::spawn(serve(hub.clone(), Gate::new(Some(job.clone())), listener, async {
+    let server = tokio::spawn(serve(hub.clone(), Gate::new(Some(job.clone())), None, listener, async {
         let _ = stopped.await;
     }));
     let url = format!("http://{addr}");
@@ -78,13 +152,13 @@ async fn actors_watch_fetch_and_verify_checkpoints_over_grpc() {
     let mut stranger = CheckpointClient::connect(&url, Credentials::default()).await.expect("connect");
     let err = stranger.latest().await.expect_err("refused");
     assert!(matches!(&err, FetchError::Rpc(s) if s.code() == tonic::Code::Unauthenticated), "{err}");
-    let mut client = CheckpointClient::connect(&url, Credentials { job: Some(job.clone()), learner: None }).await.expect("connect");
+    let mut client = CheckpointClient::connect(&url, Credentials { job: Some(job.clone()), ..Default::default() }).await.expect("connect");
     assert_eq!(client.latest().await.expect("latest"), None);
     // An actor holds the job token, not the learner's: it cannot publish.
     let err = client.publish(&policy(1, vec![8], 9)).await.expect_err("refused");
     assert!(matches!(&err, FetchError::Rpc(s) if s.code() == tonic::Code::PermissionDenied), "{err}");
     assert_eq!(client.latest().await.expect("latest"), None, "nothing was stored");
-    let mut publisher = CheckpointClient::connect(&url, Credentials { job: Some(job.clone()), learner: Some(learner.clone()) }).await.expect("connect");
+    let mut publisher = CheckpointClient::connect(&url, Credentials { job: Some(job.clone()), learner: Some(learner.clone()), tls: None }).await.expect("connect");
 
     // A policy of ≈ 4.4 MB: above gRPC's default 4 MiB message limit, so chunking matters.
     let big = policy(1, vec![1024, 1024], 1);

@@ -1,9 +1,9 @@
 //! Across hosts: the coordinator (with its replay and learner) runs in one network
 //! namespace, two actors in two others, joined by veth pairs on a bridge — test hosts of
-//! our own, 10.77.N.0/24. The actors join with `actor --coordinator http://10.77.N.1:PORT`,
-//! stream transitions over zenoh (TCP) to the replay, and follow the learner's new
-//! checkpoints over gRPC. Skipped, with a message, where namespaces cannot be made
-//! (needs root and `ip`).
+//! our own, 10.77.N.0/24. The actors join with `actor --coordinator https://10.77.N.1:PORT
+//! --tls-ca ca.pem` (gRPC over TLS, with the job's token), stream transitions over zenoh
+//! (TCP) to the replay, and follow the learner's new checkpoints over gRPC. Skipped, with
+//! a message, where namespaces cannot be made (needs root and `ip`).
 
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
@@ -105,6 +105,12 @@ coordinator = "{host}:{grpc}"
 replay = "127.0.0.1:{replay}"
 token_file = "token"
 
+[grpc.tls]
+cert_file = "pki/coordinator.pem"
+key_file = "pki/coordinator.key"
+ca_file = "pki/ca.pem"
+server_name = "{host}"
+
 [transport]
 kind = "zenoh"
 endpoint = "tcp/{host}:{zenoh}"
@@ -131,6 +137,7 @@ critic_hidden = [64, 64]
         pid = std::process::id()
     );
     let cfg: PathBuf = dir.join("run.in.toml");
+    let pki = common::test_pki(&dir.join("pki"), &[&host]);
     // A job reachable from other hosts needs a token: refused without one, before
     // anything starts.
     let open = dir.join("open.toml");
@@ -151,7 +158,7 @@ critic_hidden = [64, 64]
         .stderr(Stdio::piped())
         .spawn()
         .expect("coordinator up");
-    let url = format!("http://{host}:{grpc}");
+    let url = format!("https://{host}:{grpc}");
     let logs: Vec<PathBuf> = (0..2).map(|i| dir.join(format!("remote-actor-{i}.log"))).collect();
     let mut actors: Vec<Child> = hosts
         .actors
@@ -162,7 +169,7 @@ critic_hidden = [64, 64]
             let out = std::fs::File::create(log).expect("log");
             // One actor reads the token from a file, the other from the environment.
             let mut actor = in_ns(ns, env!("CARGO_BIN_EXE_actor"));
-            actor.args(["--coordinator", &url]).env_remove("GLIDEPATH_TOKEN");
+            actor.args(["--coordinator", &url]).arg("--tls-ca").arg(&pki.ca).env_remove("GLIDEPATH_TOKEN");
             if i == 0 {
                 actor.arg("--token-file").arg(&token);
             } else {
@@ -172,7 +179,7 @@ critic_hidden = [64, 64]
         })
         .collect();
     // An actor without the token is turned away, told why.
-    let stranger = in_ns(&hosts.actors[0], env!("CARGO_BIN_EXE_actor")).args(["--coordinator", &url]).env_remove("GLIDEPATH_TOKEN").output().expect("actor");
+    let stranger = in_ns(&hosts.actors[0], env!("CARGO_BIN_EXE_actor")).args(["--coordinator", &url]).arg("--tls-ca").arg(&pki.ca).env_remove("GLIDEPATH_TOKEN").output().expect("actor");
     let err = String::from_utf8_lossy(&stranger.stderr);
     assert!(!stranger.status.success() && err.contains("needs its token"), "{err}");
     let up_status = wait(&mut up, Duration::from_secs(240));
@@ -182,7 +189,7 @@ critic_hidden = [64, 64]
     let s = JobStatus::decode(std::fs::read(run.join("status.pb")).expect("status.pb").as_slice()).expect("status");
     let a = s.accounting.expect("accounting");
     assert!(s.finish_reason.contains("step budget") && a.produced >= 2000, "{s:?}");
-    let accounted = a.consumed + a.buffered + a.dropped_stale + a.dropped_overflow + a.dropped_actor_died + a.dropped_malformed;
+    let accounted = a.accounted();
     assert_eq!(accounted, a.produced, "every transition of the remote actors arrived: {a:?}");
     for (i, (status, log)) in actor_status.iter().zip(&logs).enumerate() {
         let text = read_log(log);

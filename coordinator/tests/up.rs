@@ -158,10 +158,10 @@ fn job_runs_to_its_budget(transport: &str) {
     assert!(s.env_steps >= 3000, "{transport}: {s:?}");
     let a = s.accounting.expect("accounting");
     // Every transition produced is consumed, buffered or dropped with a reason.
-    let accounted = a.consumed + a.buffered + a.dropped_stale + a.dropped_overflow + a.dropped_actor_died + a.dropped_malformed;
+    let accounted = a.accounted();
     assert_eq!(a.produced, s.env_steps, "{transport}: {a:?}");
     assert_eq!(accounted, a.produced, "{transport}: unaccounted transitions: {a:?}");
-    assert_eq!(a.dropped_malformed + a.dropped_actor_died, 0, "{transport}: {a:?}");
+    assert_eq!(a.dropped_malformed + a.dropped_actor_died + a.dropped_replay_restart + a.dropped_undelivered, 0, "{transport}: {a:?}");
     // The learner trained and published; the curriculum advanced once.
     assert!(s.learner_updates > 500 && s.policy_version >= 5, "{transport}: {s:?}");
     assert_eq!(s.curriculum.as_ref().map(|c| c.phase), Some(1), "{transport}: {s:?}");
@@ -227,9 +227,9 @@ fn ppo_job_runs_to_its_budget(transport: &str, recurrent: bool) {
     let s = status_of(&dir);
     assert!(s.finished && s.finish_reason.contains("step budget") && s.env_steps >= 8192, "{transport}: {s:?}");
     let a = s.accounting.expect("accounting");
-    let accounted = a.consumed + a.buffered + a.dropped_stale + a.dropped_overflow + a.dropped_actor_died + a.dropped_malformed;
+    let accounted = a.accounted();
     assert_eq!((a.produced, accounted), (s.env_steps, s.env_steps), "{transport}: {a:?}");
-    assert_eq!(a.dropped_malformed + a.dropped_actor_died + a.dropped_overflow, 0, "{transport}: {a:?}");
+    assert_eq!(a.dropped_malformed + a.dropped_actor_died + a.dropped_overflow + a.dropped_replay_restart + a.dropped_undelivered, 0, "{transport}: {a:?}");
     // 8192 steps are 32 updates of 256; the first rollouts wait for both actors to start.
     assert!(s.learner_updates >= 20 && s.policy_version >= 20, "{transport}: {s:?}");
     // Each actor ended on a version the learner published late in the job.
@@ -329,7 +329,7 @@ fn ctrl_c_stops_everything_a_busy_run_dir_is_refused_and_resume_continues() {
     let s = status_of(&dir);
     assert!(s.finish_reason.contains("interrupted"), "{s:?}");
     let a = s.accounting.expect("accounting");
-    let accounted = a.consumed + a.buffered + a.dropped_stale + a.dropped_overflow + a.dropped_actor_died + a.dropped_malformed;
+    let accounted = a.accounted();
     assert_eq!(accounted, a.produced, "{a:?}");
     let left = processes_of(&dir, &coordinator_url(&cfg));
     assert!(left.is_empty(), "processes left running: {left:?}");
@@ -444,7 +444,7 @@ fn pilot_run_imports_trains_airl_then_rppo_on_the_frozen_reward_and_evaluates() 
         let s = status_of(&data.join(stage));
         assert!(s.finished && s.env_steps >= 32_768 && s.learner_updates >= 1 && s.episodes > 20, "{stage}: {s:?}");
         let a = s.accounting.expect("accounting");
-        assert_eq!(a.produced, a.consumed + a.buffered + a.dropped_stale + a.dropped_overflow + a.dropped_actor_died + a.dropped_malformed, "{stage}: {a:?}");
+        assert_eq!(a.produced, a.accounted(), "{stage}: {a:?}");
     }
     assert!(log("airl", "learner.log").contains("airl discriminator on"), "{}", log("airl", "learner.log"));
     // The AIRL stage saved its reward network; the R-PPO stage trained on it, frozen.
@@ -567,9 +567,9 @@ fn killed_actors_a_stalled_actor_and_a_killed_learner_are_survived_with_every_tr
     assert!(status.success(), "coordinator up: {status}\n{err}");
     let s = status_of(&dir);
     assert!(s.finish_reason.contains("step budget"), "{s:?}");
-    assert_eq!(s.restarts, Some(glidepath_proto::v1::Restarts { actors: 3, learner: 1 }), "{s:?}");
+    assert_eq!(s.restarts, Some(glidepath_proto::v1::Restarts { actors: 3, learner: 1, replay: 0 }), "{s:?}");
     let a = s.accounting.expect("accounting");
-    let accounted = a.consumed + a.buffered + a.dropped_stale + a.dropped_overflow + a.dropped_actor_died + a.dropped_malformed;
+    let accounted = a.accounted();
     assert_eq!(a.produced, s.env_steps, "{a:?}");
     assert_eq!(accounted, a.produced, "unaccounted or double-counted transitions: {a:?}");
     assert_eq!(a.dropped_malformed, 0, "{a:?}");
@@ -581,6 +581,56 @@ fn killed_actors_a_stalled_actor_and_a_killed_learner_are_survived_with_every_tr
     let left = processes_of(&dir, &url);
     assert!(left.is_empty(), "processes left running: {left:?}");
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The replay SIGKILLed mid-job: the coordinator restarts it empty; the actors
+/// re-attach over the transport and the learner over gRPC without anyone's help, the
+/// learner goes on with its state (no learner restart), and what the dead replay held or
+/// was sent while it was down is counted as lost with the restart — nothing unaccounted.
+fn a_killed_replay_is_restarted_and_actors_and_learner_reattach(transport: &str) {
+    let dir = run_dir(&format!("replay-kill-{transport}"));
+    let cfg = config(&dir, transport, 9000);
+    let url = coordinator_url(&cfg);
+    let mut up = coordinator().args(["up", "--config"]).arg(&cfg).arg("--run-dir").arg(&dir).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::piped()).spawn().expect("up");
+    let minute = Duration::from_secs(60);
+    let before = wait_for(&url, "the learner to train", minute, |s| s.learner_updates > 200 && s.actors_alive == 2);
+    let replay = pids_of(&dir, &url, "coordinator replay");
+    assert_eq!(replay.len(), 1, "{transport}: {:?}", processes_of(&dir, &url));
+    signal(replay[0], libc::SIGKILL);
+    wait_for(&url, "the replay to be restarted", minute, |s| s.restarts.is_some_and(|r| r.replay == 1));
+    let after = wait_for(&url, "training to go on from the new replay", minute, |s| s.learner_updates > before.learner_updates + 200 && s.policy_version > before.policy_version + 2);
+    assert_ne!(pids_of(&dir, &url, "coordinator replay"), replay, "{transport}");
+    let status = up.wait().expect("up exits");
+    let mut err = String::new();
+    use std::io::Read;
+    up.stderr.take().expect("stderr").read_to_string(&mut err).expect("stderr");
+    assert!(status.success(), "{transport}: coordinator up: {status}\n{err}");
+    let s = status_of(&dir);
+    assert!(s.finish_reason.contains("step budget") && s.env_steps > after.env_steps, "{transport}: {s:?}");
+    assert_eq!(s.restarts, Some(glidepath_proto::v1::Restarts { actors: 0, learner: 0, replay: 1 }), "{transport}: {s:?}");
+    let a = s.accounting.expect("accounting");
+    assert_eq!(a.produced, s.env_steps, "{transport}: {a:?}");
+    assert_eq!(a.accounted(), a.produced, "{transport}: unaccounted or double-counted transitions: {a:?}");
+    // The dead replay's ring (at least `learning_starts` transitions) went with it.
+    assert!(a.dropped_replay_restart >= 400, "{transport}: {a:?}");
+    assert_eq!(a.dropped_actor_died + a.dropped_malformed, 0, "{transport}: {a:?}");
+    for log in ["learner", "replay", "actor-0", "actor-1"] {
+        let text = std::fs::read_to_string(dir.join("logs").join(format!("{log}.log"))).expect("log");
+        assert!(!text.contains("panicked"), "{transport}: {log}.log: {text}");
+    }
+    let left = processes_of(&dir, &url);
+    assert!(left.is_empty(), "{transport}: processes left running: {left:?}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_killed_replay_over_iceoryx2_is_restarted_and_reattached() {
+    a_killed_replay_is_restarted_and_actors_and_learner_reattach("iceoryx2");
+}
+
+#[test]
+fn a_killed_replay_over_zenoh_is_restarted_and_reattached() {
+    a_killed_replay_is_restarted_and_actors_and_learner_reattach("zenoh");
 }
 
 /// The coordinator SIGKILLed: its children follow it (parent-death signal) instead of
@@ -610,7 +660,7 @@ fn a_killed_coordinator_leaves_no_process_behind_and_resume_continues_the_job() 
     let s = status_of(&dir);
     assert!(s.finish_reason.contains("step budget") && s.env_steps >= 6000, "{s:?}");
     let a = s.accounting.expect("accounting");
-    let accounted = a.consumed + a.buffered + a.dropped_stale + a.dropped_overflow + a.dropped_actor_died + a.dropped_malformed;
+    let accounted = a.accounted();
     assert_eq!(accounted, a.produced, "{a:?}");
     let log = std::fs::read_to_string(dir.join("logs").join("learner.log")).expect("learner log");
     let published: Vec<u64> = log.lines().filter_map(|l| l.strip_prefix("learner: published version ")?.split(';').next()?.parse().ok()).collect();

@@ -440,7 +440,8 @@ mod fuzz {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig { cases: 2000, ..ProptestConfig::default() })]
+        // PROPTEST_CASES sets a longer run (README: "Fuzzing").
+        #![proptest_config(ProptestConfig { cases: std::env::var("PROPTEST_CASES").ok().and_then(|c| c.parse().ok()).unwrap_or(2000), ..ProptestConfig::default() })]
 
         /// Bundles arrive from the network: arbitrary bytes are refused, never a panic.
         #[test]

@@ -288,7 +288,8 @@ mod tests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+        // PROPTEST_CASES sets a longer run (README: "Fuzzing").
+        #![proptest_config(ProptestConfig { cases: std::env::var("PROPTEST_CASES").ok().and_then(|c| c.parse().ok()).unwrap_or(64), ..ProptestConfig::default() })]
         #[test]
         fn damaged_reward_files_are_refused_without_panicking(flips in proptest::collection::vec((any::<usize>(), any::<u8>()), 1..6), cut in any::<usize>()) {
             let dir = std::env::temp_dir().join(format!("glidepath-reward-fuzz-{}", std::process::id()));

@@ -8,4 +8,35 @@ pub mod wire;
 /// The generated messages and gRPC services, `glidepath.v1`.
 pub mod v1 {
     tonic::include_proto!("glidepath.v1");
+
+    impl Accounting {
+        /// Transitions dropped, for every reason.
+        pub fn dropped(&self) -> u64 {
+            self.dropped_stale + self.dropped_overflow + self.dropped_actor_died + self.dropped_malformed + self.dropped_replay_restart + self.dropped_undelivered
+        }
+
+        /// Transitions whose fate is known: consumed, buffered or dropped.
+        pub fn accounted(&self) -> u64 {
+            self.consumed + self.buffered + self.dropped()
+        }
+
+        /// Produced but not yet accounted: in an actor's partial batch or on the way to
+        /// the replay. Zero once a job has stopped; negative would be a counting error.
+        pub fn in_flight(&self) -> i128 {
+            i128::from(self.produced) - i128::from(self.accounted())
+        }
+
+        /// Adds another ledger's counts (`produced` included) to this one.
+        pub fn add(&mut self, other: &Accounting) {
+            self.produced += other.produced;
+            self.consumed += other.consumed;
+            self.buffered += other.buffered;
+            self.dropped_stale += other.dropped_stale;
+            self.dropped_overflow += other.dropped_overflow;
+            self.dropped_actor_died += other.dropped_actor_died;
+            self.dropped_malformed += other.dropped_malformed;
+            self.dropped_replay_restart += other.dropped_replay_restart;
+            self.dropped_undelivered += other.dropped_undelivered;
+        }
+    }
 }

@@ -6,8 +6,9 @@ use prost::Message;
 
 use crate::v1::{Frame, TransitionBatch, frame::Body};
 
-/// The frame layout this build reads and writes.
-pub const SCHEMA_VERSION: u32 = 1;
+/// The frame layout this build reads and writes (2: frames carry `transitions_before`,
+/// which the replay's accounting relies on).
+pub const SCHEMA_VERSION: u32 = 2;
 
 /// Limits a receiver enforces before and after decoding.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -62,9 +63,42 @@ impl Rejection {
     }
 }
 
-/// Encode a frame with this build's schema version.
-pub fn encode(actor_id: &str, seq: u64, body: Body) -> Vec<u8> {
-    Frame { schema_version: SCHEMA_VERSION, actor_id: actor_id.to_owned(), seq, body: Some(body) }.encode_to_vec()
+/// Rate-limited logging of refused frames: the first of each cause is logged at once,
+/// later ones at most once per `every` per cause, as one line with the count since. A
+/// flood of bad frames must not flood the log or cost the receiver its time; the
+/// ledger counts every one regardless.
+#[derive(Debug)]
+pub struct RefusalLog {
+    every: std::time::Duration,
+    causes: std::collections::BTreeMap<&'static str, (std::time::Instant, u64)>,
+}
+
+impl RefusalLog {
+    pub fn new(every: std::time::Duration) -> Self {
+        Self { every, causes: std::collections::BTreeMap::new() }
+    }
+
+    /// Note a refusal at `now`; returns the line to log, if one is due.
+    pub fn note(&mut self, what: &str, rejection: &Rejection, now: std::time::Instant) -> Option<String> {
+        let reason = rejection.reason();
+        let Some((last, unlogged)) = self.causes.get_mut(reason) else {
+            self.causes.insert(reason, (now, 0));
+            return Some(format!("refused {what} ({reason}): {rejection}"));
+        };
+        *unlogged += 1;
+        if now.duration_since(*last) < self.every {
+            return None;
+        }
+        let line = format!("refused {} more of {what} ({reason}) in the last {:.0} s; the latest: {rejection}", *unlogged, now.duration_since(*last).as_secs_f64());
+        (*last, *unlogged) = (now, 0);
+        Some(line)
+    }
+}
+
+/// Encode a frame with this build's schema version: the actor's `seq`-th frame, whose
+/// transitions follow `transitions_before` earlier ones in its stream.
+pub fn encode(actor_id: &str, seq: u64, transitions_before: u64, body: Body) -> Vec<u8> {
+    Frame { schema_version: SCHEMA_VERSION, actor_id: actor_id.to_owned(), seq, transitions_before, body: Some(body) }.encode_to_vec()
 }
 
 /// Decode and validate a frame.
@@ -161,6 +195,22 @@ fn validate_batch(b: &TransitionBatch, limits: &Limits) -> Result<(), Rejection>
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn refusals_are_logged_once_per_cause_then_summarised_at_most_once_a_minute() {
+        let mut log = RefusalLog::new(std::time::Duration::from_secs(60));
+        let t0 = std::time::Instant::now();
+        let at = |s: u64| t0 + std::time::Duration::from_secs(s);
+        let nan = Rejection::NonFinite { field: "obs", index: 3 };
+        let lines: Vec<String> = (0..1000).filter_map(|i| log.note("a frame", &nan, at(i / 100))).collect();
+        assert_eq!(lines.len(), 1, "{lines:?}");
+        assert!(lines[0].contains("non_finite") && lines[0].contains("`obs`"), "{}", lines[0]);
+        // Another cause is logged at once, whatever the first one's rate.
+        assert!(log.note("a frame", &Rejection::Empty, at(10)).is_some());
+        let summary = log.note("a frame", &nan, at(61)).expect("a summary after a minute");
+        assert!(summary.starts_with("refused 1000 more of a frame (non_finite) in the last 61 s"), "{summary}");
+        assert_eq!(log.note("a frame", &nan, at(62)), None);
+    }
     use crate::v1::EpisodeSummary;
 
     fn batch(len: usize) -> TransitionBatch {
@@ -180,7 +230,7 @@ mod tests {
     }
 
     fn encode_batch(b: TransitionBatch) -> Vec<u8> {
-        encode("host/1/0", 0, Body::Transitions(b))
+        encode("host/1/0", 0, 0, Body::Transitions(b))
     }
 
     #[test]
@@ -211,12 +261,15 @@ mod tests {
     #[test]
     fn other_schema_versions_oversized_and_garbage_frames_are_refused() {
         let mut frame = Frame::decode(encode_batch(batch(1)).as_slice()).expect("decodes");
-        frame.schema_version = 2;
-        assert_eq!(decode(&frame.encode_to_vec(), &Limits::default()).unwrap_err(), Rejection::WrongSchema { found: 2 });
+        // Version 1 frames lack `transitions_before`; a later version may change more.
+        for other in [1, SCHEMA_VERSION + 1] {
+            frame.schema_version = other;
+            assert_eq!(decode(&frame.encode_to_vec(), &Limits::default()).unwrap_err(), Rejection::WrongSchema { found: other });
+        }
         let small = Limits { max_frame_bytes: 16, ..Limits::default() };
         assert_eq!(decode(&encode_batch(batch(4)), &small).unwrap_err().reason(), "oversized");
         assert_eq!(decode(&[0xff, 0xff, 0xff], &Limits::default()).unwrap_err().reason(), "undecodable");
-        let empty = Frame { schema_version: SCHEMA_VERSION, actor_id: "a".into(), seq: 0, body: None };
+        let empty = Frame { schema_version: SCHEMA_VERSION, actor_id: "a".into(), seq: 0, transitions_before: 0, body: None };
         assert_eq!(decode(&empty.encode_to_vec(), &Limits::default()).unwrap_err(), Rejection::Empty);
     }
 
@@ -252,7 +305,7 @@ mod tests {
     #[test]
     fn episode_summaries_need_a_finite_return() {
         let e = EpisodeSummary { episode_return: f64::NAN, ..EpisodeSummary::default() };
-        assert_eq!(decode(&encode("a", 1, Body::Episode(e)), &Limits::default()).unwrap_err().reason(), "non_finite");
+        assert_eq!(decode(&encode("a", 1, 0, Body::Episode(e)), &Limits::default()).unwrap_err().reason(), "non_finite");
     }
 }
 
@@ -262,7 +315,8 @@ mod fuzz {
     use proptest::prelude::*;
 
     proptest! {
-        #![proptest_config(ProptestConfig { cases: 4000, ..ProptestConfig::default() })]
+        // PROPTEST_CASES sets a longer run (README: "Fuzzing").
+        #![proptest_config(ProptestConfig { cases: std::env::var("PROPTEST_CASES").ok().and_then(|c| c.parse().ok()).unwrap_or(4000), ..ProptestConfig::default() })]
 
         /// Arbitrary bytes never panic the decoder; whatever it accepts is valid.
         #[test]
@@ -281,7 +335,7 @@ mod fuzz {
                 rewards: vec![1.0; len], terminated: vec![false; len], truncated: vec![false; len],
                 ..TransitionBatch::default()
             };
-            let mut bytes = encode("fuzz", 7, Body::Transitions(b));
+            let mut bytes = encode("fuzz", 7, 0, Body::Transitions(b));
             for (at, x) in flips {
                 let i = at % bytes.len();
                 bytes[i] ^= x;

@@ -176,3 +176,80 @@ fn zenoh_through_the_deploy_router_config() {
     assert_eq!(got.len(), 200);
     assert!(got.iter().enumerate().all(|(i, f)| f[4..8] == (i as u32).to_le_bytes()), "order kept");
 }
+
+/// A certificate authority and certificates it signs, in one directory (what deploy/tls.md
+/// makes with openssl).
+struct Pki {
+    dir: std::path::PathBuf,
+    issuer: rcgen::Issuer<'static, rcgen::KeyPair>,
+}
+
+impl Pki {
+    fn new(dir: &std::path::Path) -> Self {
+        std::fs::create_dir_all(dir).expect("pki dir");
+        let key = rcgen::KeyPair::generate().expect("CA key");
+        let mut params = rcgen::CertificateParams::new(Vec::<String>::new()).expect("CA params");
+        params.is_ca = rcgen::IsCa::Ca(rcgen::BasicConstraints::Unconstrained);
+        params.distinguished_name.push(rcgen::DnType::CommonName, "Glidepath test CA");
+        std::fs::write(dir.join("ca.pem"), params.self_signed(&key).expect("CA certificate").pem()).expect("write");
+        Self { dir: dir.to_path_buf(), issuer: rcgen::Issuer::new(params, key) }
+    }
+
+    /// `NAME.pem` and `NAME.key`: a certificate for `localhost` whose subject's common
+    /// name — what zenoh's access control matches — is `common_name`.
+    fn issue(&self, name: &str, common_name: &str) {
+        let key = rcgen::KeyPair::generate().expect("key");
+        let mut params = rcgen::CertificateParams::new(vec!["localhost".to_owned()]).expect("params");
+        params.distinguished_name.push(rcgen::DnType::CommonName, common_name);
+        std::fs::write(self.dir.join(format!("{name}.pem")), params.signed_by(&key, &self.issuer).expect("certificate").pem()).expect("write");
+        std::fs::write(self.dir.join(format!("{name}.key")), key.serialize_pem()).expect("write");
+    }
+
+    /// deploy/zenoh/FILE with its certificate paths moved here (and `renames` applied).
+    fn deployed(&self, file: &str, renames: &[(&str, &str)]) -> std::path::PathBuf {
+        let path = format!("{}/../deploy/zenoh/{file}", env!("CARGO_MANIFEST_DIR"));
+        let mut text = std::fs::read_to_string(&path).expect("a deploy file").replace("/etc/glidepath/zenoh/", &format!("{}/", self.dir.display()));
+        for (from, to) in renames {
+            text = text.replace(from, to);
+        }
+        let out = self.dir.join(format!("{}-{file}", renames.len()));
+        std::fs::write(&out, text).expect("write");
+        out
+    }
+}
+
+/// Several hosts, secured: a router opened from deploy/zenoh/zenohd-tls.json5 (TLS,
+/// client certificates, access control by common name) with the replay and the actors
+/// as clients using deploy/zenoh/replay-tls.json5 and actor-tls.json5 — only the
+/// certificate paths and the port changed. Actors' frames arrive; a client whose
+/// certificate the same authority signed for another name is allowed nothing (it never
+/// sees the replay subscribe, so its send finds no receiver), and a plain-TCP client
+/// cannot connect at all.
+#[test]
+fn zenoh_over_tls_with_access_control_through_the_deploy_router() {
+    use zenoh::Wait;
+    let pki = Pki::new(&std::env::temp_dir().join(format!("glidepath-zenoh-tls-{}", std::process::id())));
+    for (name, cn) in [("zenohd", "glidepath-zenohd"), ("replay", "glidepath-replay"), ("actor", "glidepath-actor"), ("stranger", "someone-else")] {
+        pki.issue(name, cn);
+    }
+    let port = free_port();
+    let mut config = zenoh::Config::from_file(pki.deployed("zenohd-tls.json5", &[])).expect("deploy/zenoh/zenohd-tls.json5 is a valid zenoh configuration");
+    config.insert_json5("listen/endpoints", &format!("[\"tls/localhost:{port}\"]")).expect("endpoint");
+    let _router = zenoh::open(config).wait().expect("router opens");
+    let client = |config_file, endpoint: String| TransportConfig::Zenoh(ZenohConfig { endpoint, router: true, send_timeout_ms: 3000, config_file: Some(config_file), ..ZenohConfig::default() });
+    let tls = format!("tls/localhost:{port}");
+    let job = job("tls");
+    let mut rx = client(pki.deployed("replay-tls.json5", &[]), tls.clone()).receiver(&job).expect("the replay connects");
+    let mut tx = client(pki.deployed("actor-tls.json5", &[]), tls.clone()).sender(&job).expect("an actor connects");
+    for i in 0..50 {
+        tx.send(&frame(0, i, 2000)).expect("an actor's send");
+    }
+    assert_eq!(collect(rx.as_mut(), 50, Duration::from_secs(10)).len(), 50, "the actor's frames arrive");
+    let mut stranger = client(pki.deployed("actor-tls.json5", &[("actor.pem", "stranger.pem"), ("actor.key", "stranger.key")]), tls).sender(&job).expect("TLS itself accepts the stranger's certificate");
+    let err = stranger.send(&frame(1, 0, 100)).expect_err("access control hides the replay from the stranger");
+    assert!(matches!(err, TransportError::NoReceiver { .. }), "{err}");
+    assert_eq!(collect(rx.as_mut(), 1, Duration::from_secs(1)).len(), 0, "nothing of the stranger's arrives");
+    let plain = client(pki.deployed("actor-tls.json5", &[]), format!("tcp/localhost:{port}"));
+    assert!(plain.sender(&job).and_then(|mut s| s.send(&frame(2, 0, 100))).is_err(), "a plain-TCP client reaches nothing");
+    let _ = std::fs::remove_dir_all(&pki.dir);
+}

@@ -66,13 +66,13 @@ fn run(t: &TransportConfig, job: &str, len: usize, service: bool, seconds: f64) 
     let (t2, job2) = (t.clone(), job.to_owned());
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let stop2 = stop.clone();
-    let raw = wire::encode("bench/0/0", 0, Body::Transitions(batch(len, 0)));
+    let raw = wire::encode("bench/0/0", 0, 0, Body::Transitions(batch(len, 0)));
     let sender = std::thread::spawn(move || {
         let mut tx = t2.sender(&job2).expect("sender");
         let mut seq = 0u64;
         while !stop2.load(std::sync::atomic::Ordering::Relaxed) {
             if service {
-                let frame = wire::encode("bench/0/0", seq, Body::Transitions(batch(len, seq)));
+                let frame = wire::encode("bench/0/0", seq, seq * len as u64, Body::Transitions(batch(len, seq)));
                 tx.send(&frame).expect("send");
             } else {
                 tx.send(&raw).expect("send");

@@ -29,6 +29,11 @@ pub enum AccessError {
     Malformed(String),
     #[error("replay service sent unreadable demonstrations")]
     Demonstrations(#[from] DemoError),
+    /// The replay became unreachable during the call and answered again later (it was
+    /// restarted, or stalled): the call was not made. Progress has been re-read; the
+    /// learner goes on with its next call.
+    #[error("the replay service at {endpoint} was unreachable and has come back; the call was dropped")]
+    Reconnected { endpoint: String },
 }
 
 /// Transitions the replay service has received (valid or not) and can sample now.
@@ -36,6 +41,10 @@ pub enum AccessError {
 pub struct ReplayProgress {
     pub received: u64,
     pub stored: usize,
+    /// Which replay process this is ([`ReplayState::incarnation`](glidepath_proto::v1::ReplayState)):
+    /// a change means the replay restarted with nothing stored and its counts from zero.
+    /// Always 0 in-process.
+    pub incarnation: u64,
 }
 
 /// What one [`ReplayAccess::pump`] brought in. A remote replay reports episodes and
@@ -112,6 +121,6 @@ impl ReplayAccess for LocalReplay {
     }
 
     fn progress(&self) -> ReplayProgress {
-        ReplayProgress { received: self.service.ledger().received, stored: self.service.len() }
+        ReplayProgress { received: self.service.ledger().received, stored: self.service.len(), incarnation: 0 }
     }
 }

@@ -27,11 +27,17 @@ use crate::service::{Ingested, ReplayService};
 #[derive(Clone)]
 pub struct ReplayServer {
     service: Arc<Mutex<ReplayService>>,
+    /// Drawn at start: tells the coordinator and the learner that a replay restarted.
+    incarnation: u64,
 }
 
 impl ReplayServer {
     pub fn new(service: ReplayService) -> Self {
-        Self { service: Arc::new(Mutex::new(service)) }
+        Self { service: Arc::new(Mutex::new(service)), incarnation: rand::random::<u64>().max(1) }
+    }
+
+    pub fn incarnation(&self) -> u64 {
+        self.incarnation
     }
 
     fn lock(&self) -> MutexGuard<'_, ReplayService> {
@@ -55,25 +61,28 @@ impl ReplayServer {
     }
 
     pub fn state(&self) -> ReplayState {
-        state_of(&self.lock())
+        self.state_of(&self.lock())
+    }
+
+    fn state_of(&self, service: &ReplayService) -> ReplayState {
+        let ledger = service.ledger();
+        ReplayState {
+            received: ledger.received,
+            stored: service.len() as u64,
+            accounting: Some(ledger.to_proto()),
+            missing_frames: ledger.missing_frames,
+            rejected_frames: ledger.rejected_frames.iter().map(|(k, v)| ((*k).to_owned(), *v)).collect(),
+            received_by_actor: service.received_by_actor().into_iter().collect(),
+            incarnation: self.incarnation,
+            first_position_by_actor: service.first_position_by_actor().into_iter().collect(),
+            skipped_by_actor: service.skipped_by_actor().into_iter().collect(),
+        }
     }
 
     /// The gRPC service for a `tonic` server.
     pub fn grpc(&self) -> ReplayGrpc<Self> {
         // Sampled batches of large observations pass the 4 MiB default.
         ReplayGrpc::new(self.clone()).max_decoding_message_size(64 << 20).max_encoding_message_size(64 << 20)
-    }
-}
-
-fn state_of(service: &ReplayService) -> ReplayState {
-    let ledger = service.ledger();
-    ReplayState {
-        received: ledger.received,
-        stored: service.len() as u64,
-        accounting: Some(ledger.to_proto(0, 0)),
-        missing_frames: ledger.missing_frames,
-        rejected_frames: ledger.rejected_frames.iter().map(|(k, v)| ((*k).to_owned(), *v)).collect(),
-        received_by_actor: service.received_by_actor().into_iter().collect(),
     }
 }
 
@@ -88,6 +97,9 @@ fn status_of(e: ReplayError) -> Status {
 impl Replay for ReplayServer {
     async fn sample(&self, request: Request<SampleRequest>) -> Result<Response<SampledBatch>, Status> {
         let r = request.into_inner();
+        if r.incarnation != 0 && r.incarnation != self.incarnation {
+            return Err(Status::aborted(format!("this replay process ({:016x}) is not the one the learner last heard from ({:016x}): it restarted", self.incarnation, r.incarnation)));
+        }
         let service = self.lock();
         let b = service.sample(r.batch_size as usize, r.beta, &mut ChaCha8Rng::seed_from_u64(r.seed)).map_err(status_of)?;
         Ok(Response::new(SampledBatch {
@@ -100,7 +112,7 @@ impl Replay for ReplayServer {
             terminated: b.terminated,
             discounts: b.discounts,
             weights: b.weights,
-            state: Some(state_of(&service)),
+            state: Some(self.state_of(&service)),
         }))
     }
 
@@ -108,15 +120,18 @@ impl Replay for ReplayServer {
         let r = request.into_inner();
         let indices: Vec<usize> = r.indices.iter().map(|&i| usize::try_from(i).unwrap_or(usize::MAX)).collect();
         let mut service = self.lock();
-        service.update_priorities(&indices, &r.td_errors).map_err(status_of)?;
-        Ok(Response::new(state_of(&service)))
+        // Priorities of transitions sampled from an earlier replay process: that ring is gone.
+        if r.incarnation == self.incarnation {
+            service.update_priorities(&indices, &r.td_errors).map_err(status_of)?;
+        }
+        Ok(Response::new(self.state_of(&service)))
     }
 
     async fn next_rollout(&self, request: Request<RolloutRequest>) -> Result<Response<RolloutReply>, Status> {
         let mut service = self.lock();
         service.set_policy_version(request.into_inner().learner_version);
         let batch = service.next_rollout();
-        Ok(Response::new(RolloutReply { batch, state: Some(state_of(&service)) }))
+        Ok(Response::new(RolloutReply { batch, state: Some(self.state_of(&service)) }))
     }
 
     async fn demonstrations(&self, _: Request<DemonstrationsRequest>) -> Result<Response<DemonstrationsReply>, Status> {
@@ -134,17 +149,33 @@ impl Replay for ReplayServer {
     }
 }
 
-/// The learner's blocking handle on a replay process.
+/// The learner's blocking handle on a replay process. A replay that becomes unreachable
+/// (restarted by the coordinator, say) is waited for up to the connection's patience;
+/// calls made meanwhile fail with [`AccessError::Reconnected`] once it answers again, and
+/// [`ReplayProgress::incarnation`] tells the learner that its contents started afresh.
 pub struct RemoteReplay {
     runtime: tokio::runtime::Runtime,
     client: ReplayClient<Channel>,
     endpoint: String,
     progress: ReplayProgress,
+    patience: Duration,
+}
+
+/// Whether a failed call means the replay process is not there (down, restarting, or
+/// the connection cut), as opposed to a refusal by a running replay.
+fn unreachable(status: &Status) -> bool {
+    matches!(status.code(), tonic::Code::Unavailable | tonic::Code::Unknown | tonic::Code::Cancelled)
+}
+
+/// Whether a replay answered that it is not the process the learner knew (it restarted).
+fn restarted(status: &Status) -> bool {
+    status.code() == tonic::Code::Aborted
 }
 
 impl RemoteReplay {
     /// Connect to the replay service at `endpoint` (e.g. `http://127.0.0.1:50052`),
-    /// retrying for up to `patience` while it starts.
+    /// retrying for up to `patience` while it starts — and later, whenever it becomes
+    /// unreachable, waiting as long for it to come back.
     pub fn connect(endpoint: &str, patience: Duration) -> Result<Self, AccessError> {
         let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build().map_err(|e| AccessError::Malformed(format!("cannot start a runtime: {e}")))?;
         let connect = |source| AccessError::Connect { endpoint: endpoint.to_owned(), source };
@@ -160,16 +191,39 @@ impl RemoteReplay {
             }
         })?;
         let client = ReplayClient::new(channel).max_decoding_message_size(64 << 20).max_encoding_message_size(64 << 20);
-        Ok(Self { runtime, client, endpoint: endpoint.to_owned(), progress: ReplayProgress::default() })
+        Ok(Self { runtime, client, endpoint: endpoint.to_owned(), progress: ReplayProgress::default(), patience })
     }
 
-    fn rpc_error(&self, status: Status) -> AccessError {
-        AccessError::Rpc { endpoint: self.endpoint.clone(), status: Box::new(status) }
+    /// The error for a failed call: a refusal as it came, or — where the replay was
+    /// unreachable, or answered that it restarted — [`AccessError::Reconnected`] once it
+    /// answers again (its progress re-read), or the last failure when it stays away past
+    /// the patience.
+    fn failed(&mut self, status: Status) -> AccessError {
+        if !unreachable(&status) && !restarted(&status) {
+            return AccessError::Rpc { endpoint: self.endpoint.clone(), status: Box::new(status) };
+        }
+        let deadline = std::time::Instant::now() + self.patience;
+        let mut last = status;
+        while std::time::Instant::now() < deadline {
+            let mut client = self.client.clone();
+            match self.runtime.block_on(async move {
+                tokio::time::sleep(Duration::from_millis(100)).await;
+                client.state(ReplayStateRequest {}).await
+            }) {
+                Ok(state) => {
+                    self.note(Some(&state.into_inner()));
+                    return AccessError::Reconnected { endpoint: self.endpoint.clone() };
+                }
+                Err(s) if unreachable(&s) => last = s,
+                Err(s) => return AccessError::Rpc { endpoint: self.endpoint.clone(), status: Box::new(s) },
+            }
+        }
+        AccessError::Rpc { endpoint: self.endpoint.clone(), status: Box::new(last) }
     }
 
     fn note(&mut self, state: Option<&ReplayState>) {
         if let Some(s) = state {
-            self.progress = ReplayProgress { received: s.received, stored: s.stored as usize };
+            self.progress = ReplayProgress { received: s.received, stored: s.stored as usize, incarnation: s.incarnation };
         }
     }
 }
@@ -181,15 +235,24 @@ impl ReplayAccess for RemoteReplay {
             tokio::time::sleep(wait).await;
             client.state(ReplayStateRequest {}).await
         });
-        let state = state.map_err(|s| self.rpc_error(s))?.into_inner();
-        self.note(Some(&state));
+        match state {
+            Ok(state) => self.note(Some(&state.into_inner())),
+            // Back after an outage: the progress is re-read, nothing else was asked.
+            Err(s) => match self.failed(s) {
+                AccessError::Reconnected { .. } => {}
+                e => return Err(e),
+            },
+        }
         Ok(Pumped { progress: self.progress, ..Pumped::default() })
     }
 
     fn sample(&mut self, batch: usize, beta: f64, seed: u64) -> Result<Batch, AccessError> {
         let mut client = self.client.clone();
-        let request = SampleRequest { batch_size: batch as u32, beta, seed };
-        let b = self.runtime.block_on(client.sample(request)).map_err(|s| self.rpc_error(s))?.into_inner();
+        let request = SampleRequest { batch_size: batch as u32, beta, seed, incarnation: self.progress.incarnation };
+        let b = match self.runtime.block_on(client.sample(request)) {
+            Ok(b) => b.into_inner(),
+            Err(s) => return Err(self.failed(s)),
+        };
         self.note(b.state.as_ref());
         let n = b.len as usize;
         if b.indices.len() != n || b.rewards.len() != n || b.terminated.len() != n || b.discounts.len() != n || b.weights.len() != n || b.obs.len() != b.next_obs.len() {
@@ -209,15 +272,20 @@ impl ReplayAccess for RemoteReplay {
 
     fn update_priorities(&mut self, indices: &[usize], td_errors: &[f32]) -> Result<(), AccessError> {
         let mut client = self.client.clone();
-        let request = PriorityUpdate { indices: indices.iter().map(|&i| i as u64).collect(), td_errors: td_errors.to_vec() };
-        let state = self.runtime.block_on(client.update_priorities(request)).map_err(|s| self.rpc_error(s))?.into_inner();
-        self.note(Some(&state));
+        let request = PriorityUpdate { indices: indices.iter().map(|&i| i as u64).collect(), td_errors: td_errors.to_vec(), incarnation: self.progress.incarnation };
+        match self.runtime.block_on(client.update_priorities(request)) {
+            Ok(state) => self.note(Some(&state.into_inner())),
+            Err(s) => return Err(self.failed(s)),
+        }
         Ok(())
     }
 
     fn next_rollout(&mut self, learner_version: u64) -> Result<Option<TransitionBatch>, AccessError> {
         let mut client = self.client.clone();
-        let reply = self.runtime.block_on(client.next_rollout(RolloutRequest { learner_version })).map_err(|s| self.rpc_error(s))?.into_inner();
+        let reply = match self.runtime.block_on(client.next_rollout(RolloutRequest { learner_version })) {
+            Ok(r) => r.into_inner(),
+            Err(s) => return Err(self.failed(s)),
+        };
         self.note(reply.state.as_ref());
         // The replay process validated the frame when it arrived; the learner still checks
         // the shapes it relies on when it turns the batch into a rollout.
@@ -226,7 +294,10 @@ impl ReplayAccess for RemoteReplay {
 
     fn demonstrations(&mut self) -> Result<Option<Demonstrations>, AccessError> {
         let mut client = self.client.clone();
-        let reply = self.runtime.block_on(client.demonstrations(DemonstrationsRequest {})).map_err(|s| self.rpc_error(s))?.into_inner();
+        let reply = match self.runtime.block_on(client.demonstrations(DemonstrationsRequest {})) {
+            Ok(r) => r.into_inner(),
+            Err(s) => return Err(self.failed(s)),
+        };
         // Decoded with the same checks as a file from outside.
         Ok(reply.mcap.map(|bytes| Demonstrations::from_mcap(&bytes)).transpose()?)
     }

@@ -50,11 +50,19 @@ pub enum Ingested {
     Rejected(Rejection),
 }
 
-/// Per-actor bookkeeping: which frame comes next from it, and how many transitions came.
+/// Per-actor bookkeeping: which frame comes next from it, how many transitions came,
+/// and where in its stream they lie.
 #[derive(Debug, Default, Clone)]
 struct Sender {
     next_seq: u64,
     transitions: u64,
+    /// `transitions_before` of the first frame received from it: what it sent before this
+    /// replay heard from it (a replay started or restarted late).
+    first_position: u64,
+    /// Where its stream continues after the frames received so far.
+    next_position: u64,
+    /// Transitions of its frames skipped after the first one received.
+    skipped: u64,
 }
 
 /// Where transitions went; `received = consumed + retired + buffered + dropped`.
@@ -83,17 +91,17 @@ impl Ledger {
         self.received == self.consumed + self.retired + self.buffered + self.dropped_stale + self.dropped_overflow + self.dropped_malformed
     }
 
-    /// The wire form for `coordinator status` (`produced` is the actors' count, filled by
-    /// whoever knows it).
-    pub fn to_proto(&self, produced: u64, dropped_actor_died: u64) -> Accounting {
+    /// The wire form for `coordinator status`. What only the coordinator knows —
+    /// `produced`, transitions lost with actors or replay restarts, frames that never
+    /// arrived — it fills in.
+    pub fn to_proto(&self) -> Accounting {
         Accounting {
-            produced,
             consumed: self.consumed + self.retired,
             buffered: self.buffered,
             dropped_stale: self.dropped_stale,
             dropped_overflow: self.dropped_overflow,
-            dropped_actor_died,
             dropped_malformed: self.dropped_malformed,
+            ..Accounting::default()
         }
     }
 }
@@ -198,6 +206,16 @@ impl ReplayService {
         self.senders.iter().map(|(id, s)| (id.clone(), s.transitions)).collect()
     }
 
+    /// Per actor: where in its stream the first frame received began.
+    pub fn first_position_by_actor(&self) -> BTreeMap<String, u64> {
+        self.senders.iter().map(|(id, s)| (id.clone(), s.first_position)).collect()
+    }
+
+    /// Per actor: transitions of its frames that never arrived, after the first that did.
+    pub fn skipped_by_actor(&self) -> BTreeMap<String, u64> {
+        self.senders.iter().map(|(id, s)| (id.clone(), s.skipped)).collect()
+    }
+
     pub fn policy_version(&self) -> u64 {
         self.policy_version
     }
@@ -209,20 +227,27 @@ impl ReplayService {
             Ok(f) => f,
             Err(rejection) => return self.reject(rejection, malformed_len(bytes, &self.limits)),
         };
-        let sender = self.senders.entry(frame.actor_id.clone()).or_default();
+        let len = match &frame.body {
+            Some(Body::Transitions(b)) => u64::from(b.len),
+            _ => 0,
+        };
+        // The first frame heard from an actor starts its stream here: a replay that starts
+        // after the actor (a restart) does not count the frames before as missing.
+        let sender = self.senders.entry(frame.actor_id.clone()).or_insert_with(|| Sender {
+            next_seq: frame.seq,
+            first_position: frame.transitions_before,
+            next_position: frame.transitions_before,
+            ..Sender::default()
+        });
         if frame.seq < sender.next_seq {
             // A repeat (e.g. an actor re-sending after a reconnect) is not counted twice.
-            let len = match &frame.body {
-                Some(Body::Transitions(b)) => b.len as u64,
-                _ => 0,
-            };
             return self.reject(Rejection::Invalid { field: "seq", problem: format!("{} was already received from {}", frame.seq, frame.actor_id) }, len);
         }
         self.ledger.missing_frames += frame.seq - sender.next_seq;
         sender.next_seq = frame.seq + 1;
-        if let Some(Body::Transitions(b)) = &frame.body {
-            sender.transitions += u64::from(b.len);
-        }
+        sender.skipped += frame.transitions_before.saturating_sub(sender.next_position);
+        sender.next_position = sender.next_position.max(frame.transitions_before) + len;
+        sender.transitions += len;
         match frame.body {
             Some(Body::Transitions(batch)) => self.store_batch(batch),
             Some(Body::Episode(e)) => Ingested::Episode(e),
@@ -390,7 +415,7 @@ mod tests {
     }
 
     fn frame(actor: &str, seq: u64, b: TransitionBatch) -> Vec<u8> {
-        wire::encode(actor, seq, Body::Transitions(b))
+        wire::encode(actor, seq, 0, Body::Transitions(b))
     }
 
     fn on_policy(lag: u64, queued: usize) -> ReplayService {
@@ -496,9 +521,24 @@ mod tests {
     }
 
     #[test]
+    fn a_replay_that_starts_late_places_each_actors_frames_in_its_stream() {
+        let mut s = off_policy(100);
+        let at = |seq, before| wire::encode("a", seq, before, Body::Transitions(batch(8, 0, 0)));
+        // The actor sent 5 frames (40 transitions) before this replay existed.
+        s.ingest(&at(5, 40));
+        s.ingest(&at(6, 48));
+        // Frame 7 (56 … 63) never arrives.
+        s.ingest(&at(8, 64));
+        assert_eq!(s.ledger().missing_frames, 1, "frames before the first one heard are not missing");
+        assert_eq!(s.first_position_by_actor()["a"], 40);
+        assert_eq!(s.skipped_by_actor()["a"], 8);
+        assert_eq!(s.received_by_actor()["a"], 24);
+    }
+
+    #[test]
     fn episode_summaries_pass_through() {
         let mut s = on_policy(0, 4);
         let e = EpisodeSummary { episode_return: 12.5, length: 30, ..EpisodeSummary::default() };
-        assert_eq!(s.ingest(&wire::encode("a", 0, Body::Episode(e.clone()))), Ingested::Episode(e));
+        assert_eq!(s.ingest(&wire::encode("a", 0, 0, Body::Episode(e.clone()))), Ingested::Episode(e));
     }
 }

@@ -18,11 +18,12 @@ use glidepath_coordinator::checkpoints::CheckpointClient;
 use glidepath_coordinator::config::{AlgorithmSpec, EnvSpec, RunConfig};
 use glidepath_learner::Policy;
 use glidepath_learner::acting::{OffPolicyActor, OnPolicyActor, ServiceActor};
-use glidepath_coordinator::auth::{Credentials, Secret};
+use glidepath_coordinator::auth::{Credentials, Secret, Tls};
 use glidepath_proto::v1::coordinator_client::CoordinatorClient;
 use tonic::service::interceptor::InterceptedService;
 use glidepath_proto::v1::frame::Body;
 use glidepath_proto::v1::{CurriculumSettings, EpisodeSummary, Heartbeat, RegisterActor};
+use glidepath_proto::transport::{TransportConfig, TransportError};
 use glidepath_proto::wire;
 use tonic::transport::Channel;
 
@@ -39,6 +40,16 @@ struct Args {
     /// (the environment variable GLIDEPATH_TOKEN takes precedence).
     #[arg(long)]
     token_file: Option<std::path::PathBuf>,
+    /// The certificate authority (PEM) to verify a TLS coordinator (`https://…`) against.
+    #[arg(long)]
+    tls_ca: Option<std::path::PathBuf>,
+    /// The name the coordinator's certificate carries (default: the URL's host).
+    #[arg(long, requires = "tls_ca")]
+    tls_server_name: Option<String>,
+    /// This host's zenoh configuration file (TLS certificates, access control), in place
+    /// of the one the job's configuration names on the coordinator's host.
+    #[arg(long)]
+    zenoh_config: Option<std::path::PathBuf>,
 }
 
 const HEARTBEAT_EVERY: Duration = Duration::from_millis(500);
@@ -51,14 +62,19 @@ fn main() -> Result<()> {
     let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build().context("starting the async runtime")?;
     let host = std::fs::read_to_string("/proc/sys/kernel/hostname").map(|h| h.trim().to_owned()).unwrap_or_else(|_| "localhost".into());
     let actor_id = format!("{host}/{}/0", std::process::id());
-    let credentials = Credentials { job: Secret::job_token(args.token_file.as_deref())?, learner: None };
-    let channel = runtime.block_on(connect(&args.coordinator))?;
+    let tls = args.tls_ca.as_deref().map(|ca| Tls::client_for(&args.coordinator, ca, args.tls_server_name.as_deref())).transpose().context("--tls-ca")?;
+    let credentials = Credentials { job: Secret::job_token(args.token_file.as_deref())?, learner: None, tls };
+    let channel = runtime.block_on(connect(&args.coordinator, &credentials))?;
     let mut coordinator = CoordinatorClient::with_interceptor(channel, credentials.clone());
     let registration = runtime
         .block_on(coordinator.register(RegisterActor { actor_id: actor_id.clone(), host: host.clone(), pid: std::process::id(), n_envs: 0, env_kind: String::new() }))
         .context("registering with the coordinator")?
         .into_inner();
-    let config = RunConfig::parse(&registration.run_config, "the coordinator's run configuration")?;
+    let mut config = RunConfig::parse(&registration.run_config, "the coordinator's run configuration")?;
+    if let Some(file) = &args.zenoh_config {
+        let TransportConfig::Zenoh(z) = &mut config.transport else { bail!("--zenoh-config: job {} sends over {}, not zenoh", registration.job_id, config.transport.name()) };
+        z.config_file = Some(file.clone());
+    }
     let seed = config.job.seed.wrapping_mul(1_000_003).wrapping_add(u64::from(registration.actor_index));
     eprintln!("actor {actor_id}: job {} actor #{} ({} × {})", registration.job_id, registration.actor_index, config.actors.envs_per_actor, config.env.name());
     let session = Session { runtime, coordinator, checkpoints_url: args.coordinator.clone(), credentials, actor_id, config: config.clone(), seed, curriculum: registration.curriculum };
@@ -82,8 +98,8 @@ fn main() -> Result<()> {
     }
 }
 
-async fn connect(url: &str) -> Result<Channel> {
-    let endpoint = tonic::transport::Endpoint::from_shared(url.to_owned()).with_context(|| format!("`{url}` is not a URL"))?;
+async fn connect(url: &str, credentials: &Credentials) -> Result<Channel> {
+    let endpoint = credentials.endpoint(url).with_context(|| format!("`{url}` is not a URL"))?;
     let deadline = Instant::now() + COORDINATOR_PATIENCE;
     loop {
         match endpoint.connect().await {
@@ -135,22 +151,42 @@ async fn follow_policies(url: String, credentials: Credentials, mut after: u64, 
     }
 }
 
-/// Frames to the replay service, numbered in order, and the transitions they carried.
+/// Frames to the replay service, numbered in order, and the transitions put in them.
 struct Outbox {
     sender: Box<dyn glidepath_proto::transport::FrameSender>,
     actor_id: String,
     seq: u64,
+    /// Transitions in every frame so far, delivered or not (the next frame's
+    /// `transitions_before`).
     sent: u64,
+    /// Whether the last send found no replay receiving.
+    replay_away: bool,
 }
 
 impl Outbox {
     fn send(&mut self, batch: Option<glidepath_proto::v1::TransitionBatch>) -> Result<()> {
         let Some(b) = batch else { return Ok(()) };
         let n = u64::from(b.len);
-        self.sender.send(&wire::encode(&self.actor_id, self.seq, Body::Transitions(b))).context("sending to the replay service")?;
+        let frame = wire::encode(&self.actor_id, self.seq, self.sent, Body::Transitions(b));
         self.seq += 1;
         self.sent += n;
-        Ok(())
+        match self.sender.send(&frame) {
+            Ok(()) => {
+                if std::mem::take(&mut self.replay_away) {
+                    eprintln!("actor {}: the replay service receives again", self.actor_id);
+                }
+                Ok(())
+            }
+            // A replay that is down (the coordinator restarts it) loses these; the next
+            // frame it receives tells it how many, and the actor steps on meanwhile.
+            Err(e @ TransportError::NoReceiver { .. }) => {
+                if !std::mem::replace(&mut self.replay_away, true) {
+                    eprintln!("actor {}: {e}; stepping on, frames are dropped (and counted) until it returns", self.actor_id);
+                }
+                Ok(())
+            }
+            Err(e) => Err(e).context("sending to the replay service"),
+        }
     }
 }
 
@@ -192,7 +228,7 @@ impl Session {
             apply(actor.as_mut(), c)?;
         }
         let sender = self.config.transport.sender(&self.config.job.name).context("opening the transport")?;
-        let mut out = Outbox { sender, actor_id: self.actor_id.clone(), seq: 0, sent: 0 };
+        let mut out = Outbox { sender, actor_id: self.actor_id.clone(), seq: 0, sent: 0, replay_away: false };
         let mut episodes: Vec<EpisodeSummary> = Vec::new();
         let mut last_beat = Instant::now() - HEARTBEAT_EVERY;
         let mut last_contact = Instant::now();

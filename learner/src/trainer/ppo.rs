@@ -21,7 +21,7 @@ use std::time::{Duration, Instant};
 
 use burn::module::Module;
 use glidepath_proto::wire::{Limits, Rejection};
-use glidepath_replay::{ReplayAccess, ReplayService, Storage};
+use glidepath_replay::{AccessError, ReplayAccess, ReplayService, Storage};
 
 use super::{TrainerError, TrainerStats, TrainerTick};
 use crate::adversarial::{Discriminator, DiscriminatorStats};
@@ -93,6 +93,8 @@ pub struct PpoTrainer<R: ReplayAccess> {
     last_arrival: Instant,
     /// Transitions the updates trained on.
     trained: u64,
+    /// The replay process rollouts come from (0: not yet known).
+    incarnation: u64,
 }
 
 impl<R: ReplayAccess> PpoTrainer<R> {
@@ -103,7 +105,7 @@ impl<R: ReplayAccess> PpoTrainer<R> {
             OnPolicy::Ppo(p) => p.total_timesteps = total_timesteps,
             OnPolicy::Recurrent(r) => r.total_timesteps = total_timesteps,
         }
-        Self { algorithm, discriminator: None, last_round: None, frozen_reward: None, replay, version: first_version, pending: Vec::new(), last_arrival: Instant::now(), trained: 0 }
+        Self { algorithm, discriminator: None, last_round: None, frozen_reward: None, replay, version: first_version, pending: Vec::new(), last_arrival: Instant::now(), trained: 0, incarnation: 0 }
     }
 
     /// Train on the discriminator's reward instead of the environment's (GAIL / AIRL).
@@ -147,8 +149,24 @@ impl<R: ReplayAccess> PpoTrainer<R> {
             let pumped = self.replay.pump(Duration::from_millis(if self.pending.is_empty() { 20 } else { 2 }))?;
             tick.episodes.extend(pumped.episodes);
             tick.rejected.extend(pumped.rejected);
+            // A restarted replay lost the rollouts it held. With none pending here, the
+            // actors (each collecting a set number of rollouts per version) would wait
+            // for a version no update will make: publish the policy again instead.
+            let incarnation = pumped.progress.incarnation;
+            let restarted = self.incarnation != 0 && incarnation != self.incarnation;
+            self.incarnation = incarnation;
+            if restarted && self.pending.is_empty() {
+                self.version += 1;
+                tick.published.push(self.current_policy()?);
+            }
             while self.pending_envs() < n_envs {
-                let Some(mut batch) = self.replay.next_rollout(self.version)? else { break };
+                let next = match self.replay.next_rollout(self.version) {
+                    Ok(next) => next,
+                    // A restarted replay: its queue starts empty; the actors refill it.
+                    Err(AccessError::Reconnected { .. }) => None,
+                    Err(e) => return Err(e.into()),
+                };
+                let Some(mut batch) = next else { break };
                 let states = std::mem::take(&mut batch.recurrent_state);
                 let expected_states = |n_envs: usize| match &self.algorithm {
                     OnPolicy::Ppo(_) => 0,

@@ -13,7 +13,7 @@
 use std::time::{Duration, Instant};
 
 use glidepath_proto::wire::Limits;
-use glidepath_replay::{ReplayAccess, ReplayProgress, ReplayService, Storage};
+use glidepath_replay::{AccessError, ReplayAccess, ReplayProgress, ReplayService, Storage};
 use rand::Rng;
 
 use super::{TrainerError, TrainerStats, TrainerTick};
@@ -31,6 +31,13 @@ pub struct Td3Trainer<R: ReplayAccess> {
     /// replay ratio counts from here, against the transitions this replay has received.
     start_gradient_steps: u64,
     start_timesteps: u64,
+    /// The replay process the counts above refer to (0: not yet known).
+    incarnation: u64,
+    /// Whether that replay is a restarted one: see [`Self::follow_replay_restart`].
+    after_restart: bool,
+    /// While a restarted replay holds less than a minibatch: the transitions it had
+    /// received, and when, at the last publication.
+    refill: Option<(u64, Instant)>,
 }
 
 /// The replay service a TD3 job needs (the same for the in-process and the replay-process
@@ -53,7 +60,8 @@ impl<R: ReplayAccess> Td3Trainer<R> {
         }
         let target_ratio = c.gradient_steps as f64 / (c.train_freq * c.n_envs) as f64;
         let (start_gradient_steps, start_timesteps) = (td3.gradient_steps, td3.timesteps);
-        Ok(Self { td3, replay, publish_every, version: first_version, target_ratio, start_gradient_steps, start_timesteps })
+        let incarnation = replay.progress().incarnation;
+        Ok(Self { td3, replay, publish_every, version: first_version, target_ratio, start_gradient_steps, start_timesteps, incarnation, after_restart: false, refill: None })
     }
 
     pub fn stats(&self) -> TrainerStats {
@@ -76,12 +84,54 @@ impl<R: ReplayAccess> Td3Trainer<R> {
 
     fn gradient_steps_allowed(&self) -> u64 {
         let c = &self.td3.config;
-        let ReplayProgress { received, stored } = self.replay.progress();
-        if received < c.learning_starts as u64 || stored < c.batch_size {
+        let ReplayProgress { received, stored, .. } = self.replay.progress();
+        let warm_up = if self.after_restart { 0 } else { c.learning_starts as u64 };
+        if received < warm_up || stored < c.batch_size {
             return 0;
         }
-        let due = ((received - c.learning_starts as u64) as f64 * self.target_ratio).floor() as u64;
+        let due = ((received - warm_up) as f64 * self.target_ratio).floor() as u64;
         due.saturating_sub(self.td3.gradient_steps - self.start_gradient_steps)
+    }
+
+    /// A restarted replay process holds nothing and counts from zero; the learner — its
+    /// networks, optimiser state and step counters — goes on unchanged. The replay ratio
+    /// counts from here against the new replay's transitions, with no second warm-up:
+    /// the actors, past theirs, are paced to published versions, so waiting for
+    /// `learning_starts` fresh transitions would wait for ever. For the same reason,
+    /// until the new ring holds a minibatch (and training, so publishing, can resume) the
+    /// policy is published again under a new version — at once, then whenever the actors
+    /// have sent what one version allows them, or a second has passed — each time giving
+    /// every actor a fresh budget. Returns the policy to publish, if any.
+    fn follow_replay_restart(&mut self) -> Result<Option<Policy>, TrainError> {
+        let ReplayProgress { received, stored, incarnation } = self.replay.progress();
+        if incarnation != self.incarnation {
+            let first_seen = self.incarnation == 0;
+            self.incarnation = incarnation;
+            if !first_seen {
+                self.after_restart = true;
+                self.start_gradient_steps = self.td3.gradient_steps;
+                self.start_timesteps = self.td3.timesteps;
+                self.refill = Some((received, Instant::now()));
+                return self.publish_again().map(Some);
+            }
+        }
+        let Some((then, when)) = self.refill else { return Ok(None) };
+        if stored >= self.td3.config.batch_size {
+            self.refill = None;
+            return Ok(None);
+        }
+        let per_version = (self.publish_every as f64 / self.target_ratio).ceil() as u64;
+        if received >= then + per_version || when.elapsed() >= Duration::from_secs(1) {
+            self.refill = Some((received, Instant::now()));
+            return self.publish_again().map(Some);
+        }
+        Ok(None)
+    }
+
+    /// The current networks under the next version.
+    fn publish_again(&mut self) -> Result<Policy, TrainError> {
+        self.version += 1;
+        self.current_policy()
     }
 
     /// Receive and train for about `budget` of wall time.
@@ -94,16 +144,30 @@ impl<R: ReplayAccess> Td3Trainer<R> {
             let pumped = self.replay.pump(wait)?;
             tick.episodes.extend(pumped.episodes);
             tick.rejected.extend(pumped.rejected);
-            self.td3.timesteps = self.start_timesteps + pumped.progress.received;
+            tick.published.extend(self.follow_replay_restart()?);
+            self.td3.timesteps = self.start_timesteps + self.replay.progress().received;
             // Train in short bursts so frames keep being drained between them.
             for _ in 0..self.gradient_steps_allowed().min(8) {
                 let seed = self.td3.rng().random();
-                let batch = self.replay.sample(self.td3.config.batch_size, self.td3.beta(), seed)?;
+                let batch = match self.replay.sample(self.td3.config.batch_size, self.td3.beta(), seed) {
+                    Ok(b) => b,
+                    // The replay restarted: re-read its (new) counts before sampling again.
+                    Err(AccessError::Reconnected { .. }) => break,
+                    Err(e) => return Err(e.into()),
+                };
                 let (_, td) = self.td3.train_on(&batch)?;
-                self.replay.update_priorities(&batch.indices, &td)?;
+                let reattached = match self.replay.update_priorities(&batch.indices, &td) {
+                    Ok(()) => false,
+                    Err(AccessError::Reconnected { .. }) => true,
+                    Err(e) => return Err(e.into()),
+                };
                 if self.td3.gradient_steps % self.publish_every == 0 {
                     self.version += 1;
                     tick.published.push(self.current_policy()?);
+                }
+                // A restarted replay holds too little to sample yet: back to pumping.
+                if reattached {
+                    break;
                 }
             }
         }

@@ -142,6 +142,10 @@ pub struct Iceoryx2Receiver {
 impl Iceoryx2Receiver {
     pub fn open(c: &Iceoryx2Config, job: &str) -> Result<Self, TransportError> {
         let node = node()?;
+        // A receiver that died (SIGKILL) before this one, a replay the coordinator now
+        // restarts, left its subscriber registered: reclaim it, so its slot is free and
+        // senders stop waiting on its full queue.
+        node.try_cleanup_dead_nodes();
         let services = services(&node, c, job)?;
         let subscriber = services.frames.subscriber_builder().buffer_size(c.receive_queue).create().map_err(|e| setup("creating the subscriber")(format!("{e:?}")))?;
         let listener = services.ready.listener_builder().create().map_err(|e| setup("creating the listener")(format!("{e:?}")))?;

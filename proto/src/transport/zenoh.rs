@@ -1,6 +1,9 @@
-//! Frames over eclipse zenoh (TCP). Defaults are safe on a shared network: multicast
-//! scouting off, and only the endpoints given are listened on or connected to.
+//! Frames over eclipse zenoh (TCP, or TLS with a zenoh configuration file). Defaults are
+//! safe on a shared network: multicast scouting off, and only the endpoints given are
+//! listened on or connected to. TLS certificates, mutual authentication and access
+//! control come from a zenoh configuration file (`config_file`; deploy/zenoh/).
 
+use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -29,11 +32,18 @@ pub struct ZenohConfig {
     /// How long a send waits for a receiver to exist before it fails: zenoh drops
     /// publications nobody subscribes to.
     pub send_timeout_ms: u64,
+    /// A zenoh configuration file (JSON5) each session starts from: TLS certificates
+    /// (`transport/link/tls`), access control (`access_control`), user/password
+    /// authentication. `endpoint`, `router` and the scouting setting above override its
+    /// mode, endpoints and scouting. Each host has its own (its own certificate); an
+    /// actor on another host names its file with `actor --zenoh-config`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub config_file: Option<PathBuf>,
 }
 
 impl Default for ZenohConfig {
     fn default() -> Self {
-        Self { endpoint: "tcp/127.0.0.1:7447".into(), router: false, receive_queue: 256, send_timeout_ms: 5000 }
+        Self { endpoint: "tcp/127.0.0.1:7447".into(), router: false, receive_queue: 256, send_timeout_ms: 5000, config_file: None }
     }
 }
 
@@ -46,7 +56,10 @@ fn setup(what: &'static str) -> impl FnOnce(zenoh::Error) -> TransportError {
 }
 
 fn session(c: &ZenohConfig, listen: bool) -> Result<zenoh::Session, TransportError> {
-    let mut config = zenoh::Config::default();
+    let mut config = match &c.config_file {
+        Some(path) => zenoh::Config::from_file(path).map_err(|e| TransportError::Setup { transport: NAME, what: "reading the zenoh configuration file", detail: format!("{}: {e}", path.display()) })?,
+        None => zenoh::Config::default(),
+    };
     let endpoints = serde_json::to_string(&[&c.endpoint]).map_err(|e| TransportError::Setup { transport: NAME, what: "endpoint", detail: e.to_string() })?;
     let settings: [(&str, String); 4] = if c.router {
         [("mode", "\"client\"".into()), ("connect/endpoints", endpoints), ("listen/endpoints", "[]".into()), ("scouting/multicast/enabled", "false".into())]

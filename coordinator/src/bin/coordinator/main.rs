@@ -17,6 +17,8 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
+use glidepath_coordinator::auth::{Credentials, Secret, Tls};
+use glidepath_coordinator::checkpoints::error_chain;
 use glidepath_coordinator::job::render_status;
 use glidepath_proto::v1::coordinator_client::CoordinatorClient;
 use glidepath_proto::v1::{JobStatus, StatusRequest};
@@ -56,6 +58,12 @@ enum Command {
         /// A file holding the job's token (`GLIDEPATH_TOKEN` takes precedence).
         #[arg(long)]
         token_file: Option<PathBuf>,
+        /// The certificate authority (PEM) to verify a TLS coordinator (`https://…`) against.
+        #[arg(long)]
+        tls_ca: Option<PathBuf>,
+        /// The name the coordinator's certificate carries (default: the URL's host).
+        #[arg(long, requires = "tls_ca")]
+        tls_server_name: Option<String>,
     },
     /// Run a whole job on two cores for a set time with faults injected (an actor
     /// SIGKILLed every --kill-actor-every-s, the learner once half-way), sampling every
@@ -193,7 +201,11 @@ fn main() -> Result<()> {
             }
             Ok(())
         }
-        Command::Status { coordinator, run_dir, token_file } => status(&coordinator, run_dir, token_file.as_deref()),
+        Command::Status { coordinator, run_dir, token_file, tls_ca, tls_server_name } => {
+            let tls = tls_ca.as_deref().map(|ca| Tls::client_for(&coordinator, ca, tls_server_name.as_deref())).transpose().context("--tls-ca")?;
+            let credentials = Credentials { job: Secret::job_token(token_file.as_deref())?, learner: None, tls };
+            status(&coordinator, run_dir, credentials)
+        }
         Command::Eval { checkpoint, config, episodes, seeds, out, record } => eval::eval(eval::EvalArgs { checkpoint, config, episodes, seeds, out, record }),
         Command::Pilot { command: PilotCommand::Import(args) } => pilot::import(args),
         Command::Pilot { command: PilotCommand::Run { import, evaluate, airl_steps, rppo_steps, rollouts, learner_threads } } => {
@@ -207,17 +219,21 @@ fn main() -> Result<()> {
     }
 }
 
-fn status(coordinator: &str, run_dir: Option<PathBuf>, token_file: Option<&std::path::Path>) -> Result<()> {
-    let credentials = glidepath_coordinator::auth::Credentials { job: glidepath_coordinator::auth::Secret::job_token(token_file)?, learner: None };
+fn status(coordinator: &str, run_dir: Option<PathBuf>, credentials: Credentials) -> Result<()> {
     let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
-    let endpoint = tonic::transport::Endpoint::from_shared(coordinator.to_owned()).with_context(|| format!("--coordinator {coordinator}"))?;
-    let live = runtime.block_on(async {
-        let channel = endpoint.connect().await.ok()?;
+    let endpoint = credentials.endpoint(coordinator).with_context(|| format!("--coordinator {coordinator}"))?;
+    // Why no live status came, for the message when there is no file to fall back on
+    // (a refused certificate reads differently from a stopped job).
+    let (live, unreachable) = runtime.block_on(async {
+        let channel = match endpoint.connect().await {
+            Ok(c) => c,
+            Err(e) => return (None, error_chain(&e)),
+        };
         match CoordinatorClient::with_interceptor(channel, credentials).status(StatusRequest {}).await {
-            Ok(r) => Some(Ok(r.into_inner())),
+            Ok(r) => (Some(Ok(r.into_inner())), String::new()),
             // A coordinator that answers but refuses is not a stopped job.
-            Err(s) if s.code() == tonic::Code::Unauthenticated => Some(Err(anyhow::anyhow!("{coordinator}: {}", s.message()))),
-            Err(_) => None,
+            Err(s) if s.code() == tonic::Code::Unauthenticated => (Some(Err(anyhow::anyhow!("{coordinator}: {}", s.message()))), String::new()),
+            Err(s) => (None, s.message().to_owned()),
         }
     });
     let live = live.transpose()?;
@@ -225,10 +241,10 @@ fn status(coordinator: &str, run_dir: Option<PathBuf>, token_file: Option<&std::
         (Some(s), _) => s,
         (None, Some(dir)) => {
             let path = dir.join("status.pb");
-            let bytes = std::fs::read(&path).with_context(|| format!("no coordinator answers at {coordinator}, and {} cannot be read", path.display()))?;
+            let bytes = std::fs::read(&path).with_context(|| format!("no coordinator answers at {coordinator} ({unreachable}), and {} cannot be read", path.display()))?;
             JobStatus::decode(bytes.as_slice()).with_context(|| format!("{} is not a job status", path.display()))?
         }
-        (None, None) => anyhow::bail!("no coordinator answers at {coordinator} (give --run-dir to read a stopped job's last status)"),
+        (None, None) => anyhow::bail!("no coordinator answers at {coordinator} ({unreachable}); give --run-dir to read a stopped job's last status"),
     };
     println!("{}", render_status(&status));
     Ok(())

@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use glidepath_actor::env::{CartPole, Env, GlideEnv, Pendulum, Space};
-use glidepath_coordinator::auth::Credentials;
+use glidepath_coordinator::auth::{Credentials, Tls};
 use glidepath_coordinator::checkpoints::CheckpointClient;
 use glidepath_actor::pilot::env::ApproachEnv;
 use glidepath_coordinator::config::{AlgorithmSpec, EnvSpec, RunConfig};
@@ -21,9 +21,12 @@ use glidepath_learner::td3::Td3;
 use glidepath_learner::trainer::{OnPolicy, PpoTrainer, Td3Trainer, TrainerStats, ppo_replay_service, td3_replay_service};
 use glidepath_proto::v1::LearnerReport;
 use glidepath_proto::v1::coordinator_client::CoordinatorClient;
-use glidepath_proto::wire::Limits;
+use glidepath_proto::wire::{Limits, RefusalLog};
 use tonic::service::interceptor::InterceptedService;
 use glidepath_replay::{ActionCheck, Demonstrations, RemoteReplay, ReplayAccess, ReplayServer};
+
+/// Refusals of one cause are logged at most this often (the first at once).
+const REFUSAL_LOG_EVERY: Duration = Duration::from_secs(60);
 
 pub fn run_config(run_dir: &Path) -> Result<RunConfig> {
     Ok(RunConfig::load(&run_dir.join("run.toml"))?)
@@ -50,6 +53,11 @@ pub fn spaces(env: &EnvSpec) -> Result<(Space, Space)> {
         }
         EnvSpec::Approach { .. } => ApproachEnv::spaces(),
     })
+}
+
+/// How the job's own processes verify the coordinator, where it serves TLS.
+pub fn client_tls(config: &RunConfig) -> Result<Option<tonic::transport::ClientTlsConfig>> {
+    config.grpc.tls.as_ref().map(|t| Tls::client(&t.ca_file, &t.server_name).context("grpc.tls")).transpose()
 }
 
 /// Serve the replay service until SIGTERM (or the coordinator's death, by the
@@ -83,16 +91,15 @@ pub fn replay(run_dir: &Path) -> Result<()> {
     let server = ReplayServer::new(service);
     let receiver = config.transport.receiver(&config.job.name).context("opening the transport")?;
     let stop = Arc::new(AtomicBool::new(false));
-    let mut logged = std::collections::BTreeSet::new();
+    let mut refusals = RefusalLog::new(REFUSAL_LOG_EVERY);
     let pump = server.pump(receiver, stop.clone(), move |r| {
-        // Once per cause: a flood of bad frames must not flood the log; the ledger counts all.
-        if logged.insert(r.reason()) {
-            eprintln!("replay: refused a frame ({}): {r}", r.reason());
+        if let Some(line) = refusals.note("a frame", r, Instant::now()) {
+            eprintln!("replay: {line}");
         }
     });
     let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?;
     let addr: std::net::SocketAddr = config.grpc.replay.parse()?;
-    eprintln!("replay: serving on {addr}, receiving over {}", config.transport.name());
+    eprintln!("replay: serving on {addr}, receiving over {} (incarnation {:016x})", config.transport.name(), server.incarnation());
     runtime.block_on(async {
         let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())?;
         tonic::transport::Server::builder()
@@ -119,9 +126,9 @@ pub fn learner(run_dir: &Path, coordinator: &str, threads: usize) -> Result<()> 
     signal_hook::flag::register(signal_hook::consts::SIGTERM, terminated.clone()).context("installing the SIGTERM handler")?;
     let config = run_config(run_dir)?;
     let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
-    let credentials = Credentials::from_env(config.grpc.token_file.as_deref()).context("the learner's tokens")?;
+    let credentials = Credentials::from_env(config.grpc.token_file.as_deref()).context("the learner's tokens")?.with_tls(client_tls(&config)?);
     let mut checkpoints = runtime.block_on(CheckpointClient::connect(coordinator, credentials.clone()))?;
-    let channel = runtime.block_on(tonic::transport::Endpoint::from_shared(coordinator.to_owned())?.connect()).with_context(|| format!("connecting to the coordinator at {coordinator}"))?;
+    let channel = runtime.block_on(credentials.endpoint(coordinator)?.connect()).with_context(|| format!("connecting to the coordinator at {coordinator}"))?;
     let coord = CoordinatorClient::with_interceptor(channel, credentials);
     // Versions continue above whatever the run already stored (a resumed or restarted
     // learner never reuses one).
@@ -278,7 +285,7 @@ fn ppo_learner(config: &RunConfig, run_dir: &Path, restart_from: Option<Policy>,
     let mut last_reward_save = Instant::now();
     link.publish(&trainer.current_policy()?).context("publishing the first policy")?;
     eprintln!("learner: published version {first}; training");
-    let mut logged = std::collections::BTreeSet::new();
+    let mut refusals = RefusalLog::new(REFUSAL_LOG_EVERY);
     loop {
         let tick = trainer.run_for(Duration::from_millis(200));
         if link.terminated() {
@@ -289,9 +296,8 @@ fn ppo_learner(config: &RunConfig, run_dir: &Path, restart_from: Option<Policy>,
             return Ok(());
         }
         let tick = tick?;
-        // Once per cause, as the replay logs refused frames.
-        for r in tick.rejected.iter().filter(|r| logged.insert(r.reason())) {
-            eprintln!("learner: refused a rollout ({}): {r}", r.reason());
+        for line in tick.rejected.iter().filter_map(|r| refusals.note("a rollout", r, Instant::now())) {
+            eprintln!("learner: {line}");
         }
         if let Some(p) = tick.published.last() {
             link.publish(p)?;

@@ -96,7 +96,7 @@ fn rss_kib(pid: i32) -> Option<u64> {
 
 fn live_status(runtime: &tokio::runtime::Runtime, url: &str, credentials: &Credentials) -> Option<JobStatus> {
     runtime.block_on(async {
-        let channel = tonic::transport::Endpoint::from_shared(url.to_owned()).ok()?.connect().await.ok()?;
+        let channel = credentials.endpoint(url).ok()?.connect().await.ok()?;
         let mut client = CoordinatorClient::with_interceptor(channel, credentials.clone());
         tokio::time::timeout(Duration::from_secs(2), client.status(StatusRequest {})).await.ok()?.ok().map(tonic::Response::into_inner)
     })
@@ -136,8 +136,8 @@ pub fn soak(a: SoakArgs) -> Result<bool> {
         Some(p) => RunConfig::load(p)?,
         None => RunConfig::glide_default()?,
     };
-    let url = format!("http://{}", config.grpc.coordinator);
-    let credentials = Credentials::from_env(config.grpc.token_file.as_deref())?;
+    let url = config.coordinator_url();
+    let credentials = Credentials::from_env(config.grpc.token_file.as_deref())?.with_tls(crate::roles::client_tls(&config)?);
     pin_to(&a.cpus)?;
     std::fs::create_dir_all(&a.run_dir).with_context(|| format!("creating {}", a.run_dir.display()))?;
     let me = std::env::current_exe()?;
@@ -297,15 +297,14 @@ fn report(a: &SoakArgs, config: &RunConfig, samples: &[Sample], throughput: &[(f
         }
     }
     let acc = status.accounting.unwrap_or_default();
-    let accounted = acc.consumed + acc.buffered + acc.dropped_stale + acc.dropped_overflow + acc.dropped_actor_died + acc.dropped_malformed;
-    if accounted != acc.produced {
-        failures.push(format!("{} transitions unaccounted (produced {}, accounted {accounted})", acc.produced as i128 - accounted as i128, acc.produced));
+    if acc.in_flight() != 0 {
+        failures.push(format!("{} transitions unaccounted (produced {}, accounted {})", acc.in_flight(), acc.produced, acc.accounted()));
     }
     let r = status.restarts.unwrap_or_default();
     let _ = write!(
         text,
-        "\n## Faults injected\n\n{}\n\nRestarts seen by the coordinator: actors {}, learner {}.\n\n## Final accounting\n\nproduced {}, consumed {}, buffered {}, dropped: stale {}, overflow {}, actor died {}, malformed {}; unaccounted {}.\n\n",
-        faults.iter().map(|f| format!("- {f}")).collect::<Vec<_>>().join("\n"), r.actors, r.learner, acc.produced, acc.consumed, acc.buffered, acc.dropped_stale, acc.dropped_overflow, acc.dropped_actor_died, acc.dropped_malformed, acc.produced as i128 - accounted as i128
+        "\n## Faults injected\n\n{}\n\nRestarts seen by the coordinator: actors {}, learner {}, replay {}.\n\n## Final accounting\n\nproduced {}, consumed {}, buffered {}, dropped: stale {}, overflow {}, actor died {}, malformed {}, replay restart {}, undelivered {}; unaccounted {}.\n\n",
+        faults.iter().map(|f| format!("- {f}")).collect::<Vec<_>>().join("\n"), r.actors, r.learner, r.replay, acc.produced, acc.consumed, acc.buffered, acc.dropped_stale, acc.dropped_overflow, acc.dropped_actor_died, acc.dropped_malformed, acc.dropped_replay_restart, acc.dropped_undelivered, acc.in_flight()
     );
     let panics = panicked_logs(&a.run_dir.join("logs"))?;
     if !panics.is_empty() {

@@ -11,7 +11,7 @@ use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
-use glidepath_coordinator::auth::{Gate, LEARNER_TOKEN_ENV, Secret, TOKEN_ENV, is_loopback};
+use glidepath_coordinator::auth::{Gate, LEARNER_TOKEN_ENV, Secret, TOKEN_ENV, Tls, is_loopback};
 use glidepath_coordinator::checkpoints::CheckpointHub;
 use glidepath_actor::pilot::mdp::EmpiricalMdp;
 use glidepath_coordinator::config::{EnvSpec, RunConfig};
@@ -35,10 +35,10 @@ pub struct UpArgs {
 
 const METRICS: [&str; 8] = ["steps_per_second", "policy_version", "curriculum_phase", "at_target_rate", "mean_return", "learner_updates_per_second", "transitions_dropped", "episodes"];
 
-/// A learner that exits unexpectedly more often than this in a row (without running a
-/// minute between) ends the job: one that cannot start — a broken saved state, say —
-/// would otherwise restart forever.
-const MAX_LEARNER_RESTARTS: u32 = 5;
+/// A learner or replay that exits unexpectedly more often than this in a row (without
+/// running a minute between) ends the job: one that cannot start — a broken saved
+/// state, say — would otherwise restart forever.
+const MAX_RESTARTS_IN_A_ROW: u32 = 5;
 
 /// How long children get to stop on their own before they are killed.
 const STOP_GRACE: Duration = Duration::from_secs(20);
@@ -81,6 +81,10 @@ fn job_token(config: &RunConfig) -> Result<Option<Secret>> {
 /// actors only read the saved file.
 fn prepare_environment(config: &RunConfig) -> Result<Option<Secret>> {
     let token = job_token(config)?;
+    if let Some(t) = &config.grpc.tls {
+        Tls::server(&t.cert_file, &t.key_file).context("grpc.tls")?;
+        Tls::client(&t.ca_file, &t.server_name).context("grpc.tls")?;
+    }
     if let EnvSpec::Approach { dataset, mdp, .. } = &config.env {
         let (built, source) = EmpiricalMdp::load_or_build(dataset, mdp, &EnvSpec::mdp_file(dataset))
             .with_context(|| format!("env.dataset: the PILOT data set {}", dataset.display()))?;
@@ -159,16 +163,24 @@ pub fn up(args: UpArgs) -> Result<JobEnd> {
     }
 
     let addr: std::net::SocketAddr = config.grpc.coordinator.parse()?;
+    let server_tls = match &config.grpc.tls {
+        Some(t) => Some(Tls::server(&t.cert_file, &t.key_file).context("grpc.tls")?),
+        None => None,
+    };
     let learner_token = Secret::generate();
     hub = hub.with_publisher(learner_token.clone());
     let gate = Gate::new(job_token.clone());
     let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?;
     let listener = runtime.block_on(tokio::net::TcpListener::bind(addr)).with_context(|| format!("binding the coordinator's gRPC address {addr}"))?;
     let (stop_grpc, grpc_stopped) = tokio::sync::oneshot::channel::<()>();
+    let mut server = tonic::transport::Server::builder();
+    if let Some(tls) = server_tls {
+        server = server.tls_config(tls).context("grpc.tls: the certificate or key cannot be used")?;
+    }
     let grpc = {
         let (hub, service) = (hub.clone(), service.clone());
         runtime.spawn(async move {
-            tonic::transport::Server::builder()
+            server
                 .add_service(InterceptedService::new(hub.service(), gate.clone()))
                 .add_service(InterceptedService::new(service.grpc(), gate))
                 .serve_with_incoming_shutdown(tokio_stream::wrappers::TcpListenerStream::new(listener), async {
@@ -194,7 +206,7 @@ pub fn up(args: UpArgs) -> Result<JobEnd> {
     if !actor_exe.exists() {
         bail!("the actor executable is not next to the coordinator ({})", actor_exe.display());
     }
-    let url = format!("http://{addr}");
+    let url = config.coordinator_url();
     let run = dir.display().to_string();
     // Children inherit the job token through their environment; the learner alone gets
     // the publishing token.
@@ -206,7 +218,11 @@ pub fn up(args: UpArgs) -> Result<JobEnd> {
     let mut learner = with_token(Supervised::new("learner", &me, vec!["learner".into(), "--run-dir".into(), run.clone(), "--coordinator".into(), url.clone(), "--threads".into(), args.learner_threads.to_string()], &logs))
         .env(LEARNER_TOKEN_ENV, learner_token.expose());
     let n_actors = config.actors.processes();
-    let mut actors: Vec<Supervised> = (0..n_actors).map(|i| with_token(Supervised::new(&format!("actor-{i}"), &actor_exe, vec!["--coordinator".into(), url.clone()], &logs))).collect();
+    let mut actor_args = vec!["--coordinator".to_owned(), url.clone()];
+    if let Some(t) = &config.grpc.tls {
+        actor_args.extend(["--tls-ca".to_owned(), t.ca_file.display().to_string(), "--tls-server-name".to_owned(), t.server_name.clone()]);
+    }
+    let mut actors: Vec<Supervised> = (0..n_actors).map(|i| with_token(Supervised::new(&format!("actor-{i}"), &actor_exe, actor_args.clone(), &logs))).collect();
     replay.start()?;
     learner.start()?;
     for a in &mut actors {
@@ -276,12 +292,9 @@ fn drain_replay(runtime: &tokio::runtime::Runtime, config: &RunConfig, service: 
     let deadline = Instant::now() + Duration::from_secs(10);
     loop {
         poll_replay(runtime, config, service);
-        let s = service.lock();
-        let received = s.snapshot().accounting.map_or(0, |a| a.consumed + a.buffered + a.dropped_stale + a.dropped_overflow + a.dropped_malformed);
-        if received >= s.transitions_sent() || Instant::now() > deadline {
+        if service.lock().undelivered_yet() == 0 || Instant::now() > deadline {
             return;
         }
-        drop(s);
         std::thread::sleep(Duration::from_millis(100));
     }
 }
@@ -302,25 +315,27 @@ fn supervise(config: &RunConfig, dir: &Path, service: &CoordinatorService, hub: 
         if interrupts.load(Ordering::Relaxed) > 0 {
             service.lock().finish("interrupted (Ctrl-C)");
         }
-        if let Some(status) = replay.poll()? {
-            if service.lock().finished().is_none() {
-                service.lock().finish(&format!("the replay exited ({status})"));
-                pending_failure = Some(anyhow::anyhow!("the replay process exited unexpectedly ({status}); see {}", dir.join("logs").join("replay.log").display()));
-            }
-        }
+        // A replay that dies is restarted empty; the actors and the learner reconnect.
+        // What it held and what was sent while it was down are counted lost
+        // (`dropped_replay_restart`); TD3 waits for `learning_starts` new transitions.
         // A learner that dies is restarted: it continues from its saved training state
         // (TD3/DDPG) or the newest stored policy (PPO), above the newest stored version.
-        if let Some(status) = learner.poll()? {
-            if service.lock().finished().is_none() {
-                if learner.failures_in_a_row >= MAX_LEARNER_RESTARTS {
-                    service.lock().finish(&format!("the learner exited ({status}) after {} restarts in a row", learner.failures_in_a_row));
-                    pending_failure = Some(anyhow::anyhow!("the learner process exited unexpectedly ({status}) {} times in a row; see {}", learner.failures_in_a_row + 1, dir.join("logs").join("learner.log").display()));
-                } else {
-                    service.lock().count_restart(Role::Learner);
-                    let delay = learner.schedule_restart();
-                    eprintln!("the learner exited ({status}); restarting in {delay:?}");
-                }
+        for (role, child) in [(Role::Replay, &mut *replay), (Role::Learner, &mut *learner)] {
+            let Some(status) = child.poll()? else { continue };
+            if service.lock().finished().is_some() {
+                continue;
             }
+            if child.failures_in_a_row >= MAX_RESTARTS_IN_A_ROW {
+                service.lock().finish(&format!("the {} exited ({status}) after {} restarts in a row", child.name, child.failures_in_a_row));
+                pending_failure = Some(anyhow::anyhow!("the {} process exited unexpectedly ({status}) {} times in a row; see {}", child.name, child.failures_in_a_row + 1, dir.join("logs").join(format!("{}.log", child.name)).display()));
+            } else {
+                service.lock().count_restart(role);
+                let delay = child.schedule_restart();
+                eprintln!("the {} exited ({status}); restarting in {delay:?}", child.name);
+            }
+        }
+        if service.lock().finished().is_none() {
+            replay.restart_if_due(now)?;
         }
         if service.lock().finished().is_none() {
             learner.restart_if_due(now)?;
@@ -369,7 +384,7 @@ fn supervise(config: &RunConfig, dir: &Path, service: &CoordinatorService, hub: 
             s.snapshot()
         };
         let a = status.accounting.unwrap_or_default();
-        let dropped = a.dropped_stale + a.dropped_overflow + a.dropped_actor_died + a.dropped_malformed;
+        let dropped = a.dropped();
         let phase = status.curriculum.as_ref().map_or(0, |c| c.phase);
         let msg = format!(
             "{:.0} steps/s  v{}  phase {phase}  at-target {:.1} %  return {:.1}  {:.1} updates/s  dropped {dropped}",
