@@ -65,21 +65,34 @@ fn read_scores(root: &Path) -> Result<BTreeMap<u64, f64>, StoreError> {
 }
 
 impl CheckpointStore {
-    /// Open (creating if needed) the store at `root`; versions already there are kept,
-    /// as when a run is resumed. Leftover temporary directories of an interrupted write
-    /// are removed.
+    /// Open (creating if needed) the store at `root` to write to it; versions already
+    /// there are kept, as when a run is resumed. Leftover temporary directories of an
+    /// interrupted write are removed: only the job that owns the run directory (its lock
+    /// held) opens its store this way.
     pub fn open(root: &Path, keep_last: usize) -> Result<Self, StoreError> {
         if keep_last == 0 {
             return Err(StoreError::KeepLast);
         }
+        std::fs::create_dir_all(root).map_err(|source| StoreError::Io { path: root.to_path_buf(), source })?;
+        Self::scan(root, keep_last, true)
+    }
+
+    /// Open a store to read it — a running job's, say, for `coordinator eval`: nothing
+    /// is created or removed, and a version pruned while it is being listed is skipped.
+    pub fn open_read_only(root: &Path) -> Result<Self, StoreError> {
+        Self::scan(root, usize::MAX, false)
+    }
+
+    fn scan(root: &Path, keep_last: usize, writer: bool) -> Result<Self, StoreError> {
         let io = |source| StoreError::Io { path: root.to_path_buf(), source };
-        std::fs::create_dir_all(root).map_err(io)?;
         let mut store = Self { root: root.to_path_buf(), keep_last, entries: BTreeMap::new(), latest: None };
         for item in std::fs::read_dir(root).map_err(io)? {
             let item = item.map_err(io)?;
             let name = item.file_name().to_string_lossy().into_owned();
             if name.starts_with(".tmp-") {
-                std::fs::remove_dir_all(item.path()).map_err(io)?;
+                if writer {
+                    std::fs::remove_dir_all(item.path()).map_err(io)?;
+                }
                 continue;
             }
             // Only the names the store writes count as versions ("v" and ten digits): "v1",
@@ -89,7 +102,12 @@ impl CheckpointStore {
             if !item.file_type().map_err(io)?.is_dir() {
                 return Err(StoreError::Foreign { path: item.path() });
             }
-            Policy::load(&item.path()).map_err(|source| StoreError::Checkpoint { version, source })?;
+            match Policy::load(&item.path()) {
+                Ok(_) => {}
+                // Pruned by the job that writes the store since it was listed.
+                Err(CheckpointError::Io { source, .. }) if !writer && source.kind() == std::io::ErrorKind::NotFound => continue,
+                Err(source) => return Err(StoreError::Checkpoint { version, source }),
+            }
             store.entries.insert(version, None);
         }
         for (version, score) in read_scores(root)? {
@@ -97,8 +115,17 @@ impl CheckpointStore {
                 *entry = Some(score);
             }
         }
-        if let Some(&v) = store.entries.keys().next_back() {
-            store.latest = Some(store.read_bundle(v)?);
+        while let Some(&v) = store.entries.keys().next_back() {
+            match store.read_bundle(v) {
+                Ok(bundle) => {
+                    store.latest = Some(bundle);
+                    break;
+                }
+                Err(StoreError::Checkpoint { source: CheckpointError::Io { source, .. }, .. }) if !writer && source.kind() == std::io::ErrorKind::NotFound => {
+                    store.entries.remove(&v);
+                }
+                Err(e) => return Err(e),
+            }
         }
         Ok(store)
     }

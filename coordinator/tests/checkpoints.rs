@@ -43,6 +43,10 @@ fn the_store_reads_only_its_own_version_directories() {
         policy(7, vec![8], 7).save(&root.join(name)).expect("a stray directory");
     }
     assert_eq!(CheckpointStore::open(&root, 5).expect("reopen").versions(), vec![1], "stray names are not versions");
+    // A reader (eval beside a running job) leaves the writer's temporaries alone.
+    std::fs::create_dir_all(root.join(".tmp-v0000000002")).expect("a write in progress");
+    assert_eq!(CheckpointStore::open_read_only(&root).expect("read").versions(), vec![1]);
+    assert!(root.join(".tmp-v0000000002").exists(), "a reader removed the writer's temporary");
     std::os::unix::fs::symlink(&outside, root.join("v0000000009")).expect("symlink");
     let err = CheckpointStore::open(&root, 5).err().expect("a linked version is refused");
     assert!(matches!(&err, StoreError::Foreign { path } if path.ends_with("v0000000009")), "{err}");

@@ -115,6 +115,32 @@ replay = "127.0.0.1:{replay}"
     path
 }
 
+/// A `coordinator up` the test started: killed if the test fails before it ends (its
+/// children follow it by the parent-death signal), so a failed test leaves no job running.
+struct RunningJob(std::process::Child);
+
+impl Drop for RunningJob {
+    fn drop(&mut self) {
+        if let Ok(None) = self.0.try_wait() {
+            let _ = self.0.kill();
+            let _ = self.0.wait();
+        }
+    }
+}
+
+impl std::ops::Deref for RunningJob {
+    type Target = std::process::Child;
+    fn deref(&self) -> &Self::Target {
+        &self.0
+    }
+}
+
+impl std::ops::DerefMut for RunningJob {
+    fn deref_mut(&mut self) -> &mut Self::Target {
+        &mut self.0
+    }
+}
+
 fn coordinator() -> Command {
     Command::new(env!("CARGO_BIN_EXE_coordinator"))
 }
@@ -311,7 +337,7 @@ fn gail_up_loads_demonstrations_in_the_replay_and_trains_on_them() {
 fn ctrl_c_stops_everything_a_busy_run_dir_is_refused_and_resume_continues() {
     let dir = run_dir("interrupt");
     let cfg = config(&dir, "iceoryx2", 6000);
-    let mut up = coordinator().args(["up", "--config"]).arg(&cfg).arg("--run-dir").arg(&dir).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::piped()).spawn().expect("up");
+    let mut up = RunningJob(coordinator().args(["up", "--config"]).arg(&cfg).arg("--run-dir").arg(&dir).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::piped()).spawn().expect("up"));
     // Wait until the job trains (a status file with learner updates).
     let deadline = Instant::now() + Duration::from_secs(120);
     while Instant::now() < deadline && !(dir.join("status.pb").exists() && status_of(&dir).learner_updates > 0) {
@@ -536,7 +562,7 @@ fn killed_actors_a_stalled_actor_and_a_killed_learner_are_survived_with_every_tr
     let text = std::fs::read_to_string(&cfg).expect("cfg") + "\n[checkpoints]\nlearner_state_every_s = 0.5\n";
     std::fs::write(&cfg, text).expect("cfg");
     let url = coordinator_url(&cfg);
-    let mut up = coordinator().args(["up", "--config"]).arg(&cfg).arg("--run-dir").arg(&dir).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::piped()).spawn().expect("up");
+    let mut up = RunningJob(coordinator().args(["up", "--config"]).arg(&cfg).arg("--run-dir").arg(&dir).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::piped()).spawn().expect("up"));
     let minute = Duration::from_secs(60);
     wait_for(&url, "the learner to train", minute, |s| s.learner_updates > 0 && s.actors_alive == 2);
     for kill in 1..=3u32 {
@@ -583,6 +609,33 @@ fn killed_actors_a_stalled_actor_and_a_killed_learner_are_survived_with_every_tr
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// A PPO learner SIGKILLed mid-job comes back from the newest stored policy with the
+/// Adam moments, update count and random stream saved beside it, publishing above the
+/// killed one's versions.
+#[test]
+fn a_killed_ppo_learner_continues_with_its_optimizer_state() {
+    let dir = run_dir("ppo-learner-kill");
+    let cfg = ppo_config(&dir, "iceoryx2", 8192);
+    let url = coordinator_url(&cfg);
+    let mut up = RunningJob(coordinator().args(["up", "--config"]).arg(&cfg).arg("--run-dir").arg(&dir).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).spawn().expect("up"));
+    let minute = Duration::from_secs(60);
+    let before = wait_for(&url, "a few updates", minute, |s| s.policy_version >= 5);
+    let learner = pids_of(&dir, &url, "coordinator learner");
+    assert_eq!(learner.len(), 1, "{:?}", processes_of(&dir, &url));
+    signal(learner[0], libc::SIGKILL);
+    wait_for(&url, "the learner to be restarted and publish", minute, |s| s.restarts.is_some_and(|r| r.learner == 1) && s.policy_version > before.policy_version + 1);
+    assert!(up.wait().expect("up exits").success());
+    let s = status_of(&dir);
+    assert!(s.finish_reason.contains("step budget"), "{s:?}");
+    let a = s.accounting.expect("accounting");
+    assert_eq!(a.accounted(), a.produced, "{a:?}");
+    let log = std::fs::read_to_string(dir.join("logs").join("learner.log")).expect("learner log");
+    assert!(log.contains("Adam's moments") && log.contains("restored"), "{log}");
+    let left = processes_of(&dir, &url);
+    assert!(left.is_empty(), "processes left running: {left:?}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// The replay SIGKILLed mid-job: the coordinator restarts it empty; the actors
 /// re-attach over the transport and the learner over gRPC without anyone's help, the
 /// learner goes on with its state (no learner restart), and what the dead replay held or
@@ -591,7 +644,7 @@ fn a_killed_replay_is_restarted_and_actors_and_learner_reattach(transport: &str)
     let dir = run_dir(&format!("replay-kill-{transport}"));
     let cfg = config(&dir, transport, 9000);
     let url = coordinator_url(&cfg);
-    let mut up = coordinator().args(["up", "--config"]).arg(&cfg).arg("--run-dir").arg(&dir).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::piped()).spawn().expect("up");
+    let mut up = RunningJob(coordinator().args(["up", "--config"]).arg(&cfg).arg("--run-dir").arg(&dir).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::piped()).spawn().expect("up"));
     let minute = Duration::from_secs(60);
     let before = wait_for(&url, "the learner to train", minute, |s| s.learner_updates > 200 && s.actors_alive == 2);
     let replay = pids_of(&dir, &url, "coordinator replay");
@@ -641,12 +694,13 @@ fn a_killed_coordinator_leaves_no_process_behind_and_resume_continues_the_job() 
     let dir = run_dir("coordinator-kill");
     let cfg = config(&dir, "iceoryx2", 6000);
     let url = coordinator_url(&cfg);
-    let mut up = coordinator().args(["up", "--config"]).arg(&cfg).arg("--run-dir").arg(&dir).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).spawn().expect("up");
+    let mut up = RunningJob(coordinator().args(["up", "--config"]).arg(&cfg).arg("--run-dir").arg(&dir).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).spawn().expect("up"));
     let minute = Duration::from_secs(60);
     // Killed once a policy is stored and the job's progress has been saved.
     wait_for(&url, "the job to train", minute, |s| s.policy_version >= 2 && s.actors_alive == 2 && dir.join("job.json").exists());
     std::thread::sleep(Duration::from_secs(6));
-    let before = CheckpointStore::open(&dir.join("checkpoints"), 5).expect("store").latest().expect("a stored version").version;
+    // Read beside the live job, which prunes old versions meanwhile.
+    let before = CheckpointStore::open_read_only(&dir.join("checkpoints")).expect("store").latest().expect("a stored version").version;
     signal(up.id() as i32, libc::SIGKILL);
     up.wait().expect("reaped");
     let deadline = Instant::now() + Duration::from_secs(20);

@@ -444,6 +444,21 @@ impl Ppo {
         Ok(())
     }
 
+    /// Save Adam's moments, the update count and the random stream beside the policy
+    /// just published as `policy_version` (`training_state`).
+    pub fn save_optimizer_state(&self, dir: &std::path::Path, policy_version: u64) -> Result<(), TrainError> {
+        crate::training_state::save_on_policy(dir, &self.model, &self.optimizer, &self.rng, self.updates, policy_version)
+    }
+
+    /// After [`Self::restore_policy`] of `policy_version`: take up the optimiser state
+    /// saved with it. `Ok(Err(v))`, changing nothing, when the state in `dir` belongs to
+    /// version `v`.
+    pub fn load_optimizer_state(&mut self, dir: &std::path::Path, policy_version: u64) -> Result<Result<(), u64>, TrainError> {
+        Ok(crate::training_state::load_on_policy(dir, self.model.clone(), self.config.adam_eps, policy_version)?.map(|s| {
+            (self.model, self.optimizer, self.rng, self.updates) = (s.model, s.optimizer, s.rng, s.updates);
+        }))
+    }
+
     /// The current policy, as an actor would load it from a checkpoint.
     pub fn policy(&self) -> Result<Policy, CheckpointError> {
         let meta = Policy::meta("ppo", &self.observation_space, &self.action_space, NetworkSpec::ActorCritic(self.net.clone()), self.obs_norm.clone(), self.timesteps, self.updates);
@@ -476,6 +491,42 @@ mod tests {
         // Another architecture is refused, naming the network.
         let mut wider = Ppo::new(PpoConfig { pi: vec![8], ..config }, obs, act, 2).expect("ppo");
         assert!(matches!(wider.restore_policy(&published), Err(CheckpointError::SpaceMismatch { which: "network", .. })));
+    }
+
+    /// A learner restarted from the published policy and the optimiser state saved with
+    /// it takes the very update the original takes next; without that state (Adam's
+    /// moments and the shuffling stream afresh) it does not.
+    #[test]
+    fn a_restored_learner_with_its_optimizer_state_takes_the_original_next_update() {
+        use glidepath_actor::env::{CartPole, Env, VecEnv};
+        let probe = CartPole::new();
+        let (obs, act) = (probe.observation_space(), probe.action_space());
+        let config = PpoConfig { n_envs: 2, n_steps: 16, batch_size: 16, n_epochs: 2, ..PpoConfig::default() };
+        let mut original = Ppo::new(config.clone(), obs, act, 1).expect("ppo");
+        let mut env = VecEnv::new(vec![CartPole::new(), CartPole::new()]).expect("envs");
+        for _ in 0..2 {
+            let rollout = original.collect(&mut env, 3).expect("collect");
+            original.update(&rollout).expect("update");
+        }
+        // Collected before the save: acting draws from the random stream too.
+        let next = original.collect(&mut env, 3).expect("collect");
+        let dir = std::env::temp_dir().join(format!("glidepath-ppo-optim-{}", std::process::id()));
+        let published = original.policy().expect("policy");
+        original.save_optimizer_state(&dir, 7).expect("save");
+        let mut restored = Ppo::new(config.clone(), obs, act, 2).expect("ppo");
+        restored.restore_policy(&published).expect("restore");
+        assert_eq!(restored.load_optimizer_state(&dir, 8).expect("readable"), Err(7), "another version's moments are not taken");
+        let mut afresh = Ppo::new(config, obs, act, 2).expect("ppo");
+        afresh.restore_policy(&published).expect("restore");
+        restored.load_optimizer_state(&dir, 7).expect("readable").expect("version 7's state");
+        assert_eq!(restored.updates, original.updates);
+        for learner in [&mut original, &mut restored, &mut afresh] {
+            learner.update(&next).expect("update");
+        }
+        let hash = |p: &Ppo| p.policy().expect("policy").meta.weights_sha256;
+        assert_eq!(hash(&restored), hash(&original), "the restored learner's update differs");
+        assert_ne!(hash(&afresh), hash(&original), "Adam afresh took the same step: the test shows nothing");
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]

@@ -159,6 +159,8 @@ pub struct RemoteReplay {
     endpoint: String,
     progress: ReplayProgress,
     patience: Duration,
+    /// Set when the learner is told to stop: waiting for the replay ends at once.
+    interrupt: Option<Arc<AtomicBool>>,
 }
 
 /// Whether a failed call means the replay process is not there (down, restarting, or
@@ -191,7 +193,14 @@ impl RemoteReplay {
             }
         })?;
         let client = ReplayClient::new(channel).max_decoding_message_size(64 << 20).max_encoding_message_size(64 << 20);
-        Ok(Self { runtime, client, endpoint: endpoint.to_owned(), progress: ReplayProgress::default(), patience })
+        Ok(Self { runtime, client, endpoint: endpoint.to_owned(), progress: ReplayProgress::default(), patience, interrupt: None })
+    }
+
+    /// Stop waiting for an unreachable replay as soon as `flag` is set (a learner told to
+    /// stop — SIGTERM — must not wait out the patience first).
+    pub fn interrupted_by(mut self, flag: Arc<AtomicBool>) -> Self {
+        self.interrupt = Some(flag);
+        self
     }
 
     /// The error for a failed call: a refusal as it came, or — where the replay was
@@ -204,7 +213,7 @@ impl RemoteReplay {
         }
         let deadline = std::time::Instant::now() + self.patience;
         let mut last = status;
-        while std::time::Instant::now() < deadline {
+        while std::time::Instant::now() < deadline && !self.interrupt.as_ref().is_some_and(|f| f.load(Ordering::Relaxed)) {
             let mut client = self.client.clone();
             match self.runtime.block_on(async move {
                 tokio::time::sleep(Duration::from_millis(100)).await;

@@ -7,7 +7,7 @@
 //! and `DIR/critic_adam.bpk` (burn's optimizer records), `DIR/state.toml` (counters, RNG
 //! position, and the parameter ids the optimizer records are keyed by). A save writes a
 //! sibling temporary directory and renames it into place, so a crash mid-save leaves the
-//! previous state whole.
+//! previous state whole (`training_state::replace_dir`).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -20,6 +20,7 @@ use super::Td3;
 use crate::checkpoint::{decode_weights, encode_tensors};
 use crate::error::TrainError;
 use crate::nn::params::{NamedTensor, export, import, import_with_ids, param_ids};
+use crate::training_state::{failed, replace_dir, saved_dir};
 
 const FORMAT: u32 = 1;
 const NETWORKS: &str = "networks.safetensors";
@@ -43,10 +44,6 @@ struct Counters {
     obs_normalizer: Option<crate::normalize::ObsNormalizer>,
 }
 
-fn failed(path: &Path, reason: impl ToString) -> TrainError {
-    TrainError::State { path: path.to_path_buf(), reason: reason.to_string() }
-}
-
 fn prefixed(prefix: &str, tensors: BTreeMap<String, NamedTensor>, into: &mut BTreeMap<String, NamedTensor>) {
     into.extend(tensors.into_iter().map(|(k, v)| (format!("{prefix}/{k}"), v)));
 }
@@ -59,54 +56,36 @@ fn part(all: &BTreeMap<String, NamedTensor>, prefix: &str) -> BTreeMap<String, N
 impl Td3 {
     /// Write the training state to `dir` (replacing a previous one atomically).
     pub fn save_training_state(&self, dir: &Path) -> Result<(), TrainError> {
-        let tmp = dir.with_extension("saving");
-        let _ = std::fs::remove_dir_all(&tmp);
-        std::fs::create_dir_all(&tmp).map_err(|e| failed(&tmp, e))?;
-        let mut tensors = BTreeMap::new();
-        prefixed("actor", export(&self.actor), &mut tensors);
-        prefixed("critic", export(&self.critic), &mut tensors);
-        prefixed("actor_target", export(&self.actor_target), &mut tensors);
-        prefixed("critic_target", export(&self.critic_target), &mut tensors);
-        let bytes = encode_tensors(&tensors, None)?;
-        std::fs::write(tmp.join(NETWORKS), bytes).map_err(|e| failed(&tmp.join(NETWORKS), e))?;
-        self.actor_optim.save(tmp.join(ACTOR_ADAM)).map_err(|e| failed(&tmp.join(ACTOR_ADAM), e))?;
-        self.critic_optim.save(tmp.join(CRITIC_ADAM)).map_err(|e| failed(&tmp.join(CRITIC_ADAM), e))?;
-        let counters = Counters {
-            format: FORMAT,
-            timesteps: self.timesteps,
-            gradient_steps: self.gradient_steps,
-            rng_seed: self.rng.get_seed().iter().map(|b| format!("{b:02x}")).collect(),
-            rng_stream: self.rng.get_stream(),
-            rng_word_pos: self.rng.get_word_pos().to_string(),
-            actor_ids: param_ids(&self.actor),
-            critic_ids: param_ids(&self.critic),
-            obs_normalizer: self.obs_norm.clone(),
-        };
-        let text = toml::to_string(&counters).map_err(|e| failed(&tmp.join(STATE), e))?;
-        std::fs::write(tmp.join(STATE), text).map_err(|e| failed(&tmp.join(STATE), e))?;
-        // Every file on disk before the swap: a crash after it must not find short files.
-        for file in [NETWORKS, ACTOR_ADAM, CRITIC_ADAM, STATE] {
-            let path = tmp.join(file);
-            std::fs::File::open(&path).and_then(|f| f.sync_all()).map_err(|e| failed(&path, e))?;
-        }
-        crate::checkpoint::sync_dir(&tmp).map_err(|e| failed(&tmp, e))?;
-        // Swap: the old state stays until the new one is in place.
-        let old = dir.with_extension("old");
-        let _ = std::fs::remove_dir_all(&old);
-        if dir.exists() {
-            std::fs::rename(dir, &old).map_err(|e| failed(dir, e))?;
-        }
-        std::fs::rename(&tmp, dir).map_err(|e| failed(dir, e))?;
-        let parent = dir.parent().unwrap_or(Path::new("."));
-        crate::checkpoint::sync_dir(parent).map_err(|e| failed(parent, e))?;
-        let _ = std::fs::remove_dir_all(&old);
-        Ok(())
+        replace_dir(dir, &[NETWORKS, ACTOR_ADAM, CRITIC_ADAM, STATE], |tmp| {
+            let mut tensors = BTreeMap::new();
+            prefixed("actor", export(&self.actor), &mut tensors);
+            prefixed("critic", export(&self.critic), &mut tensors);
+            prefixed("actor_target", export(&self.actor_target), &mut tensors);
+            prefixed("critic_target", export(&self.critic_target), &mut tensors);
+            let bytes = encode_tensors(&tensors, None)?;
+            std::fs::write(tmp.join(NETWORKS), bytes).map_err(|e| failed(&tmp.join(NETWORKS), e))?;
+            self.actor_optim.save(tmp.join(ACTOR_ADAM)).map_err(|e| failed(&tmp.join(ACTOR_ADAM), e))?;
+            self.critic_optim.save(tmp.join(CRITIC_ADAM)).map_err(|e| failed(&tmp.join(CRITIC_ADAM), e))?;
+            let counters = Counters {
+                format: FORMAT,
+                timesteps: self.timesteps,
+                gradient_steps: self.gradient_steps,
+                rng_seed: self.rng.get_seed().iter().map(|b| format!("{b:02x}")).collect(),
+                rng_stream: self.rng.get_stream(),
+                rng_word_pos: self.rng.get_word_pos().to_string(),
+                actor_ids: param_ids(&self.actor),
+                critic_ids: param_ids(&self.critic),
+                obs_normalizer: self.obs_norm.clone(),
+            };
+            let text = toml::to_string(&counters).map_err(|e| failed(&tmp.join(STATE), e))?;
+            std::fs::write(tmp.join(STATE), text).map_err(|e| failed(&tmp.join(STATE), e))
+        })
     }
 
     /// Where a saved state is: `dir`, or the previous one if a save was interrupted
     /// between its two renames.
     pub fn saved_state(dir: &Path) -> Option<PathBuf> {
-        [dir.to_path_buf(), dir.with_extension("old")].into_iter().find(|d| d.join(STATE).exists())
+        saved_dir(dir, STATE)
     }
 
     /// Continue from the state in `dir`, written by [`Td3::save_training_state`] for a

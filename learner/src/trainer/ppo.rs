@@ -75,6 +75,23 @@ impl OnPolicy {
             OnPolicy::Recurrent(r) => r.updates,
         }
     }
+
+    /// Save the optimiser state beside the policy just published as `policy_version`.
+    pub fn save_optimizer_state(&self, dir: &std::path::Path, policy_version: u64) -> Result<(), TrainError> {
+        match self {
+            OnPolicy::Ppo(p) => p.save_optimizer_state(dir, policy_version),
+            OnPolicy::Recurrent(r) => r.save_optimizer_state(dir, policy_version),
+        }
+    }
+
+    /// After `restore_policy` of `policy_version`, its saved optimiser state; `Ok(Err(v))`
+    /// when the state in `dir` is version `v`'s.
+    pub fn load_optimizer_state(&mut self, dir: &std::path::Path, policy_version: u64) -> Result<Result<(), u64>, TrainError> {
+        match self {
+            OnPolicy::Ppo(p) => p.load_optimizer_state(dir, policy_version),
+            OnPolicy::Recurrent(r) => r.load_optimizer_state(dir, policy_version),
+        }
+    }
 }
 
 pub struct PpoTrainer<R: ReplayAccess> {

@@ -156,10 +156,12 @@ impl<R: ReplayAccess> Td3Trainer<R> {
                     Err(e) => return Err(e.into()),
                 };
                 let (_, td) = self.td3.train_on(&batch)?;
-                let reattached = match self.replay.update_priorities(&batch.indices, &td) {
-                    Ok(()) => false,
-                    Err(AccessError::Reconnected { .. }) => true,
-                    Err(e) => return Err(e.into()),
+                // Uniform replay has no priorities to update: one call per gradient step
+                // (an RPC to a replay process), not two.
+                let reattached = match self.td3.config.prioritized_replay.is_some().then(|| self.replay.update_priorities(&batch.indices, &td)) {
+                    None | Some(Ok(())) => false,
+                    Some(Err(AccessError::Reconnected { .. })) => true,
+                    Some(Err(e)) => return Err(e.into()),
                 };
                 if self.td3.gradient_steps % self.publish_every == 0 {
                     self.version += 1;

@@ -37,9 +37,10 @@ pub fn locate(checkpoint: &Path, config: Option<&Path>) -> Result<(PathBuf, RunC
     let (dir, run_dir) = if checkpoint.join("metadata.toml").exists() {
         (checkpoint.to_path_buf(), checkpoint.parent().and_then(Path::parent).map(Path::to_path_buf))
     } else if checkpoint.join("checkpoints").is_dir() {
-        // The best-scored version, else the latest (opening the store checks every hash).
+        // The best-scored version, else the latest (opening the store checks every hash);
+        // read only, since the job may still be writing it.
         let root = checkpoint.join("checkpoints");
-        let store = CheckpointStore::open(&root, usize::MAX)?;
+        let store = CheckpointStore::open_read_only(&root)?;
         let version = store.best().or_else(|| store.latest().map(|i| i.version)).with_context(|| format!("{} holds no checkpoint", checkpoint.display()))?;
         (root.join(format!("v{version:010}")), Some(checkpoint.to_path_buf()))
     } else {

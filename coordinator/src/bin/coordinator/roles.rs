@@ -18,6 +18,7 @@ use glidepath_learner::learned_reward::LearnedReward;
 use glidepath_learner::ppo::Ppo;
 use glidepath_learner::recurrent_ppo::RecurrentPpo;
 use glidepath_learner::td3::Td3;
+use glidepath_learner::training_state::on_policy_state_version;
 use glidepath_learner::trainer::{OnPolicy, PpoTrainer, Td3Trainer, TrainerStats, ppo_replay_service, td3_replay_service};
 use glidepath_proto::v1::LearnerReport;
 use glidepath_proto::v1::coordinator_client::CoordinatorClient;
@@ -134,13 +135,24 @@ pub fn learner(run_dir: &Path, coordinator: &str, threads: usize) -> Result<()> 
     // learner never reuses one).
     let latest = runtime.block_on(checkpoints.latest())?;
     let replay_url = format!("http://{}", config.grpc.replay);
-    let replay = RemoteReplay::connect(&replay_url, Duration::from_secs(60))?;
+    let replay = RemoteReplay::connect(&replay_url, Duration::from_secs(60))?.interrupted_by(terminated.clone());
     let mut link = Link { runtime, checkpoints, coord, last_report: Instant::now(), terminated };
     match &config.algorithm {
         AlgorithmSpec::Td3 { publish_every, .. } => td3_learner(&config, run_dir, *publish_every, latest.map_or(0, |i| i.version), replay, &mut link),
         AlgorithmSpec::Ppo { .. } | AlgorithmSpec::RecurrentPpo { .. } => {
             let restart_from = match latest {
-                Some(info) => Some(link.runtime.block_on(link.checkpoints.fetch(info.version)).with_context(|| format!("fetching version {} to continue from", info.version))?),
+                Some(info) => {
+                    // The version the saved optimiser state goes with, where it is still
+                    // stored: one before the newest if the learner died between publishing
+                    // and saving. Else the newest, with Adam afresh.
+                    let saved = on_policy_state_version(&run_dir.join("learner-state")).filter(|v| *v < info.version);
+                    let from_saved = saved.and_then(|v| link.runtime.block_on(link.checkpoints.fetch(v)).ok());
+                    let policy = match from_saved {
+                        Some(p) => p,
+                        None => link.runtime.block_on(link.checkpoints.fetch(info.version)).with_context(|| format!("fetching version {} to continue from", info.version))?,
+                    };
+                    Some((policy, info.version + 1))
+                }
                 None => None,
             };
             ppo_learner(&config, run_dir, restart_from, replay, &mut link)
@@ -242,20 +254,37 @@ pub fn frozen_reward(config: &RunConfig) -> Result<Option<LearnedReward>> {
     Ok(Some(reward))
 }
 
-/// PPO and recurrent PPO. A restarted or resumed learner continues from the newest stored policy —
-/// its actor-critic, observation statistics and step count — and a GAIL / AIRL one from
-/// its saved reward network; Adam's moments start afresh (deploy/run-config.md).
-fn ppo_learner(config: &RunConfig, run_dir: &Path, restart_from: Option<Policy>, mut replay: RemoteReplay, link: &mut Link) -> Result<()> {
+/// PPO and recurrent PPO. A restarted or resumed learner continues from the newest stored
+/// policy — its actor-critic, observation statistics and step count — with the Adam
+/// moments, update count and random stream saved beside it (`RUN_DIR/learner-state/`),
+/// and a GAIL / AIRL one from its saved reward network (whose Adam starts afresh).
+/// `restart_from`: the stored policy to continue from and the first version to publish
+/// (above every stored one).
+fn ppo_learner(config: &RunConfig, run_dir: &Path, restart_from: Option<(Policy, u64)>, mut replay: RemoteReplay, link: &mut Link) -> Result<()> {
     let (obs, act) = spaces(&config.env)?;
     let mut algorithm = match &config.algorithm {
         AlgorithmSpec::RecurrentPpo { .. } => OnPolicy::Recurrent(RecurrentPpo::new(config.recurrent_ppo()?, &obs, &act, config.job.seed)?),
         _ => OnPolicy::Ppo(Ppo::new(config.ppo()?, &obs, &act, config.job.seed)?),
     };
+    // Adam's moments, the update count and the random stream, saved after every
+    // publication beside the version they go with.
+    let state_dir = run_dir.join("learner-state");
     let first = match &restart_from {
-        Some(p) => {
-            let steps = algorithm.restore_policy(p).with_context(|| format!("continuing from version {}", p.meta.policy_version))?;
-            eprintln!("learner: continuing from version {} ({steps} steps)", p.meta.policy_version);
-            p.meta.policy_version + 1
+        Some((p, first)) => {
+            let version = p.meta.policy_version;
+            let steps = algorithm.restore_policy(p).with_context(|| format!("continuing from version {version}"))?;
+            let optimizer = if on_policy_state_version(&state_dir).is_none() {
+                "no saved optimizer state: Adam starts afresh".to_owned()
+            } else {
+                match algorithm.load_optimizer_state(&state_dir, version) {
+                    Ok(Ok(())) => format!("Adam's moments, {} updates and the random stream restored", algorithm.updates()),
+                    Ok(Err(other)) => format!("the saved optimizer state is version {other}'s: Adam starts afresh"),
+                    // The policy is sound; losing the moments costs only a few updates.
+                    Err(e) => format!("the saved optimizer state cannot be used ({e}): Adam starts afresh"),
+                }
+            };
+            eprintln!("learner: continuing from version {version} ({steps} steps); {optimizer}");
+            *first
         }
         None => 1,
     };
@@ -284,6 +313,7 @@ fn ppo_learner(config: &RunConfig, run_dir: &Path, restart_from: Option<Policy>,
     let reward_every = Duration::from_secs_f64(config.checkpoints.learner_state_every_s);
     let mut last_reward_save = Instant::now();
     link.publish(&trainer.current_policy()?).context("publishing the first policy")?;
+    trainer.algorithm.save_optimizer_state(&state_dir, first)?;
     eprintln!("learner: published version {first}; training");
     let mut refusals = RefusalLog::new(REFUSAL_LOG_EVERY);
     loop {
@@ -301,6 +331,7 @@ fn ppo_learner(config: &RunConfig, run_dir: &Path, restart_from: Option<Policy>,
         }
         if let Some(p) = tick.published.last() {
             link.publish(p)?;
+            trainer.algorithm.save_optimizer_state(&state_dir, p.meta.policy_version)?;
         }
         let s = trainer.stats();
         if let (Some(d), Some(_)) = (&trainer.last_round, tick.published.last()) {
