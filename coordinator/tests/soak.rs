@@ -34,7 +34,7 @@ fn a_three_minute_soak_with_faults_passes() {
     assert!(report.contains("**Verdict: passed.**"), "{report}");
     // The faults were injected and seen: five actor kills, one learner kill.
     assert_eq!(report.matches("SIGKILL actor").count(), 5, "{report}");
-    assert!(report.contains("SIGKILL learner") && report.contains("learner 1."), "{report}");
+    assert!(report.contains("SIGKILL learner") && report.contains("learner 1, replay 0."), "{report}");
     let csv = std::fs::read_to_string(run.join("soak.csv")).expect("soak.csv");
     for role in ["coordinator", "replay", "learner", "actor"] {
         assert!(csv.lines().filter(|l| l.contains(&format!(",{role},"))).count() >= 30, "too few {role} samples:\n{csv}");

@@ -66,7 +66,8 @@ enum Command {
         tls_server_name: Option<String>,
     },
     /// Run a whole job on two cores for a set time with faults injected (an actor
-    /// SIGKILLed every --kill-actor-every-s, the learner once half-way), sampling every
+    /// SIGKILLed every --kill-actor-every-s, the learner once half-way, with
+    /// --kill-replay the replay once at three quarters), sampling every
     /// process's RSS, the throughput and the accounting; fails on RSS growth over 10 %,
     /// a throughput drop over 20 % between windows, unaccounted transitions or a panic.
     /// Writes RUN_DIR/soak-report.md and soak.csv.
@@ -91,6 +92,9 @@ enum Command {
         /// Leave the learner alone.
         #[arg(long)]
         no_learner_kill: bool,
+        /// Also SIGKILL the replay once, at three quarters of the run.
+        #[arg(long)]
+        kill_replay: bool,
         /// The cores the job is bound to.
         #[arg(long, value_delimiter = ',', default_values_t = [0usize, 1])]
         cpus: Vec<usize>,
@@ -194,8 +198,8 @@ enum PilotCommand {
 fn main() -> Result<()> {
     match Cli::parse().command {
         Command::Up { config, run_dir, resume, learner_threads } => up::up(up::UpArgs { config, run_dir, resume, learner_threads }).map(|_| ()),
-        Command::Soak { config, run_dir, duration_s, warmup_s, sample_every_s, windows, kill_actor_every_s, no_learner_kill, cpus } => {
-            let passed = soak::soak(soak::SoakArgs { config, run_dir: run_dir.clone(), duration_s, warmup_s, sample_every_s, windows, kill_actor_every_s, kill_learner: !no_learner_kill, cpus })?;
+        Command::Soak { config, run_dir, duration_s, warmup_s, sample_every_s, windows, kill_actor_every_s, no_learner_kill, kill_replay, cpus } => {
+            let passed = soak::soak(soak::SoakArgs { config, run_dir: run_dir.clone(), duration_s, warmup_s, sample_every_s, windows, kill_actor_every_s, kill_learner: !no_learner_kill, kill_replay, cpus })?;
             if !passed {
                 anyhow::bail!("the soak failed: {}", run_dir.join("soak-report.md").display());
             }

@@ -1,6 +1,7 @@
 //! `coordinator soak`: a whole job (`coordinator up`, the real product, as a child) on
 //! two cores for a set time, with faults injected — an actor SIGKILLed every
-//! `--kill-actor-every-s`, the learner SIGKILLed once half-way — sampling the resident
+//! `--kill-actor-every-s`, the learner SIGKILLed once half-way, with `--kill-replay` the
+//! replay SIGKILLed once at three quarters — sampling the resident
 //! memory of every process of the job, the throughput and the transition accounting.
 //!
 //! Verdict (issue 6): it fails if any role's RSS grows more than 10 % from the first
@@ -32,6 +33,7 @@ pub struct SoakArgs {
     pub windows: usize,
     pub kill_actor_every_s: f64,
     pub kill_learner: bool,
+    pub kill_replay: bool,
     pub cpus: Vec<usize>,
 }
 
@@ -153,7 +155,7 @@ pub fn soak(a: SoakArgs) -> Result<bool> {
     let started = Instant::now();
     let (mut samples, mut throughput): (Vec<Sample>, Vec<(f64, u64)>) = (Vec::new(), Vec::new());
     let (mut next_sample, mut next_kill) = (0.0, a.kill_actor_every_s);
-    let mut learner_killed = !a.kill_learner;
+    let (mut learner_killed, mut replay_killed) = (!a.kill_learner, !a.kill_replay);
     let mut faults = Vec::new();
     println!("soak: {} for {:.0} s on cores {:?} in {}", config.job.name, a.duration_s, a.cpus, a.run_dir.display());
     loop {
@@ -193,6 +195,13 @@ pub fn soak(a: SoakArgs) -> Result<bool> {
                 learner_killed = true;
             }
         }
+        if !replay_killed && t >= 0.75 * a.duration_s {
+            if let Some((pid, _)) = procs.iter().find(|p| p.1 == "replay") {
+                signal(*pid, libc::SIGKILL);
+                faults.push(format!("{t:.0} s: SIGKILL replay {pid}"));
+                replay_killed = true;
+            }
+        }
     }
     signal(up.id() as i32, libc::SIGINT);
     let deadline = Instant::now() + Duration::from_secs(90);
@@ -226,9 +235,10 @@ fn report(a: &SoakArgs, config: &RunConfig, samples: &[Sample], throughput: &[(f
     let span = (a.duration_s - a.warmup_s) / a.windows as f64;
     let window_of = |t: f64| (t >= a.warmup_s).then(|| (((t - a.warmup_s) / span) as usize).min(a.windows - 1));
     let mut text = format!(
-        "# Soak of {} ({:.0} s on cores {:?}, warm-up {:.0} s, {} windows of {:.0} s)\n\nCommand: `coordinator soak --duration-s {} --warmup-s {} --windows {} --kill-actor-every-s {}{} {}--run-dir {}`\n\n",
+        "# Soak of {} ({:.0} s on cores {:?}, warm-up {:.0} s, {} windows of {:.0} s)\n\nCommand: `coordinator soak --duration-s {} --warmup-s {} --windows {} --kill-actor-every-s {}{}{} {}--run-dir {}`\n\n",
         config.job.name, a.duration_s, a.cpus, a.warmup_s, a.windows, span, a.duration_s, a.warmup_s, a.windows, a.kill_actor_every_s,
         if a.kill_learner { "" } else { " --no-learner-kill" },
+        if a.kill_replay { " --kill-replay" } else { "" },
         a.config.as_ref().map_or(String::new(), |c| format!("--config {} ", c.display())), a.run_dir.display()
     );
     // RSS: per role, the mean over a window of the summed RSS of that role's processes
