@@ -220,10 +220,11 @@ impl JobState {
         self.replay = Some(state);
     }
 
-    /// Transitions the actors of this run have sent that the replay has not yet received
-    /// (for draining it at the end).
+    /// Transitions the live actors of this run, and those that left having sent
+    /// everything, have sent that the replay has not yet received (for draining it at the
+    /// end; what a killed actor sent last may never arrive).
     pub fn undelivered_yet(&self) -> u64 {
-        self.actors.iter().map(|(id, a)| a.sent.saturating_sub(self.delivered_by(id))).sum()
+        self.actors.iter().filter(|(_, a)| a.alive || a.left).map(|(id, a)| a.sent.saturating_sub(self.delivered_by(id))).sum()
     }
 
     pub fn actors_alive(&self) -> usize {

@@ -35,8 +35,8 @@ pub struct Td3Trainer<R: ReplayAccess> {
     incarnation: u64,
     /// Whether that replay is a restarted one: see [`Self::follow_replay_restart`].
     after_restart: bool,
-    /// While a restarted replay holds less than a minibatch: the transitions it had
-    /// received, and when, at the last publication.
+    /// While a restored learner, or one whose replay restarted, cannot train yet: the
+    /// transitions the replay had received, and when, at the last publication.
     refill: Option<(u64, Instant)>,
 }
 
@@ -61,7 +61,10 @@ impl<R: ReplayAccess> Td3Trainer<R> {
         let target_ratio = c.gradient_steps as f64 / (c.train_freq * c.n_envs) as f64;
         let (start_gradient_steps, start_timesteps) = (td3.gradient_steps, td3.timesteps);
         let incarnation = replay.progress().incarnation;
-        Ok(Self { td3, replay, publish_every, version: first_version, target_ratio, start_gradient_steps, start_timesteps, incarnation, after_restart: false, refill: None })
+        // A restored learner may face paced actors (its replay restarted shortly before it
+        // did, say): it too publishes while it cannot train (`follow_replay_restart`).
+        let refill = (td3.gradient_steps > 0).then(|| (0, Instant::now()));
+        Ok(Self { td3, replay, publish_every, version: first_version, target_ratio, start_gradient_steps, start_timesteps, incarnation, after_restart: false, refill })
     }
 
     pub fn stats(&self) -> TrainerStats {
@@ -82,10 +85,15 @@ impl<R: ReplayAccess> Td3Trainer<R> {
         Ok(p)
     }
 
+    /// Transitions the replay must have received before training starts.
+    fn warm_up(&self) -> u64 {
+        if self.after_restart { 0 } else { self.td3.config.learning_starts as u64 }
+    }
+
     fn gradient_steps_allowed(&self) -> u64 {
         let c = &self.td3.config;
         let ReplayProgress { received, stored, .. } = self.replay.progress();
-        let warm_up = if self.after_restart { 0 } else { c.learning_starts as u64 };
+        let warm_up = self.warm_up();
         if received < warm_up || stored < c.batch_size {
             return 0;
         }
@@ -101,7 +109,8 @@ impl<R: ReplayAccess> Td3Trainer<R> {
     /// until the new ring holds a minibatch (and training, so publishing, can resume) the
     /// policy is published again under a new version — at once, then whenever the actors
     /// have sent what one version allows them, or a second has passed — each time giving
-    /// every actor a fresh budget. Returns the policy to publish, if any.
+    /// every actor a fresh budget. A restored learner does the same while its warm-up
+    /// holds it. Returns the policy to publish, if any.
     fn follow_replay_restart(&mut self) -> Result<Option<Policy>, TrainError> {
         let ReplayProgress { received, stored, incarnation } = self.replay.progress();
         if incarnation != self.incarnation {
@@ -116,7 +125,7 @@ impl<R: ReplayAccess> Td3Trainer<R> {
             }
         }
         let Some((then, when)) = self.refill else { return Ok(None) };
-        if stored >= self.td3.config.batch_size {
+        if stored >= self.td3.config.batch_size && received >= self.warm_up() {
             self.refill = None;
             return Ok(None);
         }
