@@ -205,25 +205,29 @@ fn td3_learner(config: &RunConfig, run_dir: &Path, publish_every: u64, latest: u
     let state_every = Duration::from_secs_f64(config.checkpoints.learner_state_every_s);
     let mut last_save = Instant::now();
     loop {
-        // Checked before the tick's result: the replay, terminated too, may have made it fail.
-        let tick = trainer.run_for(Duration::from_millis(200));
+        // One tick: train, publish, save now and then, report. Its result is looked at
+        // after the termination flag: the SIGTERM of the coordinator's death comes as its
+        // sockets (and the replay's) close, failing whatever the tick was doing.
+        let outcome = (|| -> Result<bool> {
+            let tick = trainer.run_for(Duration::from_millis(200))?;
+            // Only the newest matters to actors; versions may skip numbers but never repeat.
+            if let Some(p) = tick.published.last() {
+                link.publish(p)?;
+            }
+            if last_save.elapsed() >= state_every {
+                last_save = Instant::now();
+                trainer.td3.save_training_state(&state_dir)?;
+            }
+            link.report(trainer.stats())
+        })();
         if link.terminated() {
             trainer.td3.save_training_state(&state_dir)?;
             eprintln!("learner: terminated after {} gradient steps; training state saved", trainer.td3.gradient_steps);
             return Ok(());
         }
-        let tick = tick?;
-        // Only the newest matters to actors; versions may skip numbers but never repeat.
-        if let Some(p) = tick.published.last() {
-            link.publish(p)?;
-        }
-        if last_save.elapsed() >= state_every {
-            last_save = Instant::now();
+        if outcome? {
             trainer.td3.save_training_state(&state_dir)?;
-        }
-        let s = trainer.stats();
-        if link.report(s.clone())? {
-            trainer.td3.save_training_state(&state_dir)?;
+            let s = trainer.stats();
             eprintln!("learner: stopping after {} gradient steps (version {})", s.gradient_steps, s.policy_version);
             return Ok(());
         }
@@ -317,7 +321,32 @@ fn ppo_learner(config: &RunConfig, run_dir: &Path, restart_from: Option<(Policy,
     eprintln!("learner: published version {first}; training");
     let mut refusals = RefusalLog::new(REFUSAL_LOG_EVERY);
     loop {
-        let tick = trainer.run_for(Duration::from_millis(200));
+        // As in `td3_learner`: the termination flag first, then the tick's result.
+        let outcome = (|| -> Result<bool> {
+            let tick = trainer.run_for(Duration::from_millis(200))?;
+            for line in tick.rejected.iter().filter_map(|r| refusals.note("a rollout", r, Instant::now())) {
+                eprintln!("learner: {line}");
+            }
+            if let Some(p) = tick.published.last() {
+                link.publish(p)?;
+                trainer.algorithm.save_optimizer_state(&state_dir, p.meta.policy_version)?;
+            }
+            let s = trainer.stats();
+            if let (Some(d), Some(_)) = (&trainer.last_round, tick.published.last()) {
+                if s.gradient_steps % 10 == 0 {
+                    eprintln!(
+                        "learner: update {}: discriminator loss {:.3}, accuracy expert {:.2} / generated {:.2}, mean learned reward {:.3}",
+                        s.gradient_steps, d.disc_loss, d.expert_accuracy, d.generator_accuracy, d.mean_learned_reward
+                    );
+                }
+            }
+            let stop = link.report(s)?;
+            if let Some(d) = trainer.discriminator.as_ref().filter(|_| stop || last_reward_save.elapsed() >= reward_every) {
+                last_reward_save = Instant::now();
+                d.model.save(&reward_file(run_dir)).context("saving the learned reward")?;
+            }
+            Ok(stop)
+        })();
         if link.terminated() {
             if let Some(d) = &trainer.discriminator {
                 d.model.save(&reward_file(run_dir)).context("saving the learned reward")?;
@@ -325,29 +354,8 @@ fn ppo_learner(config: &RunConfig, run_dir: &Path, restart_from: Option<(Policy,
             eprintln!("learner: terminated after {} updates", trainer.stats().gradient_steps);
             return Ok(());
         }
-        let tick = tick?;
-        for line in tick.rejected.iter().filter_map(|r| refusals.note("a rollout", r, Instant::now())) {
-            eprintln!("learner: {line}");
-        }
-        if let Some(p) = tick.published.last() {
-            link.publish(p)?;
-            trainer.algorithm.save_optimizer_state(&state_dir, p.meta.policy_version)?;
-        }
-        let s = trainer.stats();
-        if let (Some(d), Some(_)) = (&trainer.last_round, tick.published.last()) {
-            if s.gradient_steps % 10 == 0 {
-                eprintln!(
-                    "learner: update {}: discriminator loss {:.3}, accuracy expert {:.2} / generated {:.2}, mean learned reward {:.3}",
-                    s.gradient_steps, d.disc_loss, d.expert_accuracy, d.generator_accuracy, d.mean_learned_reward
-                );
-            }
-        }
-        let stop = link.report(s.clone())?;
-        if let Some(d) = trainer.discriminator.as_ref().filter(|_| stop || last_reward_save.elapsed() >= reward_every) {
-            last_reward_save = Instant::now();
-            d.model.save(&reward_file(run_dir)).context("saving the learned reward")?;
-        }
-        if stop {
+        if outcome? {
+            let s = trainer.stats();
             eprintln!("learner: stopping after {} updates (version {})", s.gradient_steps, s.policy_version);
             return Ok(());
         }
