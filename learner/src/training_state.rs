@@ -25,9 +25,9 @@ pub(crate) fn failed(path: &Path, reason: impl ToString) -> TrainError {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct RngPosition {
-    seed: String,
-    stream: u64,
-    word_pos: String,
+    pub(crate) seed: String,
+    pub(crate) stream: u64,
+    pub(crate) word_pos: String,
 }
 
 impl RngPosition {

@@ -13,14 +13,13 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use burn::optim::AdamConfig;
-use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::Td3;
 use crate::checkpoint::{decode_weights, encode_tensors};
 use crate::error::TrainError;
 use crate::nn::params::{NamedTensor, export, import, import_with_ids, param_ids};
-use crate::training_state::{failed, replace_dir, saved_dir};
+use crate::training_state::{RngPosition, failed, replace_dir, saved_dir};
 
 const FORMAT: u32 = 1;
 const NETWORKS: &str = "networks.safetensors";
@@ -66,13 +65,15 @@ impl Td3 {
             std::fs::write(tmp.join(NETWORKS), bytes).map_err(|e| failed(&tmp.join(NETWORKS), e))?;
             self.actor_optim.save(tmp.join(ACTOR_ADAM)).map_err(|e| failed(&tmp.join(ACTOR_ADAM), e))?;
             self.critic_optim.save(tmp.join(CRITIC_ADAM)).map_err(|e| failed(&tmp.join(CRITIC_ADAM), e))?;
+            // TD3's state file spells the position's fields out (format 1 predates RngPosition).
+            let rng = RngPosition::of(&self.rng);
             let counters = Counters {
                 format: FORMAT,
                 timesteps: self.timesteps,
                 gradient_steps: self.gradient_steps,
-                rng_seed: self.rng.get_seed().iter().map(|b| format!("{b:02x}")).collect(),
-                rng_stream: self.rng.get_stream(),
-                rng_word_pos: self.rng.get_word_pos().to_string(),
+                rng_seed: rng.seed,
+                rng_stream: rng.stream,
+                rng_word_pos: rng.word_pos,
                 actor_ids: param_ids(&self.actor),
                 critic_ids: param_ids(&self.critic),
                 obs_normalizer: self.obs_norm.clone(),
@@ -110,12 +111,7 @@ impl Td3 {
         if self.obs_norm.is_some() != c.obs_normalizer.is_some() {
             return Err(failed(&state_path, "saved with a different normalize_obs setting"));
         }
-        let seed_bytes: Vec<u8> = (0..c.rng_seed.len() / 2).filter_map(|i| u8::from_str_radix(c.rng_seed.get(2 * i..2 * i + 2)?, 16).ok()).collect();
-        let seed: [u8; 32] = seed_bytes.try_into().map_err(|_| failed(&state_path, "rng_seed is not 32 hex bytes"))?;
-        let word_pos: u128 = c.rng_word_pos.parse().map_err(|e| failed(&state_path, format!("rng_word_pos: {e}")))?;
-        let mut rng = <ChaCha8Rng as rand::SeedableRng>::from_seed(seed);
-        rng.set_stream(c.rng_stream);
-        rng.set_word_pos(word_pos);
+        let rng = RngPosition { seed: c.rng_seed.clone(), stream: c.rng_stream, word_pos: c.rng_word_pos.clone() }.restore().map_err(|e| failed(&state_path, format!("rng: {e}")))?;
         (self.actor, self.critic, self.actor_target, self.critic_target) = (actor, critic, actor_target, critic_target);
         (self.actor_optim, self.critic_optim, self.rng) = (actor_optim, critic_optim, rng);
         (self.timesteps, self.gradient_steps) = (c.timesteps, c.gradient_steps);
@@ -131,6 +127,7 @@ mod tests {
     use glidepath_actor::env::{Env, Pendulum};
     use glidepath_replay::Batch;
     use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
 
     use super::*;
     use crate::td3::Td3Config;
