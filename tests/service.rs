@@ -151,7 +151,9 @@ impl ReplayUnderTest for RemoteReplay {
             let rt = tokio::runtime::Runtime::new().expect("runtime");
             rt.block_on(async move {
                 listener.set_nonblocking(true).expect("nonblocking");
-                let incoming = tokio_stream::wrappers::TcpListenerStream::new(tokio::net::TcpListener::from_std(listener).expect("listener"));
+                // As the replay process serves: without TCP_NODELAY each small response waits
+                // out the peer's delayed acknowledgement (about 40 ms per gradient step).
+                let incoming = tonic::transport::server::TcpIncoming::from(tokio::net::TcpListener::from_std(listener).expect("listener")).with_nodelay(Some(true));
                 tonic::transport::Server::builder().add_service(grpc).serve_with_incoming(incoming).await.expect("replay server");
             });
         });

@@ -22,7 +22,7 @@ use glidepath_proto::v1::{CheckpointChunk, CheckpointInfo, FetchRequest, LatestR
 use tokio::sync::watch;
 use tokio_stream::Stream;
 use tokio_stream::StreamExt;
-use tokio_stream::wrappers::{TcpListenerStream, WatchStream};
+use tokio_stream::wrappers::WatchStream;
 use tonic::service::interceptor::InterceptedService;
 use tonic::transport::Channel;
 use tonic::{Request, Response, Status};
@@ -213,6 +213,13 @@ impl Checkpoints for CheckpointService {
 /// How long in-flight calls get to finish once shutdown begins.
 pub const SHUTDOWN_GRACE: Duration = Duration::from_secs(2);
 
+/// A bound listener's connections with TCP_NODELAY, as `Server::serve` sets it (tonic
+/// ignores its own setting for an incoming stream): small replies would otherwise wait
+/// out the peer's delayed acknowledgement, about 40 ms each.
+pub fn no_delay(listener: tokio::net::TcpListener) -> tonic::transport::server::TcpIncoming {
+    tonic::transport::server::TcpIncoming::from(listener).with_nodelay(Some(true))
+}
+
 /// Serve the checkpoint service on a bound listener (over TLS where given) until
 /// `shutdown` resolves. Watch streams never end on their own, so after
 /// [`SHUTDOWN_GRACE`] the remaining connections are closed rather than waited for.
@@ -222,7 +229,7 @@ pub async fn serve(hub: CheckpointHub, gate: crate::auth::Gate, tls: Option<toni
     if let Some(tls) = tls {
         builder = builder.tls_config(tls)?;
     }
-    let server = builder.add_service(InterceptedService::new(hub.service(), gate)).serve_with_incoming_shutdown(TcpListenerStream::new(listener), async {
+    let server = builder.add_service(InterceptedService::new(hub.service(), gate)).serve_with_incoming_shutdown(no_delay(listener), async {
         let _ = stopped.await;
     });
     tokio::pin!(server);

@@ -183,7 +183,7 @@ pub fn up(args: UpArgs) -> Result<JobEnd> {
             server
                 .add_service(InterceptedService::new(hub.service(), gate.clone()))
                 .add_service(InterceptedService::new(service.grpc(), gate))
-                .serve_with_incoming_shutdown(tokio_stream::wrappers::TcpListenerStream::new(listener), async {
+                .serve_with_incoming_shutdown(glidepath_coordinator::checkpoints::no_delay(listener), async {
                     let _ = grpc_stopped.await;
                 })
                 .await
