@@ -84,6 +84,14 @@ preset = "cartpole"
     )
 }
 
+/// Ten episodes of a CartPole expert, saved at `path`: the linear rule of tests/service.rs,
+/// push right when 0.05x + 0.1ẋ + θ + 0.5θ̇ > 0.
+fn cartpole_expert(path: &Path) {
+    let (demos, _) = glidepath_learner::demonstrations::record(&mut glidepath_actor::env::CartPole::new(), 10, 500, |o, _| vec![if 0.05 * o[0] + 0.1 * o[1] + o[2] + 0.5 * o[3] > 0.0 { 1.0 } else { 0.0 }]).expect("record");
+    std::fs::create_dir_all(path.parent().expect("parent")).expect("tmp");
+    demos.save(path).expect("save");
+}
+
 /// The job's name, ports and transport, then `body` (actors, env, algorithm, curriculum).
 fn config_with(dir: &Path, transport: &str, total_steps: u64, body: &str) -> PathBuf {
     let transport = match transport {
@@ -297,14 +305,12 @@ fn ppo_up_over_zenoh_runs_to_its_budget() {
 /// starts.
 #[test]
 fn gail_up_loads_demonstrations_in_the_replay_and_trains_on_them() {
-    use glidepath_actor::env::{CartPole, Pendulum};
+    use glidepath_actor::env::Pendulum;
     use glidepath_learner::demonstrations;
     let dir = run_dir("gail");
     std::fs::create_dir_all(dir.parent().expect("parent")).expect("tmp");
     let expert = dir.with_extension("expert.mcap");
-    // The linear rule of tests/service.rs: push right when 0.05x + 0.1ẋ + θ + 0.5θ̇ > 0.
-    let (demos, _) = demonstrations::record(&mut CartPole::new(), 10, 500, |o, _| vec![if 0.05 * o[0] + 0.1 * o[1] + o[2] + 0.5 * o[3] > 0.0 { 1.0 } else { 0.0 }]).expect("record");
-    demos.save(&expert).expect("save");
+    cartpole_expert(&expert);
     let imitation = format!("\n[algorithm.imitation]\nadversary = \"gail\"\npreset = \"cartpole\"\ndemonstrations = \"{}\"\n", expert.display());
     let cfg = ppo_config(&dir, "iceoryx2", 8192);
     let text = std::fs::read_to_string(&cfg).expect("cfg") + &imitation;
@@ -609,17 +615,29 @@ fn killed_actors_a_stalled_actor_and_a_killed_learner_are_survived_with_every_tr
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// A PPO learner SIGKILLed mid-job comes back from the newest stored policy with the
-/// Adam moments, update count and random stream saved beside it, publishing above the
-/// killed one's versions.
+/// A GAIL learner SIGKILLed mid-job comes back from the newest stored policy with the
+/// generator's Adam moments, update count and random stream saved beside it, and from the
+/// newest reward file with the discriminator's moments and random stream saved after it,
+/// publishing above the killed one's versions.
 #[test]
-fn a_killed_ppo_learner_continues_with_its_optimizer_state() {
-    let dir = run_dir("ppo-learner-kill");
+fn a_killed_gail_learner_continues_with_its_optimizer_states() {
+    let dir = run_dir("gail-learner-kill");
+    let expert = dir.with_extension("expert.mcap");
+    cartpole_expert(&expert);
     let cfg = ppo_config(&dir, "iceoryx2", 8192);
+    let text = std::fs::read_to_string(&cfg).expect("cfg")
+        + &format!("\n[algorithm.imitation]\nadversary = \"gail\"\npreset = \"cartpole\"\ndemonstrations = \"{}\"\n\n[checkpoints]\nlearner_state_every_s = 0.5\n", expert.display());
+    std::fs::write(&cfg, text).expect("write");
     let url = coordinator_url(&cfg);
     let mut up = RunningJob(coordinator().args(["up", "--config"]).arg(&cfg).arg("--run-dir").arg(&dir).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).spawn().expect("up"));
     let minute = Duration::from_secs(60);
     let before = wait_for(&url, "a few updates", minute, |s| s.policy_version >= 5);
+    let saved = dir.join("discriminator-state").join("optimizer.toml");
+    let deadline = Instant::now() + minute;
+    while !saved.exists() && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    assert!(saved.exists(), "the discriminator's optimizer state was never saved");
     let learner = pids_of(&dir, &url, "coordinator learner");
     assert_eq!(learner.len(), 1, "{:?}", processes_of(&dir, &url));
     signal(learner[0], libc::SIGKILL);
@@ -630,10 +648,14 @@ fn a_killed_ppo_learner_continues_with_its_optimizer_state() {
     let a = s.accounting.expect("accounting");
     assert_eq!(a.accounted(), a.produced, "{a:?}");
     let log = std::fs::read_to_string(dir.join("logs").join("learner.log")).expect("learner log");
-    assert!(log.contains("Adam's moments") && log.contains("restored"), "{log}");
+    let restarted = log.lines().find(|l| l.starts_with("learner: continuing from version")).unwrap_or_else(|| panic!("no restart in\n{log}"));
+    assert!(restarted.contains("Adam's moments") && restarted.contains("restored"), "{restarted}");
+    let discriminator = log.lines().find(|l| l.starts_with("learner: discriminator continues from")).unwrap_or_else(|| panic!("no discriminator restore in\n{log}"));
+    assert!(discriminator.contains("Adam's moments and the random stream restored"), "{discriminator}");
     let left = processes_of(&dir, &url);
     assert!(left.is_empty(), "processes left running: {left:?}");
     let _ = std::fs::remove_dir_all(&dir);
+    let _ = std::fs::remove_file(&expert);
 }
 
 /// The replay SIGKILLed mid-job: the coordinator restarts it empty; the actors

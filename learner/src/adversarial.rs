@@ -239,7 +239,8 @@ impl Discriminator {
     }
 
     /// Continue from a saved reward (a restarted learner): its network, input statistics
-    /// and round count; Adam's moments start afresh. Its settings must be this job's.
+    /// and round count. Adam's moments and the random stream follow from
+    /// [`Self::load_optimizer_state`], else start afresh. Its settings must be this job's.
     pub fn restore(&mut self, saved: LearnedReward) -> Result<(), TrainError> {
         if saved.config != self.model.config || saved.head != self.model.head || saved.obs_dim() != self.model.obs_dim() {
             return Err(ConfigError::new("discriminator", "the saved learned reward was trained with other settings or spaces than this job's").into());
@@ -249,6 +250,21 @@ impl Discriminator {
         self.model.input_norm = saved.input_norm;
         self.model.rounds = saved.rounds;
         Ok(())
+    }
+
+    /// Save Adam's moments and the random stream for the network as it is now, tagged with
+    /// the round count: call it after saving the reward file they go with.
+    pub fn save_optimizer_state(&self, dir: &std::path::Path) -> Result<(), TrainError> {
+        crate::training_state::save_adam_state(dir, &self.model.net, &self.optimizer, &self.rng, self.model.rounds, self.model.rounds)
+    }
+
+    /// After [`Self::restore`]: take up the Adam state saved for the restored round count.
+    /// `Ok(Err(r))`, changing nothing, when the state in `dir` is round `r`'s (a learner
+    /// that died between saving the reward file and its moments).
+    pub fn load_optimizer_state(&mut self, dir: &std::path::Path) -> Result<Result<(), u64>, TrainError> {
+        Ok(crate::training_state::load_adam_state(dir, self.model.net.clone(), &AdamConfig::new(), self.model.rounds)?.map(|s| {
+            (self.model.net, self.optimizer, self.rng) = (s.model, s.optimizer, s.rng);
+        }))
     }
 
     pub fn rounds(&self) -> u64 {
@@ -411,6 +427,45 @@ mod tests {
         }
         let mut other = Discriminator::new(AdversarialConfig { hidden: vec![16], ..config }, &obs, &act, demos, 1).expect("discriminator");
         assert!(other.restore(LearnedReward::load(&path).expect("load")).is_err(), "a reward of other settings is refused");
+        std::fs::remove_dir_all(&dir).expect("clean up");
+    }
+
+    #[test]
+    fn a_restored_discriminator_with_its_optimizer_state_takes_the_original_next_round() {
+        let mut env = CartPole::new();
+        let (obs, act) = (env.observation_space().clone(), env.action_space().clone());
+        let (demos, _) = crate::demonstrations::record(&mut env, 2, 0, |_, _| vec![0.0]).expect("demonstrations");
+        let config = AdversarialConfig { hidden: vec![8], disc_batch_size: 8, ..AdversarialConfig::cartpole(Adversary::Gail) };
+        let mut generator = Ppo::new(PpoConfig { n_envs: 2, n_steps: 16, batch_size: 16, ..PpoConfig::default() }, &obs, &act, 1).expect("ppo");
+        let mut envs = VecEnv::new(vec![CartPole::new(), CartPole::new()]).expect("envs");
+        let mut original = Discriminator::new(config.clone(), &obs, &act, demos.clone(), 1).expect("discriminator");
+        for _ in 0..2 {
+            let mut rollout = generator.collect(&mut envs, 3).expect("collect");
+            original.round(&generator, &mut rollout).expect("round");
+        }
+        let dir = std::env::temp_dir().join(format!("glidepath-disc-optim-{}", std::process::id()));
+        original.model.save(&dir.join("reward.safetensors")).expect("save reward");
+        original.save_optimizer_state(&dir.join("discriminator-state")).expect("save state");
+        let restarted = || {
+            let mut d = Discriminator::new(config.clone(), &obs, &act, demos.clone(), 2).expect("discriminator");
+            d.restore(LearnedReward::load(&dir.join("reward.safetensors")).expect("load")).expect("same settings");
+            d
+        };
+        let (mut restored, mut afresh) = (restarted(), restarted());
+        restored.load_optimizer_state(&dir.join("discriminator-state")).expect("readable").expect("round 2's state");
+        let mut behind = restarted();
+        behind.model.rounds = 1;
+        assert_eq!(behind.load_optimizer_state(&dir.join("discriminator-state")).expect("readable"), Err(2), "another round's moments are not taken");
+        let next = generator.collect(&mut envs, 3).expect("collect");
+        let rated: Vec<Vec<f32>> = [&mut original, &mut restored, &mut afresh]
+            .into_iter()
+            .map(|d| {
+                d.round(&generator, &mut next.clone()).expect("round");
+                d.recovered_reward(&demos.obs[..4 * 5], &demos.actions[..5])
+            })
+            .collect();
+        assert_eq!(rated[1], rated[0], "the restored discriminator's round differs");
+        assert_ne!(rated[2], rated[0], "Adam afresh took the same step: the test shows nothing");
         std::fs::remove_dir_all(&dir).expect("clean up");
     }
 }

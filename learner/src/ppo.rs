@@ -447,14 +447,14 @@ impl Ppo {
     /// Save Adam's moments, the update count and the random stream beside the policy
     /// just published as `policy_version` (`training_state`).
     pub fn save_optimizer_state(&self, dir: &std::path::Path, policy_version: u64) -> Result<(), TrainError> {
-        crate::training_state::save_on_policy(dir, &self.model, &self.optimizer, &self.rng, self.updates, policy_version)
+        crate::training_state::save_adam_state(dir, &self.model, &self.optimizer, &self.rng, self.updates, policy_version)
     }
 
     /// After [`Self::restore_policy`] of `policy_version`: take up the optimiser state
     /// saved with it. `Ok(Err(v))`, changing nothing, when the state in `dir` belongs to
     /// version `v`.
     pub fn load_optimizer_state(&mut self, dir: &std::path::Path, policy_version: u64) -> Result<Result<(), u64>, TrainError> {
-        Ok(crate::training_state::load_on_policy(dir, self.model.clone(), self.config.adam_eps, policy_version)?.map(|s| {
+        Ok(crate::training_state::load_adam_state(dir, self.model.clone(), &AdamConfig::new().with_epsilon(self.config.adam_eps), policy_version)?.map(|s| {
             (self.model, self.optimizer, self.rng, self.updates) = (s.model, s.optimizer, s.rng, s.updates);
         }))
     }

@@ -422,14 +422,14 @@ impl RecurrentPpo {
     /// Save Adam's moments, the update count and the random stream beside the policy
     /// just published as `policy_version` (`training_state`).
     pub fn save_optimizer_state(&self, dir: &std::path::Path, policy_version: u64) -> Result<(), TrainError> {
-        crate::training_state::save_on_policy(dir, &self.model, &self.optimizer, &self.rng, self.updates, policy_version)
+        crate::training_state::save_adam_state(dir, &self.model, &self.optimizer, &self.rng, self.updates, policy_version)
     }
 
     /// After [`Self::restore_policy`] of `policy_version`: take up the optimiser state
     /// saved with it. `Ok(Err(v))`, changing nothing, when the state in `dir` belongs to
     /// version `v`.
     pub fn load_optimizer_state(&mut self, dir: &std::path::Path, policy_version: u64) -> Result<Result<(), u64>, TrainError> {
-        Ok(crate::training_state::load_on_policy(dir, self.model.clone(), self.config.ppo.adam_eps, policy_version)?.map(|s| {
+        Ok(crate::training_state::load_adam_state(dir, self.model.clone(), &AdamConfig::new().with_epsilon(self.config.ppo.adam_eps), policy_version)?.map(|s| {
             (self.model, self.optimizer, self.rng, self.updates) = (s.model, s.optimizer, s.rng, s.updates);
         }))
     }
@@ -481,6 +481,41 @@ mod tests {
         assert_eq!(fresh.policy().unwrap().tensors(), stored.tensors());
         let other = RecurrentPpoConfig { lstm_hidden_size: 8, ..RecurrentPpoConfig::cartpole_no_velocity() };
         assert!(RecurrentPpo::new(other, &obs, &act, 2).unwrap().restore_policy(&stored).is_err(), "another network is refused");
+    }
+
+    #[test]
+    fn a_restored_learner_with_its_optimizer_state_takes_the_original_next_update() {
+        use glidepath_actor::env::CartPole;
+        let (obs, act) = (CartPole::velocity_masked().observation_space().clone(), CartPole::velocity_masked().action_space().clone());
+        let config = RecurrentPpoConfig { lstm_hidden_size: 8, ppo: PpoConfig { n_envs: 2, n_steps: 16, batch_size: 16, n_epochs: 2, ..RecurrentPpoConfig::cartpole_no_velocity().ppo }, ..RecurrentPpoConfig::cartpole_no_velocity() };
+        let mut original = RecurrentPpo::new(config.clone(), &obs, &act, 1).unwrap();
+        // The preset's learning rate decays to 0 over the budget, as the service sets it.
+        original.total_timesteps = 10_000;
+        let mut env = VecEnv::new((0..2).map(|_| CartPole::velocity_masked()).collect()).unwrap();
+        for _ in 0..2 {
+            let data = original.collect(&mut env, 3).unwrap();
+            original.update(&data).unwrap();
+        }
+        // Collected before the save: acting draws from the random stream too.
+        let next = original.collect(&mut env, 3).unwrap();
+        let dir = std::env::temp_dir().join(format!("glidepath-rppo-optim-{}", std::process::id()));
+        let published = original.policy().unwrap();
+        original.save_optimizer_state(&dir, 7).unwrap();
+        let mut restored = RecurrentPpo::new(config.clone(), &obs, &act, 2).unwrap();
+        restored.restore_policy(&published).unwrap();
+        assert_eq!(restored.load_optimizer_state(&dir, 8).unwrap(), Err(7), "another version's moments are not taken");
+        let mut afresh = RecurrentPpo::new(config, &obs, &act, 2).unwrap();
+        afresh.restore_policy(&published).unwrap();
+        restored.load_optimizer_state(&dir, 7).unwrap().expect("version 7's state");
+        assert_eq!(restored.updates, original.updates);
+        for learner in [&mut original, &mut restored, &mut afresh] {
+            learner.total_timesteps = 10_000;
+            learner.update(&next).unwrap();
+        }
+        let hash = |p: &RecurrentPpo| p.policy().unwrap().meta.weights_sha256;
+        assert_eq!(hash(&restored), hash(&original), "the restored learner's update differs");
+        assert_ne!(hash(&afresh), hash(&original), "Adam afresh took the same step: the test shows nothing");
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]

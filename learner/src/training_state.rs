@@ -1,8 +1,8 @@
 //! What a restarted learner continues from, on disk, beyond the policies the checkpoint
 //! store keeps: the pieces every algorithm's saved state shares — a directory replaced
-//! atomically, the random stream's exact position — and the on-policy learners' state
-//! (PPO, recurrent PPO): Adam's moments, the update counter and the random stream, saved
-//! beside the newest stored policy they go with. TD3/DDPG's fuller state (target networks,
+//! atomically, the random stream's exact position — and Adam's state for PPO, recurrent
+//! PPO and the GAIL / AIRL discriminator: the moments, the update counter and the random
+//! stream, tagged with the weights they go with. TD3/DDPG's fuller state (target networks,
 //! two optimisers) is `td3::state`.
 
 use std::collections::BTreeMap;
@@ -78,24 +78,27 @@ pub(crate) fn saved_dir(dir: &Path, marker: &str) -> Option<PathBuf> {
     [dir.to_path_buf(), dir.with_extension("old")].into_iter().find(|d| d.join(marker).exists())
 }
 
-const ON_POLICY_FORMAT: u32 = 1;
+const ADAM_FORMAT: u32 = 1;
 const ADAM: &str = "adam.bpk";
 const COUNTERS: &str = "optimizer.toml";
 
 #[derive(Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-struct OnPolicyCounters {
+struct AdamCounters {
     format: u32,
-    /// The published policy whose weights these moments go with.
-    policy_version: u64,
+    /// The weights these moments go with: a published policy's version, or a
+    /// discriminator's round count.
+    #[serde(alias = "policy_version")]
+    version: u64,
     updates: u64,
     rng: RngPosition,
     /// The ids Adam's record is keyed by, per parameter path.
     param_ids: BTreeMap<String, u64>,
 }
 
-/// A PPO or recurrent-PPO learner's optimiser state, as [`save_on_policy`] wrote it.
-pub(crate) struct OnPolicyState<M> {
+/// A network's Adam state as [`save_adam_state`] wrote it: what PPO, recurrent PPO and the
+/// GAIL / AIRL discriminator continue from.
+pub(crate) struct AdamState<M> {
     /// The model, its parameters given the ids the saved moments are keyed by.
     pub model: M,
     pub optimizer: ModuleOptimizer,
@@ -103,40 +106,41 @@ pub(crate) struct OnPolicyState<M> {
     pub updates: u64,
 }
 
-/// Save an on-policy learner's optimiser state for `policy_version`, the version of the
-/// policy its `model` was just published as.
-pub(crate) fn save_on_policy<M: Module>(dir: &Path, model: &M, optimizer: &ModuleOptimizer, rng: &ChaCha8Rng, updates: u64, policy_version: u64) -> Result<(), TrainError> {
+/// Save `model`'s Adam moments, its update count and random stream, for the weights
+/// `version` names (the policy version `model` was just published as, or the
+/// discriminator round count its reward file was just saved with).
+pub(crate) fn save_adam_state<M: Module>(dir: &Path, model: &M, optimizer: &ModuleOptimizer, rng: &ChaCha8Rng, updates: u64, version: u64) -> Result<(), TrainError> {
     replace_dir(dir, &[ADAM, COUNTERS], |tmp| {
         optimizer.save(tmp.join(ADAM)).map_err(|e| failed(&tmp.join(ADAM), e))?;
-        let counters = OnPolicyCounters { format: ON_POLICY_FORMAT, policy_version, updates, rng: RngPosition::of(rng), param_ids: param_ids(model) };
+        let counters = AdamCounters { format: ADAM_FORMAT, version, updates, rng: RngPosition::of(rng), param_ids: param_ids(model) };
         let text = toml::to_string(&counters).map_err(|e| failed(&tmp.join(COUNTERS), e))?;
         std::fs::write(tmp.join(COUNTERS), text).map_err(|e| failed(&tmp.join(COUNTERS), e))
     })
 }
 
-/// The optimiser state saved in `dir` for `policy_version`, applied to `model` (which
-/// holds that version's weights). `Ok(Err(v))` when the state there belongs to version
-/// `v` instead — a learner that died between publishing and saving: its moments do not
+/// The Adam state saved in `dir` for `version`, applied to `model` (which holds that
+/// version's weights). `Ok(Err(v))` when the state there belongs to `v` instead — a
+/// learner that died between saving the weights and saving their moments: those do not
 /// fit these weights.
-pub(crate) fn load_on_policy<M: Module>(dir: &Path, model: M, adam_eps: f32, policy_version: u64) -> Result<Result<OnPolicyState<M>, u64>, TrainError> {
+pub(crate) fn load_adam_state<M: Module>(dir: &Path, model: M, adam: &AdamConfig, version: u64) -> Result<Result<AdamState<M>, u64>, TrainError> {
     let Some(dir) = saved_dir(dir, COUNTERS) else { return Err(failed(dir, "no saved optimizer state")) };
     let path = dir.join(COUNTERS);
     let text = std::fs::read_to_string(&path).map_err(|e| failed(&path, e))?;
-    let c: OnPolicyCounters = toml::from_str(&text).map_err(|e| failed(&path, e))?;
-    if c.format != ON_POLICY_FORMAT {
-        return Err(failed(&path, format!("format {} (this build reads {ON_POLICY_FORMAT})", c.format)));
+    let c: AdamCounters = toml::from_str(&text).map_err(|e| failed(&path, e))?;
+    if c.format != ADAM_FORMAT {
+        return Err(failed(&path, format!("format {} (this build reads {ADAM_FORMAT})", c.format)));
     }
-    if c.policy_version != policy_version {
-        return Ok(Err(c.policy_version));
+    if c.version != version {
+        return Ok(Err(c.version));
     }
     let model = import_with_ids(model.clone(), &export(&model), &c.param_ids).map_err(|e| failed(&path, e))?;
-    let optimizer = AdamConfig::new().with_epsilon(adam_eps).init().load(dir.join(ADAM)).map_err(|e| failed(&dir.join(ADAM), e))?;
+    let optimizer = adam.init().load(dir.join(ADAM)).map_err(|e| failed(&dir.join(ADAM), e))?;
     let rng = c.rng.restore().map_err(|e| failed(&path, format!("rng: {e}")))?;
-    Ok(Ok(OnPolicyState { model, optimizer, rng, updates: c.updates }))
+    Ok(Ok(AdamState { model, optimizer, rng, updates: c.updates }))
 }
 
-/// The policy version whose optimiser state `dir` holds, if it holds one that reads.
-pub fn on_policy_state_version(dir: &Path) -> Option<u64> {
+/// The version of the weights whose Adam state `dir` holds, if it holds one that reads.
+pub fn adam_state_version(dir: &Path) -> Option<u64> {
     let text = std::fs::read_to_string(saved_dir(dir, COUNTERS)?.join(COUNTERS)).ok()?;
-    toml::from_str::<OnPolicyCounters>(&text).ok().map(|c| c.policy_version)
+    toml::from_str::<AdamCounters>(&text).ok().map(|c| c.version)
 }

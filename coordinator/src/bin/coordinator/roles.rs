@@ -18,7 +18,7 @@ use glidepath_learner::learned_reward::LearnedReward;
 use glidepath_learner::ppo::Ppo;
 use glidepath_learner::recurrent_ppo::RecurrentPpo;
 use glidepath_learner::td3::Td3;
-use glidepath_learner::training_state::on_policy_state_version;
+use glidepath_learner::training_state::adam_state_version;
 use glidepath_learner::trainer::{OnPolicy, PpoTrainer, Td3Trainer, TrainerStats, ppo_replay_service, td3_replay_service};
 use glidepath_proto::v1::LearnerReport;
 use glidepath_proto::v1::coordinator_client::CoordinatorClient;
@@ -145,7 +145,7 @@ pub fn learner(run_dir: &Path, coordinator: &str, threads: usize) -> Result<()> 
                     // The version the saved optimiser state goes with, where it is still
                     // stored: one before the newest if the learner died between publishing
                     // and saving. Else the newest, with Adam afresh.
-                    let saved = on_policy_state_version(&run_dir.join("learner-state")).filter(|v| *v < info.version);
+                    let saved = adam_state_version(&run_dir.join("learner-state")).filter(|v| *v < info.version);
                     let from_saved = saved.and_then(|v| link.runtime.block_on(link.checkpoints.fetch(v)).ok());
                     let policy = match from_saved {
                         Some(p) => p,
@@ -241,6 +241,18 @@ pub fn reward_file(run_dir: &Path) -> std::path::PathBuf {
     run_dir.join("reward.safetensors")
 }
 
+/// Where a GAIL / AIRL learner keeps its discriminator's Adam moments and random stream,
+/// saved after each reward file they go with.
+fn discriminator_state_dir(run_dir: &Path) -> std::path::PathBuf {
+    run_dir.join("discriminator-state")
+}
+
+/// Save the discriminator's reward file, then the optimiser state that goes with it.
+fn save_discriminator(d: &Discriminator, run_dir: &Path) -> Result<()> {
+    d.model.save(&reward_file(run_dir)).context("saving the learned reward")?;
+    d.save_optimizer_state(&discriminator_state_dir(run_dir)).context("saving the discriminator's optimizer state")
+}
+
 /// A job's `[algorithm.learned_reward]`, loaded and checked against its environment.
 pub fn frozen_reward(config: &RunConfig) -> Result<Option<LearnedReward>> {
     let Some(spec) = config.learned_reward() else { return Ok(None) };
@@ -261,7 +273,8 @@ pub fn frozen_reward(config: &RunConfig) -> Result<Option<LearnedReward>> {
 /// PPO and recurrent PPO. A restarted or resumed learner continues from the newest stored
 /// policy — its actor-critic, observation statistics and step count — with the Adam
 /// moments, update count and random stream saved beside it (`RUN_DIR/learner-state/`),
-/// and a GAIL / AIRL one from its saved reward network (whose Adam starts afresh).
+/// and a GAIL / AIRL one from its saved reward network with the Adam moments and random
+/// stream saved after it (`RUN_DIR/discriminator-state/`).
 /// `restart_from`: the stored policy to continue from and the first version to publish
 /// (above every stored one).
 fn ppo_learner(config: &RunConfig, run_dir: &Path, restart_from: Option<(Policy, u64)>, mut replay: RemoteReplay, link: &mut Link) -> Result<()> {
@@ -277,7 +290,7 @@ fn ppo_learner(config: &RunConfig, run_dir: &Path, restart_from: Option<(Policy,
         Some((p, first)) => {
             let version = p.meta.policy_version;
             let steps = algorithm.restore_policy(p).with_context(|| format!("continuing from version {version}"))?;
-            let optimizer = if on_policy_state_version(&state_dir).is_none() {
+            let optimizer = if adam_state_version(&state_dir).is_none() {
                 "no saved optimizer state: Adam starts afresh".to_owned()
             } else {
                 match algorithm.load_optimizer_state(&state_dir, version) {
@@ -300,7 +313,12 @@ fn ppo_learner(config: &RunConfig, run_dir: &Path, restart_from: Option<(Policy,
             let saved = reward_file(run_dir);
             if restart_from.is_some() && saved.exists() {
                 d.restore(LearnedReward::load(&saved).with_context(|| format!("restoring the discriminator from {}", saved.display()))?)?;
-                eprintln!("learner: discriminator continues from {} ({} rounds)", saved.display(), d.rounds());
+                let optimizer = match d.load_optimizer_state(&discriminator_state_dir(run_dir)) {
+                    Ok(Ok(())) => "Adam's moments and the random stream restored".to_owned(),
+                    Ok(Err(other)) => format!("the saved optimizer state is round {other}'s: Adam starts afresh"),
+                    Err(e) => format!("the saved optimizer state cannot be used ({e}): Adam starts afresh"),
+                };
+                eprintln!("learner: discriminator continues from {} ({} rounds); {optimizer}", saved.display(), d.rounds());
             }
             Some(d)
         }
@@ -343,13 +361,13 @@ fn ppo_learner(config: &RunConfig, run_dir: &Path, restart_from: Option<(Policy,
             let stop = link.report(s)?;
             if let Some(d) = trainer.discriminator.as_ref().filter(|_| stop || last_reward_save.elapsed() >= reward_every) {
                 last_reward_save = Instant::now();
-                d.model.save(&reward_file(run_dir)).context("saving the learned reward")?;
+                save_discriminator(d, run_dir)?;
             }
             Ok(stop)
         })();
         if link.terminated() {
             if let Some(d) = &trainer.discriminator {
-                d.model.save(&reward_file(run_dir)).context("saving the learned reward")?;
+                save_discriminator(d, run_dir)?;
             }
             eprintln!("learner: terminated after {} updates", trainer.stats().gradient_steps);
             return Ok(());
