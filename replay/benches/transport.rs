@@ -19,7 +19,7 @@ use std::time::{Duration, Instant};
 
 use glidepath_proto::transport::iceoryx2::Iceoryx2Config;
 use glidepath_proto::transport::zenoh::ZenohConfig;
-use glidepath_proto::transport::{FrameReceiver, TransportConfig};
+use glidepath_proto::transport::TransportConfig;
 use glidepath_proto::v1::{TransitionBatch, frame::Body};
 use glidepath_proto::wire::{self, Limits};
 use glidepath_replay::{Ingested, ReplayService, Storage};
