@@ -155,12 +155,17 @@ impl Supervised {
 
     /// Wait up to `timeout` for the process to exit on its own.
     pub fn wait_for_exit(&mut self, timeout: Duration) -> Result<bool, SuperviseError> {
+        self.wait_for_exit_unless(timeout, || false)
+    }
+
+    /// As [`Self::wait_for_exit`], giving up early once `abort` says so.
+    pub fn wait_for_exit_unless(&mut self, timeout: Duration, abort: impl Fn() -> bool) -> Result<bool, SuperviseError> {
         let deadline = Instant::now() + timeout;
         loop {
             if self.child.is_none() || self.poll()?.is_some() {
                 return Ok(true);
             }
-            if Instant::now() >= deadline {
+            if Instant::now() >= deadline || abort() {
                 return Ok(false);
             }
             std::thread::sleep(Duration::from_millis(50));

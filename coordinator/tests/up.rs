@@ -382,6 +382,40 @@ fn ctrl_c_stops_everything_a_busy_run_dir_is_refused_and_resume_continues() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// Ctrl-C while an actor hangs (SIGSTOP) waits for it up to the stop's grace (20 s); a
+/// second Ctrl-C stops everything at once, the hung actor included, and the status says
+/// the job was interrupted.
+#[test]
+fn a_second_ctrl_c_stops_a_job_with_a_hung_actor_at_once() {
+    let dir = run_dir("interrupt-twice");
+    let cfg = config(&dir, "iceoryx2", 10_000_000);
+    let url = coordinator_url(&cfg);
+    let mut up = RunningJob(coordinator().args(["up", "--config"]).arg(&cfg).arg("--run-dir").arg(&dir).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::piped()).spawn().expect("up"));
+    let minute = Duration::from_secs(60);
+    wait_for(&url, "the job to train", minute, |s| s.learner_updates > 0 && s.actors_alive == 2);
+    signal(actor_pids(&dir, &url)[0], libc::SIGSTOP);
+    signal(up.id() as i32, libc::SIGINT);
+    // The orderly stop now waits for the hung actor's last heartbeat.
+    std::thread::sleep(Duration::from_secs(2));
+    assert!(matches!(up.0.try_wait(), Ok(None)), "the stop did not wait for the hung actor");
+    let second = Instant::now();
+    signal(up.id() as i32, libc::SIGINT);
+    let status = up.wait().expect("up exits");
+    let took = second.elapsed();
+    let mut err = String::new();
+    use std::io::Read;
+    up.stderr.take().expect("stderr").read_to_string(&mut err).expect("stderr");
+    assert!(status.success(), "coordinator up: {status}\n{err}");
+    // SIGTERM and SIGKILL after 2 s for the hung actor, the learner's state save: well
+    // under the 20 s the first Ctrl-C would have waited.
+    assert!(took < Duration::from_secs(12), "the second Ctrl-C took {took:?} to stop the job\n{err}");
+    assert!(err.contains("second Ctrl-C"), "{err}");
+    assert!(status_of(&dir).finish_reason.contains("interrupted"), "{:?}", status_of(&dir));
+    let left = processes_of(&dir, &url);
+    assert!(left.is_empty(), "processes left running: {left:?}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 #[test]
 fn unknown_config_keys_are_refused_before_anything_starts() {
     let dir = run_dir("badkey");
@@ -461,11 +495,12 @@ preset = "paper_004"
 fn pilot_run_imports_trains_airl_then_rppo_on_the_frozen_reward_and_evaluates() {
     let data = run_dir("pilot");
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let grpc = format!("127.0.0.1:{}", free_port());
     // Two rollouts of each stage's preset (2 actors × 4 environments × 2048 steps each): at
     // least one update, the budget may stop the second.
     let out = coordinator()
         .current_dir(&root)
-        .args(["pilot", "run", "--runway", "26L", "--airl-steps", "32768", "--rppo-steps", "32768", "--rollouts", "10", "--out"])
+        .args(["pilot", "run", "--runway", "26L", "--airl-steps", "32768", "--rppo-steps", "32768", "--rollouts", "10", "--grpc", &grpc, "--replay-grpc", &format!("127.0.0.1:{}", free_port()), "--out"])
         .arg(&data)
         .output()
         .expect("pilot run");
@@ -488,7 +523,7 @@ fn pilot_run_imports_trains_airl_then_rppo_on_the_frozen_reward_and_evaluates() 
     let report = std::fs::read_to_string(data.join("pilot-report.md")).expect("report");
     assert!(report.contains("R-PPO policy") && report.contains("behaviour cloning") && report.contains("10 rollouts per controller"), "{report}");
     assert!(data.join("eval-LFPG_26L").join("altitude.png").exists() && data.join("eval-LFPG_26L").join("vertical.png").exists());
-    let left = processes_of(&data, "127.0.0.1:50051");
+    let left = processes_of(&data, &grpc);
     assert!(left.is_empty(), "processes left running: {left:?}");
 
     // A finished pipeline's directory is not run over; bad inputs are named before a job starts.

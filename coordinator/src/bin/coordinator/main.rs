@@ -8,6 +8,7 @@
 //! - `coordinator learner` / `coordinator replay`: the processes `up` starts.
 
 mod eval;
+mod interrupt;
 mod pilot;
 mod roles;
 mod soak;
@@ -170,6 +171,13 @@ enum PilotCommand {
         /// Compute threads of each stage's learner.
         #[arg(long, default_value_t = 1)]
         learner_threads: usize,
+        /// Where each stage's coordinator serves gRPC (`coordinator status --coordinator
+        /// http://ADDR` watches it).
+        #[arg(long, default_value = "127.0.0.1:50051")]
+        grpc: String,
+        /// Where each stage's replay service serves the learner.
+        #[arg(long, default_value = "127.0.0.1:50052")]
+        replay_grpc: String,
     },
     /// Paper 000 §7 on one runway's held-out flights: rollouts of a trained PILOT policy
     /// and of the behaviour-cloning baseline, their altitude, speed, vertical-speed and
@@ -212,8 +220,8 @@ fn main() -> Result<()> {
         }
         Command::Eval { checkpoint, config, episodes, seeds, out, record } => eval::eval(eval::EvalArgs { checkpoint, config, episodes, seeds, out, record }),
         Command::Pilot { command: PilotCommand::Import(args) } => pilot::import(args),
-        Command::Pilot { command: PilotCommand::Run { import, evaluate, airl_steps, rppo_steps, rollouts, learner_threads } } => {
-            pilot::run(pilot::RunArgs { import, evaluate, airl_steps, rppo_steps, rollouts, learner_threads })
+        Command::Pilot { command: PilotCommand::Run { import, evaluate, airl_steps, rppo_steps, rollouts, learner_threads, grpc, replay_grpc } } => {
+            pilot::run(pilot::RunArgs { import, evaluate, airl_steps, rppo_steps, rollouts, learner_threads, grpc, replay_grpc })
         }
         Command::Pilot { command: PilotCommand::Eval { checkpoint, config, runway, rollouts, out, stochastic } } => {
             pilot::eval(pilot::EvalArgs { checkpoint, config, runway, rollouts, out, stochastic }).map(|_| ())

@@ -180,6 +180,9 @@ pub struct RunArgs {
     pub rppo_steps: Option<u64>,
     pub rollouts: usize,
     pub learner_threads: usize,
+    /// The stages' `grpc.coordinator` and `grpc.replay`.
+    pub grpc: String,
+    pub replay_grpc: String,
 }
 
 /// The two training stages' presets, shipped in deploy/.
@@ -197,7 +200,11 @@ pub fn run(a: RunArgs) -> Result<()> {
             anyhow::bail!("{} already holds a PILOT stage; choose another --out (or continue a stage with `coordinator up --resume {}`)", dir.display(), dir.display());
         }
     }
+    crate::interrupt::listen();
     import(a.import)?;
+    if crate::interrupt::interrupted() {
+        anyhow::bail!("interrupted after the import into {}", out.display());
+    }
     let out = std::path::absolute(&out).with_context(|| format!("resolving {}", out.display()))?;
     let dataset = out.join("dataset.json");
     let data = PilotDataset::load(&dataset)?;
@@ -229,6 +236,10 @@ pub fn run(a: RunArgs) -> Result<()> {
             r.insert("file".into(), crate::roles::reward_file(&airl_dir).display().to_string().into());
         }
         t.insert("algorithm".into(), algorithm.into());
+        let mut grpc = t.get("grpc").and_then(|v| v.as_table()).cloned().unwrap_or_default();
+        grpc.insert("coordinator".into(), a.grpc.clone().into());
+        grpc.insert("replay".into(), a.replay_grpc.clone().into());
+        t.insert("grpc".into(), grpc.into());
         let file = out.join(format!("{name}.toml"));
         std::fs::write(&file, toml::to_string(&t)?).with_context(|| format!("writing {}", file.display()))?;
         Ok(file)
@@ -243,7 +254,11 @@ pub fn run(a: RunArgs) -> Result<()> {
     let mut report = format!("# PILOT on {}\n\nProduced by `coordinator pilot run` into {}: import, AIRL ({}), recurrent PPO on the frozen reward ({}).\n", evaluate.join(", "), out.display(), airl_dir.display(), rppo_dir.display());
     for runway in &evaluate {
         let dir = out.join(format!("eval-{}", runway.replace(' ', "_")));
-        let text = eval(EvalArgs { checkpoint: rppo_dir.clone(), config: None, runway: runway.clone(), rollouts: a.rollouts, out: dir.clone(), stochastic: false })?;
+        if crate::interrupt::interrupted() {
+            anyhow::bail!("interrupted before evaluating on {runway}; evaluate the trained policy with `coordinator pilot eval --checkpoint {} --runway \"{runway}\" --out {}`", rppo_dir.display(), dir.display());
+        }
+        let text = eval(EvalArgs { checkpoint: rppo_dir.clone(), config: None, runway: runway.clone(), rollouts: a.rollouts, out: dir.clone(), stochastic: false })
+            .with_context(|| format!("evaluate the trained policy again with `coordinator pilot eval --checkpoint {} --runway \"{runway}\" --out {}`", rppo_dir.display(), dir.display()))?;
         report += &format!("\n## {runway} ({})\n\n{text}", dir.display());
     }
     let file = out.join("pilot-report.md");
@@ -333,6 +348,10 @@ pub fn eval(a: EvalArgs) -> Result<String> {
     let mut fly = |name: &'static str, act: &mut dyn FnMut(&[f32], bool) -> Result<f32>| -> Result<Rollouts> {
         let mut r = Rollouts { name, states: Vec::new(), ends: Default::default(), actions: [0; N_ACTIONS] };
         for i in 0..a.rollouts {
+            // `pilot run` counts Ctrl-C itself (`interrupt`); alone, Ctrl-C ends the process.
+            if crate::interrupt::interrupted() {
+                anyhow::bail!("interrupted while evaluating on {}", a.runway);
+            }
             let mut obs = env.reset_to(starts[i % starts.len()], EVAL_SEED + i as u64);
             let mut states = vec![*env.state()];
             let mut first = true;

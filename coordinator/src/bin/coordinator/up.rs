@@ -7,7 +7,6 @@ use std::fs::File;
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
@@ -39,6 +38,9 @@ const METRICS: [&str; 8] = ["steps_per_second", "policy_version", "curriculum_ph
 /// running a minute between) ends the job: one that cannot start — a broken saved
 /// state, say — would otherwise restart forever.
 const MAX_RESTARTS_IN_A_ROW: u32 = 5;
+
+/// The finish reason of a job that Ctrl-C ended.
+const INTERRUPTED: &str = "interrupted (Ctrl-C)";
 
 /// How long children get to stop on their own before they are killed.
 const STOP_GRACE: Duration = Duration::from_secs(20);
@@ -189,15 +191,7 @@ pub fn up(args: UpArgs) -> Result<JobEnd> {
                 .await
         })
     };
-    let interrupts = Arc::new(AtomicU32::new(0));
-    {
-        let interrupts = interrupts.clone();
-        runtime.spawn(async move {
-            while tokio::signal::ctrl_c().await.is_ok() {
-                interrupts.fetch_add(1, Ordering::Relaxed);
-            }
-        });
-    }
+    crate::interrupt::listen();
 
     let logs = dir.join("logs");
     std::fs::create_dir_all(&logs)?;
@@ -230,25 +224,30 @@ pub fn up(args: UpArgs) -> Result<JobEnd> {
     }
     println!("job {} in {}: replay, learner and {n_actors} actors started; gRPC on {addr}; logs in {}", config.job.name, dir.display(), logs.display());
 
-    let result = supervise(&config, &dir, &service, &hub, &interrupts, &mut replay, &mut learner, &mut actors);
+    let result = supervise(&config, &dir, &service, &hub, &mut replay, &mut learner, &mut actors);
     // Stop in order: actors (they flush), the learner, then — once the replay has
     // everything the actors sent — the replay.
     service.lock().finish("stopped");
     // Every actor, here or on other hosts, gets `stop` in its next heartbeat reply and
     // answers with a last beat once it has sent everything.
+    // A second Ctrl-C skips the waiting: SIGTERM to everyone at once (the learner still
+    // saves its state on it), and what is in flight stays unaccounted in the status.
+    use crate::interrupt::hurried;
     let deadline = Instant::now() + STOP_GRACE;
-    while service.lock().actors_alive() > 0 && Instant::now() < deadline {
+    while service.lock().actors_alive() > 0 && Instant::now() < deadline && !hurried() {
         std::thread::sleep(Duration::from_millis(50));
     }
     for a in &mut actors {
-        if !a.wait_for_exit(Duration::from_secs(2))? {
+        if hurried() || !a.wait_for_exit(Duration::from_secs(2))? {
             a.stop(Duration::from_secs(2))?;
         }
     }
-    if !learner.wait_for_exit(STOP_GRACE)? {
+    if hurried() || !learner.wait_for_exit_unless(STOP_GRACE, hurried)? {
         learner.stop(Duration::from_secs(2))?;
     }
-    drain_replay(&runtime, &config, &service);
+    if !hurried() {
+        drain_replay(&runtime, &config, &service);
+    }
     replay.stop(Duration::from_secs(5))?;
     let _ = stop_grpc.send(());
     let _ = runtime.block_on(async { tokio::time::timeout(Duration::from_secs(3), grpc).await });
@@ -257,7 +256,8 @@ pub fn up(args: UpArgs) -> Result<JobEnd> {
     save_progress(&dir, &service.lock().progress())?;
     println!("{}", render_status(&final_status));
     result?;
-    Ok(if interrupts.load(Ordering::Relaxed) > 0 { JobEnd::Interrupted } else { JobEnd::Completed })
+    // A Ctrl-C after the job ended on its own (during its stop) does not undo that end.
+    Ok(if final_status.finish_reason == INTERRUPTED { JobEnd::Interrupted } else { JobEnd::Completed })
 }
 
 fn save_progress(dir: &Path, progress: &JobProgress) -> Result<()> {
@@ -300,7 +300,7 @@ fn drain_replay(runtime: &tokio::runtime::Runtime, config: &RunConfig, service: 
 }
 
 #[allow(clippy::too_many_arguments)]
-fn supervise(config: &RunConfig, dir: &Path, service: &CoordinatorService, hub: &CheckpointHub, interrupts: &AtomicU32, replay: &mut Supervised, learner: &mut Supervised, actors: &mut [Supervised]) -> Result<()> {
+fn supervise(config: &RunConfig, dir: &Path, service: &CoordinatorService, hub: &CheckpointHub, replay: &mut Supervised, learner: &mut Supervised, actors: &mut [Supervised]) -> Result<()> {
     let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
     let mut metrics = MetricsWriter::create(dir, &METRICS)?;
     let bar = ProgressBar::new(config.job.total_steps);
@@ -312,8 +312,8 @@ fn supervise(config: &RunConfig, dir: &Path, service: &CoordinatorService, hub: 
     loop {
         std::thread::sleep(Duration::from_millis(250));
         let now = Instant::now();
-        if interrupts.load(Ordering::Relaxed) > 0 {
-            service.lock().finish("interrupted (Ctrl-C)");
+        if crate::interrupt::interrupted() {
+            service.lock().finish(INTERRUPTED);
         }
         // A replay that dies is restarted empty; the actors and the learner reconnect.
         // What it held and what was sent while it was down are counted lost
