@@ -153,6 +153,29 @@ impl ActorsConfig {
     }
 }
 
+/// How off-policy actors are paced to the learner (`RunConfig::pacing`).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub enum Pacing {
+    /// Actors step freely.
+    #[default]
+    Unpaced,
+    /// Each actor takes this many steps per policy version.
+    PerActor(u64),
+    /// The actors alive share this many steps per policy version.
+    Shared(u64),
+}
+
+impl Pacing {
+    /// Steps per policy version for each of `actors` actors (`None`: unpaced).
+    pub fn per_actor(self, actors: usize) -> Option<u64> {
+        match self {
+            Pacing::Unpaced => None,
+            Pacing::PerActor(n) => Some(n),
+            Pacing::Shared(n) => Some(n.div_ceil(actors.max(1) as u64).max(1)),
+        }
+    }
+}
+
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum EnvSpec {
@@ -579,22 +602,27 @@ impl RunConfig {
         Ok(Some((config, &spec.demonstrations)))
     }
 
-    /// Steps each actor may take per policy version (`None`: unpaced): the configured
-    /// value, or `publish_every` gradient steps' worth of transitions at the configured
-    /// replay ratio shared among the actors.
-    pub fn steps_per_version(&self) -> Result<Option<u64>, ConfigError> {
-        let AlgorithmSpec::Td3 { publish_every, steps_per_version, .. } = &self.algorithm else { return Ok(None) };
+    /// How TD3/DDPG actors are paced to the learner's versions: the configured steps per
+    /// actor, or `publish_every` gradient steps' worth of transitions at the configured
+    /// replay ratio shared among the actors alive.
+    pub fn pacing(&self) -> Result<Pacing, ConfigError> {
+        let AlgorithmSpec::Td3 { publish_every, steps_per_version, .. } = &self.algorithm else { return Ok(Pacing::Unpaced) };
         Ok(match steps_per_version {
-            Some(0) => None,
-            Some(n) => Some(*n),
+            Some(0) => Pacing::Unpaced,
+            Some(n) => Pacing::PerActor(*n),
             None => {
                 let td3 = self.algorithm.td3()?;
                 let transitions_per_step = (td3.train_freq * td3.n_envs) as f64 / td3.gradient_steps as f64;
-                // Actors joining from other hosts count as one when none run here.
-                let actors = self.actors.processes().max(1) as f64;
-                Some(((*publish_every as f64 * transitions_per_step) / actors).ceil().max(1.0) as u64)
+                Pacing::Shared((*publish_every as f64 * transitions_per_step).ceil().max(1.0) as u64)
             }
         })
+    }
+
+    /// Steps each actor may take per policy version before the coordinator says how many
+    /// actors share the job (`None`: unpaced): as if the configured local actors were all
+    /// (one when none run here).
+    pub fn steps_per_version(&self) -> Result<Option<u64>, ConfigError> {
+        Ok(self.pacing()?.per_actor(self.actors.processes()))
     }
 
     pub fn validate(&self) -> Result<(), ConfigError> {

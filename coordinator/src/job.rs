@@ -12,6 +12,7 @@ use glidepath_proto::v1::{Accounting, ActorStatus, Heartbeat, HeartbeatReply, Jo
 use serde::{Deserialize, Serialize};
 use tonic::{Request, Response, Status};
 
+use crate::config::Pacing;
 use crate::curriculum::{Curriculum, CurriculumState};
 
 /// The processes `coordinator up` supervises.
@@ -110,6 +111,8 @@ pub struct JobState {
     finished: Option<String>,
     /// (policy version, score) of versions whose episodes arrived since the last take.
     scores: BTreeMap<u64, f64>,
+    /// How actors are told to pace themselves in heartbeat replies.
+    pacing: Pacing,
 }
 
 /// Episodes a version's score averages over (the latest, ending with its own); no score
@@ -145,7 +148,14 @@ impl JobState {
             rates: Rates::default(),
             finished: None,
             scores: BTreeMap::new(),
+            pacing: Pacing::Unpaced,
         }
+    }
+
+    /// Pace the actors as `pacing` says, in every heartbeat reply.
+    pub fn with_pacing(mut self, pacing: Pacing) -> Self {
+        self.pacing = pacing;
+        self
     }
 
     pub fn env_steps(&self) -> u64 {
@@ -315,6 +325,7 @@ impl JobState {
             finished: self.finished.is_some(),
             finish_reason: self.finished.clone().unwrap_or_default(),
             restarts: Some(self.restarts),
+            replay_ratio: self.learner.replay_ratio,
             actors: self
                 .actors
                 .iter()
@@ -409,7 +420,8 @@ impl Coordinator for CoordinatorService {
                 }
             }
         }
-        Ok(Response::new(HeartbeatReply { curriculum: s.settings(), stop: s.finished.is_some() }))
+        let steps_per_version = s.pacing.per_actor(s.actors_alive()).unwrap_or(0);
+        Ok(Response::new(HeartbeatReply { curriculum: s.settings(), stop: s.finished.is_some(), steps_per_version }))
     }
 
     async fn status(&self, _: Request<StatusRequest>) -> Result<Response<JobStatus>, Status> {
@@ -439,7 +451,7 @@ pub fn render_status(s: &JobStatus) -> String {
     let mut text = format!(
         "job {job}: {state}\n\
          env steps        {steps} ({sps:.0}/s), {episodes} episodes, {alive} actors alive\n\
-         learner          {updates} updates ({ups:.1}/s), policy version {version}\n\
+         learner          {updates} updates ({ups:.1}/s), policy version {version}, replay ratio {ratio:.2}\n\
          curriculum       phase {phase}: {name} (phases began at steps {history:?})\n\
          last episodes    mean return {ret:.1}, success {success:.1} %\n\
          transitions      produced {produced}\n\
@@ -456,6 +468,7 @@ pub fn render_status(s: &JobStatus) -> String {
         updates = s.learner_updates,
         ups = s.updates_per_second,
         version = s.policy_version,
+        ratio = s.replay_ratio,
         phase = c.phase,
         name = c.phase_name,
         history = s.curriculum_history_steps,
@@ -508,6 +521,29 @@ mod tests {
         let a = service.lock().accounting();
         assert_eq!((a.produced, a.dropped_actor_died, service.lock().actors_alive()), (192, 0, 1), "{a:?}");
         assert!(service.beat(Request::new(beat("killed", 64, 64))).await.is_err(), "an exited actor's id stays dead");
+    }
+
+    #[tokio::test]
+    async fn heartbeat_replies_share_the_pace_among_the_actors_alive() {
+        let service = CoordinatorService::new(JobState::new("t", String::new(), None, JobProgress::default(), 100).with_pacing(Pacing::Shared(100)));
+        let beat = |id: &str| Heartbeat { actor_id: id.into(), ..Default::default() };
+        service.register(Request::new(RegisterActor { actor_id: "a".into(), ..Default::default() })).await.expect("register");
+        assert_eq!(service.beat(Request::new(beat("a"))).await.expect("beat").into_inner().steps_per_version, 100, "one actor takes the whole share");
+        for id in ["b", "c"] {
+            service.register(Request::new(RegisterActor { actor_id: id.into(), ..Default::default() })).await.expect("register");
+        }
+        // Three actors: 34 each (rounded up, so the learner is never left waiting).
+        assert_eq!(service.beat(Request::new(beat("b"))).await.expect("beat").into_inner().steps_per_version, 34);
+        service.lock().actor_exited("c");
+        assert_eq!(service.beat(Request::new(beat("a"))).await.expect("beat").into_inner().steps_per_version, 50, "a departed actor's share goes to the others");
+        let fixed = CoordinatorService::new(JobState::new("t", String::new(), None, JobProgress::default(), 100).with_pacing(Pacing::PerActor(64)));
+        let unpaced = CoordinatorService::new(JobState::new("t", String::new(), None, JobProgress::default(), 100));
+        for (service, expected) in [(fixed, 64), (unpaced, 0)] {
+            for id in ["a", "b"] {
+                service.register(Request::new(RegisterActor { actor_id: id.into(), ..Default::default() })).await.expect("register");
+            }
+            assert_eq!(service.beat(Request::new(beat("a"))).await.expect("beat").into_inner().steps_per_version, expected);
+        }
     }
 
     #[tokio::test]

@@ -98,7 +98,7 @@ fn actors_in_other_network_namespaces_join_stream_and_follow_checkpoints() {
         r#"
 [job]
 name = "multihost-{pid}"
-total_steps = 2000
+total_steps = 3000
 
 [grpc]
 coordinator = "{host}:{grpc}"
@@ -131,8 +131,8 @@ publish_every = 50
 [algorithm.set]
 learning_starts = 300
 buffer_size = 10000
-actor_hidden = [64, 64]
-critic_hidden = [64, 64]
+actor_hidden = [128, 128]
+critic_hidden = [128, 128]
 "#,
         pid = std::process::id()
     );
@@ -188,9 +188,14 @@ critic_hidden = [64, 64]
     assert!(up_status.is_some_and(|s| s.success()), "coordinator up: {up_status:?}\nactor logs: {:?}", logs.iter().map(read_log).collect::<Vec<_>>());
     let s = JobStatus::decode(std::fs::read(run.join("status.pb")).expect("status.pb").as_slice()).expect("status");
     let a = s.accounting.expect("accounting");
-    assert!(s.finish_reason.contains("step budget") && a.produced >= 2000, "{s:?}");
+    assert!(s.finish_reason.contains("step budget") && a.produced >= 3000, "{s:?}");
     let accounted = a.accounted();
     assert_eq!(accounted, a.produced, "every transition of the remote actors arrived: {a:?}");
+    // The coordinator divides the job's pace between the two remote actors (none run on
+    // its host), so the learner (the bottleneck with these networks) trains at the
+    // configured one gradient step per transition. Measured here: 0.96–1.0 shared, 0.57
+    // with each actor taking the whole share (the last report trails the last transitions).
+    assert!(s.replay_ratio > 0.8 && s.replay_ratio <= 1.0 + 1e-9, "replay ratio {} with two remote actors", s.replay_ratio);
     for (i, (status, log)) in actor_status.iter().zip(&logs).enumerate() {
         let text = read_log(log);
         assert!(status.is_some_and(|s| s.success()), "remote actor {i}: {status:?}\n{text}");

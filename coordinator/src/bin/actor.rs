@@ -255,6 +255,11 @@ impl Session {
                                 apply(actor.as_mut(), c)?;
                             }
                         }
+                        // The job's pace shared among the actors alive now: joining
+                        // actors do not raise the transitions per gradient step.
+                        if reply.steps_per_version > 0 {
+                            actor.set_pace(Some(reply.steps_per_version));
+                        }
                         if reply.stop {
                             return self.finish(actor, out, std::mem::take(&mut episodes));
                         }

@@ -50,6 +50,9 @@ pub trait ServiceActor {
     fn flush(&mut self) -> Option<TransitionBatch>;
     /// Environment steps taken (summed over environments).
     fn steps(&self) -> u64;
+    /// Take at most `steps_per_version` steps per policy version from now on (`None`:
+    /// free), as the coordinator divides the job's pace among the actors alive.
+    fn set_pace(&mut self, steps_per_version: Option<u64>);
 }
 
 /// Curriculum settings into every environment, from each one's next episode on (episodes

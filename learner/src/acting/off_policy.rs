@@ -164,6 +164,10 @@ impl<E: Tunable> ServiceActor for OffPolicyActor<E> {
         self.policy.meta.policy_version
     }
 
+    fn set_pace(&mut self, steps_per_version: Option<u64>) {
+        self.steps_per_version = steps_per_version;
+    }
+
     fn may_act(&self) -> bool {
         self.explorer.in_warm_up() || self.steps_per_version.is_none_or(|budget| self.steps_with_version < budget)
     }

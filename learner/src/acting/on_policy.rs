@@ -98,6 +98,10 @@ impl<E: Tunable> ServiceActor for OnPolicyActor<E> {
         self.policy.meta.policy_version
     }
 
+    /// On-policy actors are paced by their rollouts (one per policy version, within the
+    /// allowed policy lag), not by a step budget: nothing to change.
+    fn set_pace(&mut self, _steps_per_version: Option<u64>) {}
+
     fn may_act(&self) -> bool {
         self.rollouts_with_version < self.rollouts_per_version
     }
