@@ -439,12 +439,29 @@ pub struct CheckpointsConfig {
     /// whole training state, a GAIL / AIRL job's reward network — and at its stop, s.
     /// A learner killed between saves repeats at most this much training.
     pub learner_state_every_s: f64,
+    /// What ranks the versions for "the best": see `CheckpointScore`.
+    pub score: CheckpointScore,
 }
 
 impl Default for CheckpointsConfig {
     fn default() -> Self {
-        Self { keep_last: 5, learner_state_every_s: 10.0 }
+        Self { keep_last: 5, learner_state_every_s: 10.0, score: CheckpointScore::MeanReturn }
     }
+}
+
+/// How a policy version is scored from the final curriculum phase's training episodes
+/// acted with it (the checkpoint store keeps the best beside the last K).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CheckpointScore {
+    /// Mean return of the latest final-phase episodes.
+    #[default]
+    MeanReturn,
+    /// Share of successes (glide: at-target) over the job's success window. For rewards
+    /// whose return depends on where an episode starts as much as on how it ends — the
+    /// potential-shaped glide reward sums to per_km · d_0 — the return ranks start
+    /// distances, not policies (BENCHMARKS.md, "Glide PPO at one decision per second").
+    SuccessRate,
 }
 
 /// The job `coordinator up` runs without a configuration file.
@@ -724,6 +741,16 @@ mod tests {
         assert_eq!(ppo.n_envs, 4 * c.actors.processes());
         assert_eq!((ppo.batch_size, ppo.n_epochs, ppo.learning_rate, ppo.normalize_obs), (64, 10, 3e-4, true));
         assert!(c.algorithm.td3().is_err() && c.steps_per_version().expect("none").is_none());
+        // The three choices BENCHMARKS.md measured against paper 004's setup: one decision
+        // per second, potential shaping, and phases that advance on the at-target rate.
+        let EnvSpec::Glide { glide } = &c.env else { panic!("a glide job") };
+        assert_eq!((glide.variant, glide.agent_hz), (glidepath_actor::env::GlideVariant::Default, 1.0));
+        assert_eq!(glide.reward, glidepath_actor::env::GlideReward::Potential { gamma: 1.0, per_km: 10.0 });
+        let curriculum = c.curriculum().expect("valid").expect("phases");
+        let radii: Vec<f64> = curriculum.phases.iter().map(|p| p.settings["spawn_radius_km"]).collect();
+        assert_eq!(radii, [0.5, 1.0, 1.5, 2.0], "Table 3's spawn radii");
+        assert!(curriculum.phases[..3].iter().all(|p| p.advance == Some(crate::curriculum::Advance::SuccessRateAtLeast(0.5))));
+        assert_eq!(c.checkpoints.score, CheckpointScore::SuccessRate);
         // An explicit n_envs wins; unknown PPO names and presets are refused by name.
         let set = text.replace("normalize_obs = true", "normalize_obs = true\nn_envs = 3");
         assert_eq!(RunConfig::parse(&set, "t").expect("parses").ppo().expect("ppo").n_envs, 3);

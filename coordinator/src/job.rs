@@ -12,7 +12,7 @@ use glidepath_proto::v1::{Accounting, ActorStatus, Heartbeat, HeartbeatReply, Jo
 use serde::{Deserialize, Serialize};
 use tonic::{Request, Response, Status};
 
-use crate::config::Pacing;
+use crate::config::{CheckpointScore, Pacing};
 use crate::curriculum::{Curriculum, CurriculumState};
 
 /// The processes `coordinator up` supervises.
@@ -113,6 +113,7 @@ pub struct JobState {
     scores: BTreeMap<u64, f64>,
     /// How actors are told to pace themselves in heartbeat replies.
     pacing: Pacing,
+    score: CheckpointScore,
 }
 
 /// Episodes a version's score averages over (the latest, ending with its own); no score
@@ -149,12 +150,19 @@ impl JobState {
             finished: None,
             scores: BTreeMap::new(),
             pacing: Pacing::Unpaced,
+            score: CheckpointScore::MeanReturn,
         }
     }
 
     /// Pace the actors as `pacing` says, in every heartbeat reply.
     pub fn with_pacing(mut self, pacing: Pacing) -> Self {
         self.pacing = pacing;
+        self
+    }
+
+    /// Score policy versions by `score` (the mean return unless set).
+    pub fn with_score(mut self, score: CheckpointScore) -> Self {
+        self.score = score;
         self
     }
 
@@ -414,9 +422,18 @@ impl Coordinator for CoordinatorService {
             // episodes score versions.
             let last = s.final_phase();
             if e.curriculum_phase == last {
-                let returns: Vec<f64> = s.recent.iter().rev().filter(|r| r.2 == last).take(SCORE_WINDOW).map(|r| r.0).collect();
-                if returns.len() >= SCORE_MIN_EPISODES {
-                    s.scores.insert(e.policy_version, returns.iter().sum::<f64>() / returns.len() as f64);
+                let window = match s.score {
+                    CheckpointScore::MeanReturn => SCORE_WINDOW,
+                    CheckpointScore::SuccessRate => s.success_window,
+                };
+                let latest: Vec<(f64, bool)> = s.recent.iter().rev().filter(|r| r.2 == last).take(window).map(|r| (r.0, r.1)).collect();
+                if latest.len() >= SCORE_MIN_EPISODES {
+                    let n = latest.len() as f64;
+                    let score = match s.score {
+                        CheckpointScore::MeanReturn => latest.iter().map(|r| r.0).sum::<f64>() / n,
+                        CheckpointScore::SuccessRate => latest.iter().filter(|r| r.1).count() as f64 / n,
+                    };
+                    s.scores.insert(e.policy_version, score);
                 }
             }
         }
@@ -606,5 +623,20 @@ mod tests {
         assert!(service.lock().take_scores().is_empty(), "fewer than SCORE_MIN_EPISODES");
         service.beat(Request::new(beat(3, 1, -20.0, 1))).await.expect("beat");
         assert_eq!(service.lock().take_scores(), BTreeMap::from([(3, -12.0)]));
+    }
+
+    #[tokio::test]
+    async fn success_rate_scoring_ranks_versions_by_successes_not_returns() {
+        let service = CoordinatorService::new(
+            JobState::new("t", String::new(), None, JobProgress::default(), 10).with_score(CheckpointScore::SuccessRate),
+        );
+        service.register(Request::new(RegisterActor { actor_id: "a".into(), ..Default::default() })).await.expect("register");
+        let episode = |version: u64, episode_return: f64, success: bool| EpisodeSummary { policy_version: version, episode_return, success, ..Default::default() };
+        let beat = |episodes: Vec<EpisodeSummary>| Heartbeat { actor_id: "a".into(), episodes, ..Default::default() };
+        // Version 1 earns high returns and fails; version 2 lower returns and succeeds.
+        service.beat(Request::new(beat(vec![episode(1, 50.0, false); 10]))).await.expect("beat");
+        service.beat(Request::new(beat(vec![episode(2, 5.0, true); 5]))).await.expect("beat");
+        // Each score is the success share of the latest 10 (the success window) episodes.
+        assert_eq!(service.lock().take_scores(), BTreeMap::from([(1, 0.0), (2, 0.5)]));
     }
 }

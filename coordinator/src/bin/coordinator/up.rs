@@ -155,7 +155,7 @@ pub fn up(args: UpArgs) -> Result<JobEnd> {
     let dir = run_dir.path.clone();
     save_progress(&dir, &progress)?;
     let curriculum = config.curriculum()?;
-    let state = JobState::new(&config.job.name, config.to_toml()?, curriculum.clone(), progress, config.job.success_window).with_pacing(config.pacing()?);
+    let state = JobState::new(&config.job.name, config.to_toml()?, curriculum.clone(), progress, config.job.success_window).with_pacing(config.pacing()?).with_score(config.checkpoints.score);
     let service = CoordinatorService::new(state);
     let store = CheckpointStore::open(&dir.join("checkpoints"), config.checkpoints.keep_last)?;
     let mut hub = CheckpointHub::new(store);
