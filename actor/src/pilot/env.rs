@@ -276,7 +276,9 @@ mod tests {
         assert!(s.terminated && ApproachEnv::outcome(&s.info) == Some(("out_of_distribution", false)));
 
         let mut short = env(ApproachSettings::default(), 3);
-        short.reset(Some(1), None).unwrap();
+        // From 10 NM out, three steps end by the time limit.
+        let far_out = short.mdp.starts[0];
+        short.reset_to(far_out, 1);
         let steps: Vec<_> = (0..3).map(|_| short.step(&[7.0]).unwrap()).collect();
         assert!(steps[2].truncated && !steps[2].terminated && steps[2].info.outcome == Some(ApproachOutcome::TimeLimit));
         assert!(matches!(short.step(&[7.0]), Err(EnvError::NeedsReset)));

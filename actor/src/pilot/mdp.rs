@@ -4,19 +4,19 @@
 //!   P(s' | s, a) is the set of observed transitions from a cell under an action label,
 //!   each drawn with equal weight (so with the observed frequencies). μ(s, a → s') — the
 //!   mean continuous next state per (cell, action, next cell) — is kept for the report.
-//! - Stepping draws one observed transition and applies it to the agent's own state:
-//!   the position (D, XTE, H) moves by the observed displacement, speed, vertical rate,
-//!   track and turn rate (V, V_z, ψ_err, ψ̇) take the observed next values, and G/S and
-//!   h_e are recomputed from them. (Integrating the track changes instead let ψ_err
+//! - Stepping draws one observed transition under the action from the agent's cell. By
+//!   default (`NextStateRule::Observed`, the paper's "next state samples are drawn
+//!   directly from observed transitions") the next state is that transition's own next
+//!   state, drawn only from transitions that start no farther out than the agent.
+//!   `NextStateRule::Displaced` applies it to the agent's own state instead: the position
+//!   (D, XTE, H) moves by the observed displacement, V, V_z, ψ_err and ψ̇ take the observed
+//!   next values, and G/S and h_e are recomputed. (Integrating the track changes let ψ_err
 //!   random-walk: changes drawn from different flights lose each flight's own correction.)
-//!   From an expert's state this is exactly the expert's next state ("next state samples
-//!   are drawn directly from observed transitions"); from anywhere else it is what an
-//!   expert did under that action from the nearest place — so a policy's own choices move
-//!   it through the state space instead of teleporting it onto an expert's track.
-//! - A (cell, action) pair never observed draws from the `neighbours` observed
-//!   transitions under that action whose states lie nearest (distance in grid cells), if
-//!   the nearest is within `fallback_radius`; otherwise the
+//! - A (cell, action) pair never observed (or with nothing ahead of the agent) draws from
+//!   the `neighbours` observed transitions under that action whose states lie nearest
+//!   (distance in grid cells), if the nearest is within `fallback_radius`; otherwise the
 //!   episode ends as out of distribution. Both are counted ([`MdpCounters`]).
+//!   `Kernel::Nearest` draws from the nearest at every step.
 //! - Safety envelopes per 1 NM distance band, from the data's quantiles widened by
 //!   `envelope_margin`: groundspeed (airspeed stand-in), sink rate, |XTE| and |ψ_err|. A
 //!   next state outside is a violation, named by its cause.
@@ -68,6 +68,42 @@ pub struct MdpConfig {
     pub neighbours: usize,
     /// Success lies within this quantile of the training approaches' last distances.
     pub success_quantile: f64,
+    /// What a drawn observed transition makes of the agent's state.
+    pub next_state: NextStateRule,
+    /// Which observed transitions a step draws from.
+    pub kernel: Kernel,
+}
+
+/// Which observed transitions P(s' | s, a) draws from.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Kernel {
+    /// Paper 000: those from the agent's (cell, action), with the observed frequencies;
+    /// the `neighbours` nearest under the action only for a pair never observed.
+    #[default]
+    Cell,
+    /// Always the `neighbours` nearest under the action, each equally likely: a
+    /// nearest-neighbour estimate of the kernel for data too few to fill cells (LFPG's
+    /// training flights leave ≈ 1 transition per observed pair, so a cell kernel replays
+    /// one recorded flight from each start).
+    Nearest,
+}
+
+/// How a step turns the drawn observed transition into the agent's next state.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum NextStateRule {
+    /// Paper 000 §6.1 ("next state samples are drawn directly from observed
+    /// transitions"): the next state is the drawn transition's observed next state. The
+    /// agent is always on the experts' states, so an offset from them is not carried
+    /// along; the price is that a fallback jumps the agent up to `fallback_radius` cells
+    /// onto another flight.
+    #[default]
+    Observed,
+    /// The agent's own position moves by the observed displacement, and V, V_z, ψ_err and
+    /// ψ̇ take the observed next values: its choices move it continuously, but nothing
+    /// pulls an offset back, as the experts' few corrections are rarely the nearest.
+    Displaced,
 }
 
 impl Default for MdpConfig {
@@ -80,6 +116,8 @@ impl Default for MdpConfig {
             fallback_radius: 5.0,
             neighbours: 1,
             success_quantile: 0.9,
+            next_state: NextStateRule::Observed,
+            kernel: Kernel::Cell,
         }
     }
 }
@@ -161,7 +199,7 @@ pub enum MdpError {
 
 /// Bumped whenever what `build` makes from the same data and settings changes, so that a
 /// saved MDP of an older build is rebuilt rather than used.
-const MDP_FORMAT: u32 = 2;
+const MDP_FORMAT: u32 = 3;
 
 /// What `EmpiricalMdp::load_or_build` writes: the MDP and the key of what it was built from.
 #[derive(Serialize, Deserialize)]
@@ -333,11 +371,27 @@ impl EmpiricalMdp {
         self.steps.iter().min_by(|a, b| self.distance2(&a.state, state).total_cmp(&self.distance2(&b.state, state))).map_or(0, |t| t.action)
     }
 
-    /// The `neighbours` observed transitions under `action` whose states lie nearest
-    /// `state`, if the nearest is within the fallback radius ([`Self::distance2`]).
+    /// Whether a step from `state` may draw transition `t`. Under
+    /// `NextStateRule::Observed` only transitions that start no farther from the threshold
+    /// than `state` do: one from behind would put the agent back up the approach — an
+    /// action the experts did not take where they flew level then looped until the time
+    /// limit (33 % of the AIRL generator's rollouts on LFPG 26L), and a flight's last
+    /// state, in the cell of the state before it, stepped onto itself for ever.
+    fn ahead(&self, t: &ObservedStep, state: &[f64; STATE_DIM]) -> bool {
+        self.config.next_state == NextStateRule::Displaced || t.state[D] <= state[D]
+    }
+
+    /// The `neighbours` observed transitions under `action` (that may be drawn from
+    /// `state`, [`Self::ahead`]) whose states lie nearest `state`, if the nearest is within
+    /// the fallback radius ([`Self::distance2`]).
     fn nearest(&self, state: &[f64; STATE_DIM], action: u8) -> Vec<u32> {
-        let mut near: Vec<(f64, u32)> =
-            self.steps.iter().enumerate().filter(|(_, t)| t.action == action).map(|(i, t)| (self.distance2(&t.state, state), i as u32)).collect();
+        let mut near: Vec<(f64, u32)> = self
+            .steps
+            .iter()
+            .enumerate()
+            .filter(|(_, t)| t.action == action && self.ahead(t, state))
+            .map(|(i, t)| (self.distance2(&t.state, state), i as u32))
+            .collect();
         let k = self.config.neighbours.min(near.len());
         if k == 0 {
             return Vec::new();
@@ -366,7 +420,11 @@ impl EmpiricalMdp {
         self.counters.steps.fetch_add(1, Ordering::Relaxed);
         let a = action.min(N_ACTIONS - 1) as u8;
         let fallback;
-        let ids = match self.transitions(&self.grid.cell(state), a) {
+        let in_cell = match self.config.kernel {
+            Kernel::Cell => self.transitions(&self.grid.cell(state), a).map(|ids| ids.iter().copied().filter(|&i| self.ahead(&self.steps[i as usize], state)).collect::<Vec<u32>>()),
+            Kernel::Nearest => None,
+        };
+        let ids = match in_cell.filter(|ids| !ids.is_empty()) {
             Some(ids) => ids,
             None => {
                 fallback = self.nearest(state, a);
@@ -374,12 +432,17 @@ impl EmpiricalMdp {
                     self.counters.out_of_distribution.fetch_add(1, Ordering::Relaxed);
                     return (*state, StepOutcome::OutOfDistribution);
                 }
-                self.counters.fallbacks.fetch_add(1, Ordering::Relaxed);
-                &fallback[..]
+                if self.config.kernel == Kernel::Cell {
+                    self.counters.fallbacks.fetch_add(1, Ordering::Relaxed);
+                }
+                fallback
             }
         };
         let t = &self.steps[ids[rng.random_range(0..ids.len())] as usize];
-        let next = apply(state, t);
+        let next = match self.config.next_state {
+            NextStateRule::Observed => t.next,
+            NextStateRule::Displaced => apply(state, t),
+        };
         let env = self.envelope_at(next[D]);
         let outcome = if next[V] < env.speed_kt.0 || next[V] > env.speed_kt.1 {
             StepOutcome::Violation(Violation::Airspeed)
@@ -451,21 +514,41 @@ mod tests {
         let mut s = m.sample_start(&mut rng);
         // The experts only descend straight: following their action reaches the end.
         let descend_straight = 7;
-        let mut outcome = StepOutcome::Continue;
+        let start = s;
+        let (mut outcome, mut steps) = (StepOutcome::Continue, 0);
         for _ in 0..2000 {
             let (next, o) = m.step(&s, descend_straight, 10.0, &mut rng);
-            // 140 kt is 0.039 NM and 12.4 ft of the 3° path per second.
-            assert!((s[D] - next[D] - 0.0389).abs() < 1e-3, "D {} → {}", s[D], next[D]);
-            assert!((s[H] - next[H] - 12.37).abs() < 0.1, "H {} → {}", s[H], next[H]);
+            // The next state is the mean of a cell's observed next states (a cell holds a
+            // few consecutive seconds of one flight), so a step is about one second's
+            // flight on the expert's own 3° path (318.4 ft/NM), not exactly one.
+            assert!(next[D] < s[D] && s[D] - next[D] < 0.1, "D {} → {}", s[D], next[D]);
+            let above_path = next[H] - 318.4 * next[D];
+            assert!(above_path.abs() < 31.0, "H {} at D {}", next[H], next[D]);
             s = next;
             outcome = o;
+            steps += 1;
             if o != StepOutcome::Continue {
                 break;
             }
         }
         assert_eq!(outcome, StepOutcome::Success);
         assert!(s[D] <= m.success_nm, "ended within the success distance: {}", s[D]);
+        // 140 kt is 0.0389 NM per second. A step may land a few seconds on: these
+        // synthetic flights, straight and at constant speed, leave ≈ 5 seconds in a cell
+        // (LFPG's data, 1.09 transitions per observed pair).
+        let per_step = (start[D] - s[D]) / f64::from(steps);
+        assert!((0.0389..0.06).contains(&per_step), "{per_step} NM per step");
         assert_eq!(m.counters.out_of_distribution.load(Ordering::Relaxed), 0);
+        // Under the displaced rule a step from an expert's state is exactly its next one.
+        let displaced = EmpiricalMdp { config: MdpConfig { next_state: NextStateRule::Displaced, ..MdpConfig::default() }, ..mdp() };
+        let mut s = start;
+        for _ in 0..100 {
+            let (next, _) = displaced.step(&s, descend_straight, 10.0, &mut rng);
+            // 140 kt is 0.039 NM and 12.4 ft of the 3° path per second.
+            assert!((s[D] - next[D] - 0.0389).abs() < 1e-3, "D {} → {}", s[D], next[D]);
+            assert!((s[H] - next[H] - 12.37).abs() < 0.1, "H {} → {}", s[H], next[H]);
+            s = next;
+        }
     }
 
     #[test]
@@ -497,12 +580,33 @@ mod tests {
         let (next, o) = m.step(&s, climb_left, 10.0, &mut rng);
         assert_eq!((next, o), (s, StepOutcome::OutOfDistribution));
         assert_eq!(m.counters.out_of_distribution.load(Ordering::Relaxed), 1);
-        // A state between the observed ones borrows its nearest observed transitions…
+        // A state between the observed ones borrows its nearest observed transition: by
+        // default the agent lands on that transition's observed next state…
         let mut between = s;
         between[H] += m.grid.width[H] + 1.0;
         let (next, o) = m.step(&between, 7, 10.0, &mut rng);
         assert_eq!(o, StepOutcome::Continue);
         assert_eq!(m.counters.fallbacks.load(Ordering::Relaxed), 1);
+        let nearest = m.steps.iter().filter(|t| t.action == 7 && t.state[D] <= between[D]).min_by(|a, b| m.distance2(&a.state, &between).total_cmp(&m.distance2(&b.state, &between))).unwrap();
+        assert_eq!(next, nearest.next);
+        assert!(next[H] < s[H], "onto the expert's next state, below both: {} → {}", between[H], next[H]);
+        // A borrowed transition never starts behind the agent, so the agent is not put
+        // back up the approach: just ahead of the start, the start's own transition is the
+        // nearest, but one of a later second is borrowed.
+        let mut just_ahead = s;
+        just_ahead[D] -= 0.01;
+        let borrowed = &m.steps[m.nearest(&just_ahead, 7)[0] as usize];
+        assert!(borrowed.state[D] <= just_ahead[D] && borrowed.state[D] > just_ahead[D] - 0.05, "{} from {}", borrowed.state[D], just_ahead[D]);
+        let last = m.steps.iter().min_by(|a, b| a.state[D].total_cmp(&b.state[D])).unwrap();
+        let mut ahead_of_all = last.state;
+        ahead_of_all[D] -= 0.01;
+        assert!(m.nearest(&ahead_of_all, last.action).is_empty(), "every observed state lies behind it");
+        // …and with the displaced rule it descends from where it is.
+        let displaced = EmpiricalMdp { config: MdpConfig { next_state: NextStateRule::Displaced, ..m.config.clone() }, ..mdp() };
+        assert_eq!(displaced.steps[displaced.nearest(&just_ahead, 7)[0] as usize].state, s, "the displaced rule borrows from behind too");
+        assert!(!displaced.nearest(&ahead_of_all, last.action).is_empty());
+        let (next, o) = displaced.step(&between, 7, 10.0, &mut rng);
+        assert_eq!(o, StepOutcome::Continue);
         assert!(next[H] < between[H] && next[H] > s[H], "it descends from where it is: {} → {}", between[H], next[H]);
         // …but not from beyond the fallback radius: far above every expert.
         let mut far = s;
@@ -511,6 +615,63 @@ mod tests {
         assert!(m.support_distance(&between) < m.config.fallback_radius);
         assert_eq!(m.support_distance(&m.steps[3].state), 0.0);
         assert_eq!(m.step(&far, 7, 10.0, &mut rng).1, StepOutcome::OutOfDistribution);
+    }
+
+    #[test]
+    fn the_observed_rule_steps_to_the_observed_next_states_of_the_cell_ahead_of_the_agent() {
+        // Two flights 1 ft apart share most cells; a cell holds a few seconds of each.
+        let aps = [approach("a", 10.0, 0.0), approach("b", 10.0, 1.0)];
+        let m = EmpiricalMdp::build(aps.iter().map(|a| (a, 90.0)), MdpConfig::default()).unwrap();
+        let in_cell = |t: &ObservedStep| -> Vec<ObservedStep> {
+            let ids = m.transitions(&m.grid.cell(&t.state), t.action).unwrap();
+            ids.iter().map(|&i| m.steps[i as usize]).collect()
+        };
+        // A state with transitions of its cell both ahead of it and behind it.
+        let t = *m.steps.iter().find(|t| {
+            let cell = in_cell(t);
+            cell.iter().filter(|u| u.state[D] <= t.state[D]).count() >= 2 && cell.iter().any(|u| u.state[D] > t.state[D])
+        }).expect("a cell with transitions on both sides");
+        let allowed: Vec<[f64; STATE_DIM]> = in_cell(&t).iter().filter(|u| u.state[D] <= t.state[D]).map(|u| u.next).collect();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
+        let mut seen: Vec<[f64; STATE_DIM]> = Vec::new();
+        for _ in 0..64 {
+            let (next, o) = m.step(&t.state, usize::from(t.action), 10.0, &mut rng);
+            assert_eq!(o, StepOutcome::Continue);
+            assert!(allowed.contains(&next), "{next:?}: not an observed next state of the cell ahead of the agent");
+            if !seen.contains(&next) {
+                seen.push(next);
+            }
+        }
+        assert_eq!(seen.len(), allowed.len(), "with the observed frequencies, each drawn");
+        assert_eq!(m.counters.fallbacks.load(Ordering::Relaxed), 0);
+    }
+
+    #[test]
+    fn the_nearest_kernel_mixes_flights_where_the_cell_kernel_replays_one() {
+        let aps = [approach("a", 10.0, 0.0), approach("b", 10.0, 4.0)];
+        let build = |kernel| EmpiricalMdp::build(aps.iter().map(|a| (a, 90.0)), MdpConfig { kernel, neighbours: 2, ..MdpConfig::default() }).unwrap();
+        let (cell, nearest) = (build(Kernel::Cell), build(Kernel::Nearest));
+        // A state of flight a whose cell holds no state of flight b.
+        let t = *cell.steps.iter().find(|t| cell.transitions(&cell.grid.cell(&t.state), t.action).is_some_and(|ids| ids.len() == 1)).unwrap();
+        let draws = |m: &EmpiricalMdp| {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+            let mut seen: Vec<[f64; STATE_DIM]> = Vec::new();
+            for _ in 0..64 {
+                let (next, o) = m.step(&t.state, usize::from(t.action), 10.0, &mut rng);
+                assert_eq!(o, StepOutcome::Continue);
+                if !seen.contains(&next) {
+                    seen.push(next);
+                }
+            }
+            seen
+        };
+        assert_eq!(draws(&cell), vec![t.next], "the cell kernel replays the one flight");
+        let mixed = draws(&nearest);
+        let candidates: Vec<[f64; STATE_DIM]> = nearest.nearest(&t.state, t.action).iter().map(|&i| nearest.steps[i as usize].next).collect();
+        assert_eq!(candidates.len(), 2);
+        assert!(mixed.len() == 2 && mixed.iter().all(|n| candidates.contains(n)), "{mixed:?} vs {candidates:?}");
+        assert!(mixed.contains(&t.next), "its own flight's next state, and another's");
+        assert_eq!(nearest.counters.fallbacks.load(Ordering::Relaxed), 0, "a nearest draw is no fallback");
     }
 
     #[test]

@@ -387,6 +387,8 @@ pub fn eval(a: EvalArgs) -> Result<String> {
     let near = grid.iter().rev().copied().find(|g| *g >= mdp.success_nm.max(1.0)).unwrap_or(1.0);
     let ks_at = [near, 3.0, 5.0, 10.0];
     text += &format!("| variable | controller | share of the grid inside the expert P10–P90 | mean abs. difference of means | KS at {near} / 3 / 5 / 10 NM |\n|---|---|---|---|---|\n");
+    // Every band at every grid distance, for plots and checks of one's own.
+    let mut csv = String::from("variable,distance_nm,who,mean,p10,p90,n\n");
     for (dim, label) in COMPARED {
         let expert_r: Vec<Vec<Option<f64>>> = experts.iter().map(|s| resample(s, dim, &grid)).collect();
         let expert_b = bands(&expert_r, 3);
@@ -410,6 +412,16 @@ pub fn eval(a: EvalArgs) -> Result<String> {
                 .collect();
             text += &format!("| {label} | {} | {:.1} % of {n} distances | {mad:.1} | {} |\n", r.name, 100.0 * inside, ks.join(" / "));
             series.push((format!("{} mean", r.name), grid.iter().zip(&b).filter_map(|(g, b)| b.map(|b| (*g, b.mean))).collect()));
+            for (who, bs) in [(r.name, &b), ("experts", &expert_b)] {
+                if who == "experts" && r.name != agent.name {
+                    continue;
+                }
+                for (g, band) in grid.iter().zip(bs.iter()) {
+                    if let Some(x) = band {
+                        csv += &format!("{},{g},{who},{},{},{},{}\n", STATE_NAMES[dim], x.mean, x.p10, x.p90, x.n);
+                    }
+                }
+            }
         }
         let file = a.out.join(format!("{}.png", label.split(' ').next().unwrap_or("profile")));
         glidepath_learner::plots::curves(&file, &format!("{} by distance to the threshold, {}", label, runway.name), "distance to the threshold (NM)", label, &series, None)?;
@@ -423,6 +435,29 @@ pub fn eval(a: EvalArgs) -> Result<String> {
             .filter_map(|i| ApproachAction::from_index(i).map(|act| format!("{} {:.1} %", act.name(), 100.0 * r.actions[i] as f64 / total)))
             .collect();
         text += &format!("| {} | {} | {} |\n", r.name, shares.join(", "), actions.join(", "));
+    }
+    // Whether a controller acts as the experts did where they were: along each held-out
+    // flight, its action from the expert's own state against the expert's label (a
+    // recurrent policy carries its state along the flight).
+    text += "\n| expert label on the held-out flights | steps | policy takes it | behaviour cloning takes it |\n|---|---|---|---|\n";
+    let mut agree = [[0usize; 3]; N_ACTIONS];
+    for ap in &held_out {
+        let states = approach_states(ap, runway.course_deg);
+        let mut memory = policy.initial_state();
+        for (t, label) in label_approach(&states, mdp.grid.width[2]).into_iter().enumerate() {
+            let obs: Vec<f32> = states[t].iter().map(|&v| v as f32).collect();
+            let chosen = policy.act(&obs, &mut memory, t == 0, true, &mut rng)?[0];
+            let row = &mut agree[label.index()];
+            row[0] += 1;
+            row[1] += usize::from(chosen as usize == label.index());
+            row[2] += usize::from(usize::from(mdp.nearest_expert_action(&states[t])) == label.index());
+        }
+    }
+    for (i, [n, by_policy, by_clone]) in agree.iter().enumerate() {
+        if let (true, Some(act)) = (*n > 0, ApproachAction::from_index(i)) {
+            let share = |k: usize| 100.0 * k as f64 / *n as f64;
+            text += &format!("| {} | {n} | {:.1} % | {:.1} % |\n", act.name(), share(*by_policy), share(*by_clone));
+        }
     }
     // Fig. 6: the recorded approaches and the first rollouts of each controller in 3-D.
     const SCENE_ROLLOUTS: usize = 20;
@@ -440,10 +475,12 @@ pub fn eval(a: EvalArgs) -> Result<String> {
         "\n3-D replay (Fig. 6): {} — the {} recorded approaches (blue), the first {SCENE_ROLLOUTS} rollouts of the policy (orange) and of behaviour cloning (green); open it in Foxglove (README)\n",
         scene_file.display(), experts.len()
     );
+    let bands_file = a.out.join("profiles.csv");
+    std::fs::write(&bands_file, &csv).with_context(|| format!("cannot write {}", bands_file.display()))?;
     let report = a.out.join("pilot-eval.md");
     std::fs::write(&report, &text).with_context(|| format!("cannot write {}", report.display()))?;
     print!("{text}");
-    println!("\nwrote {}, the profile plots (altitude.png, groundspeed.png, vertical.png, glide.png) and {}", report.display(), scene_file.display());
+    println!("\nwrote {}, the profile plots (altitude.png, groundspeed.png, vertical.png, glide.png), their bands (profiles.csv) and {}", report.display(), scene_file.display());
     Ok(text)
 }
 
