@@ -74,6 +74,11 @@ pub struct AdversarialConfig {
     pub disc_updates_per_round: usize,
     pub normalize_inputs: bool,
     pub generator: PpoConfig,
+    /// Epochs of behaviour cloning on the demonstrations before the first round (0: none,
+    /// the papers'). Glidepath's option for demonstrations dominated by one action: on
+    /// LFPG (91.5 % descend-straight) every AIRL generator from scratch took that action in
+    /// every state, never the experts' level flight.
+    pub generator_bc_epochs: usize,
 }
 
 impl Default for AdversarialConfig {
@@ -97,6 +102,7 @@ impl AdversarialConfig {
             disc_batch_size: 64,
             disc_updates_per_round: 2,
             normalize_inputs: true,
+            generator_bc_epochs: 0,
             generator: PpoConfig {
                 learning_rate: 3e-4,
                 n_steps: 2048,
@@ -125,6 +131,7 @@ impl AdversarialConfig {
             disc_batch_size: 2048,
             disc_updates_per_round: 30,
             normalize_inputs: true,
+            generator_bc_epochs: 0,
             generator: PpoConfig { n_steps: 2048, batch_size: 64, n_epochs: 10, gamma: 0.99, gae_lambda: 0.98, max_grad_norm: 0.5, ..PpoConfig::default() },
         }
     }
@@ -142,6 +149,7 @@ impl AdversarialConfig {
             disc_batch_size: 256,
             disc_updates_per_round: 1,
             normalize_inputs: true,
+            generator_bc_epochs: 0,
             generator: PpoConfig::cartpole(),
         }
     }
@@ -159,6 +167,7 @@ impl AdversarialConfig {
             disc_batch_size: 512,
             disc_updates_per_round: 4,
             normalize_inputs: true,
+            generator_bc_epochs: 0,
             generator: PpoConfig {
                 n_envs: 4,
                 n_steps: 1024,

@@ -411,6 +411,51 @@ impl Ppo {
         Ok(())
     }
 
+    /// Behaviour cloning of expert transitions before adversarial training (Glidepath's
+    /// option, `AdversarialConfig::generator_bc_epochs`): `epochs` passes of minibatch
+    /// maximum likelihood, −log π(a_expert | s), over raw observations and actions. The
+    /// observation statistics take in the experts' states first, as the policy will see
+    /// them; the Adam is its own, so PPO's moments start as they would without it. Returns
+    /// the last epoch's mean loss.
+    pub fn pretrain_behaviour_cloning(&mut self, obs: &[f32], actions: &[f32], epochs: usize) -> Result<f32, TrainError> {
+        let (d, a) = (self.net.obs_dim, self.net.head.action_dim());
+        let rows = obs.len() / d;
+        if rows == 0 || actions.len() != rows * a {
+            return Err(ConfigError::new("demonstrations", format!("{} observation and {} action values do not make transitions of {d} and {a}", obs.len(), actions.len())).into());
+        }
+        let mut o = obs.to_vec();
+        if let Some(norm) = &mut self.obs_norm {
+            norm.stats.update(obs);
+            norm.normalize(&mut o);
+        }
+        let device = train_device();
+        let mut adam = AdamConfig::new().with_epsilon(self.config.adam_eps).init();
+        let mut indices: Vec<usize> = (0..rows).collect();
+        let mut last = f32::NAN;
+        for _ in 0..epochs {
+            indices.shuffle(&mut self.rng);
+            let (mut sum, mut n) = (0.0, 0);
+            for batch in indices.chunks(self.config.batch_size) {
+                let gather = |src: &[f32], width: usize| -> Vec<f32> { batch.iter().flat_map(|i| src[i * width..(i + 1) * width].iter().copied()).collect() };
+                let (out, _) = self.model.forward(matrix(&gather(&o, d), batch.len(), d, &device));
+                let log_std = self.model.log_std.as_ref().map(|p| p.val());
+                let (log_prob, _) = self.net.head.log_prob_entropy(out, log_std, &gather(actions, a));
+                let loss = log_prob.mean().neg();
+                let value = scalar(loss.clone().detach());
+                if !value.is_finite() {
+                    return Err(TrainError::NonFinite { what: "behaviour-cloning loss", value, update: 0 });
+                }
+                let grads = GradientsParams::from_grads(loss.backward(), &self.model);
+                let (grads, _) = clip_grad_norm(&self.model, grads, self.config.max_grad_norm);
+                self.model = adam.step(self.config.learning_rate, self.model.clone(), grads);
+                sum += value;
+                n += 1;
+            }
+            last = sum / n as f32;
+        }
+        Ok(last)
+    }
+
     /// log π(a|s) under the current policy for raw observations and actions as stored in
     /// rollouts (what AIRL's discriminator needs for expert transitions).
     pub fn log_probs(&self, obs: &[f32], actions: &[f32]) -> Vec<f32> {
@@ -491,6 +536,44 @@ mod tests {
         // Another architecture is refused, naming the network.
         let mut wider = Ppo::new(PpoConfig { pi: vec![8], ..config }, obs, act, 2).expect("ppo");
         assert!(matches!(wider.restore_policy(&published), Err(CheckpointError::SpaceMismatch { which: "network", .. })));
+    }
+
+    /// Behaviour cloning makes a minority action the policy's choice where the experts
+    /// take it: CartPole states labelled by the sign of the pole's angle, one in five
+    /// "right", with observations scaled far apart to need the normaliser.
+    #[test]
+    fn behaviour_cloning_learns_the_experts_rare_action_where_they_take_it() {
+        use glidepath_actor::env::{CartPole, Env};
+        let probe = CartPole::new();
+        let (obs_space, act_space) = (probe.observation_space(), probe.action_space());
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        let (mut obs, mut actions) = (Vec::new(), Vec::new());
+        for _ in 0..1000 {
+            let angle: f32 = rand::Rng::random_range(&mut rng, -0.2..0.05);
+            obs.extend([rand::Rng::random_range(&mut rng, -1.0..1.0) * 100.0, 0.0, angle, 0.0]);
+            actions.push(if angle > 0.0 { 1.0 } else { 0.0 });
+        }
+        let config = PpoConfig { batch_size: 64, normalize_obs: true, ..PpoConfig::default() };
+        // The share of each label's states where the policy's most likely action is it.
+        let agreement = |ppo: &Ppo| {
+            let policy = ppo.policy().expect("policy");
+            let mut state = policy.initial_state();
+            let (mut n, mut hit) = ([0usize; 2], [0usize; 2]);
+            for (o, a) in obs.chunks(4).zip(&actions) {
+                let label = *a as usize;
+                n[label] += 1;
+                hit[label] += usize::from(policy.act(o, &mut state, true, true, &mut ChaCha8Rng::seed_from_u64(0)).expect("act")[0] == *a);
+            }
+            [hit[0] as f64 / n[0] as f64, hit[1] as f64 / n[1] as f64]
+        };
+        let mut cloned = Ppo::new(config.clone(), obs_space, act_space, 1).expect("ppo");
+        let loss = cloned.pretrain_behaviour_cloning(&obs, &actions, 20).expect("cloning");
+        assert!(loss < 0.2, "last epoch's loss {loss}");
+        let [common, rare] = agreement(&cloned);
+        assert!(common > 0.9 && rare > 0.9, "each action where the experts take it: left {common}, right {rare}");
+        assert_eq!(cloned.updates, 0, "no PPO update was counted");
+        let bad = cloned.pretrain_behaviour_cloning(&obs, &actions[1..], 1).unwrap_err().to_string();
+        assert!(bad.contains("demonstrations"), "{bad}");
     }
 
     /// A learner restarted from the published policy and the optimiser state saved with

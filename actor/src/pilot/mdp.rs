@@ -331,7 +331,8 @@ impl EmpiricalMdp {
         let train = data.with_courses(&data.split.train).map_err(|e| file_error(dataset, e.to_string()))?;
         let mdp = Self::build(train, config.clone())?;
         let json = serde_json::to_vec(&SavedMdp { key, mdp }).map_err(|e| file_error(cache, e.to_string()))?;
-        let tmp = cache.with_extension("json.tmp");
+        // Jobs started together on one data set build at once: each writes its own file.
+        let tmp = cache.with_extension(format!("json.{}.tmp", std::process::id()));
         std::fs::write(&tmp, &json).and_then(|()| std::fs::rename(&tmp, cache)).map_err(|e| file_error(cache, e.to_string()))?;
         // Return what the file holds: JSON does not carry every f64 bit for bit, and a
         // job's processes must all step the same MDP whether they built it or read it.

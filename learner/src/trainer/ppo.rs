@@ -69,6 +69,15 @@ impl OnPolicy {
         }
     }
 
+    /// Behaviour cloning of expert transitions before training ([`Ppo::pretrain_behaviour_cloning`]);
+    /// GAIL and AIRL have feed-forward generators only.
+    pub fn pretrain_behaviour_cloning(&mut self, obs: &[f32], actions: &[f32], epochs: usize) -> Result<f32, TrainError> {
+        match self {
+            OnPolicy::Ppo(p) => p.pretrain_behaviour_cloning(obs, actions, epochs),
+            OnPolicy::Recurrent(_) => Err(crate::error::ConfigError::new("generator_bc_epochs", "behaviour cloning pretrains feed-forward PPO generators only".to_owned()).into()),
+        }
+    }
+
     pub fn updates(&self) -> u64 {
         match self {
             OnPolicy::Ppo(p) => p.updates,

@@ -309,6 +309,12 @@ fn ppo_learner(config: &RunConfig, run_dir: &Path, restart_from: Option<(Policy,
         Some((adversarial, _)) => {
             let demos = replay.demonstrations()?.context("the replay service holds no expert demonstrations for this GAIL/AIRL job")?;
             eprintln!("learner: {} discriminator on {} expert transitions", config.algorithm.name(), demos.len());
+            // A restarted learner continues from its policy: cloning again would undo it.
+            let epochs = adversarial.generator_bc_epochs;
+            if epochs > 0 && restart_from.is_none() {
+                let loss = algorithm.pretrain_behaviour_cloning(&demos.obs, &demos.actions, epochs)?;
+                eprintln!("learner: generator pretrained by behaviour cloning, {epochs} epochs on {} expert transitions; last epoch's loss {loss:.4}", demos.len());
+            }
             let mut d = Discriminator::new(adversarial, &obs, &act, demos, config.job.seed)?;
             let saved = reward_file(run_dir);
             if restart_from.is_some() && saved.exists() {
