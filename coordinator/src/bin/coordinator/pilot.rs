@@ -375,6 +375,8 @@ pub fn eval(a: EvalArgs) -> Result<String> {
     let agent = fly(if policy.meta.algorithm.contains("recurrent") { "R-PPO policy" } else { "PPO (AIRL generator) policy" }, &mut |obs, start| Ok(policy.act(obs, &mut state, start, !a.stochastic, &mut rng)?[0]))?;
     let clone = fly("behaviour cloning (nearest expert)", &mut |obs, _| Ok(nearest_expert(obs)))?;
     let experts: Vec<Vec<[f64; STATE_DIM]>> = data.approaches.iter().filter(|ap| ap.runway == runway.name).map(|ap| approach_states(ap, runway.course_deg)).collect();
+    let held_out_states: Vec<Vec<[f64; STATE_DIM]>> = held_out.iter().map(|ap| approach_states(ap, runway.course_deg)).collect();
+    let training_states: Vec<Vec<[f64; STATE_DIM]>> = data.with_courses(&data.split.train)?.into_iter().map(|(ap, course)| approach_states(ap, course)).collect();
 
     std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
     let grid = distance_grid(15.0, 0.25);
@@ -397,6 +399,14 @@ pub fn eval(a: EvalArgs) -> Result<String> {
             ("expert P10".to_owned(), grid.iter().zip(&expert_b).filter_map(|(g, b)| b.map(|b| (*g, b.p10))).collect()),
             ("expert P90".to_owned(), grid.iter().zip(&expert_b).filter_map(|(g, b)| b.map(|b| (*g, b.p90))).collect()),
         ];
+        // References from the recordings themselves: the mean of the held-out flights (what
+        // a controller reproducing them would reach) and of the MDP's training flights
+        // (what replaying them would reach; pooled runways each in their own frame).
+        for (name, flights) in [("recorded held-out flights", &held_out_states), ("recorded training flights", &training_states)] {
+            let b = bands(&flights.iter().map(|s| resample(s, dim, &grid)).collect::<Vec<_>>(), 3);
+            let (inside, mad, n) = coverage(&b, &expert_b);
+            text += &format!("| {label} | {name} ({}) | {:.1} % of {n} distances | {mad:.1} | — |\n", flights.len(), 100.0 * inside);
+        }
         for r in [&agent, &clone] {
             let resampled: Vec<Vec<Option<f64>>> = r.states.iter().map(|s| resample(s, dim, &grid)).collect();
             let b = bands(&resampled, 10);
