@@ -13,8 +13,9 @@
 //!   next values, and G/S and h_e are recomputed. (Integrating the track changes let ψ_err
 //!   random-walk: changes drawn from different flights lose each flight's own correction.)
 //! - A (cell, action) pair never observed (or with nothing ahead of the agent) draws from
-//!   the `neighbours` observed transitions under that action whose states lie nearest
-//!   (distance in grid cells), if the nearest is within `fallback_radius`; otherwise the
+//!   the nearest observed transition under that action of each of the `neighbours`
+//!   nearest flights (distance in grid cells), if the nearest is within `fallback_radius`;
+//!   otherwise the
 //!   episode ends as out of distribution. Both are counted ([`MdpCounters`]).
 //!   `Kernel::Nearest` draws from the nearest at every step.
 //! - Safety envelopes per 1 NM distance band, from the data's quantiles widened by
@@ -62,9 +63,12 @@ pub struct MdpConfig {
     /// How far the nearest observed state may be for a pair never observed, in grid
     /// cells (the Euclidean norm over the dimensions of each one's distance / bin width).
     pub fallback_radius: f64,
-    /// The nearest observed transitions a pair never observed draws from. More than one
-    /// lets the position random-walk (displacements of different flights): 1 → 0.5 %,
-    /// 3 → 8 % alignment ends under a copy of the experts' actions from 15 NM on LFPG.
+    /// How many flights a pair never observed draws from: the nearest observed transition
+    /// of each of the `neighbours` nearest flights (the nearest transitions overall are
+    /// consecutive seconds of one flight). Under `NextStateRule::Observed` more than one
+    /// spreads rollouts over flights; under `Displaced` it lets the position random-walk
+    /// (1 → 0.5 %, 3 → 8 % alignment ends under a copy of the experts' actions from
+    /// 15 NM on LFPG, measured when neighbours were transitions, not flights).
     pub neighbours: usize,
     /// Success lies within this quantile of the training approaches' last distances.
     pub success_quantile: f64,
@@ -79,13 +83,13 @@ pub struct MdpConfig {
 #[serde(rename_all = "snake_case")]
 pub enum Kernel {
     /// Paper 000: those from the agent's (cell, action), with the observed frequencies;
-    /// the `neighbours` nearest under the action only for a pair never observed.
+    /// those of the `neighbours` nearest flights only for a pair never observed.
     #[default]
     Cell,
-    /// Always the `neighbours` nearest under the action, each equally likely: a
-    /// nearest-neighbour estimate of the kernel for data too few to fill cells (LFPG's
-    /// training flights leave ≈ 1 transition per observed pair, so a cell kernel replays
-    /// one recorded flight from each start).
+    /// Always those of the `neighbours` nearest flights under the action, each equally
+    /// likely: a nearest-neighbour estimate of the kernel for data too few to fill cells
+    /// (LFPG's training flights leave ≈ 1 transition per observed pair, so a cell kernel
+    /// replays one recorded flight from each start).
     Nearest,
 }
 
@@ -128,6 +132,8 @@ pub struct ObservedStep {
     pub state: [f64; STATE_DIM],
     pub action: u8,
     pub next: [f64; STATE_DIM],
+    /// Which training approach it is of (its index among them).
+    pub flight: u32,
 }
 
 /// Bounds of one distance band.
@@ -199,7 +205,7 @@ pub enum MdpError {
 
 /// Bumped whenever what `build` makes from the same data and settings changes, so that a
 /// saved MDP of an older build is rebuilt rather than used.
-const MDP_FORMAT: u32 = 3;
+const MDP_FORMAT: u32 = 4;
 
 /// What `EmpiricalMdp::load_or_build` writes: the MDP and the key of what it was built from.
 #[derive(Serialize, Deserialize)]
@@ -249,10 +255,10 @@ impl EmpiricalMdp {
         let all: Vec<[f64; STATE_DIM]> = trajectories.iter().flatten().copied().collect();
         let grid = StateGrid::fit(&all, &config.grid)?;
         let mut steps = Vec::new();
-        for states in &trajectories {
+        for (flight, states) in trajectories.iter().enumerate() {
             let labels = label_approach(states, grid.width[2]);
             for (t, a) in labels.iter().enumerate() {
-                steps.push(ObservedStep { state: states[t], action: a.index() as u8, next: states[t + 1] });
+                steps.push(ObservedStep { state: states[t], action: a.index() as u8, next: states[t + 1], flight: flight as u32 });
             }
         }
         let mut kernel: BTreeMap<(Cell, u8), Vec<u32>> = BTreeMap::new();
@@ -382,17 +388,20 @@ impl EmpiricalMdp {
         self.config.next_state == NextStateRule::Displaced || t.state[D] <= state[D]
     }
 
-    /// The `neighbours` observed transitions under `action` (that may be drawn from
-    /// `state`, [`Self::ahead`]) whose states lie nearest `state`, if the nearest is within
-    /// the fallback radius ([`Self::distance2`]).
+    /// Of the `neighbours` flights with an observed transition under `action` (that may be
+    /// drawn from `state`, [`Self::ahead`]) nearest `state`, each one's nearest transition,
+    /// if the nearest is within the fallback radius ([`Self::distance2`]).
     fn nearest(&self, state: &[f64; STATE_DIM], action: u8) -> Vec<u32> {
-        let mut near: Vec<(f64, u32)> = self
-            .steps
-            .iter()
-            .enumerate()
-            .filter(|(_, t)| t.action == action && self.ahead(t, state))
-            .map(|(i, t)| (self.distance2(&t.state, state), i as u32))
-            .collect();
+        // The nearest transition of each flight.
+        let mut best: BTreeMap<u32, (f64, u32)> = BTreeMap::new();
+        for (i, t) in self.steps.iter().enumerate().filter(|(_, t)| t.action == action && self.ahead(t, state)) {
+            let d2 = self.distance2(&t.state, state);
+            let e = best.entry(t.flight).or_insert((d2, i as u32));
+            if d2 < e.0 {
+                *e = (d2, i as u32);
+            }
+        }
+        let mut near: Vec<(f64, u32)> = best.into_values().collect();
         let k = self.config.neighbours.min(near.len());
         if k == 0 {
             return Vec::new();
@@ -668,8 +677,10 @@ mod tests {
         };
         assert_eq!(draws(&cell), vec![t.next], "the cell kernel replays the one flight");
         let mixed = draws(&nearest);
-        let candidates: Vec<[f64; STATE_DIM]> = nearest.nearest(&t.state, t.action).iter().map(|&i| nearest.steps[i as usize].next).collect();
-        assert_eq!(candidates.len(), 2);
+        let ids = nearest.nearest(&t.state, t.action);
+        let flights: Vec<u32> = ids.iter().map(|&i| nearest.steps[i as usize].flight).collect();
+        assert!(flights.len() == 2 && flights[0] != flights[1], "one transition of each of two flights, not two seconds of one: {flights:?}");
+        let candidates: Vec<[f64; STATE_DIM]> = ids.iter().map(|&i| nearest.steps[i as usize].next).collect();
         assert!(mixed.len() == 2 && mixed.iter().all(|n| candidates.contains(n)), "{mixed:?} vs {candidates:?}");
         assert!(mixed.contains(&t.next), "its own flight's next state, and another's");
         assert_eq!(nearest.counters.fallbacks.load(Ordering::Relaxed), 0, "a nearest draw is no fallback");
