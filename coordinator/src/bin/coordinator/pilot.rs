@@ -282,6 +282,8 @@ struct Rollouts {
     name: &'static str,
     states: Vec<Vec<[f64; STATE_DIM]>>,
     ends: std::collections::BTreeMap<&'static str, usize>,
+    /// How the rollouts from each start ended, in the order of the starts.
+    ends_by_start: Vec<std::collections::BTreeMap<&'static str, usize>>,
     /// How often each of the 9 actions was taken.
     actions: [usize; N_ACTIONS],
 }
@@ -316,6 +318,7 @@ pub fn eval(a: EvalArgs) -> Result<String> {
         anyhow::bail!("{} has no held-out (test) flight to {}", dataset.display(), runway.name);
     }
     let mut starts: Vec<[f64; STATE_DIM]> = Vec::new();
+    let mut start_names: Vec<String> = Vec::new();
     let mut start_lines = String::new();
     for ap in &held_out {
         let states = approach_states(ap, runway.course_deg);
@@ -323,6 +326,7 @@ pub fn eval(a: EvalArgs) -> Result<String> {
         start_lines += &match first {
             Some(s) => {
                 starts.push(*s);
+                start_names.push(ap.flight.clone());
                 format!(
                     "- {}: recorded from {:.2} NM ({:.1} cells from the nearest training state); rollouts start at {:.2} NM, {:.0} ft, {:.0} kt ({:.1} cells)\n",
                     ap.flight, states[0][0], mdp.support_distance(&states[0]), s[0], s[2], s[3], mdp.support_distance(s)
@@ -346,7 +350,7 @@ pub fn eval(a: EvalArgs) -> Result<String> {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
     let nearest_expert = |s: &[f32]| f32::from(mdp.nearest_expert_action(&std::array::from_fn(|d| f64::from(s[d]))));
     let mut fly = |name: &'static str, act: &mut dyn FnMut(&[f32], bool) -> Result<f32>| -> Result<Rollouts> {
-        let mut r = Rollouts { name, states: Vec::new(), ends: Default::default(), actions: [0; N_ACTIONS] };
+        let mut r = Rollouts { name, states: Vec::new(), ends: Default::default(), ends_by_start: vec![Default::default(); starts.len()], actions: [0; N_ACTIONS] };
         for i in 0..a.rollouts {
             // `pilot run` counts Ctrl-C itself (`interrupt`); alone, Ctrl-C ends the process.
             if crate::interrupt::interrupted() {
@@ -363,6 +367,7 @@ pub fn eval(a: EvalArgs) -> Result<String> {
                 states.push(*env.state());
                 if let Some((end, _)) = ApproachEnv::outcome(&s.info) {
                     *r.ends.entry(end).or_default() += 1;
+                    *r.ends_by_start[i % starts.len()].entry(end).or_default() += 1;
                     break;
                 }
                 obs = s.obs;
@@ -445,6 +450,11 @@ pub fn eval(a: EvalArgs) -> Result<String> {
             .filter_map(|i| ApproachAction::from_index(i).map(|act| format!("{} {:.1} %", act.name(), 100.0 * r.actions[i] as f64 / total)))
             .collect();
         text += &format!("| {} | {} | {} |\n", r.name, shares.join(", "), actions.join(", "));
+    }
+    text += "\n| start (held-out flight) | policy's rollouts ended | behaviour cloning's |\n|---|---|---|\n";
+    for (k, name) in start_names.iter().enumerate() {
+        let ended = |r: &Rollouts| r.ends_by_start[k].iter().map(|(e, n)| format!("{e} {n}")).collect::<Vec<_>>().join(", ");
+        text += &format!("| {name} | {} | {} |\n", ended(&agent), ended(&clone));
     }
     // Whether a controller acts as the experts did where they were: along each held-out
     // flight, its action from the expert's own state against the expert's label (a
