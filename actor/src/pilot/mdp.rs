@@ -429,7 +429,6 @@ impl EmpiricalMdp {
     pub fn step(&self, state: &[f64; STATE_DIM], action: usize, heading_tolerance_deg: f64, rng: &mut impl Rng) -> ([f64; STATE_DIM], StepOutcome) {
         self.counters.steps.fetch_add(1, Ordering::Relaxed);
         let a = action.min(N_ACTIONS - 1) as u8;
-        let fallback;
         let in_cell = match self.config.kernel {
             Kernel::Cell => self.transitions(&self.grid.cell(state), a).map(|ids| ids.iter().copied().filter(|&i| self.ahead(&self.steps[i as usize], state)).collect::<Vec<u32>>()),
             Kernel::Nearest => None,
@@ -437,7 +436,7 @@ impl EmpiricalMdp {
         let ids = match in_cell.filter(|ids| !ids.is_empty()) {
             Some(ids) => ids,
             None => {
-                fallback = self.nearest(state, a);
+                let fallback = self.nearest(state, a);
                 if fallback.is_empty() {
                     self.counters.out_of_distribution.fetch_add(1, Ordering::Relaxed);
                     return (*state, StepOutcome::OutOfDistribution);

@@ -461,10 +461,9 @@ pub fn eval(a: EvalArgs) -> Result<String> {
     // recurrent policy carries its state along the flight).
     text += "\n| expert label on the held-out flights | steps | policy takes it | behaviour cloning takes it |\n|---|---|---|---|\n";
     let mut agree = [[0usize; 3]; N_ACTIONS];
-    for ap in &held_out {
-        let states = approach_states(ap, runway.course_deg);
+    for states in &held_out_states {
         let mut memory = policy.initial_state();
-        for (t, label) in label_approach(&states, mdp.grid.width[2]).into_iter().enumerate() {
+        for (t, label) in label_approach(states, mdp.grid.width[2]).into_iter().enumerate() {
             let obs: Vec<f32> = states[t].iter().map(|&v| v as f32).collect();
             let chosen = policy.act(&obs, &mut memory, t == 0, !a.stochastic, &mut rng)?[0];
             let row = &mut agree[label.index()];
@@ -487,31 +486,30 @@ pub fn eval(a: EvalArgs) -> Result<String> {
     };
     if let Some(file) = reward_file {
         let reward = glidepath_learner::learned_reward::LearnedReward::load(&file).with_context(|| format!("loading {}", file.display()))?;
-        let (level, descend) = (ApproachAction::from_index(4), ApproachAction::from_index(7));
-        if let (Some(level), Some(descend)) = (level, descend) {
-            text += &format!("\n| expert label on the held-out flights | mean g(s, the label) | mean g(s, {}) | mean g(s, {}) |\n|---|---|---|---|\n", level.name(), descend.name());
-            let mut sums = [[0.0f64; 3]; N_ACTIONS];
-            let mut counts = [0usize; N_ACTIONS];
-            for ap in &held_out {
-                let states = approach_states(ap, runway.course_deg);
-                for (t, label) in label_approach(&states, mdp.grid.width[2]).into_iter().enumerate() {
-                    let obs: Vec<f32> = states[t].iter().map(|&v| v as f32).collect();
-                    let g = |a: usize| f64::from(reward.recovered_reward(&obs, &[a as f32])[0]);
-                    let row = &mut sums[label.index()];
-                    row[0] += g(label.index());
-                    row[1] += g(level.index());
-                    row[2] += g(descend.index());
-                    counts[label.index()] += 1;
-                }
+        use glidepath_actor::pilot::labels::{Lateral, Vertical};
+        let level = ApproachAction { vertical: Vertical::Level, lateral: Lateral::Straight };
+        let descend = ApproachAction { vertical: Vertical::Descend, lateral: Lateral::Straight };
+        text += &format!("\n| expert label on the held-out flights | mean g(s, the label) | mean g(s, {}) | mean g(s, {}) |\n|---|---|---|---|\n", level.name(), descend.name());
+        let mut sums = [[0.0f64; 3]; N_ACTIONS];
+        let mut counts = [0usize; N_ACTIONS];
+        for states in &held_out_states {
+            for (t, label) in label_approach(states, mdp.grid.width[2]).into_iter().enumerate() {
+                let obs: Vec<f32> = states[t].iter().map(|&v| v as f32).collect();
+                let g = |a: usize| f64::from(reward.recovered_reward(&obs, &[a as f32])[0]);
+                let row = &mut sums[label.index()];
+                row[0] += g(label.index());
+                row[1] += g(level.index());
+                row[2] += g(descend.index());
+                counts[label.index()] += 1;
             }
-            for (i, (sum, n)) in sums.iter().zip(counts).enumerate() {
-                if let (true, Some(act)) = (n > 0, ApproachAction::from_index(i)) {
-                    let mean = |k: usize| sum[k] / n as f64;
-                    text += &format!("| {} ({n} steps) | {:.3} | {:.3} | {:.3} |\n", act.name(), mean(0), mean(1), mean(2));
-                }
-            }
-            text += &format!("\n(g of {}.)\n", file.display());
         }
+        for (i, (sum, n)) in sums.iter().zip(counts).enumerate() {
+            if let (true, Some(act)) = (n > 0, ApproachAction::from_index(i)) {
+                let mean = |k: usize| sum[k] / n as f64;
+                text += &format!("| {} ({n} steps) | {:.3} | {:.3} | {:.3} |\n", act.name(), mean(0), mean(1), mean(2));
+            }
+        }
+        text += &format!("\n(g of {}.)\n", file.display());
     }
     // Fig. 6: the recorded approaches and the first rollouts of each controller in 3-D.
     const SCENE_ROLLOUTS: usize = 20;
