@@ -323,10 +323,18 @@ pub struct LearnedRewardSpec {
     /// The file a GAIL / AIRL job writes, `RUN_DIR/reward.safetensors`; a relative path is
     /// relative to the configuration file.
     pub file: PathBuf,
-    /// AIRL: `shaped` (f(s, a, s'), paper 000's R_θ) or `survival_bonus` (softplus f,
-    /// positive, for episodes that end early). Left out: the form the AIRL job trained with.
+    /// AIRL: `logit_ratio` (f − log π), `survival_bonus` (softplus(f − log π), positive,
+    /// for episodes that end early) or `shaped` (f alone). Left out: the form the AIRL job
+    /// trained with.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub form: Option<AirlReward>,
+    /// AIRL: whether the reward takes the −log π(a|s) of the policy being trained, as the
+    /// AIRL generator's did (maximum-entropy RL, under which f is the recovered reward).
+    /// Off by default: on LFPG it kept the R-PPO policy stochastic enough that the
+    /// curriculum never left its first phase, and it did not stop the one-action collapse
+    /// (BENCHMARKS "The frozen reward with the policy's entropy").
+    #[serde(default)]
+    pub policy_entropy: bool,
 }
 
 fn default_recurrent_preset() -> String {
@@ -843,7 +851,9 @@ mod tests {
         assert_eq!((r.ppo.n_epochs, r.ppo.gamma, r.ppo.target_kl, r.ppo.normalize_obs), (10, 0.99, Some(0.03), true));
         assert_eq!((r.ppo.batch_size, r.bptt_len, r.lstm_hidden_size), (2048, 8, 64), "the documented deviations from Table 3");
         let spec = c.learned_reward().expect("a learned reward");
-        assert_eq!((spec.file.as_path(), spec.form), (Path::new("../runs/pilot-airl/reward.safetensors"), None));
+        assert_eq!((spec.file.as_path(), spec.form, spec.policy_entropy), (Path::new("../runs/pilot-airl/reward.safetensors"), None, false));
+        let entropy = text.replace("reward.safetensors\"", "reward.safetensors\"\npolicy_entropy = true");
+        assert!(RunConfig::parse(&entropy, "t").expect("parses").learned_reward().expect("a learned reward").policy_entropy);
         // The form is one a frozen reward has; a typo is named.
         let shaped = text.replace("reward.safetensors\"", "reward.safetensors\"\nform = \"shaped\"");
         assert_eq!(RunConfig::parse(&shaped, "t").expect("parses").learned_reward().and_then(|s| s.form), Some(AirlReward::Shaped));

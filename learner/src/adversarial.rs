@@ -20,7 +20,6 @@
 //! (paper 000 §6). The environment's reward is never read: the rollout's rewards are
 //! overwritten before the update, and the tests train on an environment whose reward is 0.
 
-use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::activation::softplus;
 use glidepath_actor::env::{Env, Space, VecEnv};
@@ -32,7 +31,7 @@ use crate::demonstrations::Demonstrations;
 use crate::error::{ConfigError, TrainError, check};
 use crate::networks::ActionHead;
 use crate::learned_reward::{LearnedReward, Transitions};
-use crate::nn::{Activation, infer_device, scalar, train_device, values};
+use crate::nn::{Activation, scalar, train_device, values};
 use crate::ppo::{Ppo, PpoConfig, PpoStats};
 use crate::rollout::Rollout;
 use crate::schedule::Schedule;
@@ -289,29 +288,11 @@ impl Discriminator {
     /// learned reward over the rollout's rewards (the environment's are gone after this).
     pub fn round(&mut self, generator: &Ppo, rollout: &mut Rollout) -> Result<DiscriminatorStats, TrainError> {
         let (disc_loss, expert_accuracy, generator_accuracy) = self.train(generator, rollout)?;
-        rollout.rewards = self.learned_reward(rollout);
+        rollout.rewards = self.model.rewards(rollout, true);
         rollout.episode_returns.clear();
         self.model.rounds += 1;
         let mean_learned_reward = rollout.rewards.iter().sum::<f32>() / rollout.len().max(1) as f32;
         Ok(DiscriminatorStats { disc_loss, expert_accuracy, generator_accuracy, mean_learned_reward })
-    }
-
-    /// The reward the generator is trained on, for rollout transitions.
-    fn learned_reward(&self, r: &Rollout) -> Vec<f32> {
-        let net = self.model.net.valid();
-        let t = Transitions {
-            obs: &r.env_obs,
-            actions: &r.actions,
-            next_obs: &r.next_obs,
-            terminated: r.terminated.iter().map(|x| if *x { 1.0 } else { 0.0 }).collect(),
-            log_pi: r.log_probs.clone(),
-        };
-        let (logit, f) = self.model.logits(&net, &t, &infer_device());
-        match (self.model.config.adversary, self.model.config.airl_reward) {
-            (Adversary::Airl { .. }, AirlReward::LogitRatio) => values(logit),
-            (Adversary::Airl { .. }, AirlReward::Shaped) => values(f),
-            _ => values(softplus(logit, 1.0)),
-        }
     }
 
     /// Discriminator steps on expert data and the rollout; returns loss and accuracies.

@@ -4,10 +4,13 @@
 //! R_θ(s, a, s') is applied later through a wrapper that evaluates it online using the
 //! trained reward network").
 //!
-//! Frozen, AIRL's reward is f(s, a, s') = g(s, a) + γ·(1 − terminal)·h(s') − h(s) — the
-//! discriminator's logit without the AIRL generator's −log π, which belongs to a policy
-//! the new one is not — or softplus(f) = −log(1 − σ(f)) where episodes end early and
-//! ending one must not be free ([`AirlReward::SurvivalBonus`]). GAIL's is softplus(g).
+//! AIRL's reward is built from f(s, a, s') = g(s, a) + γ·(1 − terminal)·h(s') − h(s) and
+//! the −log π(a|s) of the policy being trained: f − log π, softplus(f − log π) where
+//! episodes end early and ending one must not be free, or f alone ([`AirlReward`]).
+//! Frozen ([`FrozenReward`]), paper 000's R_θ(s, a, s') is the discriminator's logit
+//! without −log π (`f`, or softplus f); with `policy_entropy` the −log π is that of the
+//! new policy, whose rollout carries it — maximum-entropy RL, the objective under which
+//! AIRL's f is the recovered reward (Fu et al. 2018, §4). GAIL's reward is softplus(g).
 //!
 //! On disk it is one safetensors file, the network's weights with the rest (settings,
 //! action head, input statistics, rounds trained) as TOML in the header and the weights'
@@ -57,6 +60,20 @@ pub struct LearnedReward {
     pub input_norm: ObsNormalizer,
     /// Discriminator rounds it was trained for.
     pub rounds: u64,
+}
+
+/// A learned reward applied to a later policy's rollouts and never trained (paper 000's
+/// R-PPO stage).
+pub struct FrozenReward {
+    pub reward: LearnedReward,
+    /// Whether AIRL's reward takes the −log π(a|s) of the policy being trained.
+    pub policy_entropy: bool,
+}
+
+impl FrozenReward {
+    pub fn rewards(&self, r: &Rollout) -> Vec<f32> {
+        self.reward.rewards(r, self.policy_entropy)
+    }
 }
 
 /// What the file's header holds beside the weights.
@@ -146,30 +163,21 @@ impl LearnedReward {
         values(net.g.forward(matrix(&gx, rows, width, &infer_device())))
     }
 
-    /// Refuse a form a frozen reward cannot take: AIRL's log D − log(1 − D) needs the
-    /// log π of the generator it was trained against.
-    pub fn check_frozen_form(&self) -> Result<(), String> {
-        match (self.config.adversary, self.config.airl_reward) {
-            (Adversary::Airl { .. }, AirlReward::LogitRatio) => {
-                Err("AIRL's logit_ratio reward (f − log π) needs the AIRL generator's policy; a frozen reward is `shaped` (f) or `survival_bonus` (softplus f)".into())
-            }
-            _ => Ok(()),
-        }
-    }
-
-    /// The frozen reward of every transition of a rollout (module documentation).
-    pub fn frozen_reward(&self, r: &Rollout) -> Vec<f32> {
+    /// The reward of every transition of a rollout (module documentation), with the
+    /// rollout's own −log π where `policy_entropy` and the form has it.
+    pub fn rewards(&self, r: &Rollout, policy_entropy: bool) -> Vec<f32> {
         let net = self.net.valid();
         let t = Transitions {
             obs: &r.env_obs,
             actions: &r.actions,
             next_obs: &r.next_obs,
             terminated: r.terminated.iter().map(|x| if *x { 1.0 } else { 0.0 }).collect(),
-            log_pi: Vec::new(),
+            log_pi: if policy_entropy { r.log_probs.clone() } else { Vec::new() },
         };
         let (logit, f) = self.logits(&net, &t, &infer_device());
         match (self.config.adversary, self.config.airl_reward) {
-            (Adversary::Airl { .. }, AirlReward::Shaped | AirlReward::LogitRatio) => values(f),
+            (Adversary::Airl { .. }, AirlReward::LogitRatio) => values(logit),
+            (Adversary::Airl { .. }, AirlReward::Shaped) => values(f),
             _ => values(softplus(logit, 1.0)),
         }
     }
@@ -265,18 +273,30 @@ mod tests {
         r.save(&path).unwrap();
         let back = LearnedReward::load(&path).unwrap();
         assert_eq!((back.rounds, back.input_norm.clone(), back.head.clone()), (17, r.input_norm.clone(), r.head.clone()));
-        let (a, b) = (r.frozen_reward(&rollout()), back.frozen_reward(&rollout()));
+        let (a, b) = (r.rewards(&rollout(), false), back.rewards(&rollout(), false));
         assert_eq!(a, b);
         assert!(a.iter().all(|v| *v > 0.0), "softplus(f) is positive: {a:?}");
         // Shaped: f itself, whose softplus the survival form is.
         let shaped = LearnedReward { config: AdversarialConfig { airl_reward: AirlReward::Shaped, ..back.config.clone() }, ..back };
-        let f = shaped.frozen_reward(&rollout());
+        let f = shaped.rewards(&rollout(), false);
         for (s, f) in a.iter().zip(&f) {
             assert!((s - f.exp().ln_1p()).abs() < 1e-5, "{s} vs softplus({f})");
         }
-        assert!(shaped.check_frozen_form().is_ok());
+        // The policy's −log π enters where asked: the logit ratio is f − log π, and an
+        // action the policy found less likely earns more; f alone ignores it.
+        let mut unlikely = rollout();
+        unlikely.log_probs = vec![-0.1, -3.0];
+        assert_eq!(shaped.rewards(&unlikely, true), f);
         let ratio = LearnedReward { config: AdversarialConfig { airl_reward: AirlReward::LogitRatio, ..shaped.config.clone() }, ..shaped };
-        assert!(ratio.check_frozen_form().unwrap_err().contains("logit_ratio"));
+        let with_entropy = ratio.rewards(&unlikely, true);
+        for ((w, f), lp) in with_entropy.iter().zip(&f).zip(&unlikely.log_probs) {
+            assert!((w - (f - lp)).abs() < 1e-5, "{w} vs {f} − ({lp})");
+        }
+        assert_eq!(ratio.rewards(&unlikely, false), f);
+        let survival = FrozenReward { reward: LearnedReward { config: AdversarialConfig { airl_reward: AirlReward::SurvivalBonus, ..ratio.config.clone() }, ..ratio }, policy_entropy: true };
+        for (s, w) in survival.rewards(&unlikely).iter().zip(&with_entropy) {
+            assert!((s - w.exp().ln_1p()).abs() < 1e-5, "{s} vs softplus({w})");
+        }
         // A flipped weight byte is caught by the hash; a cut file by the decoder.
         let mut bytes = std::fs::read(&path).unwrap();
         let last = bytes.len() - 3;

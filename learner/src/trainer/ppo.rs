@@ -15,7 +15,7 @@
 //! GAIL / AIRL jobs add a [`Discriminator`]: each assembled rollout trains it and gets
 //! its learned reward before the update — [`Discriminator::round`], which the in-process
 //! [`AdversarialTrainer`](crate::adversarial::AdversarialTrainer) runs too. A later stage
-//! trains on that reward frozen ([`LearnedReward::frozen_reward`]), PPO or recurrent PPO.
+//! trains on that reward frozen ([`FrozenReward`]), PPO or recurrent PPO.
 
 use std::time::{Duration, Instant};
 
@@ -27,7 +27,7 @@ use super::{TrainerError, TrainerStats, TrainerTick};
 use crate::adversarial::{Discriminator, DiscriminatorStats};
 use crate::checkpoint::Policy;
 use crate::error::TrainError;
-use crate::learned_reward::LearnedReward;
+use crate::learned_reward::FrozenReward;
 use crate::ppo::Ppo;
 use crate::recurrent_ppo::{RecurrentPpo, RecurrentRollout};
 use crate::rollout::Rollout;
@@ -111,7 +111,7 @@ pub struct PpoTrainer<R: ReplayAccess> {
     /// What the discriminator's latest round did.
     pub last_round: Option<DiscriminatorStats>,
     /// A learned reward, frozen, in place of the environment's.
-    pub frozen_reward: Option<LearnedReward>,
+    pub frozen_reward: Option<FrozenReward>,
     pub replay: R,
     version: u64,
     /// Rollouts waiting for an update, with the LSTM states they started from (recurrent).
@@ -141,7 +141,7 @@ impl<R: ReplayAccess> PpoTrainer<R> {
     }
 
     /// Train on a learned reward, frozen, instead of the environment's.
-    pub fn with_frozen_reward(mut self, reward: LearnedReward) -> Self {
+    pub fn with_frozen_reward(mut self, reward: FrozenReward) -> Self {
         self.frozen_reward = Some(reward);
         self
     }
@@ -226,7 +226,7 @@ impl<R: ReplayAccess> PpoTrainer<R> {
         let Some(mut rollout) = Rollout::concat(parts) else { return Ok(()) };
         let len = rollout.len() as u64;
         if let Some(reward) = &self.frozen_reward {
-            rollout.rewards = reward.frozen_reward(&rollout);
+            rollout.rewards = reward.rewards(&rollout);
         }
         match &mut self.algorithm {
             OnPolicy::Ppo(ppo) => {

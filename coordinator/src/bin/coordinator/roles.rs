@@ -14,7 +14,7 @@ use glidepath_actor::pilot::env::ApproachEnv;
 use glidepath_coordinator::config::{AlgorithmSpec, EnvSpec, RunConfig};
 use glidepath_learner::Policy;
 use glidepath_learner::adversarial::Discriminator;
-use glidepath_learner::learned_reward::LearnedReward;
+use glidepath_learner::learned_reward::{FrozenReward, LearnedReward};
 use glidepath_learner::ppo::Ppo;
 use glidepath_learner::recurrent_ppo::RecurrentPpo;
 use glidepath_learner::td3::Td3;
@@ -254,20 +254,19 @@ fn save_discriminator(d: &Discriminator, run_dir: &Path) -> Result<()> {
 }
 
 /// A job's `[algorithm.learned_reward]`, loaded and checked against its environment.
-pub fn frozen_reward(config: &RunConfig) -> Result<Option<LearnedReward>> {
+pub fn frozen_reward(config: &RunConfig) -> Result<Option<FrozenReward>> {
     let Some(spec) = config.learned_reward() else { return Ok(None) };
     let what = || format!("algorithm.learned_reward.file: {}", spec.file.display());
     let mut reward = LearnedReward::load(&spec.file).with_context(what)?;
     if let Some(form) = spec.form {
         reward.config.airl_reward = form;
     }
-    reward.check_frozen_form().map_err(|e| anyhow::anyhow!("algorithm.learned_reward.form: {e}"))?;
     let (obs, act) = spaces(&config.env)?;
     let head = glidepath_learner::networks::ActionHead::for_space(&act, "learned reward")?;
     if reward.obs_dim() != obs.flat_dim() || reward.head != head {
         bail!("{}: learned for {} observations and actions {:?}, the {} environment has {} and {:?}", what(), reward.obs_dim(), reward.head, config.env.name(), obs.flat_dim(), head);
     }
-    Ok(Some(reward))
+    Ok(Some(FrozenReward { reward, policy_entropy: spec.policy_entropy }))
 }
 
 /// PPO and recurrent PPO. A restarted or resumed learner continues from the newest stored
@@ -335,7 +334,8 @@ fn ppo_learner(config: &RunConfig, run_dir: &Path, restart_from: Option<(Policy,
         trainer = trainer.with_discriminator(d);
     }
     if let Some(r) = frozen_reward(config)? {
-        eprintln!("learner: training on the frozen learned reward of {} ({} discriminator rounds, {:?})", config.learned_reward().map_or(String::new(), |s| s.file.display().to_string()), r.rounds, r.config.airl_reward);
+        let entropy = if r.policy_entropy { "with the policy's −log π" } else { "without −log π" };
+        eprintln!("learner: training on the frozen learned reward of {} ({} discriminator rounds, {:?}, {entropy})", config.learned_reward().map_or(String::new(), |s| s.file.display().to_string()), r.reward.rounds, r.reward.config.airl_reward);
         trainer = trainer.with_frozen_reward(r);
     }
     let reward_every = Duration::from_secs_f64(config.checkpoints.learner_state_every_s);
