@@ -312,7 +312,21 @@ pub enum AlgorithmSpec {
         /// R-PPO stage).
         #[serde(default, skip_serializing_if = "Option::is_none")]
         learned_reward: Option<LearnedRewardSpec>,
+        /// Clone expert demonstrations before the first update (a fresh job only).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        behaviour_cloning: Option<BehaviourCloningSpec>,
     },
+}
+
+/// `[algorithm.behaviour_cloning]`: the policy starts as a clone of the experts.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BehaviourCloningSpec {
+    /// Expert demonstrations (MCAP, as `Demonstrations::save` writes them); a relative path
+    /// is relative to the configuration file.
+    pub demonstrations: PathBuf,
+    /// Passes over the demonstrations.
+    pub epochs: usize,
 }
 
 /// `[algorithm.learned_reward]`: the reward network a GAIL / AIRL job saved, applied to
@@ -497,6 +511,9 @@ impl RunConfig {
         if let AlgorithmSpec::Ppo { learned_reward: Some(r), .. } | AlgorithmSpec::RecurrentPpo { learned_reward: Some(r), .. } = &mut config.algorithm {
             beside(&mut r.file);
         }
+        if let AlgorithmSpec::RecurrentPpo { behaviour_cloning: Some(b), .. } = &mut config.algorithm {
+            beside(&mut b.demonstrations);
+        }
         if let EnvSpec::Approach { dataset, .. } = &mut config.env {
             beside(dataset);
         }
@@ -590,6 +607,14 @@ impl RunConfig {
         match &self.algorithm {
             AlgorithmSpec::RecurrentPpo { .. } => Ok(self.recurrent_ppo()?.ppo),
             _ => self.ppo(),
+        }
+    }
+
+    /// `[algorithm.behaviour_cloning]` of a recurrent-PPO job.
+    pub fn behaviour_cloning(&self) -> Option<&BehaviourCloningSpec> {
+        match &self.algorithm {
+            AlgorithmSpec::RecurrentPpo { behaviour_cloning, .. } => behaviour_cloning.as_ref(),
+            _ => None,
         }
     }
 
@@ -865,6 +890,14 @@ mod tests {
         std::fs::write(dir.join("run.toml"), text).expect("write");
         let loaded = RunConfig::load(&dir.join("run.toml")).expect("loads");
         assert_eq!(loaded.learned_reward().map(|s| s.file.clone()), Some(std::path::absolute(dir.join("../runs/pilot-airl/reward.safetensors")).expect("absolute")));
+        // A clone of the experts to start from, its demonstrations beside the file too.
+        assert!(c.behaviour_cloning().is_none());
+        let cloned = text.replace("[curriculum]", "[algorithm.behaviour_cloning]\ndemonstrations = \"experts.mcap\"\nepochs = 7\n\n[curriculum]");
+        std::fs::write(dir.join("run.toml"), &cloned).expect("write");
+        let bc = RunConfig::load(&dir.join("run.toml")).expect("loads").behaviour_cloning().cloned().expect("behaviour cloning");
+        assert_eq!((bc.demonstrations, bc.epochs), (std::path::absolute(dir.join("experts.mcap")).expect("absolute"), 7));
+        let typo = cloned.replace("epochs = 7", "epoch = 7");
+        assert!(RunConfig::parse(&typo, "t").expect_err("typo").to_string().contains("epoch"));
         let _ = std::fs::remove_dir_all(&dir);
         // An AIRL job learns its reward: it cannot also train on a frozen one.
         let airl = include_str!("../../deploy/pilot-airl.toml").replace("[curriculum]", "[algorithm.learned_reward]\nfile = \"r.safetensors\"\n\n[curriculum]");

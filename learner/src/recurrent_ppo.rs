@@ -11,7 +11,7 @@
 //! clipping, schedules) is PPO's, from [`crate::ppo`].
 
 use burn::module::Module;
-use burn::optim::{AdamConfig, ModuleOptimizer};
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use glidepath_actor::env::{Env, Space, VecEnv, VecStep};
 use rand::{Rng, SeedableRng};
 use rand::seq::SliceRandom;
@@ -21,7 +21,7 @@ use serde::{Deserialize, Serialize};
 use crate::checkpoint::{CheckpointError, NetworkSpec, Policy};
 use crate::error::{ConfigError, TrainError, check};
 use crate::networks::{ActionHead, RecurrentActorCriticConfig, RecurrentActorCritic, RecurrentState};
-use crate::nn::{Activation, LstmState, Tensor, matrix, train_device, values, vector};
+use crate::nn::{Activation, LstmState, Tensor, clip_grad_norm, matrix, scalar, train_device, values, vector};
 use crate::normalize::{ObsNormalizer, RewardScaler};
 use crate::ppo::{Accumulator, KlStop, Minibatch, PpoConfig, PpoStats, optimize_minibatch};
 use crate::rollout::{EpisodeCursor, PolicyStep, Rollout, explained_variance, ObsNorm, sample_actions, training_rewards, truncated_final_obs};
@@ -397,6 +397,83 @@ impl RecurrentPpo {
         Ok(stats)
     }
 
+    /// Behaviour cloning before training: `epochs` passes of Adam on −log π(a|s) of the
+    /// experts' actions, the LSTM carried through each demonstrated episode (`dones` end
+    /// them) from a cleared state, as the policy acts. Episodes are not cut: an approach
+    /// decided minutes ahead must be remembered the whole way. Returns the last epoch's
+    /// mean loss.
+    pub fn pretrain_behaviour_cloning(&mut self, obs: &[f32], actions: &[f32], dones: &[bool], epochs: usize) -> Result<f32, TrainError> {
+        let (d, a) = (self.net.obs_dim, self.net.head.action_dim());
+        let rows = obs.len() / d;
+        if rows == 0 || obs.len() != rows * d || actions.len() != rows * a || dones.len() != rows {
+            return Err(ConfigError::new("demonstrations", format!("{} observation, {} action and {} done values do not make transitions of {d} and {a}", obs.len(), actions.len(), dones.len())).into());
+        }
+        let mut o = obs.to_vec();
+        if let Some(norm) = &mut self.obs_norm {
+            norm.stats.update(obs);
+            norm.normalize(&mut o);
+        }
+        // Each episode as (first row, length); a last episode without its `done` counts too.
+        let mut episodes = Vec::new();
+        let mut start = 0;
+        for (i, done) in dones.iter().enumerate() {
+            if *done || i + 1 == rows {
+                episodes.push((start, i + 1 - start));
+                start = i + 1;
+            }
+        }
+        let device = train_device();
+        let p = self.config.ppo.clone();
+        let mut adam = AdamConfig::new().with_epsilon(p.adam_eps).init();
+        let mut last = f32::NAN;
+        for _ in 0..epochs {
+            episodes.shuffle(&mut self.rng);
+            // Minibatches of whole episodes holding about `batch_size` steps each.
+            let mut batches: Vec<Vec<(usize, usize)>> = vec![Vec::new()];
+            let mut filled = 0;
+            for e in &episodes {
+                if filled >= p.batch_size {
+                    batches.push(Vec::new());
+                    filled = 0;
+                }
+                batches.last_mut().expect("non-empty").push(*e);
+                filled += e.1;
+            }
+            let (mut sum, mut n) = (0.0, 0);
+            for batch in &batches {
+                let max_len = batch.iter().map(|e| e.1).max().unwrap_or(0);
+                // Time-major; steps past an episode's end repeat its last and are masked out.
+                let (mut x, mut acts, mut mask, mut starts) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+                for t in 0..max_len {
+                    for &(first, len) in batch {
+                        let i = first + t.min(len - 1);
+                        x.extend_from_slice(&o[i * d..(i + 1) * d]);
+                        acts.extend_from_slice(&actions[i * a..(i + 1) * a]);
+                        mask.push(if t < len { 1.0 } else { 0.0 });
+                        starts.push(if t == 0 { 1.0 } else { 0.0 });
+                    }
+                }
+                let state = self.model.initial_state(batch.len());
+                let (out, _) = self.model.sequence(matrix(&x, max_len * batch.len(), d, &device), max_len, state, vector(&starts, &device));
+                let log_std = self.model.log_std.as_ref().map(|p| p.val());
+                let (log_prob, _) = self.net.head.log_prob_entropy(out, log_std, &acts);
+                let live: f32 = mask.iter().sum();
+                let loss = (log_prob * vector(&mask, &device)).sum().neg() / live;
+                let value = scalar(loss.clone().detach());
+                if !value.is_finite() {
+                    return Err(TrainError::NonFinite { what: "behaviour-cloning loss", value, update: 0 });
+                }
+                let grads = GradientsParams::from_grads(loss.backward(), &self.model);
+                let (grads, _) = clip_grad_norm(&self.model, grads, p.max_grad_norm);
+                self.model = adam.step(p.learning_rate, self.model.clone(), grads);
+                sum += value;
+                n += 1;
+            }
+            last = sum / n as f32;
+        }
+        Ok(last)
+    }
+
     pub fn learn<E: Env>(&mut self, env: &mut VecEnv<E>, total_timesteps: u64, seed: u64, mut on_update: impl FnMut(&Self, &PpoStats)) -> Result<(), TrainError> {
         self.total_timesteps = total_timesteps;
         while self.timesteps < total_timesteps {
@@ -464,6 +541,44 @@ mod tests {
             assert!(replayed.states[k].len() == data.states[k].len() && err < 1e-5, "state {k}: max difference {err}");
         }
         assert!(RecurrentRollout::replay(data.rollout.clone(), &initial[1..], &algo.model.valid()).is_err(), "a wrong state count is refused");
+    }
+
+    #[test]
+    fn behaviour_cloning_remembers_a_cue_seen_only_at_an_episodes_start() {
+        // The experts' action is the sign of a cue shown at the first step only: after it
+        // a clone without memory can only guess (half the steps wrong).
+        let (obs_space, act_space) = (Space::Box { low: vec![-1.0; 2], high: vec![1.0; 2] }, Space::Discrete { n: 2 });
+        let config = RecurrentPpoConfig {
+            ppo: PpoConfig { batch_size: 96, learning_rate: 3e-3, normalize_obs: false, pi: vec![16], vf: vec![16], ..PpoConfig::default() },
+            lstm_hidden_size: 16,
+            bptt_len: 0,
+        };
+        let mut bc = RecurrentPpo::new(config, &obs_space, &act_space, 7).unwrap();
+        let len = 8;
+        let (mut obs, mut actions, mut dones) = (vec![], vec![], vec![]);
+        for e in 0..32 {
+            let cue = if e % 2 == 0 { 1.0 } else { -1.0 };
+            for t in 0..len {
+                obs.extend([if t == 0 { cue } else { 0.0 }, t as f32 / len as f32]);
+                actions.push(if cue > 0.0 { 1.0 } else { 0.0 });
+                dones.push(t + 1 == len);
+            }
+        }
+        let loss = bc.pretrain_behaviour_cloning(&obs, &actions, &dones, 30).unwrap();
+        assert!(loss < 0.1, "the cue is remembered: loss {loss} (ln 2 = 0.69 without memory)");
+        // The policy acting step by step from a cleared state takes the cue's action at the
+        // last step, where only memory can tell.
+        let model = bc.model.valid();
+        let dev = model.device();
+        let two = |e: usize| obs[e * len * 2..(e + 1) * len * 2].to_vec();
+        let x: Vec<f32> = (0..len).flat_map(|t| [two(0), two(1)].into_iter().flat_map(move |o| o[t * 2..t * 2 + 2].to_vec())).collect();
+        let starts: Vec<f32> = (0..len).flat_map(|t| [if t == 0 { 1.0 } else { 0.0 }; 2]).collect();
+        let (out, _) = model.sequence(matrix(&x, len * 2, 2, &dev), len, model.initial_state(2), vector(&starts, &dev));
+        let logits = values(out);
+        let last = &logits[(len - 1) * 2 * 2..];
+        assert!(last[1] > last[0] && last[2] > last[3], "cue +1 takes action 1, cue −1 action 0: {last:?}");
+        // Bad input is named, not a panic.
+        assert!(bc.pretrain_behaviour_cloning(&obs[1..], &actions, &dones, 1).is_err());
     }
 
     #[test]

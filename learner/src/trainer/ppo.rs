@@ -69,12 +69,12 @@ impl OnPolicy {
         }
     }
 
-    /// Behaviour cloning of expert transitions before training ([`Ppo::pretrain_behaviour_cloning`]);
-    /// GAIL and AIRL have feed-forward generators only.
-    pub fn pretrain_behaviour_cloning(&mut self, obs: &[f32], actions: &[f32], epochs: usize) -> Result<f32, TrainError> {
+    /// Behaviour cloning of expert episodes before training
+    /// ([`Ppo::pretrain_behaviour_cloning`], [`RecurrentPpo::pretrain_behaviour_cloning`]).
+    pub fn pretrain_behaviour_cloning(&mut self, obs: &[f32], actions: &[f32], dones: &[bool], epochs: usize) -> Result<f32, TrainError> {
         match self {
             OnPolicy::Ppo(p) => p.pretrain_behaviour_cloning(obs, actions, epochs),
-            OnPolicy::Recurrent(_) => Err(crate::error::ConfigError::new("generator_bc_epochs", "behaviour cloning pretrains feed-forward PPO generators only".to_owned()).into()),
+            OnPolicy::Recurrent(r) => r.pretrain_behaviour_cloning(obs, actions, dones, epochs),
         }
     }
 

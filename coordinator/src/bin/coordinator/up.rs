@@ -100,17 +100,20 @@ fn prepare_environment(config: &RunConfig) -> Result<Option<Secret>> {
     Ok(token)
 }
 
-/// A GAIL / AIRL job's demonstrations must load and fit its environment before
-/// anything starts.
+/// A GAIL / AIRL job's demonstrations, and those a policy is cloned from, must load and
+/// fit the environment before anything starts.
 fn check_demonstrations(config: &RunConfig) -> Result<()> {
-    let Some((_, path)) = config.imitation()? else { return Ok(()) };
-    let demos = Demonstrations::load(path).with_context(|| format!("algorithm.imitation.demonstrations: cannot use {}", path.display()))?;
-    let (obs, act) = crate::roles::spaces(&config.env)?;
-    if (demos.obs_dim, demos.act_dim) != (obs.flat_dim(), act.flat_dim()) {
-        bail!(
-            "algorithm.imitation.demonstrations: {} has observation/action sizes {}/{}, the {} environment {}/{}",
-            path.display(), demos.obs_dim, demos.act_dim, config.env.name(), obs.flat_dim(), act.flat_dim()
-        );
+    let imitation = config.imitation()?.map(|(_, path)| ("algorithm.imitation.demonstrations", path));
+    let cloning = config.behaviour_cloning().map(|b| ("algorithm.behaviour_cloning.demonstrations", b.demonstrations.as_path()));
+    for (key, path) in imitation.into_iter().chain(cloning) {
+        let demos = Demonstrations::load(path).with_context(|| format!("{key}: cannot use {}", path.display()))?;
+        let (obs, act) = crate::roles::spaces(&config.env)?;
+        if (demos.obs_dim, demos.act_dim) != (obs.flat_dim(), act.flat_dim()) {
+            bail!(
+                "{key}: {} has observation/action sizes {}/{}, the {} environment {}/{}",
+                path.display(), demos.obs_dim, demos.act_dim, config.env.name(), obs.flat_dim(), act.flat_dim()
+            );
+        }
     }
     Ok(())
 }
