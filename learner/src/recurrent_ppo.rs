@@ -247,6 +247,22 @@ fn sequences(episode_starts: &[f32], n_envs: usize, bptt_len: usize) -> Vec<Sequ
     out
 }
 
+/// Minibatches of whole sequences (or episodes), each holding about `batch_size` steps:
+/// a sequence is never split, so its LSTM state runs through it.
+fn minibatches<T: Copy>(items: &[T], steps: impl Fn(&T) -> usize, batch_size: usize) -> Vec<Vec<T>> {
+    let mut batches: Vec<Vec<T>> = vec![Vec::new()];
+    let mut filled = 0;
+    for item in items {
+        if filled >= batch_size {
+            batches.push(Vec::new());
+            filled = 0;
+        }
+        batches.last_mut().expect("non-empty").push(*item);
+        filled += steps(item);
+    }
+    batches
+}
+
 struct Cursor {
     episodes: EpisodeCursor,
     state: RecurrentState,
@@ -335,17 +351,7 @@ impl RecurrentPpo {
         let mut acc = Accumulator::default();
         'epochs: for epoch in 0..p.n_epochs {
             seqs.shuffle(&mut self.rng);
-            // Minibatches of whole sequences holding about `batch_size` steps each.
-            let mut batches: Vec<Vec<Sequence>> = vec![Vec::new()];
-            let mut filled = 0;
-            for s in &seqs {
-                if filled >= p.batch_size {
-                    batches.push(Vec::new());
-                    filled = 0;
-                }
-                batches.last_mut().expect("non-empty").push(*s);
-                filled += s.len;
-            }
+            let batches = minibatches(&seqs, |s| s.len, p.batch_size);
             for batch in &batches {
                 let s_count = batch.len();
                 let max_len = batch.iter().map(|s| s.len).max().unwrap_or(0);
@@ -428,17 +434,7 @@ impl RecurrentPpo {
         let mut last = f32::NAN;
         for _ in 0..epochs {
             episodes.shuffle(&mut self.rng);
-            // Minibatches of whole episodes holding about `batch_size` steps each.
-            let mut batches: Vec<Vec<(usize, usize)>> = vec![Vec::new()];
-            let mut filled = 0;
-            for e in &episodes {
-                if filled >= p.batch_size {
-                    batches.push(Vec::new());
-                    filled = 0;
-                }
-                batches.last_mut().expect("non-empty").push(*e);
-                filled += e.1;
-            }
+            let batches = minibatches(&episodes, |e| e.1, p.batch_size);
             let (mut sum, mut n) = (0.0, 0);
             for batch in &batches {
                 let max_len = batch.iter().map(|e| e.1).max().unwrap_or(0);
