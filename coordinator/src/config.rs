@@ -62,8 +62,13 @@ fn default_transport() -> TransportConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct JobConfig {
-    /// Names the job on the transport; processes of other jobs never see its frames.
+    /// Names the job: its default run directory and, with `instance`, its transport keys.
     pub name: String,
+    /// A random id `coordinator up` gives every job it starts (and keeps in run.toml for
+    /// `--resume`): two jobs of one name on one host or zenoh network — two seeds of one
+    /// preset — never see each other's frames.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub instance: Option<String>,
     #[serde(default)]
     pub seed: u64,
     /// Environment steps (all actors together) after which the job ends.
@@ -78,6 +83,16 @@ pub struct JobConfig {
 
 fn default_success_window() -> usize {
     100
+}
+
+impl JobConfig {
+    /// What names this job's services on the transport.
+    pub fn transport_key(&self) -> String {
+        match &self.instance {
+            Some(instance) => format!("{}-{instance}", self.name),
+            None => self.name.clone(),
+        }
+    }
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -679,6 +694,11 @@ impl RunConfig {
         let j = &self.job;
         if j.name.is_empty() || !j.name.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_') {
             return Err(invalid("job.name", format!("`{}` must be non-empty letters, digits, '-' or '_' (it names transport keys)", j.name)));
+        }
+        if let Some(i) = &j.instance {
+            if i.is_empty() || !i.chars().all(|c| c.is_ascii_alphanumeric()) {
+                return Err(invalid("job.instance", format!("`{i}` must be non-empty letters and digits (coordinator up writes it)")));
+            }
         }
         if j.total_steps == 0 {
             return Err(invalid("job.total_steps", "must be at least 1"));

@@ -233,6 +233,34 @@ fn job_runs_to_its_budget(transport: &str) {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// Two jobs of one name side by side on one host (two seeds of a preset): each replay
+/// hears only its own job's actors, so each job's ledger balances on its own.
+#[test]
+fn two_jobs_of_one_name_on_one_host_never_see_each_others_frames() {
+    let dirs = [run_dir("twin-a"), run_dir("twin-b")];
+    let cfgs: Vec<PathBuf> = dirs.iter().map(|d| config(d, "iceoryx2", 3000)).collect();
+    let name = |text: &str| text.lines().find(|l| l.starts_with("name = ")).expect("name line").to_owned();
+    let first = std::fs::read_to_string(&cfgs[0]).expect("cfg");
+    let second = std::fs::read_to_string(&cfgs[1]).expect("cfg");
+    std::fs::write(&cfgs[1], second.replace(&name(&second), &name(&first))).expect("cfg");
+    let jobs: Vec<_> = cfgs
+        .iter()
+        .zip(&dirs)
+        .map(|(cfg, dir)| RunningJob(coordinator().args(["up", "--config"]).arg(cfg).arg("--run-dir").arg(dir).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).spawn().expect("up")))
+        .collect();
+    for (mut job, dir) in jobs.into_iter().zip(&dirs) {
+        assert!(job.wait().expect("up exits").success(), "{}", dir.display());
+        let s = status_of(dir);
+        let a = s.accounting.expect("accounting");
+        assert_eq!((a.produced, a.accounted()), (s.env_steps, s.env_steps), "{}: another job's frames reached this replay: {a:?}", dir.display());
+    }
+    let instances: Vec<String> = dirs.iter().map(|d| std::fs::read_to_string(d.join("run.toml")).expect("run.toml").lines().find(|l| l.starts_with("instance = ")).expect("an instance").to_owned()).collect();
+    assert_ne!(instances[0], instances[1]);
+    for dir in &dirs {
+        let _ = std::fs::remove_dir_all(dir);
+    }
+}
+
 #[test]
 fn up_over_iceoryx2_runs_to_its_budget_with_every_transition_accounted() {
     job_runs_to_its_budget("iceoryx2");

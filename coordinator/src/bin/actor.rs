@@ -227,7 +227,7 @@ impl Session {
         if let Some(c) = &curriculum {
             apply(actor.as_mut(), c)?;
         }
-        let sender = self.config.transport.sender(&self.config.job.name).context("opening the transport")?;
+        let sender = self.config.transport.sender(&self.config.job.transport_key()).context("opening the transport")?;
         let mut out = Outbox { sender, actor_id: self.actor_id.clone(), seq: 0, sent: 0, replay_away: false };
         let mut episodes: Vec<EpisodeSummary> = Vec::new();
         let mut last_beat = Instant::now() - HEARTBEAT_EVERY;

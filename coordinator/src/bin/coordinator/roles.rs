@@ -90,7 +90,7 @@ pub fn replay(run_dir: &Path) -> Result<()> {
         None => service,
     };
     let server = ReplayServer::new(service);
-    let receiver = config.transport.receiver(&config.job.name).context("opening the transport")?;
+    let receiver = config.transport.receiver(&config.job.transport_key()).context("opening the transport")?;
     let stop = Arc::new(AtomicBool::new(false));
     let mut refusals = RefusalLog::new(REFUSAL_LOG_EVERY);
     let pump = server.pump(receiver, stop.clone(), move |r| {

@@ -141,10 +141,13 @@ pub fn up(args: UpArgs) -> Result<JobEnd> {
             (config, run, progress, token)
         }
         None => {
-            let config = match &args.config {
+            let mut config = match &args.config {
                 Some(path) => RunConfig::load(path)?,
                 None => RunConfig::glide_default()?,
             };
+            // A fresh id even where the file carries one (a copied run.toml): a job of the
+            // same name may be running beside this one.
+            config.job.instance = Some(format!("{:016x}", rand::random::<u64>()));
             let token = prepare_environment(&config)?;
             let dir = args.run_dir.clone().unwrap_or_else(|| PathBuf::from("runs").join(&config.job.name));
             let run = RunDir::claim(&dir)?;
