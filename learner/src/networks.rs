@@ -220,31 +220,39 @@ impl RecurrentActorCritic {
 
     /// A whole batch of sequences, time-major: `obs` is `[T·S, obs_dim]` (row t·S + s is
     /// step t of sequence s), `episode_start` `[T·S]`. Returns actor outputs and values for
-    /// every row. Inputs are projected and heads applied in one product each; only the
-    /// recurrence runs step by step — the same function as stepping [`step`](Self::step).
+    /// every row — the same function as stepping [`step`](Self::step).
     pub fn sequence(&self, obs: Tensor<2>, steps: usize, state: RecurrentState, episode_start: Tensor<1>) -> (Tensor<2>, Tensor<1>) {
         let [rows, _] = obs.dims();
-        let s = rows / steps;
-        let (xa, xc) = (self.actor_lstm.input.forward(obs.clone()), self.critic_lstm.input.forward(obs));
-        let g = xa.dims()[1];
-        let (mut actor, mut critic) = (state.actor, state.critic);
-        let (mut ha, mut hc) = (Vec::with_capacity(steps), Vec::with_capacity(steps));
-        for t in 0..steps {
-            let rows = t * s..(t + 1) * s;
-            let start = episode_start.clone().slice([rows.clone()]);
-            actor = self.actor_lstm.step_projected(xa.clone().slice([rows.clone(), 0..g]), actor, start.clone());
-            critic = self.critic_lstm.step_projected(xc.clone().slice([rows, 0..g]), critic, start);
-            ha.push(actor.hidden.clone());
-            hc.push(critic.hidden.clone());
-        }
-        let out = self.actor.forward(Tensor::cat(ha, 0));
-        let value = self.critic.forward(Tensor::cat(hc, 0)).reshape([rows]);
-        (out, value)
+        let actor = unroll(&self.actor_lstm, obs.clone(), steps, state.actor, &episode_start);
+        let critic = unroll(&self.critic_lstm, obs, steps, state.critic, &episode_start);
+        (self.actor.forward(actor), self.critic.forward(critic).reshape([rows]))
+    }
+
+    /// [`sequence`](Self::sequence)'s actor outputs alone (behaviour cloning has no use
+    /// for the critic).
+    pub fn actor_sequence(&self, obs: Tensor<2>, steps: usize, state: LstmState, episode_start: Tensor<1>) -> Tensor<2> {
+        self.actor.forward(unroll(&self.actor_lstm, obs, steps, state, &episode_start))
     }
 
     pub fn device(&self) -> Device {
         self.actor.layers[0].weight.device()
     }
+}
+
+/// `lstm` over a batch of time-major sequences: the hidden state after every row. Inputs
+/// are projected in one matrix product; only the recurrence runs step by step.
+fn unroll(lstm: &LstmCell, obs: Tensor<2>, steps: usize, mut state: LstmState, episode_start: &Tensor<1>) -> Tensor<2> {
+    let [rows, _] = obs.dims();
+    let s = rows / steps;
+    let x = lstm.input.forward(obs);
+    let g = x.dims()[1];
+    let mut hidden = Vec::with_capacity(steps);
+    for t in 0..steps {
+        let rows = t * s..(t + 1) * s;
+        state = lstm.step_projected(x.clone().slice([rows.clone(), 0..g]), state, episode_start.clone().slice([rows]));
+        hidden.push(state.hidden.clone());
+    }
+    Tensor::cat(hidden, 0)
 }
 
 /// TD3/DDPG's deterministic actor: an MLP with tanh output scaled to the action box.

@@ -263,6 +263,16 @@ fn minibatches<T: Copy>(items: &[T], steps: impl Fn(&T) -> usize, batch_size: us
     batches
 }
 
+/// A piece of a demonstrated episode for behaviour cloning: its `index`-th, `len` steps
+/// from step `offset`.
+#[derive(Clone, Copy, Debug)]
+struct Piece {
+    episode: usize,
+    index: usize,
+    offset: usize,
+    len: usize,
+}
+
 struct Cursor {
     episodes: EpisodeCursor,
     state: RecurrentState,
@@ -405,11 +415,12 @@ impl RecurrentPpo {
 
     /// Behaviour cloning before training: `epochs` passes of Adam on −log π(a|s) of the
     /// experts' actions, the LSTM carried through each demonstrated episode (`dones` end
-    /// them) from a cleared state, as the policy acts. Episodes are not cut: an approach
-    /// decided minutes ahead must be remembered the whole way. Returns the last epoch's
-    /// mean loss.
+    /// them) from a cleared state, as the policy acts. Episodes are cut every `bptt_len`
+    /// steps, as the update cuts rollouts (0: whole episodes); each piece starts from the
+    /// state the current policy reaches there, so what is remembered across a cut is
+    /// carried though its gradient is truncated. Returns the last epoch's mean loss.
     pub fn pretrain_behaviour_cloning(&mut self, obs: &[f32], actions: &[f32], dones: &[bool], epochs: usize) -> Result<f32, TrainError> {
-        let (d, a) = (self.net.obs_dim, self.net.head.action_dim());
+        let (d, a, h) = (self.net.obs_dim, self.net.head.action_dim(), self.net.lstm_hidden);
         let rows = obs.len() / d;
         if rows == 0 || obs.len() != rows * d || actions.len() != rows * a || dones.len() != rows {
             return Err(ConfigError::new("demonstrations", format!("{} observation, {} action and {} done values do not make transitions of {d} and {a}", obs.len(), actions.len(), dones.len())).into());
@@ -428,29 +439,45 @@ impl RecurrentPpo {
                 start = i + 1;
             }
         }
+        let cut = self.config.bptt_len;
+        let mut pieces: Vec<Piece> = episodes
+            .iter()
+            .enumerate()
+            .flat_map(|(episode, &(_, len))| {
+                let every = if cut == 0 { len } else { cut };
+                (0..len.div_ceil(every)).map(move |k| Piece { episode, index: k, offset: k * every, len: every.min(len - k * every) })
+            })
+            .collect();
         let device = train_device();
         let p = self.config.ppo.clone();
         let mut adam = AdamConfig::new().with_epsilon(p.adam_eps).init();
         let mut last = f32::NAN;
         for _ in 0..epochs {
-            episodes.shuffle(&mut self.rng);
-            let batches = minibatches(&episodes, |e| e.1, p.batch_size);
+            let carried = self.carried_actor_states(&o, &episodes, if cut == 0 { usize::MAX } else { cut });
+            pieces.shuffle(&mut self.rng);
+            let batches = minibatches(&pieces, |piece| piece.len, p.batch_size);
             let (mut sum, mut n) = (0.0, 0);
             for batch in &batches {
-                let max_len = batch.iter().map(|e| e.1).max().unwrap_or(0);
-                // Time-major; steps past an episode's end repeat its last and are masked out.
+                let max_len = batch.iter().map(|piece| piece.len).max().unwrap_or(0);
+                // Time-major; steps past a piece's end repeat its last and are masked out.
                 let (mut x, mut acts, mut mask, mut starts) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
                 for t in 0..max_len {
-                    for &(first, len) in batch {
-                        let i = first + t.min(len - 1);
+                    for piece in batch {
+                        let i = episodes[piece.episode].0 + piece.offset + t.min(piece.len - 1);
                         x.extend_from_slice(&o[i * d..(i + 1) * d]);
                         acts.extend_from_slice(&actions[i * a..(i + 1) * a]);
-                        mask.push(if t < len { 1.0 } else { 0.0 });
-                        starts.push(if t == 0 { 1.0 } else { 0.0 });
+                        mask.push(if t < piece.len { 1.0 } else { 0.0 });
+                        starts.push(if t == 0 && piece.offset == 0 { 1.0 } else { 0.0 });
                     }
                 }
-                let state = self.model.initial_state(batch.len());
-                let (out, _) = self.model.sequence(matrix(&x, max_len * batch.len(), d, &device), max_len, state, vector(&starts, &device));
+                let (hidden, cell): (Vec<f32>, Vec<f32>) = batch.iter().fold((Vec::new(), Vec::new()), |(mut hs, mut cs), piece| {
+                    let (ph, pc) = &carried[piece.episode][piece.index];
+                    hs.extend_from_slice(ph);
+                    cs.extend_from_slice(pc);
+                    (hs, cs)
+                });
+                let state = LstmState { hidden: matrix(&hidden, batch.len(), h, &device), cell: matrix(&cell, batch.len(), h, &device) };
+                let out = self.model.actor_sequence(matrix(&x, max_len * batch.len(), d, &device), max_len, state, vector(&starts, &device));
                 let log_std = self.model.log_std.as_ref().map(|p| p.val());
                 let (log_prob, _) = self.net.head.log_prob_entropy(out, log_std, &acts);
                 let live: f32 = mask.iter().sum();
@@ -462,12 +489,42 @@ impl RecurrentPpo {
                 let grads = GradientsParams::from_grads(loss.backward(), &self.model);
                 let (grads, _) = clip_grad_norm(&self.model, grads, p.max_grad_norm);
                 self.model = adam.step(p.learning_rate, self.model.clone(), grads);
-                sum += value;
-                n += 1;
+                sum += value * live;
+                n += live as usize;
             }
             last = sum / n as f32;
         }
         Ok(last)
+    }
+
+    /// The actor's LSTM (hidden, cell) rows at steps 0, `every`, 2·`every`, … of each
+    /// episode, the current policy run through them from a cleared state without
+    /// gradients.
+    fn carried_actor_states(&self, obs: &[f32], episodes: &[(usize, usize)], every: usize) -> Vec<Vec<(Vec<f32>, Vec<f32>)>> {
+        let (d, h) = (self.net.obs_dim, self.net.lstm_hidden);
+        let policy = self.model.valid();
+        let device = policy.device();
+        let b = episodes.len();
+        let longest = episodes.iter().map(|e| e.1).max().unwrap_or(0);
+        // No step is needed past the last piece's start.
+        let last_start = longest.saturating_sub(1) / every * every;
+        let mut state = LstmState::zeros(b, h, &device);
+        let mut out = vec![Vec::new(); b];
+        let no_starts = vector(&vec![0.0; b], &device);
+        for t in 0..=last_start {
+            if t % every == 0 {
+                let (hidden, cell) = (values(state.hidden.clone()), values(state.cell.clone()));
+                for (e, _) in episodes.iter().enumerate().filter(|(_, ep)| t < ep.1) {
+                    out[e].push((hidden[e * h..(e + 1) * h].to_vec(), cell[e * h..(e + 1) * h].to_vec()));
+                }
+            }
+            if t == last_start {
+                break;
+            }
+            let x: Vec<f32> = episodes.iter().flat_map(|&(first, len)| obs[(first + t.min(len - 1)) * d..(first + t.min(len - 1) + 1) * d].iter().copied()).collect();
+            state = policy.actor_lstm.step(matrix(&x, b, d, &device), state, no_starts.clone());
+        }
+        out
     }
 
     pub fn learn<E: Env>(&mut self, env: &mut VecEnv<E>, total_timesteps: u64, seed: u64, mut on_update: impl FnMut(&Self, &PpoStats)) -> Result<(), TrainError> {
@@ -542,12 +599,20 @@ mod tests {
     #[test]
     fn behaviour_cloning_remembers_a_cue_seen_only_at_an_episodes_start() {
         // The experts' action is the sign of a cue shown at the first step only: after it
-        // a clone without memory can only guess (half the steps wrong).
+        // a clone without memory can only guess (half the steps wrong). Whole episodes,
+        // and episodes cut every 3 steps: there the last piece's steps know the cue only
+        // through the state carried into the piece (ln 2 on 5 of 8 steps without it).
+        for bptt_len in [0, 3] {
+            remembers_a_cue(bptt_len);
+        }
+    }
+
+    fn remembers_a_cue(bptt_len: usize) {
         let (obs_space, act_space) = (Space::Box { low: vec![-1.0; 2], high: vec![1.0; 2] }, Space::Discrete { n: 2 });
         let config = RecurrentPpoConfig {
             ppo: PpoConfig { batch_size: 96, learning_rate: 3e-3, normalize_obs: false, pi: vec![16], vf: vec![16], ..PpoConfig::default() },
             lstm_hidden_size: 16,
-            bptt_len: 0,
+            bptt_len,
         };
         let mut bc = RecurrentPpo::new(config, &obs_space, &act_space, 7).unwrap();
         let len = 8;
@@ -561,7 +626,7 @@ mod tests {
             }
         }
         let loss = bc.pretrain_behaviour_cloning(&obs, &actions, &dones, 30).unwrap();
-        assert!(loss < 0.1, "the cue is remembered: loss {loss} (ln 2 = 0.69 without memory)");
+        assert!(loss < 0.1, "bptt_len {bptt_len}: the cue is remembered: loss {loss} (ln 2 = 0.69 without memory)");
         // The policy acting step by step from a cleared state takes the cue's action at the
         // last step, where only memory can tell.
         let model = bc.model.valid();
@@ -572,7 +637,7 @@ mod tests {
         let (out, _) = model.sequence(matrix(&x, len * 2, 2, &dev), len, model.initial_state(2), vector(&starts, &dev));
         let logits = values(out);
         let last = &logits[(len - 1) * 2 * 2..];
-        assert!(last[1] > last[0] && last[2] > last[3], "cue +1 takes action 1, cue −1 action 0: {last:?}");
+        assert!(last[1] > last[0] && last[2] > last[3], "bptt_len {bptt_len}: cue +1 takes action 1, cue −1 action 0: {last:?}");
         // Bad input is named, not a panic.
         assert!(bc.pretrain_behaviour_cloning(&obs[1..], &actions, &dones, 1).is_err());
     }

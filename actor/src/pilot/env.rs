@@ -5,9 +5,9 @@
 //! The environment is reward-free — its reward is 0 — as the paper's is: AIRL supplies
 //! the reward (the learner's discriminator relabels every rollout).
 //!
-//! Starts are drawn from the experts' observed states: with probability
-//! `near_start_ratio` one within `near_start_nm` of touchdown, otherwise one within
-//! `max_start_nm` (Eq. 9 anneals the ratio; the coordinator's curriculum sets it).
+//! Starts are drawn from the experts' observed states (the MDP's `start_flights`): with
+//! probability `near_start_ratio` one within `near_start_nm` of touchdown, otherwise one
+//! within `max_start_nm` (Eq. 9 anneals the ratio; the coordinator's curriculum sets it).
 
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -80,7 +80,7 @@ pub struct ApproachEnv {
     state: [f64; STATE_DIM],
     steps: usize,
     done: bool,
-    /// Indices of the observed steps whose state is within `near_start_nm` / `max_start_nm`.
+    /// Indices into the MDP's start states of those within `near_start_nm` / `max_start_nm`.
     near: Vec<usize>,
     far: Vec<usize>,
 }
@@ -123,7 +123,7 @@ impl ApproachEnv {
         // States already within the success distance would end before the first decision.
         let success = self.mdp.success_nm;
         let within = |nm: f64| -> Vec<usize> {
-            self.mdp.steps.iter().enumerate().filter(|(_, s)| s.state[0] <= nm && s.state[0] > success).map(|(i, _)| i).collect()
+            self.mdp.start_states().enumerate().filter(|(_, s)| s[0] <= nm && s[0] > success).map(|(i, _)| i).collect()
         };
         let (near, far) = (within(settings.near_start_nm), within(settings.max_start_nm));
         if near.is_empty() {
@@ -175,7 +175,7 @@ impl Env for ApproachEnv {
             self.rng = ChaCha8Rng::seed_from_u64(seed);
         }
         let pool = if self.rng.random::<f64>() < self.settings.near_start_ratio { &self.near } else { &self.far };
-        self.state = self.mdp.steps[pool[self.rng.random_range(0..pool.len())]].state;
+        self.state = self.mdp.start_state(pool[self.rng.random_range(0..pool.len())]);
         self.steps = 0;
         self.done = false;
         Ok(obs(&self.state))

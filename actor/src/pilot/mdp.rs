@@ -76,6 +76,24 @@ pub struct MdpConfig {
     pub next_state: NextStateRule,
     /// Which observed transitions a step draws from.
     pub kernel: Kernel,
+    /// Which flights' states episodes may start from; the kernel is always the training
+    /// flights'.
+    pub start_flights: StartFlights,
+}
+
+/// Which flights' recorded states the environment draws episode starts from.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StartFlights {
+    /// The training flights', whose transitions the kernel holds.
+    #[default]
+    Train,
+    /// The validation flights' too. They lie off the training states as the held-out
+    /// test flights do (their first fixes 4.6–9 grid cells from any training state on
+    /// LFPG 26L), so an action no nearby expert took ends an episode out of
+    /// distribution in training as it does in evaluation; from a training state a
+    /// fallback onto another flight's transition is usually within reach.
+    TrainAndValidation,
 }
 
 /// Which observed transitions P(s' | s, a) draws from.
@@ -122,6 +140,7 @@ impl Default for MdpConfig {
             success_quantile: 0.9,
             next_state: NextStateRule::Observed,
             kernel: Kernel::Cell,
+            start_flights: StartFlights::Train,
         }
     }
 }
@@ -184,6 +203,8 @@ pub struct EmpiricalMdp {
 
     /// Start states: the first state of every training approach.
     pub starts: Vec<[f64; STATE_DIM]>,
+    /// The validation flights' states, where `start_flights` draws starts from them too.
+    pub validation_states: Vec<[f64; STATE_DIM]>,
     pub envelopes: Vec<Envelope>,
     /// μ(s, a → s'): mean next state per (cell, action, next cell), with its count.
     pub conditional_means: Vec<((Cell, u8, Cell), [f64; STATE_DIM], u32)>,
@@ -205,7 +226,7 @@ pub enum MdpError {
 
 /// Bumped whenever what `build` makes from the same data and settings changes, so that a
 /// saved MDP of an older build is rebuilt rather than used.
-const MDP_FORMAT: u32 = 4;
+const MDP_FORMAT: u32 = 5;
 
 /// What `EmpiricalMdp::load_or_build` writes: the MDP and the key of what it was built from.
 #[derive(Serialize, Deserialize)]
@@ -280,6 +301,7 @@ impl EmpiricalMdp {
         Ok(Self {
             success_nm,
             starts: trajectories.iter().map(|s| s[0]).collect(),
+            validation_states: Vec::new(),
             config,
             grid,
             steps,
@@ -335,7 +357,14 @@ impl EmpiricalMdp {
         }
         let data = PilotDataset::from_json(&bytes, dataset).map_err(|e| file_error(dataset, e.to_string()))?;
         let train = data.with_courses(&data.split.train).map_err(|e| file_error(dataset, e.to_string()))?;
-        let mdp = Self::build(train, config.clone())?;
+        let mut mdp = Self::build(train, config.clone())?;
+        if config.start_flights == StartFlights::TrainAndValidation {
+            let validation = data.with_courses(&data.split.validation).map_err(|e| file_error(dataset, e.to_string()))?;
+            mdp.validation_states = validation.into_iter().flat_map(|(a, course)| approach_states(a, course)).collect();
+            if mdp.validation_states.is_empty() {
+                return Err(MdpError::Config(format!("start_flights = \"train_and_validation\", but the data set {} has no validation flight", dataset.display())));
+            }
+        }
         let json = serde_json::to_vec(&SavedMdp { key, mdp }).map_err(|e| file_error(cache, e.to_string()))?;
         // Jobs started together on one data set build at once: each writes its own file.
         let tmp = cache.with_extension(format!("json.{}.tmp", std::process::id()));
@@ -421,6 +450,19 @@ impl EmpiricalMdp {
     }
 
     /// A start state drawn from the data.
+    /// The states episodes may start from: every training step's, then the validation
+    /// flights' where `start_flights` asks for them. `start_state(i)` is the `i`-th.
+    pub fn start_states(&self) -> impl Iterator<Item = &[f64; STATE_DIM]> {
+        self.steps.iter().map(|s| &s.state).chain(&self.validation_states)
+    }
+
+    pub fn start_state(&self, i: usize) -> [f64; STATE_DIM] {
+        match self.steps.get(i) {
+            Some(s) => s.state,
+            None => self.validation_states[i - self.steps.len()],
+        }
+    }
+
     pub fn sample_start(&self, rng: &mut impl Rng) -> [f64; STATE_DIM] {
         self.starts[rng.random_range(0..self.starts.len())]
     }
@@ -719,6 +761,49 @@ mod tests {
         std::fs::write(&dataset, b"[]").unwrap();
         let e = EmpiricalMdp::load_or_build(&dataset, &other, &cache).unwrap_err().to_string();
         assert!(e.contains("dataset.json") && e.contains("not a PILOT data set"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn episodes_start_from_the_validation_flights_only_when_asked() {
+        use crate::env::Env;
+        use crate::pilot::approach::{FlightSplit, ImportConfig};
+        use crate::pilot::dataset::{SplitConfig, DATASET_VERSION};
+        use crate::pilot::env::{ApproachEnv, ApproachSettings};
+        use crate::pilot::runway::Runway;
+        use std::sync::Arc;
+        let dir = std::env::temp_dir().join(format!("glidepath-mdp-starts-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let runway = Runway { name: "T".into(), lat_deg: 0.0, lon_deg: 0.0, elevation_ft: 0.0, course_deg: 90.0, glide_path_deg: 3.0 };
+        // The validation flight flies 300 ft above both training flights.
+        let approaches = vec![approach("a", 10.0, 0.0), approach("b", 9.0, 30.0), approach("v", 8.0, 300.0)];
+        let split = FlightSplit { train: vec!["a".into(), "b".into()], validation: vec!["v".into()], test: vec![] };
+        let data = PilotDataset { version: DATASET_VERSION, runways: vec![runway], import: ImportConfig::default(), split_config: SplitConfig::default(), split, approaches };
+        let (dataset, cache) = (dir.join("dataset.json"), dir.join("mdp.json"));
+        data.save(&dataset).unwrap();
+        let settings = ApproachSettings { near_start_ratio: 0.0, ..ApproachSettings::default() };
+        let with_validation = MdpConfig { start_flights: StartFlights::TrainAndValidation, ..MdpConfig::default() };
+        let (m, _) = EmpiricalMdp::load_or_build(&dataset, &with_validation, &cache).unwrap();
+        let validation: Vec<Vec<f32>> = m.validation_states.iter().map(|s| s.iter().map(|&v| v as f32).collect()).collect();
+        assert!(!validation.is_empty());
+        // How many of 200 starts lie on the validation flight, and the kernel's size.
+        let starts = |config: &MdpConfig| -> (usize, usize) {
+            let (m, _) = EmpiricalMdp::load_or_build(&dataset, config, &cache).unwrap();
+            let kernel = m.steps.len();
+            let mut env = ApproachEnv::new(Arc::new(m), settings.clone(), 100).unwrap();
+            (kernel, (0..200).filter(|&seed| validation.contains(&env.reset(Some(seed), None).unwrap())).count())
+        };
+        let (kernel_train, on_validation_train) = starts(&MdpConfig::default());
+        let (kernel_both, on_validation_both) = starts(&with_validation);
+        assert_eq!(kernel_train, kernel_both, "the kernel is the training flights' either way");
+        assert_eq!(on_validation_train, 0, "the training flights' states only by default");
+        assert!(on_validation_both > 20, "some starts on the validation flight: {on_validation_both} of 200");
+        // Asked for with no validation flight: refused by name, not an MDP that ignores it.
+        let mut none = data.clone();
+        none.split.validation.clear();
+        none.save(&dataset).unwrap();
+        let e = EmpiricalMdp::load_or_build(&dataset, &with_validation, &cache).unwrap_err().to_string();
+        assert!(e.contains("start_flights") && e.contains("no validation flight"), "{e}");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
