@@ -553,7 +553,7 @@ fn pilot_run_imports_trains_airl_then_rppo_on_the_frozen_reward_and_evaluates() 
     assert!(data.join("eval-LFPG_26L").join("altitude.png").exists() && data.join("eval-LFPG_26L").join("vertical.png").exists());
     // How the policy's actions and the learned reward compare with the experts' labels,
     // and every band as numbers.
-    assert!(report.contains("| expert label on the held-out flights | steps | policy takes it |") && report.contains("| mean g(s, the label) |") && report.contains("| recorded held-out flights (") && report.contains("| recorded training flights (") && report.contains("| start (held-out flight) | policy's rollouts ended |"), "{report}");
+    assert!(report.contains("| expert label on the held-out flights | steps | policy takes it |") && report.contains("| mean g(s, the label) |") && report.contains("| recorded held-out flights (") && report.contains("| recorded training flights (") && report.contains("| start (held-out flight) | policy's rollouts ended |") && report.contains("| out-of-distribution ends: the agent's distance (NM)"), "{report}");
     let bands = std::fs::read_to_string(data.join("eval-LFPG_26L").join("profiles.csv")).expect("profiles.csv");
     assert!(bands.starts_with("variable,distance_nm,who,mean,p10,p90,n\n") && bands.contains("H,14.75,experts,") && bands.contains("V_z,5,experts,"), "{bands}");
     let left = processes_of(&data, &grpc);

@@ -9,7 +9,7 @@ use glidepath_actor::pilot::features::{approach_states, STATE_DIM, STATE_NAMES, 
 use glidepath_actor::pilot::labels::{label_approach, ApproachAction, N_ACTIONS};
 use glidepath_learner::demonstrations::Demonstrations;
 use glidepath_actor::env::{Env, Tunable};
-use glidepath_actor::pilot::env::{ApproachEnv, ApproachSettings};
+use glidepath_actor::pilot::env::{ApproachEnv, ApproachOutcome, ApproachSettings};
 use glidepath_actor::pilot::mdp::{EmpiricalMdp, MdpConfig};
 use glidepath_actor::pilot::scene::{TrajectorySet, write_scene};
 use rand::{Rng, SeedableRng};
@@ -286,6 +286,9 @@ struct Rollouts {
     ends_by_start: Vec<std::collections::BTreeMap<&'static str, usize>>,
     /// How often each of the 9 actions was taken.
     actions: [usize; N_ACTIONS],
+    /// Out-of-distribution ends by the whole NM the agent was at and the action that
+    /// found no observed transition within reach.
+    left_the_data: std::collections::BTreeMap<(u32, usize), usize>,
 }
 
 /// `coordinator pilot eval`: paper 000 §7 on one runway's held-out flights — Monte-Carlo
@@ -350,7 +353,7 @@ pub fn eval(a: EvalArgs) -> Result<String> {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
     let nearest_expert = |s: &[f32]| f32::from(mdp.nearest_expert_action(&std::array::from_fn(|d| f64::from(s[d]))));
     let mut fly = |name: &'static str, act: &mut dyn FnMut(&[f32], bool) -> Result<f32>| -> Result<Rollouts> {
-        let mut r = Rollouts { name, states: Vec::new(), ends: Default::default(), ends_by_start: vec![Default::default(); starts.len()], actions: [0; N_ACTIONS] };
+        let mut r = Rollouts { name, states: Vec::new(), ends: Default::default(), ends_by_start: vec![Default::default(); starts.len()], actions: [0; N_ACTIONS], left_the_data: Default::default() };
         for i in 0..a.rollouts {
             // `pilot run` counts Ctrl-C itself (`interrupt`); alone, Ctrl-C ends the process.
             if crate::interrupt::interrupted() {
@@ -362,10 +365,15 @@ pub fn eval(a: EvalArgs) -> Result<String> {
             loop {
                 let action = act(&obs, first)?;
                 first = false;
-                r.actions[(action.max(0.0) as usize).min(N_ACTIONS - 1)] += 1;
+                let index = (action.max(0.0) as usize).min(N_ACTIONS - 1);
+                r.actions[index] += 1;
+                let from_nm = env.state()[0];
                 let s = env.step(&[action])?;
                 states.push(*env.state());
                 if let Some((end, _)) = ApproachEnv::outcome(&s.info) {
+                    if s.info.outcome == Some(ApproachOutcome::OutOfDistribution) {
+                        *r.left_the_data.entry((from_nm.max(0.0) as u32, index)).or_default() += 1;
+                    }
                     *r.ends.entry(end).or_default() += 1;
                     *r.ends_by_start[i % starts.len()].entry(end).or_default() += 1;
                     break;
@@ -450,6 +458,15 @@ pub fn eval(a: EvalArgs) -> Result<String> {
             .filter_map(|i| ApproachAction::from_index(i).map(|act| format!("{} {:.1} %", act.name(), 100.0 * r.actions[i] as f64 / total)))
             .collect();
         text += &format!("| {} | {} | {} |\n", r.name, shares.join(", "), actions.join(", "));
+    }
+    // Where rollouts left the data, and with which action: an empirical MDP has no
+    // transition for an action no expert took near the agent's state.
+    text += "\n| controller | out-of-distribution ends: the agent's distance (NM) and the action no observed transition within reach had |\n|---|---|\n";
+    for r in [&agent, &clone] {
+        let mut places: Vec<(&(u32, usize), &usize)> = r.left_the_data.iter().collect();
+        places.sort_by(|x, y| y.1.cmp(x.1).then(x.0.cmp(y.0)));
+        let listed: Vec<String> = places.iter().take(6).filter_map(|((nm, i), n)| ApproachAction::from_index(*i).map(|act| format!("{} at {nm}–{} NM: {n}", act.name(), nm + 1))).collect();
+        text += &format!("| {} | {} |\n", r.name, if listed.is_empty() { "none".to_owned() } else { listed.join("; ") });
     }
     text += "\n| start (held-out flight) | policy's rollouts ended | behaviour cloning's |\n|---|---|---|\n";
     for (k, name) in start_names.iter().enumerate() {
