@@ -342,6 +342,10 @@ pub struct BehaviourCloningSpec {
     pub demonstrations: PathBuf,
     /// Passes over the demonstrations.
     pub epochs: usize,
+    /// Train every piece of a demonstrated episode from a cleared LSTM state too, as an
+    /// environment that starts episodes anywhere along the demonstrations needs.
+    #[serde(default)]
+    pub from_cleared_states: bool,
 }
 
 /// `[algorithm.learned_reward]`: the reward network a GAIL / AIRL job saved, applied to
@@ -915,7 +919,9 @@ mod tests {
         let cloned = text.replace("[curriculum]", "[algorithm.behaviour_cloning]\ndemonstrations = \"experts.mcap\"\nepochs = 7\n\n[curriculum]");
         std::fs::write(dir.join("run.toml"), &cloned).expect("write");
         let bc = RunConfig::load(&dir.join("run.toml")).expect("loads").behaviour_cloning().cloned().expect("behaviour cloning");
-        assert_eq!((bc.demonstrations, bc.epochs), (std::path::absolute(dir.join("experts.mcap")).expect("absolute"), 7));
+        assert_eq!((bc.demonstrations, bc.epochs, bc.from_cleared_states), (std::path::absolute(dir.join("experts.mcap")).expect("absolute"), 7, false));
+        let cleared = RunConfig::parse(&cloned.replace("epochs = 7", "epochs = 7\nfrom_cleared_states = true"), "t").expect("parses");
+        assert!(cleared.behaviour_cloning().is_some_and(|b| b.from_cleared_states));
         let typo = cloned.replace("epochs = 7", "epoch = 7");
         assert!(RunConfig::parse(&typo, "t").expect_err("typo").to_string().contains("epoch"));
         let _ = std::fs::remove_dir_all(&dir);

@@ -264,13 +264,14 @@ fn minibatches<T: Copy>(items: &[T], steps: impl Fn(&T) -> usize, batch_size: us
 }
 
 /// A piece of a demonstrated episode for behaviour cloning: its `index`-th, `len` steps
-/// from step `offset`.
+/// from step `offset`, from the carried state or (`cleared`) from a cleared one.
 #[derive(Clone, Copy, Debug)]
 struct Piece {
     episode: usize,
     index: usize,
     offset: usize,
     len: usize,
+    cleared: bool,
 }
 
 struct Cursor {
@@ -418,8 +419,11 @@ impl RecurrentPpo {
     /// them) from a cleared state, as the policy acts. Episodes are cut every `bptt_len`
     /// steps, as the update cuts rollouts (0: whole episodes); each piece starts from the
     /// state the current policy reaches there, so what is remembered across a cut is
-    /// carried though its gradient is truncated. Returns the last epoch's mean loss.
-    pub fn pretrain_behaviour_cloning(&mut self, obs: &[f32], actions: &[f32], dones: &[bool], epochs: usize) -> Result<f32, TrainError> {
+    /// carried though its gradient is truncated. `from_cleared_states` trains every piece
+    /// a second time from a cleared state, for environments that start episodes anywhere
+    /// along the demonstrations (PILOT's starts are any expert state) — the clone must then
+    /// act from there without memory too. Returns the last epoch's mean loss.
+    pub fn pretrain_behaviour_cloning(&mut self, obs: &[f32], actions: &[f32], dones: &[bool], epochs: usize, from_cleared_states: bool) -> Result<f32, TrainError> {
         let (d, a, h) = (self.net.obs_dim, self.net.head.action_dim(), self.net.lstm_hidden);
         let rows = obs.len() / d;
         if rows == 0 || obs.len() != rows * d || actions.len() != rows * a || dones.len() != rows {
@@ -445,9 +449,13 @@ impl RecurrentPpo {
             .enumerate()
             .flat_map(|(episode, &(_, len))| {
                 let every = if cut == 0 { len } else { cut };
-                (0..len.div_ceil(every)).map(move |k| Piece { episode, index: k, offset: k * every, len: every.min(len - k * every) })
+                (0..len.div_ceil(every)).map(move |k| Piece { episode, index: k, offset: k * every, len: every.min(len - k * every), cleared: false })
             })
             .collect();
+        if from_cleared_states {
+            let again: Vec<Piece> = pieces.iter().filter(|p| p.offset > 0).map(|p| Piece { cleared: true, ..*p }).collect();
+            pieces.extend(again);
+        }
         let device = train_device();
         let p = self.config.ppo.clone();
         let mut adam = AdamConfig::new().with_epsilon(p.adam_eps).init();
@@ -467,7 +475,8 @@ impl RecurrentPpo {
                         x.extend_from_slice(&o[i * d..(i + 1) * d]);
                         acts.extend_from_slice(&actions[i * a..(i + 1) * a]);
                         mask.push(if t < piece.len { 1.0 } else { 0.0 });
-                        starts.push(if t == 0 && piece.offset == 0 { 1.0 } else { 0.0 });
+                        // An episode start clears the carried state before its first step.
+                        starts.push(if t == 0 && (piece.offset == 0 || piece.cleared) { 1.0 } else { 0.0 });
                     }
                 }
                 let (hidden, cell): (Vec<f32>, Vec<f32>) = batch.iter().fold((Vec::new(), Vec::new()), |(mut hs, mut cs), piece| {
@@ -603,11 +612,15 @@ mod tests {
         // and episodes cut every 3 steps: there the last piece's steps know the cue only
         // through the state carried into the piece (ln 2 on 5 of 8 steps without it).
         for bptt_len in [0, 3] {
-            remembers_a_cue(bptt_len);
+            remembers_a_cue(bptt_len, false);
         }
+        // Pieces trained from a cleared state as well: those past the cue cannot know it
+        // (ln 2 on 5 of 13 steps: a loss ≈ 0.27), yet from the episode's start it is still
+        // remembered.
+        remembers_a_cue(3, true);
     }
 
-    fn remembers_a_cue(bptt_len: usize) {
+    fn remembers_a_cue(bptt_len: usize, from_cleared_states: bool) {
         let (obs_space, act_space) = (Space::Box { low: vec![-1.0; 2], high: vec![1.0; 2] }, Space::Discrete { n: 2 });
         let config = RecurrentPpoConfig {
             ppo: PpoConfig { batch_size: 96, learning_rate: 3e-3, normalize_obs: false, pi: vec![16], vf: vec![16], ..PpoConfig::default() },
@@ -625,8 +638,12 @@ mod tests {
                 dones.push(t + 1 == len);
             }
         }
-        let loss = bc.pretrain_behaviour_cloning(&obs, &actions, &dones, 30).unwrap();
-        assert!(loss < 0.1, "bptt_len {bptt_len}: the cue is remembered: loss {loss} (ln 2 = 0.69 without memory)");
+        let loss = bc.pretrain_behaviour_cloning(&obs, &actions, &dones, 30, from_cleared_states).unwrap();
+        if from_cleared_states {
+            assert!(loss > 0.2, "bptt_len {bptt_len}: pieces from a cleared state are trained too: loss {loss}");
+        } else {
+            assert!(loss < 0.1, "bptt_len {bptt_len}: the cue is remembered: loss {loss} (ln 2 = 0.69 without memory)");
+        }
         // The policy acting step by step from a cleared state takes the cue's action at the
         // last step, where only memory can tell.
         let model = bc.model.valid();
@@ -639,7 +656,7 @@ mod tests {
         let last = &logits[(len - 1) * 2 * 2..];
         assert!(last[1] > last[0] && last[2] > last[3], "bptt_len {bptt_len}: cue +1 takes action 1, cue −1 action 0: {last:?}");
         // Bad input is named, not a panic.
-        assert!(bc.pretrain_behaviour_cloning(&obs[1..], &actions, &dones, 1).is_err());
+        assert!(bc.pretrain_behaviour_cloning(&obs[1..], &actions, &dones, 1, false).is_err());
     }
 
     #[test]

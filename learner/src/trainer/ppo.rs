@@ -71,10 +71,12 @@ impl OnPolicy {
 
     /// Behaviour cloning of expert episodes before training
     /// ([`Ppo::pretrain_behaviour_cloning`], [`RecurrentPpo::pretrain_behaviour_cloning`]).
-    pub fn pretrain_behaviour_cloning(&mut self, obs: &[f32], actions: &[f32], dones: &[bool], epochs: usize) -> Result<f32, TrainError> {
+    /// `from_cleared_states` concerns the LSTM policy alone (a feed-forward one has no
+    /// state to clear).
+    pub fn pretrain_behaviour_cloning(&mut self, obs: &[f32], actions: &[f32], dones: &[bool], epochs: usize, from_cleared_states: bool) -> Result<f32, TrainError> {
         match self {
             OnPolicy::Ppo(p) => p.pretrain_behaviour_cloning(obs, actions, epochs),
-            OnPolicy::Recurrent(r) => r.pretrain_behaviour_cloning(obs, actions, dones, epochs),
+            OnPolicy::Recurrent(r) => r.pretrain_behaviour_cloning(obs, actions, dones, epochs, from_cleared_states),
         }
     }
 

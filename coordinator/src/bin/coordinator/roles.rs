@@ -311,7 +311,7 @@ fn ppo_learner(config: &RunConfig, run_dir: &Path, restart_from: Option<(Policy,
             // A restarted learner continues from its policy: cloning again would undo it.
             let epochs = adversarial.generator_bc_epochs;
             if epochs > 0 && restart_from.is_none() {
-                let loss = algorithm.pretrain_behaviour_cloning(&demos.obs, &demos.actions, &demos.dones, epochs)?;
+                let loss = algorithm.pretrain_behaviour_cloning(&demos.obs, &demos.actions, &demos.dones, epochs, false)?;
                 eprintln!("learner: generator pretrained by behaviour cloning, {epochs} epochs on {} expert transitions; last epoch's loss {loss:.4}", demos.len());
             }
             let mut d = Discriminator::new(adversarial, &obs, &act, demos, config.job.seed)?;
@@ -332,7 +332,7 @@ fn ppo_learner(config: &RunConfig, run_dir: &Path, restart_from: Option<(Policy,
     // A restarted learner continues from its policy: cloning again would undo it.
     if let (Some(bc), None) = (config.behaviour_cloning(), &restart_from) {
         let demos = Demonstrations::load(&bc.demonstrations).with_context(|| format!("algorithm.behaviour_cloning.demonstrations: {}", bc.demonstrations.display()))?;
-        let loss = algorithm.pretrain_behaviour_cloning(&demos.obs, &demos.actions, &demos.dones, bc.epochs)?;
+        let loss = algorithm.pretrain_behaviour_cloning(&demos.obs, &demos.actions, &demos.dones, bc.epochs, bc.from_cleared_states)?;
         eprintln!("learner: policy pretrained by behaviour cloning, {} epochs on {} expert transitions; last epoch's loss {loss:.4}", bc.epochs, demos.len());
     }
     let mut trainer = PpoTrainer::new(algorithm, replay, first, config.job.total_steps);
