@@ -24,6 +24,11 @@ use crate::env::{Env, EnvError, Space, Step, Tunable};
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ApproachSettings {
+    /// Share of episodes that start at a recorded flight's first fix within
+    /// `max_start_nm` (the MDP's start flights'), where evaluation from the held-out
+    /// flights starts too; the others follow `near_start_ratio`. Paper 000 draws starts
+    /// from every state (0).
+    pub first_fix_ratio: f64,
     pub near_start_ratio: f64,
     pub near_start_nm: f64,
     pub max_start_nm: f64,
@@ -34,13 +39,16 @@ pub struct ApproachSettings {
 impl Default for ApproachSettings {
     /// The first phase of §6.2: starts within 5 NM, 20° tolerance.
     fn default() -> Self {
-        Self { near_start_ratio: 1.0, near_start_nm: 5.0, max_start_nm: 15.0, heading_tolerance_deg: 20.0 }
+        Self { first_fix_ratio: 0.0, near_start_ratio: 1.0, near_start_nm: 5.0, max_start_nm: 15.0, heading_tolerance_deg: 20.0 }
     }
 }
 
 impl ApproachSettings {
     pub fn validate(&self) -> Result<(), EnvError> {
         let bad = |field: &str, reason: String| Err(EnvError::InvalidSetting { field: field.into(), reason });
+        if !(0.0..=1.0).contains(&self.first_fix_ratio) {
+            return bad("first_fix_ratio", format!("must be in [0, 1], got {}", self.first_fix_ratio));
+        }
         if !(0.0..=1.0).contains(&self.near_start_ratio) {
             return bad("near_start_ratio", format!("must be in [0, 1], got {}", self.near_start_ratio));
         }
@@ -83,6 +91,8 @@ pub struct ApproachEnv {
     /// Indices into the MDP's start states of those within `near_start_nm` / `max_start_nm`.
     near: Vec<usize>,
     far: Vec<usize>,
+    /// Indices into the MDP's first fixes of those within `max_start_nm`.
+    first_fixes: Vec<usize>,
 }
 
 fn obs(s: &[f64; STATE_DIM]) -> Vec<f32> {
@@ -113,6 +123,7 @@ impl ApproachEnv {
             done: true,
             near: Vec::new(),
             far: Vec::new(),
+            first_fixes: Vec::new(),
         };
         env.set_settings(settings)?;
         Ok(env)
@@ -129,8 +140,13 @@ impl ApproachEnv {
         if near.is_empty() {
             return Err(EnvError::InvalidSetting { field: "near_start_nm".into(), reason: format!("no expert state lies between the success distance {:.2} NM and {} NM", success, settings.near_start_nm) });
         }
+        let first_fixes: Vec<usize> = self.mdp.starts.iter().enumerate().filter(|(_, s)| s[0] <= settings.max_start_nm && s[0] > success).map(|(i, _)| i).collect();
+        if settings.first_fix_ratio > 0.0 && first_fixes.is_empty() {
+            return Err(EnvError::InvalidSetting { field: "first_fix_ratio".into(), reason: format!("no recorded flight's first fix lies between the success distance {:.2} NM and {} NM", success, settings.max_start_nm) });
+        }
         self.near = near;
         self.far = far;
+        self.first_fixes = first_fixes;
         self.settings = settings;
         Ok(())
     }
@@ -174,8 +190,13 @@ impl Env for ApproachEnv {
         if let Some(seed) = seed {
             self.rng = ChaCha8Rng::seed_from_u64(seed);
         }
-        let pool = if self.rng.random::<f64>() < self.settings.near_start_ratio { &self.near } else { &self.far };
-        self.state = self.mdp.start_state(pool[self.rng.random_range(0..pool.len())]);
+        // Drawn only when asked for, so that seeds give the same starts as before without.
+        if self.settings.first_fix_ratio > 0.0 && self.rng.random::<f64>() < self.settings.first_fix_ratio {
+            self.state = self.mdp.starts[self.first_fixes[self.rng.random_range(0..self.first_fixes.len())]];
+        } else {
+            let pool = if self.rng.random::<f64>() < self.settings.near_start_ratio { &self.near } else { &self.far };
+            self.state = self.mdp.start_state(pool[self.rng.random_range(0..pool.len())]);
+        }
         self.steps = 0;
         self.done = false;
         Ok(obs(&self.state))
@@ -206,13 +227,14 @@ impl Env for ApproachEnv {
 }
 
 impl Tunable for ApproachEnv {
-    const SETTINGS: &'static [&'static str] = &["near_start_ratio", "near_start_nm", "max_start_nm", "heading_tolerance_deg"];
+    const SETTINGS: &'static [&'static str] = &["first_fix_ratio", "near_start_ratio", "near_start_nm", "max_start_nm", "heading_tolerance_deg"];
 
     fn apply_settings(&mut self, settings: &BTreeMap<String, f64>) -> Result<(), EnvError> {
         check_setting_names(settings.keys(), Self::SETTINGS)?;
         let mut s = self.settings.clone();
         for (name, &v) in settings {
             match name.as_str() {
+                "first_fix_ratio" => s.first_fix_ratio = v,
                 "near_start_ratio" => s.near_start_ratio = v,
                 "near_start_nm" => s.near_start_nm = v,
                 "max_start_nm" => s.max_start_nm = v,
@@ -255,6 +277,22 @@ mod tests {
         let starts: Vec<f32> = (0..50).map(|seed| e.reset(Some(seed), Some(&far)).unwrap()[0]).collect();
         assert!(starts.iter().any(|&d| d > 5.0), "{starts:?}");
         assert_eq!(e.reset(Some(3), None).unwrap(), e.reset(Some(3), None).unwrap());
+    }
+
+    #[test]
+    fn first_fix_starts_follow_their_ratio() {
+        let mut e = env(ApproachSettings::default(), 1000);
+        let firsts: Vec<Vec<f32>> = e.mdp().starts.iter().map(|s| obs(s)).collect();
+        let on_first_fix = |e: &mut ApproachEnv, ratio: f64| {
+            let settings = ApproachSettings { first_fix_ratio: ratio, ..ApproachSettings::default() };
+            (0..200).filter(|&seed| firsts.contains(&e.reset(Some(seed), Some(&settings)).unwrap())).count()
+        };
+        assert_eq!(on_first_fix(&mut e, 1.0), 200);
+        let half = on_first_fix(&mut e, 0.5);
+        assert!((70..=130).contains(&half), "{half} of 200");
+        assert_eq!(on_first_fix(&mut e, 0.0), 0, "the test MDP's first fixes lie beyond 5 NM");
+        let bad = ApproachSettings { first_fix_ratio: -0.1, ..ApproachSettings::default() };
+        assert!(e.reset(Some(0), Some(&bad)).unwrap_err().to_string().contains("first_fix_ratio"));
     }
 
     #[test]

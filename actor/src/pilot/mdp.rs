@@ -201,7 +201,8 @@ pub struct EmpiricalMdp {
     /// Success within this distance of touchdown, NM.
     pub success_nm: f64,
 
-    /// Start states: the first state of every training approach.
+    /// First fixes: the first state of every training approach, then of every
+    /// validation approach where `start_flights` asks for them.
     pub starts: Vec<[f64; STATE_DIM]>,
     /// The validation flights' states, where `start_flights` draws starts from them too.
     pub validation_states: Vec<[f64; STATE_DIM]>,
@@ -360,7 +361,13 @@ impl EmpiricalMdp {
         let mut mdp = Self::build(train, config.clone())?;
         if config.start_flights == StartFlights::TrainAndValidation {
             let validation = data.with_courses(&data.split.validation).map_err(|e| file_error(dataset, e.to_string()))?;
-            mdp.validation_states = validation.into_iter().flat_map(|(a, course)| approach_states(a, course)).collect();
+            for (a, course) in validation {
+                let states = approach_states(a, course);
+                if let Some(first) = states.first() {
+                    mdp.starts.push(*first);
+                }
+                mdp.validation_states.extend(states);
+            }
             if mdp.validation_states.is_empty() {
                 return Err(MdpError::Config(format!("start_flights = \"train_and_validation\", but the data set {} has no validation flight", dataset.display())));
             }
@@ -449,7 +456,6 @@ impl EmpiricalMdp {
         self.kernel.len()
     }
 
-    /// A start state drawn from the data.
     /// The states episodes may start from: every training step's, then the validation
     /// flights' where `start_flights` asks for them. `start_state(i)` is the `i`-th.
     pub fn start_states(&self) -> impl Iterator<Item = &[f64; STATE_DIM]> {
@@ -463,6 +469,7 @@ impl EmpiricalMdp {
         }
     }
 
+    /// A first fix ([`Self::starts`]), drawn at random.
     pub fn sample_start(&self, rng: &mut impl Rng) -> [f64; STATE_DIM] {
         self.starts[rng.random_range(0..self.starts.len())]
     }
