@@ -914,9 +914,15 @@ mod tests {
         std::fs::write(dir.join("run.toml"), text).expect("write");
         let loaded = RunConfig::load(&dir.join("run.toml")).expect("loads");
         assert_eq!(loaded.learned_reward().map(|s| s.file.clone()), Some(std::path::absolute(dir.join("../runs/pilot-airl/reward.safetensors")).expect("absolute")));
-        // A clone of the experts to start from, its demonstrations beside the file too.
-        assert!(c.behaviour_cloning().is_none());
-        let cloned = text.replace("[curriculum]", "[algorithm.behaviour_cloning]\ndemonstrations = \"experts.mcap\"\nepochs = 7\n\n[curriculum]");
+        // The preset starts from a clone of the experts, from cleared states too.
+        let shipped = c.behaviour_cloning().expect("the preset clones the experts");
+        assert_eq!((shipped.epochs, shipped.from_cleared_states), (100, true));
+        let EnvSpec::Approach { mdp, .. } = &c.env else { panic!("{:?}", c.env) };
+        assert_eq!(mdp.start_flights, glidepath_actor::pilot::mdp::StartFlights::TrainAndValidation);
+        // Its demonstrations are beside the file too.
+        let start = text.find("[algorithm.behaviour_cloning]").expect("section");
+        let end = start + text[start..].find("\n\n").expect("section end");
+        let cloned = text.replace(&text[start..end], "[algorithm.behaviour_cloning]\ndemonstrations = \"experts.mcap\"\nepochs = 7");
         std::fs::write(dir.join("run.toml"), &cloned).expect("write");
         let bc = RunConfig::load(&dir.join("run.toml")).expect("loads").behaviour_cloning().cloned().expect("behaviour cloning");
         assert_eq!((bc.demonstrations, bc.epochs, bc.from_cleared_states), (std::path::absolute(dir.join("experts.mcap")).expect("absolute"), 7, false));

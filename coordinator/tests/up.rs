@@ -548,6 +548,7 @@ fn pilot_run_imports_trains_airl_then_rppo_on_the_frozen_reward_and_evaluates() 
     let rppo = log("rppo", "learner.log");
     assert!(rppo.contains("frozen learned reward") && rppo.contains("reward.safetensors"), "{rppo}");
     assert!(!rppo.contains("discriminator on"), "the R-PPO stage trains no discriminator: {rppo}");
+    assert!(rppo.contains("policy pretrained by behaviour cloning, 100 epochs"), "the R-PPO preset starts from a clone of the experts: {rppo}");
     let report = std::fs::read_to_string(data.join("pilot-report.md")).expect("report");
     assert!(report.contains("R-PPO policy") && report.contains("behaviour cloning") && report.contains("10 rollouts per controller"), "{report}");
     assert!(data.join("eval-LFPG_26L").join("altitude.png").exists() && data.join("eval-LFPG_26L").join("vertical.png").exists());

@@ -229,8 +229,10 @@ pub fn run(a: RunArgs) -> Result<()> {
         env.insert("dataset".into(), dataset.display().to_string().into());
         t.insert("env".into(), env.into());
         let mut algorithm = table(&t, "algorithm")?;
-        if let Some(toml::Value::Table(i)) = algorithm.get_mut("imitation") {
-            i.insert("demonstrations".into(), out.join("demonstrations.mcap").display().to_string().into());
+        for section in ["imitation", "behaviour_cloning"] {
+            if let Some(toml::Value::Table(i)) = algorithm.get_mut(section) {
+                i.insert("demonstrations".into(), out.join("demonstrations.mcap").display().to_string().into());
+            }
         }
         if let Some(toml::Value::Table(r)) = algorithm.get_mut("learned_reward") {
             r.insert("file".into(), crate::roles::reward_file(&airl_dir).display().to_string().into());
