@@ -478,12 +478,18 @@ impl EmpiricalMdp {
     pub fn step(&self, state: &[f64; STATE_DIM], action: usize, heading_tolerance_deg: f64, rng: &mut impl Rng) -> ([f64; STATE_DIM], StepOutcome) {
         self.counters.steps.fetch_add(1, Ordering::Relaxed);
         let a = action.min(N_ACTIONS - 1) as u8;
+        // One of the cell's transitions under the action that lie ahead, each equally
+        // likely (counted, then the drawn one found: no list is built per step).
         let in_cell = match self.config.kernel {
-            Kernel::Cell => self.transitions(&self.grid.cell(state), a).map(|ids| ids.iter().copied().filter(|&i| self.ahead(&self.steps[i as usize], state)).collect::<Vec<u32>>()),
+            Kernel::Cell => self.transitions(&self.grid.cell(state), a).and_then(|ids| {
+                let ahead = |i: &&u32| self.ahead(&self.steps[**i as usize], state);
+                let n = ids.iter().filter(ahead).count();
+                (n > 0).then(|| ids.iter().filter(ahead).nth(rng.random_range(0..n)).copied()).flatten()
+            }),
             Kernel::Nearest => None,
         };
-        let ids = match in_cell.filter(|ids| !ids.is_empty()) {
-            Some(ids) => ids,
+        let drawn = match in_cell {
+            Some(i) => i,
             None => {
                 let fallback = self.nearest(state, a);
                 if fallback.is_empty() {
@@ -493,10 +499,10 @@ impl EmpiricalMdp {
                 if self.config.kernel == Kernel::Cell {
                     self.counters.fallbacks.fetch_add(1, Ordering::Relaxed);
                 }
-                fallback
+                fallback[rng.random_range(0..fallback.len())]
             }
         };
-        let t = &self.steps[ids[rng.random_range(0..ids.len())] as usize];
+        let t = &self.steps[drawn as usize];
         let next = match self.config.next_state {
             NextStateRule::Observed => t.next,
             NextStateRule::Displaced => apply(state, t),
