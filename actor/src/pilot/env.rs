@@ -16,7 +16,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::features::STATE_DIM;
+use super::features::{derived, STATE_DIM};
 use super::mdp::{EmpiricalMdp, StepOutcome, Violation};
 use crate::env::tunable::check_setting_names;
 use crate::env::{Env, EnvError, Space, Step, Tunable};
@@ -31,6 +31,14 @@ pub struct ApproachSettings {
     pub first_fix_ratio: f64,
     pub near_start_ratio: f64,
     pub near_start_nm: f64,
+    /// Starts are moved off the recorded state by up to this many grid cells, in a
+    /// random direction over XTE, H, V, V_z, ψ_err and ψ̇ (D is kept; G/S and h_e follow
+    /// from H, V and V_z). The held-out flights start 6–9 cells from every training
+    /// state on LFPG 26L, where an action no nearby expert took ends the episode out of
+    /// distribution; from the recorded states training starts on, a fallback is nearly
+    /// always within reach, so without the offset training never shows the policy that
+    /// (paper 000 claims robustness to initial-state variations). 0: on the data.
+    pub start_offset_cells: f64,
     pub max_start_nm: f64,
     /// Success tolerance on |ψ_err| at the approach's end, deg (§6.2: 20 → 15 → 10).
     pub heading_tolerance_deg: f64,
@@ -39,7 +47,7 @@ pub struct ApproachSettings {
 impl Default for ApproachSettings {
     /// The first phase of §6.2: starts within 5 NM, 20° tolerance.
     fn default() -> Self {
-        Self { first_fix_ratio: 0.0, near_start_ratio: 1.0, near_start_nm: 5.0, max_start_nm: 15.0, heading_tolerance_deg: 20.0 }
+        Self { first_fix_ratio: 0.0, near_start_ratio: 1.0, near_start_nm: 5.0, start_offset_cells: 0.0, max_start_nm: 15.0, heading_tolerance_deg: 20.0 }
     }
 }
 
@@ -51,6 +59,9 @@ impl ApproachSettings {
         }
         if !(0.0..=1.0).contains(&self.near_start_ratio) {
             return bad("near_start_ratio", format!("must be in [0, 1], got {}", self.near_start_ratio));
+        }
+        if !(self.start_offset_cells >= 0.0 && self.start_offset_cells.is_finite()) {
+            return bad("start_offset_cells", format!("must be a finite number ≥ 0, got {}", self.start_offset_cells));
         }
         if !(self.near_start_nm > 0.0 && self.near_start_nm <= self.max_start_nm) {
             return bad("near_start_nm", format!("must be in (0, max_start_nm = {}], got {}", self.max_start_nm, self.near_start_nm));
@@ -94,6 +105,15 @@ pub struct ApproachEnv {
     /// Indices into the MDP's first fixes of those within `max_start_nm`.
     first_fixes: Vec<usize>,
 }
+
+const H: usize = 2;
+const V: usize = 3;
+const VZ: usize = 4;
+const GS: usize = 5;
+const HE: usize = 8;
+/// The state's independent features a start offset moves: all but D and the derived
+/// G/S and h_e.
+const OFFSET_DIMS: [usize; 6] = [1, H, V, VZ, 6, 7];
 
 fn obs(s: &[f64; STATE_DIM]) -> Vec<f32> {
     s.iter().map(|&v| v as f32).collect()
@@ -161,6 +181,23 @@ impl ApproachEnv {
         obs(&self.state)
     }
 
+    /// `state` moved by a uniformly random direction over [`OFFSET_DIMS`] and a uniform
+    /// length in [0, `start_offset_cells`] grid cells, its derived features recomputed.
+    fn offset_start(&mut self, state: [f64; STATE_DIM]) -> [f64; STATE_DIM] {
+        // A normalised Gaussian vector is uniform on the sphere.
+        let normal = rand_distr::StandardNormal;
+        let dir: Vec<f64> = OFFSET_DIMS.iter().map(|_| self.rng.sample::<f64, _>(normal)).collect();
+        let norm = dir.iter().map(|x| x * x).sum::<f64>().sqrt().max(f64::MIN_POSITIVE);
+        let length = self.rng.random::<f64>() * self.settings.start_offset_cells;
+        let mut s = state;
+        for (&d, x) in OFFSET_DIMS.iter().zip(&dir) {
+            s[d] += x / norm * length * self.mdp.grid.width[d];
+        }
+        s[V] = s[V].max(0.0);
+        (s[GS], s[HE]) = derived(s[H], s[V], s[VZ]);
+        s
+    }
+
     pub fn settings(&self) -> &ApproachSettings {
         &self.settings
     }
@@ -197,6 +234,9 @@ impl Env for ApproachEnv {
             let pool = if self.rng.random::<f64>() < self.settings.near_start_ratio { &self.near } else { &self.far };
             self.state = self.mdp.start_state(pool[self.rng.random_range(0..pool.len())]);
         }
+        if self.settings.start_offset_cells > 0.0 {
+            self.state = self.offset_start(self.state);
+        }
         self.steps = 0;
         self.done = false;
         Ok(obs(&self.state))
@@ -227,7 +267,7 @@ impl Env for ApproachEnv {
 }
 
 impl Tunable for ApproachEnv {
-    const SETTINGS: &'static [&'static str] = &["first_fix_ratio", "near_start_ratio", "near_start_nm", "max_start_nm", "heading_tolerance_deg"];
+    const SETTINGS: &'static [&'static str] = &["first_fix_ratio", "near_start_ratio", "near_start_nm", "start_offset_cells", "max_start_nm", "heading_tolerance_deg"];
 
     fn apply_settings(&mut self, settings: &BTreeMap<String, f64>) -> Result<(), EnvError> {
         check_setting_names(settings.keys(), Self::SETTINGS)?;
@@ -237,6 +277,7 @@ impl Tunable for ApproachEnv {
                 "first_fix_ratio" => s.first_fix_ratio = v,
                 "near_start_ratio" => s.near_start_ratio = v,
                 "near_start_nm" => s.near_start_nm = v,
+                "start_offset_cells" => s.start_offset_cells = v,
                 "max_start_nm" => s.max_start_nm = v,
                 _ => s.heading_tolerance_deg = v,
             }
@@ -293,6 +334,39 @@ mod tests {
         assert_eq!(on_first_fix(&mut e, 0.0), 0, "the test MDP's first fixes lie beyond 5 NM");
         let bad = ApproachSettings { first_fix_ratio: -0.1, ..ApproachSettings::default() };
         assert!(e.reset(Some(0), Some(&bad)).unwrap_err().to_string().contains("first_fix_ratio"));
+    }
+
+    #[test]
+    fn start_offsets_move_starts_off_the_data_within_their_radius() {
+        let mut e = env(ApproachSettings { near_start_ratio: 0.0, ..ApproachSettings::default() }, 1000);
+        let recorded: Vec<[f64; STATE_DIM]> = e.mdp().start_states().copied().collect();
+        // In grid cells over the offset dimensions (the derived G/S and h_e move too).
+        let nearest = |e: &ApproachEnv, s: &[f64; STATE_DIM]| {
+            let cells = |r: &[f64; STATE_DIM]| OFFSET_DIMS.iter().map(|&d| ((r[d] - s[d]) / e.mdp().grid.width[d]).powi(2)).sum::<f64>().sqrt();
+            recorded.iter().filter(|r| r[0] == s[0]).map(cells).fold(f64::INFINITY, f64::min)
+        };
+        for seed in 0..20 {
+            e.reset(Some(seed), None).unwrap();
+            assert_eq!(nearest(&e, &e.state().clone()), 0.0, "no offset: starts on the data");
+        }
+        let offset = ApproachSettings { start_offset_cells: 4.0, near_start_ratio: 0.0, ..ApproachSettings::default() };
+        let mut lengths = Vec::new();
+        for seed in 0..200 {
+            e.reset(Some(seed), Some(&offset)).unwrap();
+            let s = *e.state();
+            // D is kept, so the start's recorded state is the one at its distance; the
+            // derived features are the offset state's own.
+            let length = nearest(&e, &s);
+            assert!(length <= 4.0 + 1e-9, "seed {seed}: {length} cells");
+            let (gs, he) = derived(s[H], s[V], s[VZ]);
+            assert!((s[GS] - gs).abs() < 1e-9 && (s[HE] - he).abs() < 1e-9, "{s:?}");
+            lengths.push(length);
+        }
+        let mean = lengths.iter().sum::<f64>() / lengths.len() as f64;
+        assert!((1.6..2.4).contains(&mean), "lengths uniform in [0, 4]: mean {mean}");
+        assert_eq!(e.reset(Some(7), None).unwrap(), e.reset(Some(7), None).unwrap(), "seeds repeat");
+        let bad = ApproachSettings { start_offset_cells: -1.0, ..ApproachSettings::default() };
+        assert!(e.reset(Some(0), Some(&bad)).unwrap_err().to_string().contains("start_offset_cells"));
     }
 
     #[test]
