@@ -38,6 +38,9 @@ pub struct ApproachSettings {
     /// distribution; from the recorded states training starts on, a fallback is nearly
     /// always within reach, so without the offset training never shows the policy that
     /// (paper 000 claims robustness to initial-state variations). 0: on the data.
+    /// Measured on 26L: 6 or 9 cells (within the fallback radius) left the held-out
+    /// starts' first step unchanged; 15 with `first_fix_ratio = 0.5` let one seed of
+    /// three fly all of them (BENCHMARKS "Starts moved off the data").
     pub start_offset_cells: f64,
     pub max_start_nm: f64,
     /// Success tolerance on |ψ_err| at the approach's end, deg (§6.2: 20 → 15 → 10).
