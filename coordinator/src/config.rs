@@ -346,6 +346,10 @@ pub struct BehaviourCloningSpec {
     /// environment that starts episodes anywhere along the demonstrations needs.
     #[serde(default)]
     pub from_cleared_states: bool,
+    /// Weight of the same cloning loss kept beside PPO's in every update after it
+    /// (`RecurrentPpo::keep_behaviour_cloning`); 0: cloning before training only.
+    #[serde(default)]
+    pub keep_coef: f32,
 }
 
 /// `[algorithm.learned_reward]`: the reward network a GAIL / AIRL job saved, applied to
@@ -727,6 +731,11 @@ impl RunConfig {
         if !(self.checkpoints.learner_state_every_s.is_finite() && self.checkpoints.learner_state_every_s > 0.0) {
             return Err(invalid("checkpoints.learner_state_every_s", format!("must be a positive number of seconds, got {}", self.checkpoints.learner_state_every_s)));
         }
+        if let Some(b) = self.behaviour_cloning()
+            && !(b.keep_coef.is_finite() && b.keep_coef >= 0.0)
+        {
+            return Err(invalid("algorithm.behaviour_cloning.keep_coef", format!("is a weight of 0 or more, got {}", b.keep_coef)));
+        }
         if self.actors.envs_per_actor == 0 {
             return Err(invalid("actors.envs_per_actor", "must be at least 1"));
         }
@@ -927,7 +936,11 @@ mod tests {
         let bc = RunConfig::load(&dir.join("run.toml")).expect("loads").behaviour_cloning().cloned().expect("behaviour cloning");
         assert_eq!((bc.demonstrations, bc.epochs, bc.from_cleared_states), (std::path::absolute(dir.join("experts.mcap")).expect("absolute"), 7, false));
         let cleared = RunConfig::parse(&cloned.replace("epochs = 7", "epochs = 7\nfrom_cleared_states = true"), "t").expect("parses");
-        assert!(cleared.behaviour_cloning().is_some_and(|b| b.from_cleared_states));
+        assert!(cleared.behaviour_cloning().is_some_and(|b| b.from_cleared_states && b.keep_coef == 0.0));
+        let kept = RunConfig::parse(&cloned.replace("epochs = 7", "epochs = 7\nkeep_coef = 0.5"), "t").expect("parses");
+        assert!(kept.behaviour_cloning().is_some_and(|b| b.keep_coef == 0.5));
+        let negative = RunConfig::parse(&cloned.replace("epochs = 7", "epochs = 7\nkeep_coef = -1"), "t").expect_err("a negative weight").to_string();
+        assert!(negative.contains("keep_coef"), "{negative}");
         let typo = cloned.replace("epochs = 7", "epoch = 7");
         assert!(RunConfig::parse(&typo, "t").expect_err("typo").to_string().contains("epoch"));
         let _ = std::fs::remove_dir_all(&dir);

@@ -156,6 +156,7 @@ pub fn clipped_surrogate(log_prob: Tensor<1>, old_log_prob: Tensor<1>, advantage
 /// One minibatch of PPO (plain or recurrent): the new policy's log-probabilities,
 /// entropies and values (`[rows]`, differentiable) and the rollout's targets. `mask`
 /// weights rows (0 for the padding of recurrent minibatches); `None` counts every row.
+/// `behaviour_cloning` is a weighted cloning loss on expert steps, added to PPO's.
 pub(crate) struct Minibatch {
     pub log_prob: Tensor<1>,
     pub entropy: Tensor<1>,
@@ -165,6 +166,7 @@ pub(crate) struct Minibatch {
     pub returns: Vec<f32>,
     pub advantages: Vec<f32>,
     pub mask: Option<Vec<f32>>,
+    pub behaviour_cloning: Option<Tensor<1>>,
 }
 
 #[derive(PartialEq)]
@@ -181,6 +183,7 @@ pub(crate) struct Accumulator {
     entropy: f32,
     kl: f32,
     clip_fraction: f32,
+    behaviour_cloning: f32,
     grad_norm: f32,
     count: usize,
 }
@@ -193,6 +196,7 @@ impl Accumulator {
         stats.entropy = self.entropy / k;
         stats.approx_kl = self.kl / k;
         stats.clip_fraction = self.clip_fraction / k;
+        stats.behaviour_cloning_loss = self.behaviour_cloning / k;
         stats.grad_norm = self.grad_norm;
     }
 }
@@ -234,7 +238,10 @@ pub(crate) fn optimize_minibatch<M: Module>(
     };
     let value_loss = masked_mean((vector(&mb.returns, &device) - value_pred).square());
     let entropy = masked_mean(mb.entropy);
-    let loss = policy_loss.clone() + value_loss.clone().mul_scalar(c.vf_coef) - entropy.clone().mul_scalar(c.ent_coef);
+    let mut loss = policy_loss.clone() + value_loss.clone().mul_scalar(c.vf_coef) - entropy.clone().mul_scalar(c.ent_coef);
+    if let Some(bc) = mb.behaviour_cloning.clone() {
+        loss = loss + bc;
+    }
 
     // Approximate KL (Schulman's k3 estimator) and clip fraction, before the step.
     let log_ratio = log_ratio.detach();
@@ -261,6 +268,7 @@ pub(crate) fn optimize_minibatch<M: Module>(
     acc.entropy += scalar(entropy.detach());
     acc.kl += approx_kl;
     acc.clip_fraction += clip_fraction;
+    acc.behaviour_cloning += mb.behaviour_cloning.map_or(0.0, |bc| scalar(bc.detach()));
     acc.grad_norm = norm;
     acc.count += 1;
     Ok(KlStop::Continue)
@@ -276,6 +284,8 @@ pub struct PpoStats {
     pub entropy: f32,
     pub approx_kl: f32,
     pub clip_fraction: f32,
+    /// The weighted cloning loss kept beside PPO's (0 without one).
+    pub behaviour_cloning_loss: f32,
     pub grad_norm: f32,
     pub explained_variance: f64,
     pub learning_rate: f64,
@@ -384,6 +394,7 @@ impl Ppo {
                     returns: gather(&returns, 1),
                     advantages: gather(&advantages, 1),
                     mask: None,
+                    behaviour_cloning: None,
                 };
                 if optimize_minibatch(&mut self.model, &mut self.optimizer, mb, &c, clip, lr, &mut acc, stats.update)? == KlStop::Stop {
                     stats.epochs = epoch;

@@ -274,6 +274,53 @@ struct Piece {
     cleared: bool,
 }
 
+/// Expert episodes for behaviour cloning: observations as recorded, actions, and each
+/// episode as (first row, length).
+struct ExpertEpisodes {
+    obs: Vec<f32>,
+    actions: Vec<f32>,
+    episodes: Vec<(usize, usize)>,
+}
+
+impl ExpertEpisodes {
+    fn new(obs: &[f32], actions: &[f32], dones: &[bool], d: usize, a: usize) -> Result<Self, TrainError> {
+        let rows = obs.len() / d;
+        if rows == 0 || obs.len() != rows * d || actions.len() != rows * a || dones.len() != rows {
+            return Err(ConfigError::new("demonstrations", format!("{} observation, {} action and {} done values do not make transitions of {d} and {a}", obs.len(), actions.len(), dones.len())).into());
+        }
+        // A last episode without its `done` counts too.
+        let mut episodes = Vec::new();
+        let mut start = 0;
+        for (i, done) in dones.iter().enumerate() {
+            if *done || i + 1 == rows {
+                episodes.push((start, i + 1 - start));
+                start = i + 1;
+            }
+        }
+        Ok(Self { obs: obs.to_vec(), actions: actions.to_vec(), episodes })
+    }
+
+    /// Every episode cut every `cut` steps (0: whole), from the carried state.
+    fn pieces(&self, cut: usize) -> Vec<Piece> {
+        self.episodes
+            .iter()
+            .enumerate()
+            .flat_map(|(episode, &(_, len))| {
+                let every = if cut == 0 { len } else { cut };
+                (0..len.div_ceil(every)).map(move |k| Piece { episode, index: k, offset: k * every, len: every.min(len - k * every), cleared: false })
+            })
+            .collect()
+    }
+}
+
+/// A cloning loss kept beside PPO's in every update ([`RecurrentPpo::keep_behaviour_cloning`]).
+struct KeptCloning {
+    experts: ExpertEpisodes,
+    /// Every piece of every episode, from a cleared state.
+    pieces: Vec<Piece>,
+    coef: f32,
+}
+
 struct Cursor {
     episodes: EpisodeCursor,
     state: RecurrentState,
@@ -288,6 +335,7 @@ pub struct RecurrentPpo {
     optimizer: ModuleOptimizer,
     pub obs_norm: Option<ObsNormalizer>,
     collector: RecurrentRolloutCollector,
+    kept_cloning: Option<KeptCloning>,
     rng: ChaCha8Rng,
     pub timesteps: u64,
     pub updates: u64,
@@ -328,6 +376,7 @@ impl RecurrentPpo {
             config,
             net,
             model,
+            kept_cloning: None,
             rng,
             timesteps: 0,
             updates: 0,
@@ -360,10 +409,33 @@ impl RecurrentPpo {
         let mut seqs = sequences(&r.episode_starts, n, self.config.bptt_len);
         let mut stats = PpoStats { update: self.updates + 1, learning_rate: lr, ..PpoStats::default() };
         let mut acc = Accumulator::default();
+        // The experts' observations under this update's normalisation, as the policy sees them.
+        let expert_obs = self.kept_cloning.as_ref().map(|k| {
+            let mut o = k.experts.obs.clone();
+            if let Some(norm) = &self.obs_norm {
+                norm.normalize(&mut o);
+            }
+            o
+        });
         'epochs: for epoch in 0..p.n_epochs {
             seqs.shuffle(&mut self.rng);
             let batches = minibatches(&seqs, |s| s.len, p.batch_size);
             for batch in &batches {
+                let behaviour_cloning = match (&self.kept_cloning, &expert_obs) {
+                    (Some(k), Some(o)) => {
+                        let steps: usize = batch.iter().map(|s| s.len).sum();
+                        let mut pieces = Vec::new();
+                        let mut filled = 0;
+                        while filled < steps {
+                            let piece = k.pieces[self.rng.random_range(0..k.pieces.len())];
+                            filled += piece.len;
+                            pieces.push(piece);
+                        }
+                        let (loss, _) = self.cloning_loss(o, &k.experts, &pieces, LstmState::zeros(pieces.len(), h, &device));
+                        Some(loss.mul_scalar(k.coef))
+                    }
+                    _ => None,
+                };
                 let s_count = batch.len();
                 let max_len = batch.iter().map(|s| s.len).max().unwrap_or(0);
                 let entry = |s: &Sequence, t: usize| (s.start + t) * n + s.env;
@@ -398,7 +470,7 @@ impl RecurrentPpo {
                 let (out, value) = self.model.sequence(matrix(&obs, max_len * s_count, obs_dim, &device), max_len, state, vector(&starts, &device));
                 let log_std = self.model.log_std.as_ref().map(|p| p.val());
                 let (log_prob, entropy) = self.net.head.log_prob_entropy(out, log_std, &acts);
-                let mb = Minibatch { log_prob, entropy, value, old_log_prob: old_lp, old_value: old_v, returns: ret, advantages: adv, mask: Some(mask) };
+                let mb = Minibatch { log_prob, entropy, value, old_log_prob: old_lp, old_value: old_v, returns: ret, advantages: adv, mask: Some(mask), behaviour_cloning };
                 if optimize_minibatch(&mut self.model, &mut self.optimizer, mb, &p, clip, lr, &mut acc, stats.update)? == KlStop::Stop {
                     stats.epochs = epoch;
                     break 'epochs;
@@ -424,34 +496,15 @@ impl RecurrentPpo {
     /// along the demonstrations (PILOT's starts are any expert state) — the clone must then
     /// act from there without memory too. Returns the last epoch's mean loss.
     pub fn pretrain_behaviour_cloning(&mut self, obs: &[f32], actions: &[f32], dones: &[bool], epochs: usize, from_cleared_states: bool) -> Result<f32, TrainError> {
-        let (d, a, h) = (self.net.obs_dim, self.net.head.action_dim(), self.net.lstm_hidden);
-        let rows = obs.len() / d;
-        if rows == 0 || obs.len() != rows * d || actions.len() != rows * a || dones.len() != rows {
-            return Err(ConfigError::new("demonstrations", format!("{} observation, {} action and {} done values do not make transitions of {d} and {a}", obs.len(), actions.len(), dones.len())).into());
-        }
+        let h = self.net.lstm_hidden;
+        let experts = ExpertEpisodes::new(obs, actions, dones, self.net.obs_dim, self.net.head.action_dim())?;
         let mut o = obs.to_vec();
         if let Some(norm) = &mut self.obs_norm {
             norm.stats.update(obs);
             norm.normalize(&mut o);
         }
-        // Each episode as (first row, length); a last episode without its `done` counts too.
-        let mut episodes = Vec::new();
-        let mut start = 0;
-        for (i, done) in dones.iter().enumerate() {
-            if *done || i + 1 == rows {
-                episodes.push((start, i + 1 - start));
-                start = i + 1;
-            }
-        }
         let cut = self.config.bptt_len;
-        let mut pieces: Vec<Piece> = episodes
-            .iter()
-            .enumerate()
-            .flat_map(|(episode, &(_, len))| {
-                let every = if cut == 0 { len } else { cut };
-                (0..len.div_ceil(every)).map(move |k| Piece { episode, index: k, offset: k * every, len: every.min(len - k * every), cleared: false })
-            })
-            .collect();
+        let mut pieces = experts.pieces(cut);
         if from_cleared_states {
             let again: Vec<Piece> = pieces.iter().filter(|p| p.offset > 0).map(|p| Piece { cleared: true, ..*p }).collect();
             pieces.extend(again);
@@ -461,24 +514,11 @@ impl RecurrentPpo {
         let mut adam = AdamConfig::new().with_epsilon(p.adam_eps).init();
         let mut last = f32::NAN;
         for _ in 0..epochs {
-            let carried = self.carried_actor_states(&o, &episodes, if cut == 0 { usize::MAX } else { cut });
+            let carried = self.carried_actor_states(&o, &experts.episodes, if cut == 0 { usize::MAX } else { cut });
             pieces.shuffle(&mut self.rng);
             let batches = minibatches(&pieces, |piece| piece.len, p.batch_size);
             let (mut sum, mut n) = (0.0, 0);
             for batch in &batches {
-                let max_len = batch.iter().map(|piece| piece.len).max().unwrap_or(0);
-                // Time-major; steps past a piece's end repeat its last and are masked out.
-                let (mut x, mut acts, mut mask, mut starts) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-                for t in 0..max_len {
-                    for piece in batch {
-                        let i = episodes[piece.episode].0 + piece.offset + t.min(piece.len - 1);
-                        x.extend_from_slice(&o[i * d..(i + 1) * d]);
-                        acts.extend_from_slice(&actions[i * a..(i + 1) * a]);
-                        mask.push(if t < piece.len { 1.0 } else { 0.0 });
-                        // An episode start clears the carried state before its first step.
-                        starts.push(if t == 0 && (piece.offset == 0 || piece.cleared) { 1.0 } else { 0.0 });
-                    }
-                }
                 let (hidden, cell): (Vec<f32>, Vec<f32>) = batch.iter().fold((Vec::new(), Vec::new()), |(mut hs, mut cs), piece| {
                     let (ph, pc) = &carried[piece.episode][piece.index];
                     hs.extend_from_slice(ph);
@@ -486,11 +526,7 @@ impl RecurrentPpo {
                     (hs, cs)
                 });
                 let state = LstmState { hidden: matrix(&hidden, batch.len(), h, &device), cell: matrix(&cell, batch.len(), h, &device) };
-                let out = self.model.actor_sequence(matrix(&x, max_len * batch.len(), d, &device), max_len, state, vector(&starts, &device));
-                let log_std = self.model.log_std.as_ref().map(|p| p.val());
-                let (log_prob, _) = self.net.head.log_prob_entropy(out, log_std, &acts);
-                let live: f32 = mask.iter().sum();
-                let loss = (log_prob * vector(&mask, &device)).sum().neg() / live;
+                let (loss, live) = self.cloning_loss(&o, &experts, batch, state);
                 let value = scalar(loss.clone().detach());
                 if !value.is_finite() {
                     return Err(TrainError::NonFinite { what: "behaviour-cloning loss", value, update: 0 });
@@ -504,6 +540,48 @@ impl RecurrentPpo {
             last = sum / n as f32;
         }
         Ok(last)
+    }
+
+    /// Keep a cloning loss on the experts' episodes in every update from now on, weighted
+    /// `coef` beside PPO's: each minibatch adds −log π(a|s) over as many expert steps as
+    /// it holds, in pieces of `bptt_len` steps from a cleared LSTM state (the states that
+    /// start episodes anywhere along the demonstrations). DAPG's augmented policy gradient
+    /// (Rajeswaran et al. 2018) with a constant weight: RL alone drifts off what the clone
+    /// does at starts off the data.
+    pub fn keep_behaviour_cloning(&mut self, obs: &[f32], actions: &[f32], dones: &[bool], coef: f32) -> Result<(), TrainError> {
+        if !(coef.is_finite() && coef > 0.0) {
+            return Err(ConfigError::new("behaviour_cloning.keep_coef", format!("is {coef}; it must be a positive number")).into());
+        }
+        let experts = ExpertEpisodes::new(obs, actions, dones, self.net.obs_dim, self.net.head.action_dim())?;
+        let pieces = experts.pieces(self.config.bptt_len).into_iter().map(|p| Piece { cleared: true, ..p }).collect();
+        self.kept_cloning = Some(KeptCloning { experts, pieces, coef });
+        Ok(())
+    }
+
+    /// The masked mean of −log π(a|s) over `batch`'s expert steps (observations `o`,
+    /// normalised as the policy sees them), each piece from its row of `state`; and the
+    /// number of live steps.
+    fn cloning_loss(&self, o: &[f32], experts: &ExpertEpisodes, batch: &[Piece], state: LstmState) -> (Tensor<1>, f32) {
+        let (d, a) = (self.net.obs_dim, self.net.head.action_dim());
+        let device = train_device();
+        let max_len = batch.iter().map(|piece| piece.len).max().unwrap_or(0);
+        // Time-major; steps past a piece's end repeat its last and are masked out.
+        let (mut x, mut acts, mut mask, mut starts) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        for t in 0..max_len {
+            for piece in batch {
+                let i = experts.episodes[piece.episode].0 + piece.offset + t.min(piece.len - 1);
+                x.extend_from_slice(&o[i * d..(i + 1) * d]);
+                acts.extend_from_slice(&experts.actions[i * a..(i + 1) * a]);
+                mask.push(if t < piece.len { 1.0 } else { 0.0 });
+                // An episode start clears the carried state before its first step.
+                starts.push(if t == 0 && (piece.offset == 0 || piece.cleared) { 1.0 } else { 0.0 });
+            }
+        }
+        let out = self.model.actor_sequence(matrix(&x, max_len * batch.len(), d, &device), max_len, state, vector(&starts, &device));
+        let log_std = self.model.log_std.as_ref().map(|p| p.val());
+        let (log_prob, _) = self.net.head.log_prob_entropy(out, log_std, &acts);
+        let live: f32 = mask.iter().sum();
+        ((log_prob * vector(&mask, &device)).sum().neg() / live, live)
     }
 
     /// The actor's LSTM (hidden, cell) rows at steps 0, `every`, 2·`every`, … of each
@@ -657,6 +735,53 @@ mod tests {
         assert!(last[1] > last[0] && last[2] > last[3], "bptt_len {bptt_len}: cue +1 takes action 1, cue −1 action 0: {last:?}");
         // Bad input is named, not a panic.
         assert!(bc.pretrain_behaviour_cloning(&obs[1..], &actions, &dones, 1, false).is_err());
+    }
+
+    #[test]
+    fn a_kept_cloning_loss_holds_the_experts_action_that_ppo_alone_unlearns() {
+        use glidepath_actor::env::CartPole;
+        // The experts always push left: their episodes fall within a dozen steps, so PPO on
+        // CartPole's reward moves the clone away from them. With the cloning loss kept
+        // beside PPO's, the policy still pushes left on the experts' states.
+        let (obs, act) = (CartPole::velocity_masked().observation_space().clone(), CartPole::velocity_masked().action_space().clone());
+        let (demos, _) = crate::demonstrations::record(&mut CartPole::velocity_masked(), 20, 11, |_, _| vec![0.0]).unwrap();
+        let config = RecurrentPpoConfig { lstm_hidden_size: 16, bptt_len: 8, ..RecurrentPpoConfig::cartpole_no_velocity() };
+        let expert_nll = |algo: &RecurrentPpo| {
+            let experts = ExpertEpisodes::new(&demos.obs, &demos.actions, &demos.dones, 2, 1).unwrap();
+            let mut o = demos.obs.clone();
+            if let Some(norm) = &algo.obs_norm {
+                norm.normalize(&mut o);
+            }
+            let pieces: Vec<Piece> = experts.pieces(1).into_iter().map(|p| Piece { cleared: true, ..p }).collect();
+            scalar(algo.cloning_loss(&o, &experts, &pieces, LstmState::zeros(pieces.len(), 16, &train_device())).0)
+        };
+        let train = |coef: Option<f32>| {
+            let mut algo = RecurrentPpo::new(config.clone(), &obs, &act, 4).unwrap();
+            algo.total_timesteps = 100_000;
+            algo.pretrain_behaviour_cloning(&demos.obs, &demos.actions, &demos.dones, 80, true).unwrap();
+            assert!(expert_nll(&algo) < 0.2, "the clone pushes left: −log π = {}", expert_nll(&algo));
+            if let Some(coef) = coef {
+                algo.keep_behaviour_cloning(&demos.obs, &demos.actions, &demos.dones, coef).unwrap();
+            }
+            let mut env = VecEnv::new((0..8).map(|_| CartPole::velocity_masked()).collect()).unwrap();
+            let mut bc_loss = 0.0;
+            for _ in 0..15 {
+                let data = algo.collect(&mut env, 2).unwrap();
+                bc_loss = algo.update(&data).unwrap().behaviour_cloning_loss;
+            }
+            (expert_nll(&algo), bc_loss)
+        };
+        let (alone, none) = train(None);
+        let (kept, weighted) = train(Some(1.0));
+        assert!(alone > 0.3, "PPO alone moves off the experts' action: −log π = {alone}");
+        assert!(kept < 0.15, "the kept loss holds it: −log π = {kept} (PPO alone: {alone})");
+        assert!(none == 0.0 && weighted > 0.0, "the weighted cloning loss is reported: {none}, {weighted}");
+        let mut algo = RecurrentPpo::new(config, &obs, &act, 4).unwrap();
+        for bad in [0.0, -1.0, f32::NAN] {
+            let e = algo.keep_behaviour_cloning(&demos.obs, &demos.actions, &demos.dones, bad).unwrap_err().to_string();
+            assert!(e.contains("keep_coef"), "{e}");
+        }
+        assert!(algo.keep_behaviour_cloning(&demos.obs[1..], &demos.actions, &demos.dones, 1.0).is_err());
     }
 
     #[test]

@@ -26,7 +26,7 @@ use glidepath_replay::{AccessError, ReplayAccess, ReplayService, Storage};
 use super::{TrainerError, TrainerStats, TrainerTick};
 use crate::adversarial::{Discriminator, DiscriminatorStats};
 use crate::checkpoint::Policy;
-use crate::error::TrainError;
+use crate::error::{ConfigError, TrainError};
 use crate::learned_reward::FrozenReward;
 use crate::ppo::Ppo;
 use crate::recurrent_ppo::{RecurrentPpo, RecurrentRollout};
@@ -77,6 +77,15 @@ impl OnPolicy {
         match self {
             OnPolicy::Ppo(p) => p.pretrain_behaviour_cloning(obs, actions, epochs),
             OnPolicy::Recurrent(r) => r.pretrain_behaviour_cloning(obs, actions, dones, epochs, from_cleared_states),
+        }
+    }
+
+    /// Keep a cloning loss of weight `coef` in every update ([`RecurrentPpo::keep_behaviour_cloning`];
+    /// recurrent PPO only).
+    pub fn keep_behaviour_cloning(&mut self, obs: &[f32], actions: &[f32], dones: &[bool], coef: f32) -> Result<(), TrainError> {
+        match self {
+            OnPolicy::Ppo(_) => Err(ConfigError::new("behaviour_cloning.keep_coef", "is for recurrent PPO; a feed-forward PPO job clones before training only").into()),
+            OnPolicy::Recurrent(r) => r.keep_behaviour_cloning(obs, actions, dones, coef),
         }
     }
 

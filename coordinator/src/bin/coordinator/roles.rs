@@ -329,11 +329,18 @@ fn ppo_learner(config: &RunConfig, run_dir: &Path, restart_from: Option<(Policy,
         }
         None => None,
     };
-    // A restarted learner continues from its policy: cloning again would undo it.
-    if let (Some(bc), None) = (config.behaviour_cloning(), &restart_from) {
+    if let Some(bc) = config.behaviour_cloning() {
         let demos = Demonstrations::load(&bc.demonstrations).with_context(|| format!("algorithm.behaviour_cloning.demonstrations: {}", bc.demonstrations.display()))?;
-        let loss = algorithm.pretrain_behaviour_cloning(&demos.obs, &demos.actions, &demos.dones, bc.epochs, bc.from_cleared_states)?;
-        eprintln!("learner: policy pretrained by behaviour cloning, {} epochs on {} expert transitions; last epoch's loss {loss:.4}", bc.epochs, demos.len());
+        // A restarted learner continues from its policy: cloning again would undo it.
+        if restart_from.is_none() {
+            let loss = algorithm.pretrain_behaviour_cloning(&demos.obs, &demos.actions, &demos.dones, bc.epochs, bc.from_cleared_states)?;
+            eprintln!("learner: policy pretrained by behaviour cloning, {} epochs on {} expert transitions; last epoch's loss {loss:.4}", bc.epochs, demos.len());
+        }
+        // The kept loss is part of every update, a restarted learner's too.
+        if bc.keep_coef > 0.0 {
+            algorithm.keep_behaviour_cloning(&demos.obs, &demos.actions, &demos.dones, bc.keep_coef)?;
+            eprintln!("learner: cloning loss kept beside PPO's in every update, weight {}", bc.keep_coef);
+        }
     }
     let mut trainer = PpoTrainer::new(algorithm, replay, first, config.job.total_steps);
     if let Some(d) = discriminator {
