@@ -16,6 +16,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+use super::features::index::{D, GS, H, HE, PSI_DOT, PSI_ERR, V, VZ, XTE};
 use super::features::{derived, STATE_DIM};
 use super::mdp::{EmpiricalMdp, StepOutcome, Violation};
 use crate::env::tunable::check_setting_names;
@@ -109,14 +110,9 @@ pub struct ApproachEnv {
     first_fixes: Vec<usize>,
 }
 
-const H: usize = 2;
-const V: usize = 3;
-const VZ: usize = 4;
-const GS: usize = 5;
-const HE: usize = 8;
 /// The state's independent features a start offset moves: all but D and the derived
 /// G/S and h_e.
-const OFFSET_DIMS: [usize; 6] = [1, H, V, VZ, 6, 7];
+const OFFSET_DIMS: [usize; 6] = [XTE, H, V, VZ, PSI_ERR, PSI_DOT];
 
 fn obs(s: &[f64; STATE_DIM]) -> Vec<f32> {
     s.iter().map(|&v| v as f32).collect()
@@ -157,13 +153,13 @@ impl ApproachEnv {
         // States already within the success distance would end before the first decision.
         let success = self.mdp.success_nm;
         let within = |nm: f64| -> Vec<usize> {
-            self.mdp.start_states().enumerate().filter(|(_, s)| s[0] <= nm && s[0] > success).map(|(i, _)| i).collect()
+            self.mdp.start_states().enumerate().filter(|(_, s)| s[D] <= nm && s[D] > success).map(|(i, _)| i).collect()
         };
         let (near, far) = (within(settings.near_start_nm), within(settings.max_start_nm));
         if near.is_empty() {
             return Err(EnvError::InvalidSetting { field: "near_start_nm".into(), reason: format!("no expert state lies between the success distance {:.2} NM and {} NM", success, settings.near_start_nm) });
         }
-        let first_fixes: Vec<usize> = self.mdp.starts.iter().enumerate().filter(|(_, s)| s[0] <= settings.max_start_nm && s[0] > success).map(|(i, _)| i).collect();
+        let first_fixes: Vec<usize> = self.mdp.starts.iter().enumerate().filter(|(_, s)| s[D] <= settings.max_start_nm && s[D] > success).map(|(i, _)| i).collect();
         if settings.first_fix_ratio > 0.0 && first_fixes.is_empty() {
             return Err(EnvError::InvalidSetting { field: "first_fix_ratio".into(), reason: format!("no recorded flight's first fix lies between the success distance {:.2} NM and {} NM", success, settings.max_start_nm) });
         }
@@ -346,7 +342,7 @@ mod tests {
         // In grid cells over the offset dimensions (the derived G/S and h_e move too).
         let nearest = |e: &ApproachEnv, s: &[f64; STATE_DIM]| {
             let cells = |r: &[f64; STATE_DIM]| OFFSET_DIMS.iter().map(|&d| ((r[d] - s[d]) / e.mdp().grid.width[d]).powi(2)).sum::<f64>().sqrt();
-            recorded.iter().filter(|r| r[0] == s[0]).map(cells).fold(f64::INFINITY, f64::min)
+            recorded.iter().filter(|r| r[D] == s[D]).map(cells).fold(f64::INFINITY, f64::min)
         };
         for seed in 0..20 {
             e.reset(Some(seed), None).unwrap();

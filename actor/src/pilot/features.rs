@@ -18,6 +18,19 @@ pub const STATE_DIM: usize = 9;
 pub const STATE_NAMES: [&str; STATE_DIM] = ["D", "XTE", "H", "V", "V_z", "G/S", "psi_err", "psi_dot", "h_e"];
 pub const STATE_UNITS: [&str; STATE_DIM] = ["NM", "NM", "ft", "kt", "fpm", "ft/NM", "deg", "deg/s", "ft"];
 
+/// Each feature's position in the state, in [`STATE_NAMES`] order.
+pub mod index {
+    pub const D: usize = 0;
+    pub const XTE: usize = 1;
+    pub const H: usize = 2;
+    pub const V: usize = 3;
+    pub const VZ: usize = 4;
+    pub const GS: usize = 5;
+    pub const PSI_ERR: usize = 6;
+    pub const PSI_DOT: usize = 7;
+    pub const HE: usize = 8;
+}
+
 const KT_TO_FPS: f64 = 1.687_81;
 /// Standard gravity, ft/s².
 const G_FPS2: f64 = 32.174;

@@ -11,6 +11,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::features::index::{PSI_ERR, VZ};
 use super::features::{wrap_180, STATE_DIM};
 
 pub const N_ACTIONS: usize = 9;
@@ -19,8 +20,6 @@ pub const TURN_THRESHOLD_DEG: f64 = 2.0;
 /// The floor of ε_H (Eq. 4), ft per step.
 pub const MIN_VERTICAL_THRESHOLD_FT: f64 = 2.0;
 
-const VZ: usize = 4;
-const PSI_ERR: usize = 6;
 /// The data's step, s (1 Hz).
 const STEP_S: f64 = 1.0;
 

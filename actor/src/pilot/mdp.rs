@@ -34,17 +34,11 @@ use serde::{Deserialize, Serialize};
 
 use super::approach::Approach;
 use super::dataset::PilotDataset;
+use super::features::index::{D, H, PSI_DOT, PSI_ERR, V, VZ, XTE};
 use super::features::{approach_states, derived, STATE_DIM};
 use super::grid::{quantile, Cell, GridConfig, GridError, StateGrid};
 use super::labels::{label_approach, N_ACTIONS};
 
-const D: usize = 0;
-const XTE: usize = 1;
-const H: usize = 2;
-const V: usize = 3;
-const VZ: usize = 4;
-const PSI_ERR: usize = 6;
-const PSI_DOT: usize = 7;
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -278,7 +272,7 @@ impl EmpiricalMdp {
         let grid = StateGrid::fit(&all, &config.grid)?;
         let mut steps = Vec::new();
         for (flight, states) in trajectories.iter().enumerate() {
-            let labels = label_approach(states, grid.width[2]);
+            let labels = label_approach(states, grid.width[H]);
             for (t, a) in labels.iter().enumerate() {
                 steps.push(ObservedStep { state: states[t], action: a.index() as u8, next: states[t + 1], flight: flight as u32 });
             }
