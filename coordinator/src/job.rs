@@ -130,6 +130,11 @@ struct Rates {
     samples: VecDeque<(Instant, u64, u64)>,
     steps_per_second: f64,
     updates_per_second: f64,
+    /// The first tick's (time, steps) and the latest time the steps grew: the mean over
+    /// the job stops at its last step, not when the coordinator stops.
+    first: Option<(Instant, u64)>,
+    last_step_at: Option<Instant>,
+    mean_steps_per_second: f64,
 }
 
 impl JobState {
@@ -283,6 +288,13 @@ impl JobState {
     pub fn tick(&mut self, now: Instant) {
         let (steps, updates) = (self.env_steps(), self.learner.gradient_steps);
         let r = &mut self.rates;
+        if r.samples.back().is_some_and(|s| steps > s.1) {
+            r.last_step_at = Some(now);
+        }
+        let (t0, s0) = *r.first.get_or_insert((now, steps));
+        if let Some(dt) = r.last_step_at.map(|t| t.duration_since(t0).as_secs_f64()).filter(|dt| *dt > 0.0) {
+            r.mean_steps_per_second = steps.saturating_sub(s0) as f64 / dt;
+        }
         r.samples.push_back((now, steps, updates));
         while r.samples.len() > 2 && r.samples.front().is_some_and(|s| now.duration_since(s.0) > RATE_WINDOW) {
             r.samples.pop_front();
@@ -320,6 +332,7 @@ impl JobState {
             job_id: self.job_id.clone(),
             env_steps: self.env_steps(),
             steps_per_second: self.rates.steps_per_second,
+            mean_steps_per_second: self.rates.mean_steps_per_second,
             policy_version: self.learner.policy_version,
             learner_updates: self.learner.gradient_steps,
             curriculum: self.settings(),
@@ -467,7 +480,7 @@ pub fn render_status(s: &JobStatus) -> String {
         .collect();
     let mut text = format!(
         "job {job}: {state}\n\
-         env steps        {steps} ({sps:.0}/s), {episodes} episodes, {alive} actors alive\n\
+         env steps        {steps} ({sps:.0}/s now, {mean_sps:.0}/s over the run), {episodes} episodes, {alive} actors alive\n\
          learner          {updates} updates ({ups:.1}/s), policy version {version}, replay ratio {ratio:.2}\n\
          curriculum       phase {phase}: {name} (phases began at steps {history:?})\n\
          last episodes    mean return {ret:.1}, success {success:.1} %\n\
@@ -480,6 +493,7 @@ pub fn render_status(s: &JobStatus) -> String {
         job = s.job_id,
         steps = s.env_steps,
         sps = s.steps_per_second,
+        mean_sps = s.mean_steps_per_second,
         episodes = s.episodes,
         alive = s.actors_alive,
         updates = s.learner_updates,
@@ -601,6 +615,27 @@ mod tests {
         // The same replay reporting again changes nothing.
         service.lock().set_replay_state(replay(2, 0, 74, &[("a", 30), ("b", 20), ("c", 24)], &[("a", 120), ("b", 60), ("c", 16)], &[("b", 8)]));
         assert_eq!(service.lock().accounting(), a);
+    }
+
+    #[tokio::test]
+    async fn the_run_mean_rate_counts_the_pauses_the_recent_rate_leaves_out() {
+        let service = CoordinatorService::new(JobState::new("t", String::new(), None, JobProgress::default(), 100));
+        service.register(Request::new(RegisterActor { actor_id: "a".into(), ..Default::default() })).await.expect("register");
+        let beat = |n: u64| Heartbeat { actor_id: "a".into(), transitions_produced: n, ..Default::default() };
+        // Bursts of 1,000 steps in one second, then 9 s of waiting for an update, twice.
+        let t0 = Instant::now();
+        let at = |s: f64| t0 + Duration::from_secs_f64(s);
+        for (time, produced) in [(0.0, 0), (1.0, 1_000), (10.0, 1_000), (11.0, 2_000)] {
+            service.beat(Request::new(beat(produced))).await.expect("beat");
+            service.lock().tick(at(time));
+        }
+        let s = service.lock().snapshot();
+        assert!((s.mean_steps_per_second - 2_000.0 / 11.0).abs() < 1e-6, "{}", s.mean_steps_per_second);
+        assert!(s.steps_per_second > 5.0 * s.mean_steps_per_second, "the recent rate sees only the burst: {}", s.steps_per_second);
+        // After the last step the mean stays what the run did.
+        service.lock().tick(at(30.0));
+        assert!((service.lock().snapshot().mean_steps_per_second - 2_000.0 / 11.0).abs() < 1e-6);
+        assert!(render_status(&service.lock().snapshot()).contains("182/s over the run"));
     }
 
     #[tokio::test]
