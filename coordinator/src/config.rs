@@ -777,6 +777,9 @@ impl RunConfig {
                 }
             }
         }
+        if self.on_policy_ppo().is_ok_and(|p| p.mask_actions) && !matches!(self.env, EnvSpec::Approach { .. }) {
+            return Err(invalid("algorithm.set.mask_actions", format!("the {} environment gives no action masks (the approach environment does)", self.env.name())));
+        }
         if let Some(c) = self.curriculum()? {
             c.validate(self.env.setting_names())?;
         }
@@ -947,6 +950,15 @@ mod tests {
         // An AIRL job learns its reward: it cannot also train on a frozen one.
         let airl = include_str!("../../deploy/pilot-airl.toml").replace("[curriculum]", "[algorithm.learned_reward]\nfile = \"r.safetensors\"\n\n[curriculum]");
         assert!(RunConfig::parse(&airl, "t").expect_err("both").to_string().contains("algorithm.learned_reward"));
+        // Action masking: for the approach environment, which gives masks, and not under
+        // AIRL's discriminator (the demonstrations carry no masks).
+        let mask = |text: &str| text.replace("[algorithm.set]", "[algorithm.set]\nmask_actions = true");
+        let masked = RunConfig::parse(&mask(include_str!("../../deploy/pilot-rppo.toml")), "t").expect("parses");
+        assert!(masked.recurrent_ppo().expect("recurrent PPO").ppo.mask_actions);
+        for refused in [mask(include_str!("../../deploy/glide-ppo.toml")), mask(include_str!("../../deploy/pilot-airl.toml"))] {
+            let e = RunConfig::parse(&refused, "t").expect_err("refused").to_string();
+            assert!(e.contains("mask_actions"), "{e}");
+        }
     }
 
     #[test]

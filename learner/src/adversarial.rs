@@ -188,7 +188,13 @@ impl AdversarialConfig {
         check::widths("hidden", &self.hidden)?;
         check::positive("disc_lr", self.disc_lr)?;
         check::at_least_one("disc_batch_size", self.disc_batch_size)?;
-        check::at_least_one("disc_updates_per_round", self.disc_updates_per_round)
+        check::at_least_one("disc_updates_per_round", self.disc_updates_per_round)?;
+        if self.generator.mask_actions && matches!(self.adversary, Adversary::Airl { .. }) {
+            // AIRL's discriminator divides by π(a|s) of expert steps too, which would have
+            // to be taken under the masks at the experts' states; demonstrations carry none.
+            return Err(ConfigError::new("generator.mask_actions", "AIRL needs π(a|s) of the experts' steps under their action masks, which demonstrations do not carry; mask the R-PPO stage, or use GAIL"));
+        }
+        Ok(())
     }
 }
 

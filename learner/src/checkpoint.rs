@@ -25,7 +25,7 @@ use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
 use crate::networks::{
-    ActorCritic, ActorCriticConfig, DeterministicActor, DeterministicActorConfig, RecurrentActorCritic, RecurrentActorCriticConfig,
+    ActionHead, ActorCritic, ActorCriticConfig, DeterministicActor, DeterministicActorConfig, RecurrentActorCritic, RecurrentActorCriticConfig,
     RecurrentState,
 };
 use crate::nn::params::{ImportError, NamedTensor, export, import};
@@ -53,6 +53,8 @@ pub enum CheckpointError {
     Shape(#[from] ImportError),
     #[error("the checkpoint's {which} space is {found}, the caller expects {expected}")]
     SpaceMismatch { which: &'static str, expected: String, found: String },
+    #[error("the policy was trained with action masks: it needs the environment's mask of {n} flags allowing at least one action, got {found}")]
+    ActionMask { n: usize, found: String },
 }
 
 /// The network a checkpoint holds, with the shapes needed to rebuild it.
@@ -290,8 +292,41 @@ impl Policy {
 
     /// The action for one raw observation. `episode_start` clears a recurrent state;
     /// `deterministic` takes the distribution's mode (evaluation) instead of sampling.
-    /// The observation must be finite and of the checkpoint's observation size.
+    /// The observation must be finite and of the checkpoint's observation size. A policy
+    /// trained with action masks refuses to act without one ([`Self::act_masked`]).
     pub fn act(&self, obs: &[f32], state: &mut PolicyState, episode_start: bool, deterministic: bool, rng: &mut impl Rng) -> Result<Vec<f32>, CheckpointError> {
+        self.act_masked(obs, None, state, episode_start, deterministic, rng)
+    }
+
+    /// Whether the policy was trained with action masks and needs the environment's
+    /// ([`Self::act_masked`]).
+    pub fn masks_actions(&self) -> bool {
+        self.head().is_some_and(|h| h.masked())
+    }
+
+    fn head(&self) -> Option<&ActionHead> {
+        match &self.meta.network {
+            NetworkSpec::ActorCritic(c) => Some(&c.head),
+            NetworkSpec::RecurrentActorCritic(c) => Some(&c.head),
+            NetworkSpec::DeterministicActor(_) => None,
+        }
+    }
+
+    /// [`Self::act`] with the environment's action mask for this observation
+    /// ([`Env::action_mask`](glidepath_actor::env::Env::action_mask)): a policy trained
+    /// with masks acts over the allowed actions only; one trained without ignores it, as
+    /// it was trained.
+    pub fn act_masked(&self, obs: &[f32], mask: Option<&[bool]>, state: &mut PolicyState, episode_start: bool, deterministic: bool, rng: &mut impl Rng) -> Result<Vec<f32>, CheckpointError> {
+        let allowed = match (self.head(), mask) {
+            (Some(head), Some(mask)) if head.masked() => {
+                if mask.len() != head.outputs() || !mask.contains(&true) {
+                    return Err(CheckpointError::ActionMask { n: head.outputs(), found: format!("{mask:?}") });
+                }
+                Some(mask)
+            }
+            (Some(head), None) if head.masked() => return Err(CheckpointError::ActionMask { n: head.outputs(), found: "none".into() }),
+            _ => None,
+        };
         let dim = self.meta.observation_space.flat_dim();
         if obs.len() != dim || obs.iter().any(|v| !v.is_finite()) {
             return Err(CheckpointError::SpaceMismatch {
@@ -307,13 +342,13 @@ impl Policy {
         let dev = infer_device();
         let x = matrix(&o, 1, dim, &dev);
         Ok(match (&self.net, &self.meta.network) {
-            (Net::ActorCritic(m), NetworkSpec::ActorCritic(c)) => c.head.sample(&values(m.actor.forward(x)), &self.log_std, deterministic, rng).env_action,
+            (Net::ActorCritic(m), NetworkSpec::ActorCritic(c)) => c.head.sample(&values(m.actor.forward(x)), &self.log_std, allowed, deterministic, rng).env_action,
             (Net::Recurrent(m), NetworkSpec::RecurrentActorCritic(c)) => {
                 let s = state.0.take().unwrap_or_else(|| m.initial_state(1));
                 let start = vector(&[if episode_start { 1.0 } else { 0.0 }], &dev);
                 let (out, _, next) = m.step(x, s, start);
                 state.0 = Some(next);
-                c.head.sample(&values(out), &self.log_std, deterministic, rng).env_action
+                c.head.sample(&values(out), &self.log_std, allowed, deterministic, rng).env_action
             }
             (Net::Deterministic(m), NetworkSpec::DeterministicActor(_)) => self.to_env_action(&values(m.forward(x))),
             _ => unreachable!("the network is built from the metadata's spec"),

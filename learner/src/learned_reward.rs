@@ -122,7 +122,7 @@ impl LearnedReward {
         for i in 0..rows {
             out.extend_from_slice(&o[i * d..(i + 1) * d]);
             match &self.head {
-                ActionHead::Categorical { n } => out.extend((0..*n).map(|k| if actions[i] as usize == k { 1.0 } else { 0.0 })),
+                ActionHead::Categorical { n, .. } => out.extend((0..*n).map(|k| if actions[i] as usize == k { 1.0 } else { 0.0 })),
                 ActionHead::Gaussian { low, high } => {
                     let a = &actions[i * low.len()..(i + 1) * low.len()];
                     out.extend(a.iter().zip(low.iter().zip(high)).map(|(a, (l, h))| a.clamp(*l, *h)))
@@ -250,7 +250,7 @@ mod tests {
     fn reward() -> LearnedReward {
         let mut rng = ChaCha8Rng::seed_from_u64(3);
         let config = AdversarialConfig { hidden: vec![8, 8], airl_reward: AirlReward::SurvivalBonus, ..AdversarialConfig::paper_000_airl() };
-        let mut r = LearnedReward::new(config, 3, ActionHead::Categorical { n: 4 }, &infer_device(), &mut rng);
+        let mut r = LearnedReward::new(config, 3, ActionHead::Categorical { n: 4, masked: false }, &infer_device(), &mut rng);
         r.input_norm.stats.update(&[1.0, 2.0, 3.0, -1.0, 0.5, 9.0]);
         r.rounds = 17;
         r

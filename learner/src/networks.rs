@@ -6,7 +6,7 @@ use glidepath_actor::env::Space;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::error::TrainError;
+use crate::error::{ConfigError, TrainError};
 use crate::nn::{Activation, Categorical, DiagGaussian, Device, Init, int_vector, matrix, LstmCell, LstmState, Mlp, MlpConfig, Tensor, vector};
 
 /// What the actor network outputs.
@@ -14,7 +14,16 @@ use crate::nn::{Activation, Categorical, DiagGaussian, Device, Init, int_vector,
 #[serde(rename_all = "snake_case")]
 pub enum ActionHead {
     /// Logits of a categorical distribution over `n` actions.
-    Categorical { n: usize },
+    Categorical {
+        n: usize,
+        /// Over the actions the environment allows at each step ([`Env::action_mask`],
+        /// sb3-contrib's MaskablePPO): the others have probability 0 when acting and in
+        /// the update, so whoever acts with the policy must pass the masks.
+        ///
+        /// [`Env::action_mask`]: glidepath_actor::env::Env::action_mask
+        #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+        masked: bool,
+    },
     /// The mean of a diagonal Gaussian with a learned, state-independent log-std; samples
     /// are clipped to the box before they reach the environment (SB3's PPO).
     Gaussian { low: Vec<f32>, high: Vec<f32> },
@@ -23,7 +32,7 @@ pub enum ActionHead {
 impl ActionHead {
     pub fn for_space(space: &Space, algorithm: &'static str) -> Result<Self, TrainError> {
         match space {
-            Space::Discrete { n } => Ok(ActionHead::Categorical { n: *n as usize }),
+            Space::Discrete { n } => Ok(ActionHead::Categorical { n: *n as usize, masked: false }),
             Space::Box { low, high } if low.iter().chain(high).all(|v| v.is_finite()) => {
                 Ok(ActionHead::Gaussian { low: low.clone(), high: high.clone() })
             }
@@ -31,19 +40,50 @@ impl ActionHead {
         }
     }
 
+    /// This head over the actions the environment allows if `mask_actions`; only a
+    /// categorical head has actions to mask.
+    pub fn masking(self, mask_actions: bool) -> Result<Self, ConfigError> {
+        match self {
+            ActionHead::Categorical { n, .. } => Ok(ActionHead::Categorical { n, masked: mask_actions }),
+            ActionHead::Gaussian { low, .. } if mask_actions => {
+                Err(ConfigError::new("mask_actions", format!("only discrete actions can be masked; this environment's are a {}-dimensional box", low.len())))
+            }
+            gaussian => Ok(gaussian),
+        }
+    }
+
+    /// Whether acting needs the environment's action masks.
+    pub fn masked(&self) -> bool {
+        matches!(self, ActionHead::Categorical { masked: true, .. })
+    }
+
+    /// Mask flags per step in this head's rollouts: `n` if it masks, else 0.
+    pub fn mask_width(&self) -> usize {
+        if self.masked() { self.outputs() } else { 0 }
+    }
+
     /// Width of the actor's output layer.
     pub fn outputs(&self) -> usize {
         match self {
-            ActionHead::Categorical { n } => *n,
+            ActionHead::Categorical { n, .. } => *n,
             ActionHead::Gaussian { low, .. } => low.len(),
         }
     }
 
     /// Draw (or, if `deterministic`, pick the mode of) one action from one row of actor
-    /// output; `log_std` is the Gaussian head's (empty for categorical).
-    pub fn sample(&self, out: &[f32], log_std: &[f32], deterministic: bool, rng: &mut impl Rng) -> SampledAction {
+    /// output; `log_std` is the Gaussian head's (empty for categorical), `allowed` the
+    /// row's action mask (a categorical head's; `None`: every action).
+    pub fn sample(&self, out: &[f32], log_std: &[f32], allowed: Option<&[bool]>, deterministic: bool, rng: &mut impl Rng) -> SampledAction {
         match self {
             ActionHead::Categorical { .. } => {
+                let masked;
+                let out = match allowed {
+                    Some(allowed) => {
+                        masked = Categorical::mask_row(out, allowed);
+                        &masked
+                    }
+                    None => out,
+                };
                 let i = if deterministic { Categorical::mode(out) } else { Categorical::sample(out, rng) };
                 SampledAction { action: vec![i as f32], env_action: vec![i as f32], log_prob: Categorical::log_prob_of(out, i) }
             }
@@ -57,11 +97,19 @@ impl ActionHead {
     }
 
     /// Differentiable log π(a|s) and entropy per row of actor output, for actions as
-    /// stored in rollouts (`log_std` is the Gaussian head's parameter).
-    pub fn log_prob_entropy(&self, out: Tensor<2>, log_std: Option<Tensor<1>>, actions: &[f32]) -> (Tensor<1>, Tensor<1>) {
+    /// stored in rollouts (`log_std` is the Gaussian head's parameter), under the rows'
+    /// action masks where `allowed` gives them (row-major, a categorical head's).
+    pub fn log_prob_entropy(&self, out: Tensor<2>, log_std: Option<Tensor<1>>, actions: &[f32], allowed: Option<&[bool]>) -> (Tensor<1>, Tensor<1>) {
         let device = out.device();
         match self {
-            ActionHead::Categorical { .. } => {
+            ActionHead::Categorical { n, .. } => {
+                let out = match allowed {
+                    Some(allowed) => {
+                        let rows = out.dims()[0];
+                        out + Categorical::mask_bias(allowed, rows, *n, &device)
+                    }
+                    None => out,
+                };
                 let d = Categorical::from_logits(out);
                 let a: Vec<i64> = actions.iter().map(|a| *a as i64).collect();
                 (d.log_prob(int_vector(&a, &device)), d.entropy())
@@ -338,7 +386,7 @@ mod tests {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
         let cfg = RecurrentActorCriticConfig {
             obs_dim: 3,
-            head: ActionHead::Categorical { n: 2 },
+            head: ActionHead::Categorical { n: 2, masked: false },
             lstm_hidden: 8,
             pi: vec![16],
             vf: vec![16],

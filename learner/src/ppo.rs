@@ -56,6 +56,10 @@ pub struct PpoConfig {
     pub log_std_init: f32,
     /// SB3 sets Adam's ε to 1e-5 for PPO.
     pub adam_eps: f32,
+    /// Act and update over the actions the environment allows at each step only
+    /// (sb3-contrib's MaskablePPO): discrete actions, from an environment that gives
+    /// action masks ([`Env::action_mask`](glidepath_actor::env::Env::action_mask)).
+    pub mask_actions: bool,
 }
 
 impl Default for PpoConfig {
@@ -85,6 +89,7 @@ impl Default for PpoConfig {
             ortho_init: true,
             log_std_init: 0.0,
             adam_eps: 1e-5,
+            mask_actions: false,
         }
     }
 }
@@ -314,7 +319,7 @@ pub struct Ppo {
 impl Ppo {
     pub fn new(config: PpoConfig, obs_space: &Space, act_space: &Space, seed: u64) -> Result<Self, TrainError> {
         config.validate()?;
-        let head = ActionHead::for_space(act_space, "PPO")?;
+        let head = ActionHead::for_space(act_space, "PPO")?.masking(config.mask_actions)?;
         let obs_dim = match obs_space {
             Space::Box { low, .. } => low.len(),
             other => return Err(TrainError::UnsupportedSpace { which: "observation", space: other.to_string(), algorithm: "PPO" }),
@@ -384,7 +389,8 @@ impl Ppo {
                 let (out, value) = self.model.forward(matrix(&gather(&rollout.obs, obs_dim), b, obs_dim, &device));
                 let actions = gather(&rollout.actions, act_dim);
                 let log_std = self.model.log_std.as_ref().map(|p| p.val());
-                let (log_prob, entropy) = self.net.head.log_prob_entropy(out, log_std, &actions);
+                let masks = rollout.masks_of(batch.iter().copied(), &self.net.head)?;
+                let (log_prob, entropy) = self.net.head.log_prob_entropy(out, log_std, &actions, masks.as_deref());
                 let mb = Minibatch {
                     log_prob,
                     entropy,
@@ -450,7 +456,10 @@ impl Ppo {
                 let gather = |src: &[f32], width: usize| -> Vec<f32> { batch.iter().flat_map(|i| src[i * width..(i + 1) * width].iter().copied()).collect() };
                 let (out, _) = self.model.forward(matrix(&gather(&o, d), batch.len(), d, &device));
                 let log_std = self.model.log_std.as_ref().map(|p| p.val());
-                let (log_prob, _) = self.net.head.log_prob_entropy(out, log_std, &gather(actions, a));
+                // The experts' states carry no action masks: cloned under none, the policy
+                // learns to put the experts' action first among all, which keeps it first
+                // among any allowed subset.
+                let (log_prob, _) = self.net.head.log_prob_entropy(out, log_std, &gather(actions, a), None);
                 let loss = log_prob.mean().neg();
                 let value = scalar(loss.clone().detach());
                 if !value.is_finite() {
@@ -547,6 +556,49 @@ mod tests {
         // Another architecture is refused, naming the network.
         let mut wider = Ppo::new(PpoConfig { pi: vec![8], ..config }, obs, act, 2).expect("ppo");
         assert!(matches!(wider.restore_policy(&published), Err(CheckpointError::SpaceMismatch { which: "network", .. })));
+    }
+
+    #[test]
+    fn a_masked_policy_acts_and_updates_over_the_allowed_actions_only() {
+        use crate::rollout::masked_env::AlternatingMask;
+        use glidepath_actor::env::{Env, VecEnv};
+        let probe = AlternatingMask::new();
+        let (obs, act) = (probe.observation_space(), probe.action_space());
+        // A learning rate too small to move the policy: every minibatch's ratio to the
+        // collecting policy is then 1 if the update recomputes log π under the same masks.
+        let config = PpoConfig { n_envs: 2, n_steps: 32, batch_size: 16, n_epochs: 1, learning_rate: 1e-9, mask_actions: true, ..PpoConfig::default() };
+        let mut ppo = Ppo::new(config.clone(), obs, act, 5).expect("ppo");
+        let mut env = VecEnv::new(vec![AlternatingMask::new(), AlternatingMask::new()]).expect("envs");
+        // The environment refuses a masked action, so collecting at all shows none is drawn.
+        let rollout = ppo.collect(&mut env, 1).expect("only allowed actions are taken");
+        assert_eq!(rollout.action_masks.len(), rollout.len() * 4);
+        for (i, a) in rollout.actions.iter().enumerate() {
+            assert!(rollout.action_masks[i * 4 + *a as usize], "step {i} took masked action {a}");
+        }
+        let stats = ppo.update(&rollout).expect("update");
+        assert!(stats.approx_kl.abs() < 1e-4 && stats.clip_fraction == 0.0, "kl {} clip {}", stats.approx_kl, stats.clip_fraction);
+        // Two allowed actions of a uniform-ish policy: the entropy is about ln 2, not ln 4.
+        assert!((stats.entropy - std::f32::consts::LN_2).abs() < 0.05, "entropy {}", stats.entropy);
+        // Without the masks the update would see another distribution than the actors'.
+        let unmasked = Rollout { action_masks: Vec::new(), ..rollout.clone() };
+        assert!(matches!(ppo.update(&unmasked), Err(TrainError::Rollout(_))));
+        // The published policy needs the masks and obeys them.
+        let policy = ppo.policy().expect("policy");
+        assert!(policy.masks_actions());
+        // Which the checkpoint records (actors and evaluations read it from there).
+        assert!(Policy::from_bundle(&policy.to_bundle().expect("bundle")).expect("loads").masks_actions());
+        assert!(!Ppo::new(PpoConfig { mask_actions: false, ..config.clone() }, obs, act, 5).unwrap().policy().unwrap().masks_actions());
+        let (mut state, mut rng) = (Default::default(), ChaCha8Rng::seed_from_u64(0));
+        assert!(matches!(policy.act(&[0.0], &mut state, true, true, &mut rng), Err(CheckpointError::ActionMask { n: 4, .. })));
+        for seed in 0..20 {
+            let a = policy.act_masked(&[1.0], Some(&[false, false, true, false]), &mut state, true, false, &mut ChaCha8Rng::seed_from_u64(seed)).expect("acts");
+            assert_eq!(a, vec![2.0]);
+        }
+        assert!(policy.act_masked(&[1.0], Some(&[false; 4]), &mut state, true, true, &mut rng).is_err(), "a mask allowing nothing is refused");
+        // Continuous actions have nothing to mask.
+        let glide = glidepath_actor::env::Space::uniform_box(2, -1.0, 1.0);
+        let Err(e) = Ppo::new(config, obs, &glide, 0) else { panic!("a masked Gaussian head was built") };
+        assert!(e.to_string().contains("mask_actions"), "{e}");
     }
 
     /// Behaviour cloning makes a minority action the policy's choice where the experts

@@ -24,7 +24,7 @@ use crate::networks::{ActionHead, RecurrentActorCriticConfig, RecurrentActorCrit
 use crate::nn::{Activation, LstmState, Tensor, clip_grad_norm, matrix, scalar, train_device, values, vector};
 use crate::normalize::{ObsNormalizer, RewardScaler};
 use crate::ppo::{Accumulator, KlStop, Minibatch, PpoConfig, PpoStats, optimize_minibatch};
-use crate::rollout::{EpisodeCursor, PolicyStep, Rollout, explained_variance, ObsNorm, sample_actions, training_rewards, truncated_final_obs};
+use crate::rollout::{action_masks, EpisodeCursor, PolicyStep, Rollout, explained_variance, ObsNorm, sample_actions, training_rewards, truncated_final_obs};
 use crate::schedule::Schedule;
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -196,7 +196,8 @@ impl RecurrentRolloutCollector {
             let starts = vector(&cursor.episodes.episode_starts, &device);
             let (out, value, next_state) = policy.step(matrix(&obs, n, obs_dim, &device), cursor.state.clone(), starts);
             let (out, value) = (values(out), values(value));
-            let step = env.step(&sample_actions(&mut r, head, &out, &log_std, rng))?;
+            let masks = action_masks(env, head)?;
+            let step = env.step(&sample_actions(&mut r, head, &out, &log_std, masks.as_deref(), rng))?;
             on_step(&step);
             let rewards = training_rewards(&mut self.reward_scaler, &step);
             // Time-limit cuts bootstrap from V(final observation) under the state the
@@ -349,7 +350,7 @@ fn state_rows(s: &LstmState) -> (Vec<f32>, Vec<f32>) {
 impl RecurrentPpo {
     pub fn new(config: RecurrentPpoConfig, obs_space: &Space, act_space: &Space, seed: u64) -> Result<Self, TrainError> {
         config.validate()?;
-        let head = ActionHead::for_space(act_space, "recurrent PPO")?;
+        let head = ActionHead::for_space(act_space, "recurrent PPO")?.masking(config.ppo.mask_actions).map_err(|e| ConfigError::new(format!("ppo.{}", e.key), e.reason))?;
         let obs_dim = match obs_space {
             Space::Box { low, .. } => low.len(),
             other => return Err(TrainError::UnsupportedSpace { which: "observation", space: other.to_string(), algorithm: "recurrent PPO" }),
@@ -469,7 +470,10 @@ impl RecurrentPpo {
                 }
                 let (out, value) = self.model.sequence(matrix(&obs, max_len * s_count, obs_dim, &device), max_len, state, vector(&starts, &device));
                 let log_std = self.model.log_std.as_ref().map(|p| p.val());
-                let (log_prob, entropy) = self.net.head.log_prob_entropy(out, log_std, &acts);
+                // Padded steps repeat a sequence's last step, its mask too.
+                let rows = (0..max_len).flat_map(|t| batch.iter().map(move |s| entry(s, t.min(s.len - 1))));
+                let masks = r.masks_of(rows, &self.net.head)?;
+                let (log_prob, entropy) = self.net.head.log_prob_entropy(out, log_std, &acts, masks.as_deref());
                 let mb = Minibatch { log_prob, entropy, value, old_log_prob: old_lp, old_value: old_v, returns: ret, advantages: adv, mask: Some(mask), behaviour_cloning };
                 if optimize_minibatch(&mut self.model, &mut self.optimizer, mb, &p, clip, lr, &mut acc, stats.update)? == KlStop::Stop {
                     stats.epochs = epoch;
@@ -579,7 +583,8 @@ impl RecurrentPpo {
         }
         let out = self.model.actor_sequence(matrix(&x, max_len * batch.len(), d, &device), max_len, state, vector(&starts, &device));
         let log_std = self.model.log_std.as_ref().map(|p| p.val());
-        let (log_prob, _) = self.net.head.log_prob_entropy(out, log_std, &acts);
+        // Unmasked, as in `Ppo::pretrain_behaviour_cloning`: the experts' states carry no masks.
+        let (log_prob, _) = self.net.head.log_prob_entropy(out, log_std, &acts, None);
         let live: f32 = mask.iter().sum();
         ((log_prob * vector(&mask, &device)).sum().neg() / live, live)
     }
@@ -735,6 +740,24 @@ mod tests {
         assert!(last[1] > last[0] && last[2] > last[3], "bptt_len {bptt_len}: cue +1 takes action 1, cue −1 action 0: {last:?}");
         // Bad input is named, not a panic.
         assert!(bc.pretrain_behaviour_cloning(&obs[1..], &actions, &dones, 1, false).is_err());
+    }
+
+    #[test]
+    fn a_masked_lstm_policy_updates_under_the_masks_it_acted_with() {
+        use crate::rollout::masked_env::AlternatingMask;
+        let probe = AlternatingMask::new();
+        let (obs, act) = (probe.observation_space().clone(), probe.action_space().clone());
+        let ppo = PpoConfig { n_envs: 2, n_steps: 32, batch_size: 16, n_epochs: 1, learning_rate: 1e-9, mask_actions: true, ..PpoConfig::default() };
+        let mut algo = RecurrentPpo::new(RecurrentPpoConfig { ppo, lstm_hidden_size: 8, bptt_len: 5 }, &obs, &act, 3).unwrap();
+        let mut env = VecEnv::new(vec![AlternatingMask::new(), AlternatingMask::new()]).unwrap();
+        let data = algo.collect(&mut env, 1).expect("only allowed actions are taken");
+        assert_eq!(data.rollout.action_masks.len(), data.rollout.len() * 4);
+        // Sequences of 5 in episodes of 8 pad the minibatches: padded steps must not shift
+        // the masks of the live ones.
+        let stats = algo.update(&data).unwrap();
+        assert!(stats.approx_kl.abs() < 1e-4 && stats.clip_fraction == 0.0, "kl {} clip {}", stats.approx_kl, stats.clip_fraction);
+        assert!((stats.entropy - std::f32::consts::LN_2).abs() < 0.05, "entropy {}", stats.entropy);
+        assert!(algo.policy().unwrap().masks_actions());
     }
 
     #[test]

@@ -7,7 +7,7 @@ use glidepath_proto::v1::TransitionBatch;
 use glidepath_proto::wire::Rejection;
 use rand::Rng;
 
-use crate::error::TrainError;
+use crate::error::{ConfigError, TrainError};
 use crate::networks::{ActionHead, ActorCritic};
 use crate::nn::{matrix, values};
 use crate::normalize::{ObsNormalizer, RewardScaler};
@@ -22,6 +22,10 @@ pub struct Rollout {
     pub obs: Vec<f32>,
     /// Actions as sampled (before clipping to the action box).
     pub actions: Vec<f32>,
+    /// Where the policy masks its actions: the environment's mask each action was drawn
+    /// under, one row of the head's `n` flags per step (the update recomputes log π under
+    /// it); empty otherwise.
+    pub action_masks: Vec<bool>,
     pub log_probs: Vec<f32>,
     pub values: Vec<f32>,
     /// The environment's observations (before normalisation) and the observation each
@@ -90,20 +94,26 @@ impl Rollout {
             last_values: self.last_values.clone(),
             recurrent_state: Vec::new(),
             raw_obs: if normalized { self.env_obs.clone() } else { Vec::new() },
+            action_masks: self.action_masks.clone(),
         }
     }
 
     /// A rollout from a batch the replay service handed out. The frame's shapes were
-    /// validated when it arrived; what this learner relies on beyond them — its spaces and
-    /// its rollout length — is checked here.
-    pub fn from_batch(b: TransitionBatch, obs_dim: usize, act_dim: usize, n_steps: usize) -> Result<Self, Rejection> {
+    /// validated when it arrived; what this learner relies on beyond them — its spaces,
+    /// whether its policy `head` masks actions, and its rollout length — is checked here.
+    pub fn from_batch(b: TransitionBatch, obs_dim: usize, head: &ActionHead, n_steps: usize) -> Result<Self, Rejection> {
         let invalid = |field, problem: String| Err(Rejection::Invalid { field, problem });
-        let (len, n_envs) = (b.len as usize, b.n_envs as usize);
+        let (len, n_envs, act_dim) = (b.len as usize, b.n_envs as usize, head.action_dim());
         if b.obs_dim as usize != obs_dim || b.act_dim as usize != act_dim {
             return invalid("obs_dim/act_dim", format!("are {}×{}, this learner trains {obs_dim}×{act_dim}", b.obs_dim, b.act_dim));
         }
         if n_envs == 0 || len != n_envs * n_steps || b.log_probs.len() != len || b.last_values.len() != n_envs {
             return invalid("len", format!("is {len} over {n_envs} environments, this learner trains rollouts of {n_steps} steps per environment"));
+        }
+        let mask_width = head.mask_width();
+        if b.action_masks.len() != len * mask_width {
+            let expected = if mask_width == 0 { "none: this learner's policy does not mask actions".to_string() } else { format!("{} ({mask_width} per step)", len * mask_width) };
+            return invalid("action_masks", format!("has {} flags, this learner expects {expected}", b.action_masks.len()));
         }
         let dones = b.terminated.iter().zip(&b.truncated).map(|(a, c)| *a || *c).collect();
         Ok(Self {
@@ -113,6 +123,7 @@ impl Rollout {
             env_obs: if b.raw_obs.is_empty() { b.obs.clone() } else { b.raw_obs },
             obs: b.obs,
             actions: b.actions,
+            action_masks: b.action_masks,
             log_probs: b.log_probs,
             values: b.values,
             next_obs: b.next_obs,
@@ -129,13 +140,15 @@ impl Rollout {
 
     /// Several rollouts of the same length as one, environments side by side (the
     /// environments of several actors feeding one update). `None` for no rollouts or
-    /// rollouts of different lengths.
+    /// rollouts of different lengths or action-mask widths.
     pub fn concat(parts: Vec<Rollout>) -> Option<Rollout> {
         let first = parts.first()?;
         let (steps, obs_dim, act_dim) = (first.n_steps(), first.obs_dim, first.act_dim);
-        if parts.iter().any(|p| p.n_steps() != steps || p.obs_dim != obs_dim || p.act_dim != act_dim) {
+        let mask_width = |p: &Rollout| p.action_masks.len() / p.len().max(1);
+        if parts.iter().any(|p| p.n_steps() != steps || p.obs_dim != obs_dim || p.act_dim != act_dim || mask_width(p) != mask_width(first)) {
             return None;
         }
+        let k = mask_width(first);
         let mut out = Rollout { n_envs: parts.iter().map(|p| p.n_envs).sum(), obs_dim, act_dim, ..Rollout::default() };
         // Time-major: step t of every part's environments, then step t + 1.
         for t in 0..steps {
@@ -145,6 +158,7 @@ impl Rollout {
                 out.env_obs.extend(&p.env_obs[a * obs_dim..b * obs_dim]);
                 out.next_obs.extend(&p.next_obs[a * obs_dim..b * obs_dim]);
                 out.actions.extend(&p.actions[a * act_dim..b * act_dim]);
+                out.action_masks.extend(&p.action_masks[a * k..b * k]);
                 out.log_probs.extend(&p.log_probs[a..b]);
                 out.values.extend(&p.values[a..b]);
                 out.rewards.extend(&p.rewards[a..b]);
@@ -160,6 +174,19 @@ impl Rollout {
             out.episode_lengths.extend(p.episode_lengths);
         }
         Some(out)
+    }
+
+    /// The action masks of the steps `rows`, where `head` masks (what the update
+    /// recomputes log π under); an error if the rollout does not carry them.
+    pub fn masks_of(&self, rows: impl Iterator<Item = usize>, head: &ActionHead) -> Result<Option<Vec<bool>>, TrainError> {
+        let w = head.mask_width();
+        if w == 0 {
+            return Ok(None);
+        }
+        if self.action_masks.len() != self.len() * w {
+            return Err(TrainError::Rollout(format!("the policy masks its actions, but the rollout carries {} mask flags for {} steps of {w} actions", self.action_masks.len(), self.len())));
+        }
+        Ok(Some(rows.flat_map(|i| self.action_masks[i * w..(i + 1) * w].iter().copied()).collect()))
     }
 
     /// Advantages and returns (advantage + value) by GAE(λ).
@@ -314,7 +341,8 @@ impl RolloutCollector {
             let obs = norm.observe(&cursor.obs);
             let (out, value) = model.forward(matrix(&obs, n, obs_dim, &device));
             let (out, value) = (values(out), values(value));
-            let step = env.step(&sample_actions(&mut r, head, &out, &log_std, rng))?;
+            let masks = action_masks(env, head)?;
+            let step = env.step(&sample_actions(&mut r, head, &out, &log_std, masks.as_deref(), rng))?;
             on_step(&step);
             let rewards = training_rewards(&mut self.reward_scaler, &step);
             let mut bootstrap = vec![0.0; n];
@@ -344,15 +372,38 @@ pub fn training_rewards<I>(scaler: &mut Option<RewardScaler>, step: &VecStep<I>)
     rewards
 }
 
+/// The environments' action masks for their current observations where `head` masks
+/// (`None` where it does not); an environment that gives none, or a row that allows
+/// nothing, is refused.
+pub fn action_masks<E: Env>(env: &VecEnv<E>, head: &ActionHead) -> Result<Option<Vec<bool>>, TrainError> {
+    if !head.masked() {
+        return Ok(None);
+    }
+    let bad = |reason: String| TrainError::Config(ConfigError::new("mask_actions", reason));
+    let masks = env.action_masks().ok_or_else(|| bad("the policy masks its actions, but the environment gives no action masks".into()))?;
+    let n = head.outputs();
+    if masks.len() != env.num_envs() * n {
+        return Err(bad(format!("the environments gave {} mask flags, not {n} for each of {}", masks.len(), env.num_envs())));
+    }
+    if let Some(e) = masks.chunks_exact(n).position(|row| !row.contains(&true)) {
+        return Err(bad(format!("environment {e}'s action mask allows no action")));
+    }
+    Ok(Some(masks))
+}
+
 /// Sample an action for each environment from the policy outputs `out` (one row of
-/// `head.outputs()` each), store them and their log-probabilities in `rollout`, and return
-/// the actions clipped for the environments.
-pub fn sample_actions(rollout: &mut Rollout, head: &ActionHead, out: &[f32], log_std: &[f32], rng: &mut impl Rng) -> Vec<f32> {
+/// `head.outputs()` each) under its row of `masks` (if any), store them, their
+/// log-probabilities and masks in `rollout`, and return the actions clipped for the
+/// environments.
+pub fn sample_actions(rollout: &mut Rollout, head: &ActionHead, out: &[f32], log_std: &[f32], masks: Option<&[bool]>, rng: &mut impl Rng) -> Vec<f32> {
+    let k = head.outputs();
     let mut env_actions = Vec::with_capacity(rollout.n_envs * head.action_dim());
-    for row in out.chunks_exact(head.outputs()) {
-        let s = head.sample(row, log_std, false, rng);
+    for (e, row) in out.chunks_exact(k).enumerate() {
+        let allowed = masks.map(|m| &m[e * k..(e + 1) * k]);
+        let s = head.sample(row, log_std, allowed, false, rng);
         rollout.actions.extend(&s.action);
         rollout.log_probs.push(s.log_prob);
+        rollout.action_masks.extend(allowed.unwrap_or_default());
         env_actions.extend(s.env_action);
     }
     env_actions
@@ -414,6 +465,58 @@ pub fn explained_variance(pred: &[f32], target: &[f32]) -> f64 {
     if vt == 0.0 { f64::NAN } else { 1.0 - var(&|i| (target[i] - pred[i]) as f64) / vt }
 }
 
+/// An environment that masks its actions, for the masking tests of the on-policy
+/// algorithms: Discrete(4), episodes of 8 steps; even steps allow {0, 1}, odd steps
+/// {2, 3}; the observation is the step's parity, the reward 1 for the higher allowed
+/// action.
+#[cfg(test)]
+pub(crate) mod masked_env {
+    use glidepath_actor::env::{Env, EnvError, Space, Step};
+
+    pub struct AlternatingMask {
+        t: usize,
+        obs_space: Space,
+        act_space: Space,
+    }
+
+    impl AlternatingMask {
+        pub fn new() -> Self {
+            Self { t: 0, obs_space: Space::uniform_box(1, 0.0, 1.0), act_space: Space::Discrete { n: 4 } }
+        }
+
+        pub fn allowed(t: usize) -> [bool; 4] {
+            if t % 2 == 0 { [true, true, false, false] } else { [false, false, true, true] }
+        }
+    }
+
+    impl Env for AlternatingMask {
+        type Options = ();
+        type Info = ();
+        fn observation_space(&self) -> &Space {
+            &self.obs_space
+        }
+        fn action_space(&self) -> &Space {
+            &self.act_space
+        }
+        fn reset(&mut self, _: Option<u64>, _: Option<&()>) -> Result<Vec<f32>, EnvError> {
+            self.t = 0;
+            Ok(vec![0.0])
+        }
+        fn step(&mut self, action: &[f32]) -> Result<Step<()>, EnvError> {
+            let a = action[0] as usize;
+            if !Self::allowed(self.t)[a] {
+                return Err(EnvError::InvalidAction { action: action.to_vec(), space: "Discrete(4)".into(), reason: format!("masked at step {}", self.t) });
+            }
+            let reward = if a % 2 == 1 { 1.0 } else { 0.0 };
+            self.t += 1;
+            Ok(Step { obs: vec![(self.t % 2) as f32], reward, terminated: false, truncated: self.t == 8, info: () })
+        }
+        fn action_mask(&self) -> Option<Vec<bool>> {
+            Some(Self::allowed(self.t).to_vec())
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -464,14 +567,23 @@ mod tests {
     #[test]
     fn a_rollout_survives_the_wire() {
         let r = rollout(2, 3, 100.0);
-        let back = Rollout::from_batch(r.to_batch(7, true), 2, 1, 3).expect("valid");
+        let head = ActionHead::Categorical { n: 2, masked: false };
+        let back = Rollout::from_batch(r.to_batch(7, true), 2, &head, 3).expect("valid");
         assert_eq!(back, r);
         // Unnormalised policies send no raw copy: the observations are the raw ones.
-        let plain = Rollout::from_batch(r.to_batch(7, false), 2, 1, 3).expect("valid");
+        let plain = Rollout::from_batch(r.to_batch(7, false), 2, &head, 3).expect("valid");
         assert_eq!(plain.env_obs, r.obs);
         assert!(r.to_batch(7, true).truncated[5], "a cut (done, not terminated) travels as truncated");
-        let wrong = Rollout::from_batch(r.to_batch(7, false), 2, 1, 4).expect_err("other length");
+        let wrong = Rollout::from_batch(r.to_batch(7, false), 2, &head, 4).expect_err("other length");
         assert_eq!(wrong.reason(), "invalid");
+        // A masking policy's rollouts carry one mask row per step, and only its do.
+        let masked_head = ActionHead::Categorical { n: 2, masked: true };
+        let masked = Rollout { action_masks: [true, false].repeat(6), ..r.clone() };
+        assert_eq!(Rollout::from_batch(masked.to_batch(7, false), 2, &masked_head, 3).expect("valid").action_masks, masked.action_masks);
+        for (rollout, head) in [(&r, &masked_head), (&masked, &head)] {
+            let e = Rollout::from_batch(rollout.to_batch(7, false), 2, head, 3).expect_err("masks must match the head");
+            assert!(matches!(e, Rejection::Invalid { field: "action_masks", .. }), "{e:?}");
+        }
     }
 
     #[test]

@@ -168,8 +168,24 @@ fn validate_batch(b: &TransitionBatch, limits: &Limits) -> Result<(), Rejection>
         expect_len("raw_obs", &b.raw_obs, len * obs_dim)?;
         finite("raw_obs", &b.raw_obs)?;
     }
+    if !b.action_masks.is_empty() {
+        let n = b.action_masks.len() / len.max(1);
+        if len == 0 || n == 0 || b.action_masks.len() != len * n || n > limits.max_dim {
+            return Err(invalid("action_masks", format!("has {} flags, not one row of 1 ..= {} per each of the {len} steps", b.action_masks.len(), limits.max_dim)));
+        }
+        if let Some(row) = b.action_masks.chunks_exact(n).position(|row| !row.contains(&true)) {
+            return Err(invalid("action_masks", format!("row {row} allows no action")));
+        }
+    }
     if b.n_envs == 0 {
-        let on_policy = !(b.log_probs.is_empty() && b.values.is_empty() && b.bootstrap.is_empty() && b.episode_starts.is_empty() && b.last_values.is_empty() && b.recurrent_state.is_empty() && b.raw_obs.is_empty());
+        let on_policy = !(b.log_probs.is_empty()
+            && b.values.is_empty()
+            && b.bootstrap.is_empty()
+            && b.episode_starts.is_empty()
+            && b.last_values.is_empty()
+            && b.recurrent_state.is_empty()
+            && b.raw_obs.is_empty()
+            && b.action_masks.is_empty());
         return if on_policy { Err(invalid("n_envs", "is 0 but on-policy fields are set")) } else { Ok(()) };
     }
     let n_envs = b.n_envs as usize;
@@ -290,6 +306,15 @@ mod tests {
         assert!(matches!(decode(&encode_batch(raw.clone()), &Limits::default()).unwrap_err(), Rejection::Invalid { field: "raw_obs", .. }));
         raw.raw_obs.push(f32::NAN);
         assert_eq!(decode(&encode_batch(raw), &Limits::default()).unwrap_err(), Rejection::NonFinite { field: "raw_obs", index: 7 });
+        // Masked policies send one row of flags per step, each allowing something.
+        let mut masked = b.clone();
+        masked.action_masks = [true, false, false].repeat(4);
+        assert!(decode(&encode_batch(masked.clone()), &Limits::default()).is_ok());
+        masked.action_masks.pop();
+        assert!(matches!(decode(&encode_batch(masked.clone()), &Limits::default()).unwrap_err(), Rejection::Invalid { field: "action_masks", .. }));
+        masked.action_masks = [true, false, false].repeat(3).into_iter().chain([false; 3]).collect();
+        let e = decode(&encode_batch(masked), &Limits::default()).unwrap_err();
+        assert!(matches!(&e, Rejection::Invalid { field: "action_masks", problem } if problem.contains("row 3")), "{e:?}");
         // Recurrent rollouts carry 4 LSTM states per environment (hidden size 3 here).
         let mut recurrent = b.clone();
         recurrent.recurrent_state = vec![0.0; 4 * 2 * 3];

@@ -56,4 +56,10 @@ pub trait Env {
     /// continues it.
     fn reset(&mut self, seed: Option<u64>, options: Option<&Self::Options>) -> Result<Vec<f32>, EnvError>;
     fn step(&mut self, action: &[f32]) -> Result<Step<Self::Info>, EnvError>;
+    /// Which of a `Discrete` space's actions may be taken from the current state
+    /// (sb3-contrib's `action_masks`), one flag per action; `None`: every action, always.
+    /// An environment that masks never excludes every action.
+    fn action_mask(&self) -> Option<Vec<bool>> {
+        None
+    }
 }

@@ -61,6 +61,17 @@ impl<E: Env> VecEnv<E> {
         Ok(obs)
     }
 
+    /// Every environment's [`Env::action_mask`] for its current observation, rows side by
+    /// side (after [`Self::step`], the first observation of an episode that just began);
+    /// `None` if the environments do not mask.
+    pub fn action_masks(&self) -> Option<Vec<bool>> {
+        let mut out = Vec::new();
+        for env in &self.envs {
+            out.extend(env.action_mask()?);
+        }
+        Some(out)
+    }
+
     /// Step every environment with its row of `actions` (`num_envs × act_dim`).
     pub fn step(&mut self, actions: &[f32]) -> Result<VecStep<E::Info>, EnvError> {
         let n = self.envs.len();

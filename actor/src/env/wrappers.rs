@@ -24,4 +24,7 @@ impl<E: Env> Env for WithoutReward<E> {
         s.reward = 0.0;
         Ok(s)
     }
+    fn action_mask(&self) -> Option<Vec<bool>> {
+        self.0.action_mask()
+    }
 }

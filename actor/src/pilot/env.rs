@@ -263,6 +263,14 @@ impl Env for ApproachEnv {
         self.done = outcome.is_some();
         Ok(Step { obs: obs(&self.state), reward: 0.0, terminated: terminal.is_some(), truncated, info: ApproachInfo { outcome } })
     }
+
+    /// The actions with an observed transition within reach of the current state
+    /// ([`EmpiricalMdp::action_mask`]), so that a masked policy only ends an episode out
+    /// of distribution where no action is supported — there every action is allowed, and
+    /// whichever is taken ends it.
+    fn action_mask(&self) -> Option<Vec<bool>> {
+        Some(self.mdp.action_mask(&self.state))
+    }
 }
 
 impl Tunable for ApproachEnv {
@@ -395,6 +403,20 @@ mod tests {
         assert!(matches!(short.step(&[7.0]), Err(EnvError::NeedsReset)));
         short.reset(None, None).unwrap();
         assert!(matches!(short.step(&[9.0]), Err(EnvError::InvalidAction { .. })));
+    }
+
+    #[test]
+    fn the_action_mask_allows_what_the_data_support_and_everything_where_nothing_is() {
+        let mut e = env(ApproachSettings::default(), 1000);
+        e.reset(Some(0), None).unwrap();
+        // The test MDP's experts only descend straight.
+        let descend_straight: Vec<bool> = (0..9).map(|a| a == 7).collect();
+        assert_eq!(e.action_mask(), Some(descend_straight));
+        let mut far = *e.state();
+        far[H] = e.mdp().grid.upper[H] + 2.0 * e.mdp().config.fallback_radius * e.mdp().grid.width[H];
+        e.reset_to(far, 0);
+        assert_eq!(e.action_mask(), Some(vec![true; 9]));
+        assert_eq!(e.step(&[7.0]).unwrap().info.outcome, Some(ApproachOutcome::OutOfDistribution));
     }
 
     #[test]

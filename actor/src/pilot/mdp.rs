@@ -445,6 +445,39 @@ impl EmpiricalMdp {
         near.into_iter().map(|(_, i)| i).collect()
     }
 
+    /// Which actions a step from `state` can take without ending out of distribution
+    /// (the action mask of [`ApproachEnv`](super::env::ApproachEnv)): those with a
+    /// transition ahead in the state's cell under the cell kernel, or one within the
+    /// fallback radius — exactly where [`Self::step`] draws rather than ending the episode.
+    pub fn supported_actions(&self, state: &[f64; STATE_DIM]) -> [bool; N_ACTIONS] {
+        let mut supported = [false; N_ACTIONS];
+        if self.config.kernel == Kernel::Cell {
+            let cell = self.grid.cell(state);
+            for (a, s) in supported.iter_mut().enumerate() {
+                *s = self.transitions(&cell, a as u8).is_some_and(|ids| ids.iter().any(|i| self.ahead(&self.steps[*i as usize], state)));
+            }
+        }
+        // `nearest` is non-empty exactly when the action's nearest transition ahead lies
+        // within the radius, so one pass over the transitions answers every action.
+        let mut nearest2 = [f64::INFINITY; N_ACTIONS];
+        for t in self.steps.iter().filter(|t| !supported[t.action as usize] && self.ahead(t, state)) {
+            let a = t.action as usize;
+            nearest2[a] = nearest2[a].min(self.distance2(&t.state, state));
+        }
+        let r2 = self.config.fallback_radius * self.config.fallback_radius;
+        for (s, d2) in supported.iter_mut().zip(nearest2) {
+            *s |= self.config.neighbours > 0 && d2 <= r2;
+        }
+        supported
+    }
+
+    /// [`Self::supported_actions`] as an action mask: where no action is supported,
+    /// every one is allowed (whichever is taken ends the episode out of distribution).
+    pub fn action_mask(&self, state: &[f64; STATE_DIM]) -> Vec<bool> {
+        let supported = self.supported_actions(state);
+        if supported.contains(&true) { supported.to_vec() } else { vec![true; N_ACTIONS] }
+    }
+
     /// The (cell, action) pairs observed.
     pub fn observed_pairs(&self) -> usize {
         self.kernel.len()
@@ -673,6 +706,41 @@ mod tests {
         assert!(m.support_distance(&between) < m.config.fallback_radius);
         assert_eq!(m.support_distance(&m.steps[3].state), 0.0);
         assert_eq!(m.step(&far, 7, 10.0, &mut rng).1, StepOutcome::OutOfDistribution);
+    }
+
+    #[test]
+    fn the_supported_actions_are_exactly_those_a_step_does_not_end_out_of_distribution() {
+        let m = mdp();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let last = m.steps.iter().min_by(|a, b| a.state[D].total_cmp(&b.state[D])).unwrap().state;
+        let mut states = vec![m.steps[3].state, m.steps[40].state, last];
+        // Off the data by up to twice the fallback radius, above and to the side.
+        for k in 0..20 {
+            let mut s = m.steps[10 * k].state;
+            s[H] += k as f64 * m.grid.width[H];
+            s[XTE] += (k % 5) as f64 * m.grid.width[XTE];
+            states.push(s);
+        }
+        let mut ahead_of_all = last;
+        ahead_of_all[D] -= 0.01;
+        states.push(ahead_of_all);
+        let (mut some, mut none) = (0, 0);
+        for s in &states {
+            let supported = m.supported_actions(s);
+            for a in 0..N_ACTIONS {
+                let ood = m.step(s, a, 10.0, &mut rng).1 == StepOutcome::OutOfDistribution;
+                assert_eq!(supported[a], !ood, "action {a} from {s:?}");
+            }
+            // The experts only descend straight.
+            assert!(supported.iter().enumerate().all(|(a, s)| !s || a == 7));
+            if supported[7] { some += 1 } else { none += 1 }
+        }
+        assert!(some >= 3 && none >= 2, "both cases are exercised: {some} supported, {none} not");
+        // The same holds under the nearest kernel.
+        let nearest = EmpiricalMdp { config: MdpConfig { kernel: Kernel::Nearest, ..m.config.clone() }, ..mdp() };
+        for s in &states {
+            assert_eq!(nearest.supported_actions(s)[7], nearest.step(s, 7, 10.0, &mut rng).1 != StepOutcome::OutOfDistribution);
+        }
     }
 
     #[test]

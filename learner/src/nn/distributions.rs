@@ -9,6 +9,10 @@ use super::{Int, Tensor};
 
 const LN_2PI: f32 = 1.837_877_1;
 
+/// The logit a masked action gets: its probability is then exactly 0 in f32, while the
+/// 0 · log p terms of the entropy stay 0 (−∞ would make them NaN).
+pub const MASKED_LOGIT: f32 = -1e8;
+
 /// A categorical distribution over `n` actions, given unnormalised logits `[batch, n]`.
 pub struct Categorical {
     log_probs: Tensor<2>,
@@ -42,7 +46,21 @@ impl Categorical {
             }
             u -= w;
         }
-        weights.len() - 1
+        // Rounding left `u` past the end: the last index of positive weight (never a
+        // masked one).
+        weights.iter().rposition(|w| *w > 0.0).unwrap_or(weights.len() - 1)
+    }
+
+    /// One row of logits with the actions `allowed` excludes set to [`MASKED_LOGIT`].
+    pub fn mask_row(logits: &[f32], allowed: &[bool]) -> Vec<f32> {
+        logits.iter().zip(allowed).map(|(l, a)| if *a { *l } else { MASKED_LOGIT }).collect()
+    }
+
+    /// What masking adds to logits `[rows, n]`: 0 where `allowed`, else [`MASKED_LOGIT`]
+    /// (an addition, so gradients reach the allowed logits unchanged).
+    pub fn mask_bias(allowed: &[bool], rows: usize, n: usize, device: &super::Device) -> Tensor<2> {
+        let bias: Vec<f32> = allowed.iter().map(|a| if *a { 0.0 } else { MASKED_LOGIT }).collect();
+        super::matrix(&bias, rows, n, device)
     }
 
     /// log p(i) for one row of logits, computed on the CPU (what an actor records with the
@@ -157,6 +175,31 @@ mod tests {
         }
         assert_eq!(Categorical::mode(&logits), 2);
         assert!((Categorical::log_prob_of(&logits, 2) - lp[0]).abs() < 1e-6);
+    }
+
+    #[test]
+    fn a_masked_categorical_never_draws_a_masked_action_and_renormalises_the_others() {
+        let dev = infer_device();
+        let logits = [3.0f32, 0.5, -1.0, 2.0];
+        let allowed = [false, true, true, false];
+        let row = Categorical::mask_row(&logits, &allowed);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        let mut counts = [0usize; 4];
+        for _ in 0..20_000 {
+            counts[Categorical::sample(&row, &mut rng)] += 1;
+        }
+        assert_eq!((counts[0], counts[3]), (0, 0), "{counts:?}");
+        assert_eq!(Categorical::mode(&row), 1);
+        // Over the allowed actions the probabilities are the unmasked ones renormalised.
+        let z = (0.5f64).exp() + (-1.0f64).exp();
+        assert!((Categorical::log_prob_of(&row, 1) as f64 - (0.5 - z.ln())).abs() < 1e-6);
+        let masked = matrix(&logits, 1, 4, &dev) + Categorical::mask_bias(&allowed, 1, 4, &dev);
+        let d = Categorical::from_logits(masked);
+        assert!((values(d.log_prob(int_vector(&[1], &dev)))[0] - Categorical::log_prob_of(&row, 1)).abs() < 1e-6);
+        let p1 = (0.5 - z.ln()).exp();
+        let h = -(p1 * p1.ln() + (1.0 - p1) * (1.0 - p1).ln());
+        let entropy = values(d.entropy())[0] as f64;
+        assert!(entropy.is_finite() && (entropy - h).abs() < 1e-6, "{entropy} vs {h}");
     }
 
     #[test]

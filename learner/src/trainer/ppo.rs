@@ -54,10 +54,10 @@ impl OnPolicy {
             OnPolicy::Recurrent(r) => &r.config.ppo,
         }
     }
-    fn obs_act_dims(&self) -> (usize, usize) {
+    fn obs_dim_and_head(&self) -> (usize, crate::networks::ActionHead) {
         match self {
-            OnPolicy::Ppo(p) => (p.net.obs_dim, p.net.head.action_dim()),
-            OnPolicy::Recurrent(r) => (r.net.obs_dim, r.net.head.action_dim()),
+            OnPolicy::Ppo(p) => (p.net.obs_dim, p.net.head.clone()),
+            OnPolicy::Recurrent(r) => (r.net.obs_dim, r.net.head.clone()),
         }
     }
     /// Continue from a stored policy of this configuration (`restore_policy` of either
@@ -180,7 +180,7 @@ impl<R: ReplayAccess> PpoTrainer<R> {
     pub fn run_for(&mut self, budget: Duration) -> Result<TrainerTick, TrainerError> {
         let start = Instant::now();
         let mut tick = TrainerTick::default();
-        let ((obs_dim, act_dim), c) = (self.algorithm.obs_act_dims(), self.algorithm.config());
+        let ((obs_dim, head), c) = (self.algorithm.obs_dim_and_head(), self.algorithm.config());
         let (n_steps, n_envs) = (c.n_steps, c.n_envs);
         while start.elapsed() < budget {
             let pumped = self.replay.pump(Duration::from_millis(if self.pending.is_empty() { 20 } else { 2 }))?;
@@ -209,7 +209,7 @@ impl<R: ReplayAccess> PpoTrainer<R> {
                     OnPolicy::Ppo(_) => 0,
                     OnPolicy::Recurrent(r) => 4 * n_envs * r.net.lstm_hidden,
                 };
-                match Rollout::from_batch(batch, obs_dim, act_dim, n_steps) {
+                match Rollout::from_batch(batch, obs_dim, &head, n_steps) {
                     Ok(r) if states.len() != expected_states(r.n_envs) => tick.rejected.push(Rejection::Invalid {
                         field: "recurrent_state",
                         problem: format!("has {} values; this learner needs {} for {} environments", states.len(), expected_states(r.n_envs), r.n_envs),

@@ -354,7 +354,9 @@ pub fn eval(a: EvalArgs) -> Result<String> {
     let mut env = ApproachEnv::new(mdp.clone(), ApproachSettings { heading_tolerance_deg: tolerance, ..ApproachSettings::default() }, *max_steps)?;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
     let nearest_expert = |s: &[f32]| f32::from(mdp.nearest_expert_action(&std::array::from_fn(|d| f64::from(s[d]))));
-    let mut fly = |name: &'static str, act: &mut dyn FnMut(&[f32], bool) -> Result<f32>| -> Result<Rollouts> {
+    // A policy trained with action masks acts under the environment's (the behaviour-
+    // cloning baseline does not use them).
+    let mut fly = |name: &'static str, act: &mut dyn FnMut(&[f32], bool, &[bool]) -> Result<f32>| -> Result<Rollouts> {
         let mut r = Rollouts { name, states: Vec::new(), ends: Default::default(), ends_by_start: vec![Default::default(); starts.len()], actions: [0; N_ACTIONS], left_the_data: Default::default() };
         for i in 0..a.rollouts {
             // `pilot run` counts Ctrl-C itself (`interrupt`); alone, Ctrl-C ends the process.
@@ -365,7 +367,8 @@ pub fn eval(a: EvalArgs) -> Result<String> {
             let mut states = vec![*env.state()];
             let mut first = true;
             loop {
-                let action = act(&obs, first)?;
+                let mask = env.action_mask().unwrap_or_default();
+                let action = act(&obs, first, &mask)?;
                 first = false;
                 let index = (action.max(0.0) as usize).min(N_ACTIONS - 1);
                 r.actions[index] += 1;
@@ -387,8 +390,8 @@ pub fn eval(a: EvalArgs) -> Result<String> {
         Ok(r)
     };
     let mut state = policy.initial_state();
-    let agent = fly(if policy.meta.algorithm.contains("recurrent") { "R-PPO policy" } else { "PPO (AIRL generator) policy" }, &mut |obs, start| Ok(policy.act(obs, &mut state, start, !a.stochastic, &mut rng)?[0]))?;
-    let clone = fly("behaviour cloning (nearest expert)", &mut |obs, _| Ok(nearest_expert(obs)))?;
+    let agent = fly(if policy.meta.algorithm.contains("recurrent") { "R-PPO policy" } else { "PPO (AIRL generator) policy" }, &mut |obs, start, mask| Ok(policy.act_masked(obs, Some(mask), &mut state, start, !a.stochastic, &mut rng)?[0]))?;
+    let clone = fly("behaviour cloning (nearest expert)", &mut |obs, _, _| Ok(nearest_expert(obs)))?;
     let experts: Vec<Vec<[f64; STATE_DIM]>> = data.approaches.iter().filter(|ap| ap.runway == runway.name).map(|ap| approach_states(ap, runway.course_deg)).collect();
     let held_out_states: Vec<Vec<[f64; STATE_DIM]>> = held_out.iter().map(|ap| approach_states(ap, runway.course_deg)).collect();
     let training_states: Vec<Vec<[f64; STATE_DIM]>> = data.with_courses(&data.split.train)?.into_iter().map(|(ap, course)| approach_states(ap, course)).collect();
@@ -396,8 +399,18 @@ pub fn eval(a: EvalArgs) -> Result<String> {
     std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
     let grid = distance_grid(15.0, 0.25);
     let mut text = format!(
-        "PILOT evaluation of {} (policy version {}, {} actions) on {}: {} rollouts per controller from {} held-out flights, against {} recorded approaches to {}\n\n{start_lines}\n",
-        checkpoint.display(), policy.meta.policy_version, if a.stochastic { "sampled" } else { "most likely" }, runway.name, a.rollouts, starts.len(), experts.len(), runway.name
+        "PILOT evaluation of {} (policy version {}, {} actions{}) on {}: {} rollouts per controller from {} held-out flights, against {} recorded approaches to {}\n\n{start_lines}\n",
+        checkpoint.display(),
+        policy.meta.policy_version,
+        if a.stochastic { "sampled" } else { "most likely" },
+        // Masked, the policy cannot take an action without observed support: it ends out of
+        // distribution only where no action has any.
+        if policy.masks_actions() { " among those the data support (action masking on)" } else { "" },
+        runway.name,
+        a.rollouts,
+        starts.len(),
+        experts.len(),
+        runway.name
     );
     // Rollouts end at the success distance (1.10 NM on LFPG), so the nearest distance the
     // distributions are compared at is the first grid point beyond it, not 1 NM.
@@ -484,7 +497,7 @@ pub fn eval(a: EvalArgs) -> Result<String> {
         let mut memory = policy.initial_state();
         for (t, label) in label_approach(states, mdp.grid.width[2]).into_iter().enumerate() {
             let obs: Vec<f32> = states[t].iter().map(|&v| v as f32).collect();
-            let chosen = policy.act(&obs, &mut memory, t == 0, !a.stochastic, &mut rng)?[0];
+            let chosen = policy.act_masked(&obs, Some(&mdp.action_mask(&states[t])), &mut memory, t == 0, !a.stochastic, &mut rng)?[0];
             let row = &mut agree[label.index()];
             row[0] += 1;
             row[1] += usize::from(chosen as usize == label.index());
