@@ -888,15 +888,20 @@ mod tests {
     }
 
     #[test]
-    fn the_shipped_pilot_airl_job_parses_with_table_3_and_the_paper_000_curriculum() {
+    fn the_shipped_pilot_airl_job_parses_with_table_3_and_the_paper_000_curriculum_fits_it() {
         let text = include_str!("../../deploy/pilot-airl.toml");
         let c = RunConfig::parse(text, "deploy/pilot-airl.toml").expect("parses");
         let ppo = c.ppo().expect("ppo");
         assert_eq!((ppo.n_steps, ppo.batch_size, ppo.n_epochs, ppo.gamma, ppo.gae_lambda, ppo.target_kl), (2048, 64, 5, 0.995, 0.97, Some(0.02)));
         let (airl, _) = c.imitation().expect("valid").expect("imitation");
-        assert_eq!((airl.hidden.clone(), airl.disc_updates_per_round, airl.airl_reward), (vec![256, 128, 64], 2, AirlReward::SurvivalBonus));
-        let curriculum = c.curriculum().expect("valid").expect("preset");
-        curriculum.validate(c.env.setting_names()).expect("the preset's settings are the approach environment's");
+        assert_eq!((airl.hidden.clone(), airl.disc_updates_per_round, airl.airl_reward, airl.generator_bc_epochs), (vec![256, 128, 64], 2, AirlReward::SurvivalBonus, 10));
+        // The accepted configuration runs without §6.2's curriculum; the curriculum's
+        // preset is one table away and fits the environment.
+        assert!(c.curriculum().expect("valid").is_none());
+        let staged = RunConfig::parse(&format!("{text}\n[curriculum]\npreset = \"paper_000\"\n"), "t").expect("with the curriculum");
+        staged.curriculum().expect("valid").expect("preset").validate(staged.env.setting_names()).expect("the preset's settings are the approach environment's");
+        let EnvSpec::Approach { mdp, settings, .. } = &c.env else { panic!("{:?}", c.env) };
+        assert_eq!((mdp.fallback_radius, mdp.neighbours, settings.max_start_nm, settings.heading_tolerance_deg), (10.0, 5, 15.0, 10.0));
         assert_eq!(c.env.name(), "approach");
         let bad = text.replace("kind = \"approach\"", "kind = \"approach\"\nmax_steps = 0");
         assert!(RunConfig::parse(&bad, "t").expect_err("limit").to_string().contains("env.max_steps"));
@@ -911,6 +916,12 @@ mod tests {
         let r = c.recurrent_ppo().expect("recurrent ppo");
         assert_eq!((r.ppo.n_epochs, r.ppo.gamma, r.ppo.target_kl, r.ppo.normalize_obs), (10, 0.99, Some(0.03), true));
         assert_eq!((r.ppo.batch_size, r.bptt_len, r.lstm_hidden_size), (2048, 8, 64), "the documented deviations from Table 3");
+        assert!(r.ppo.mask_actions, "the accepted configuration masks the actions the data do not support");
+        let EnvSpec::Approach { mdp: stage_mdp, settings, .. } = &c.env else { panic!("{:?}", c.env) };
+        assert_eq!((settings.first_fix_ratio, settings.start_offset_cells, stage_mdp.neighbours), (0.5, 15.0, 5));
+        let airl = RunConfig::parse(include_str!("../../deploy/pilot-airl.toml"), "t").expect("parses");
+        let EnvSpec::Approach { mdp: airl_mdp, .. } = &airl.env else { panic!() };
+        assert_eq!((airl_mdp.fallback_radius, airl_mdp.neighbours), (stage_mdp.fallback_radius, stage_mdp.neighbours), "both stages step the same MDP");
         let spec = c.learned_reward().expect("a learned reward");
         assert_eq!((spec.file.as_path(), spec.form, spec.policy_entropy), (Path::new("../runs/pilot-airl/reward.safetensors"), None, false));
         let entropy = text.replace("reward.safetensors\"", "reward.safetensors\"\npolicy_entropy = true");
@@ -948,13 +959,13 @@ mod tests {
         assert!(RunConfig::parse(&typo, "t").expect_err("typo").to_string().contains("epoch"));
         let _ = std::fs::remove_dir_all(&dir);
         // An AIRL job learns its reward: it cannot also train on a frozen one.
-        let airl = include_str!("../../deploy/pilot-airl.toml").replace("[curriculum]", "[algorithm.learned_reward]\nfile = \"r.safetensors\"\n\n[curriculum]");
+        let airl = include_str!("../../deploy/pilot-airl.toml").replace("[checkpoints]", "[algorithm.learned_reward]\nfile = \"r.safetensors\"\n\n[checkpoints]");
         assert!(RunConfig::parse(&airl, "t").expect_err("both").to_string().contains("algorithm.learned_reward"));
         // Action masking: for the approach environment, which gives masks, and not under
         // AIRL's discriminator (the demonstrations carry no masks).
         let mask = |text: &str| text.replace("[algorithm.set]", "[algorithm.set]\nmask_actions = true");
-        let masked = RunConfig::parse(&mask(include_str!("../../deploy/pilot-rppo.toml")), "t").expect("parses");
-        assert!(masked.recurrent_ppo().expect("recurrent PPO").ppo.mask_actions);
+        let unmasked = include_str!("../../deploy/pilot-rppo.toml").replace("mask_actions = true", "mask_actions = false");
+        assert!(!RunConfig::parse(&unmasked, "t").expect("parses").recurrent_ppo().expect("recurrent PPO").ppo.mask_actions);
         for refused in [mask(include_str!("../../deploy/glide-ppo.toml")), mask(include_str!("../../deploy/pilot-airl.toml"))] {
             let e = RunConfig::parse(&refused, "t").expect_err("refused").to_string();
             assert!(e.contains("mask_actions"), "{e}");
