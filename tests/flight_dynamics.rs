@@ -49,6 +49,10 @@ fn engine_off_glide_at_65_kias_matches_the_poh() {
     let sink_fpm = trim.sink_rate_mps() / FT_TO_M * 60.0;
     assert!((ratio - 9.1).abs() / 9.1 < 0.12, "trim glide ratio {ratio:.2}");
     assert!((sink_fpm - 720.0).abs() / 720.0 < 0.15, "trim sink rate {sink_fpm:.0} ft/min");
+    // This model, loaded as JSBSim's c172p flies (pilot and 200 lb of fuel), measured
+    // 2026-12-21: 9.25:1 and 740 ft/min. A change to the data or the trim that moves them
+    // by more than 1 % is a change to the aircraft.
+    assert!((ratio - 9.25).abs() / 9.25 < 0.01 && (sink_fpm - 740.0).abs() / 740.0 < 0.01, "loaded glide {ratio:.3}:1, {sink_fpm:.1} ft/min");
 
     // The simulator, flown by the autopilot, settles on the same glide.
     let (mut sim, mut ap, _) = glide_sim(WindConfig::calm(), 0.0, SimConfig::default());
@@ -105,7 +109,9 @@ fn steady_turn_rate_is_g_tan_phi_over_v() {
         let expected = G0 * phi.tan() / last.air.airspeed_mps * last.pitch_rad.cos();
         assert!((phi.to_degrees() - bank_limit_deg).abs() < 1.0, "bank {:.2}° for limit {bank_limit_deg}°", phi.to_degrees());
         assert!((rate - expected).abs() / expected < 0.03, "turn rate {rate:.4} vs g·tanφ/V {expected:.4}");
-        assert!(last.air.beta_rad.abs() < 0.02, "turn is coordinated: β = {:.4}", last.air.beta_rad);
+        // Loaded (pilot on the left seat: the CG 1.34 in left of the centreline, Ixz
+        // 16.7 slug·ft²) the 30° turn holds β = 0.0201 rad (1.15°), measured 2026-12-21.
+        assert!(last.air.beta_rad.abs() < 0.025, "turn at limit {bank_limit_deg}° is coordinated: β = {:.4}", last.air.beta_rad);
         assert!((last.cas_mps / KT_TO_MPS - 65.0).abs() < 1.5, "airspeed held in the turn");
     }
 }

@@ -3,9 +3,9 @@
 
 use glidepath_actor::demo::{evaluate, run_demo, DemoArgs};
 use glidepath_actor::env::{
-    Env, EnvError, GlideConfig, GlideEnv, GlideReward, GlideSettings, GlideVariant, Interval, Outcome, Space, VecEnv,
+    Env, EnvError, GlideConfig, GlideEnv, GlideReward, GlideSettings, GlideVariant, HeadingAction, Interval, Outcome, Space, VecEnv,
 };
-use glidepath_actor::guidance::DubinsGuidance;
+use glidepath_actor::guidance::{DubinsGuidance, GuidanceInput};
 use glidepath_actor::record::{EpisodeRecorder, EPISODE_TOPIC, LOCATION_TOPIC, STEP_TOPIC};
 
 fn env(variant: GlideVariant) -> GlideEnv {
@@ -290,6 +290,122 @@ fn potential_reward_telescopes_and_pays_only_for_closing_on_the_target() {
 
     let bad = GlideConfig { reward: GlideReward::Potential { gamma: 1.5, per_km }, ..GlideConfig::default() };
     assert!(GlideEnv::new(bad).err().unwrap().to_string().contains("reward.gamma"));
+}
+
+fn landing_env(heading_action: HeadingAction) -> GlideEnv {
+    let reward = GlideReward::Landing { per_km: 2.0, heading_scale_deg: 30.0 };
+    GlideEnv::new(GlideConfig { agent_hz: 1.0, reward, heading_action, ..GlideConfig::default() }).unwrap()
+}
+
+/// Φ of the landing reward at the env's current state, computed as the env must.
+fn landing_potential(e: &GlideEnv) -> f64 {
+    -2.0 * DubinsGuidance::default().approach_mismatch_m(&GuidanceInput::from_env(e), 100.0) / 1000.0
+}
+
+/// Fly one episode; its return, Φ at the start and at the end, and its metrics.
+fn fly_landing(e: &mut GlideEnv, act: &dyn Fn(&GlideEnv) -> Vec<f32>) -> (f64, f64, f64, glidepath_actor::env::EpisodeMetrics) {
+    let phi0 = landing_potential(e);
+    let mut ret = 0.0;
+    loop {
+        let s = e.step(&act(e)).unwrap();
+        ret += s.reward;
+        if let Some(m) = s.info.metrics {
+            assert!(s.terminated);
+            return (ret, phi0, landing_potential(e), m);
+        }
+    }
+}
+
+/// The landing reward's shaping is potential-based: every episode's return is its
+/// terminal value (paper-style outcome reward + Φ(s_T)) minus Φ(s₀), whatever the
+/// policy did. The baseline's lined-up landing keeps nearly all of the 10 and Φ(s_T)
+/// near 0; a crosswise dive into the target sphere is charged the loop back onto the
+/// final, and ends below the landing.
+#[test]
+fn landing_reward_telescopes_and_values_a_lined_up_arrival() {
+    let mut e = landing_env(HeadingAction::AboutRunway);
+    e.reset(Some(4), None).unwrap();
+    // Hold 270° (runway frame) until the ground.
+    let (ret, phi0, phi_t, m) = fly_landing(&mut e, &|_| vec![-0.5]);
+    assert!(phi0 < 0.0, "a start 2500 ft up is far from a lined-up glide: Φ {phi0}");
+    assert_eq!(m.outcome, Outcome::GroundContact);
+    assert!((ret - (-6.0 * m.distance_km + phi_t - phi0)).abs() < 1e-9, "return {ret}, Φ0 {phi0}, Φ_T {phi_t}");
+
+    let guidance = DubinsGuidance::default();
+    e.reset(Some(4), None).unwrap();
+    let (landed, phi0, phi_t, m) = fly_landing(&mut e, &|e| guidance.act(e));
+    assert!(m.at_target && m.lined_up && m.heading_error_deg < 2.0, "{m:?}");
+    let outcome_reward = landed + phi0 - phi_t;
+    assert!(outcome_reward > 9.0 && outcome_reward <= 10.0, "a lined-up arrival earns near 10: {outcome_reward}");
+    assert!(phi_t > -0.5, "the baseline arrives with its glide matched: Φ_T {phi_t}");
+    assert!(landed > ret + 9.0);
+
+    // Straight at the target from a start beside the centreline: it arrives crosswise.
+    let mut crosswise = (0..40).find_map(|seed| {
+        e.reset(Some(seed), None).unwrap();
+        let (ret, phi0, phi_t, m) = fly_landing(&mut e, &|e| {
+            let g = e.geometry();
+            e.action_for_heading((-g.y_m).atan2(-g.x_m))
+        });
+        (m.at_target && m.heading_error_deg > 45.0).then_some((ret - phi_t + phi0, phi_t, m))
+    });
+    let (outcome_reward, phi_t, m) = crosswise.take().expect("a crosswise arrival among 40 starts");
+    assert!(!m.lined_up && (outcome_reward - 2.0).abs() < 1e-9, "crosswise arrival's outcome reward {outcome_reward}");
+    assert!(phi_t < -2.0, "the loop back onto the final is charged: Φ_T {phi_t}");
+
+    assert!(GlideEnv::new(GlideConfig { reward: GlideReward::Landing { per_km: 2.0, heading_scale_deg: 0.0 }, ..GlideConfig::default() })
+        .err()
+        .unwrap()
+        .to_string()
+        .contains("reward.heading_scale_deg"));
+}
+
+/// The approach mismatch stays as it was while the baseline flies its plan and grows
+/// when the aircraft flies away from the runway instead.
+#[test]
+fn the_approach_mismatch_holds_on_the_baselines_glide_and_grows_off_it() {
+    let guidance = DubinsGuidance::default();
+    let mismatch = |e: &GlideEnv| guidance.approach_mismatch_m(&GuidanceInput::from_env(e), 100.0);
+    let mut planned = landing_env(HeadingAction::AboutRunway);
+    let mut away = landing_env(HeadingAction::AboutRunway);
+    planned.reset(Some(11), None).unwrap();
+    away.reset(Some(11), None).unwrap();
+    let start = mismatch(&planned);
+    for _ in 0..120 {
+        planned.step(&guidance.act(&planned)).unwrap();
+        // Hold the reciprocal of the runway heading.
+        away.step(&[1.0]).unwrap();
+    }
+    let (on_plan, off_plan) = (mismatch(&planned), mismatch(&away));
+    assert!(on_plan <= start + 100.0, "the baseline's plan: {start} m → {on_plan} m");
+    assert!(off_plan > on_plan + 500.0, "flying away: {off_plan} m against {on_plan} m on the plan");
+}
+
+/// `heading_action = "about_runway"` puts the runway heading at action 0 and keeps the
+/// Dubins baseline's landings as they were.
+#[test]
+fn the_runway_centred_heading_action_maps_zero_to_the_runway_heading() {
+    let e = landing_env(HeadingAction::AboutRunway);
+    assert_eq!(e.action_for_heading(0.0), vec![0.0]);
+    assert!((e.action_for_heading(90f64.to_radians())[0] - 0.5).abs() < 1e-6);
+    assert!((e.action_for_heading(270f64.to_radians())[0] + 0.5).abs() < 1e-6);
+    let paper = landing_env(HeadingAction::Paper);
+    assert_eq!(paper.action_for_heading(0.0), vec![-1.0]);
+    let args = |variant| DemoArgs { variant, episodes: 10, wind_fpm: 0.0, spawn_radius_km: 2.0, turbulence_kt: 0.0, seed: 100, physics_hz: 120.0, mcap: None };
+    let t = run_demo(&args(GlideVariant::Default)).unwrap();
+    assert!(t.at_target_rate() >= 0.9, "{t}");
+    // The baseline through the runway-centred action lands as well.
+    let guidance = DubinsGuidance::default();
+    let mut e = landing_env(HeadingAction::AboutRunway);
+    let flights = evaluate::<std::io::Cursor<Vec<u8>>>(&mut e, 10, 100, None, |e, _| Ok(guidance.act(e))).unwrap();
+    let landed = flights.iter().filter(|f| f.metrics.at_target && f.metrics.heading_error_deg < 5.0).count();
+    assert!(landed >= 9, "{landed} of 10 lined-up arrivals");
+    // Arrival metrics are reported: centreline, sink and speed within a glide's range.
+    for f in flights.iter().filter(|f| f.metrics.at_target) {
+        let m = f.metrics;
+        assert!(m.cross_track_m.abs() < 100.0 && m.height_ft < 330.0, "{m:?}");
+        assert!(m.sink_rate_fpm > 200.0 && m.sink_rate_fpm < 1500.0 && m.airspeed_kt > 55.0 && m.airspeed_kt < 75.0, "{m:?}");
+    }
 }
 
 /// Random in-space actions under severe turbulence and the strongest paper wind never

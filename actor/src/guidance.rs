@@ -78,19 +78,68 @@ fn to_math(x: f64, y: f64, heading: f64) -> PosRot {
     PosRot::from_floats(y, x, std::f64::consts::FRAC_PI_2 - heading)
 }
 
+/// One decision's plan geometry: what both the heading command and the approach mismatch
+/// are computed from, so that the learned task's shaping and the baseline agree.
+struct Plan {
+    speed_mps: f64,
+    radius_m: f64,
+    /// Air distance the glide has left before the arrival height.
+    air_distance_m: f64,
+    /// The target's position in the air-mass frame when the glide ends.
+    target: (f64, f64),
+    start: PosRot,
+}
+
+impl Plan {
+    fn path_to_final(&self, final_m: f64) -> Option<DubinsPath> {
+        DubinsPath::shortest_from(self.start, to_math(self.target.0 - final_m, self.target.1, 0.0), self.radius_m).ok()
+    }
+    /// Length of the Dubins path onto the centreline `final_m` before the target, plus
+    /// that final leg.
+    fn total(&self, final_m: f64) -> f64 {
+        self.path_to_final(final_m).map_or(f64::INFINITY, |p| p.length() + final_m)
+    }
+}
+
 impl DubinsGuidance {
+    fn plan(&self, inp: &GuidanceInput) -> Plan {
+        let v = inp.tas_mps.max(10.0);
+        let radius_m = v * v / (G0 * (self.bank_fraction * inp.bank_limit_rad).tan());
+        // Air distance left before the ground; the glide lasts that long whatever the path.
+        let air_distance_m = (inp.height_m - self.arrival_height_m).max(0.0) * inp.glide_ratio * self.glide_efficiency;
+        let t_end = air_distance_m / v;
+        // Air-mass frame: the target has moved by −wind·t_end when the glide ends.
+        let target = (-inp.wind_x_mps * t_end, -inp.wind_y_mps * t_end);
+        Plan { speed_mps: v, radius_m, air_distance_m, target, start: to_math(inp.x_m, inp.y_m, inp.heading_rad) }
+    }
+
+    /// How far, in metres of air path, the aircraft is from an energy-matched approach
+    /// lined up with the runway: |L − A|, where L is the shortest path that joins the
+    /// extended centreline `min_final_m` out on the runway heading and flies that final to
+    /// the target (a Dubins path at this guidance's turn radius, in the air-mass frame with
+    /// the moving target), and A the air distance the glide has left. Zero on the paths
+    /// this baseline flies; positive when the aircraft is too low to get there lined up
+    /// (L > A) or holds height it must still lose (A > L). Once on the final leg — past its
+    /// start, within the target radius of the centreline and within 30° of the runway
+    /// heading — L is the straight distance left, since a Dubins path back to the leg's
+    /// start would need a loop the approach does not fly.
+    pub fn approach_mismatch_m(&self, inp: &GuidanceInput, target_radius_m: f64) -> f64 {
+        let plan = self.plan(inp);
+        let (dx, dy) = (plan.target.0 - inp.x_m, plan.target.1 - inp.y_m);
+        let heading_error = crate::fdm::wrap_pi(inp.heading_rad);
+        let on_final = dx >= 0.0 && dx < self.min_final_m && dy.abs() < target_radius_m && heading_error.abs() < 30f64.to_radians();
+        let length = if on_final { dx.hypot(dy) } else { plan.total(self.min_final_m) };
+        // An unreachable pose (the crate's numerical failure) counts as a full orbit away.
+        let length = if length.is_finite() { length } else { 2.0 * std::f64::consts::TAU * plan.radius_m };
+        (length - plan.air_distance_m).abs()
+    }
+
     /// The runway-frame heading to command now.
     pub fn heading_command(&self, inp: &GuidanceInput) -> f64 {
-        let v = inp.tas_mps.max(10.0);
-        let radius = v * v / (G0 * (self.bank_fraction * inp.bank_limit_rad).tan());
-        // Air distance left before the ground; the glide lasts that long whatever the path.
-        let air_distance = (inp.height_m - self.arrival_height_m).max(0.0) * inp.glide_ratio * self.glide_efficiency;
-        let t_end = air_distance / v;
-        // Air-mass frame: the target has moved by −wind·t_end when the glide ends.
-        let (tx, ty) = (-inp.wind_x_mps * t_end, -inp.wind_y_mps * t_end);
-        let start = to_math(inp.x_m, inp.y_m, inp.heading_rad);
-        let path_to_final = |d: f64| DubinsPath::shortest_from(start, to_math(tx - d, ty, 0.0), radius).ok();
-        let total = |d: f64| path_to_final(d).map_or(f64::INFINITY, |p| p.length() + d);
+        let plan = self.plan(inp);
+        let (v, air_distance, (tx, ty)) = (plan.speed_mps, plan.air_distance_m, plan.target);
+        let path_to_final = |d: f64| plan.path_to_final(d);
+        let total = |d: f64| plan.total(d);
         // Out of reach even with the shortest final: stretch nothing, fly straight at where
         // the target will be (the best chance of reaching it at all).
         if total(self.min_final_m) > air_distance {

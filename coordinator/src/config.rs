@@ -3,6 +3,7 @@
 //! `deny_unknown_fields` on every table); [`RunConfig::glide_default`] is the embedded
 //! job `coordinator up` runs without a file. deploy/run-config.md documents every key.
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use glidepath_actor::env::{CartPole, GlideConfig, GlideEnv, Pendulum, Tunable};
@@ -698,6 +699,28 @@ impl RunConfig {
         Ok(self.pacing()?.per_actor(self.actors.processes()))
     }
 
+    /// Every phase's settings must be valid as actors will hold them: an actor refuses
+    /// them only when the phase begins, too late for the job to start. An actor that
+    /// joins in a phase applies that phase's settings over the environment's own; one that
+    /// went through the phases before holds what they left (a setting a phase leaves out
+    /// keeps its value): both are checked.
+    fn validate_phase_settings(&self, c: &Curriculum) -> Result<(), ConfigError> {
+        fn check<S: Clone>(base: &S, c: &Curriculum, apply: impl Fn(&S, &BTreeMap<String, f64>) -> Result<S, glidepath_actor::env::EnvError>) -> Result<(), ConfigError> {
+            let mut accumulated = base.clone();
+            for (i, p) in c.phases.iter().enumerate() {
+                let named = |e: glidepath_actor::env::EnvError| invalid(&format!("curriculum.phases[{i}] (\"{}\")", p.name), e.to_string());
+                apply(base, &p.settings).map_err(named)?;
+                accumulated = apply(&accumulated, &p.settings).map_err(named)?;
+            }
+            Ok(())
+        }
+        match &self.env {
+            EnvSpec::Glide { glide } => check(&glide.settings, c, |s, named| s.with_named(named)),
+            EnvSpec::Approach { settings, .. } => check(settings, c, |s, named| s.with_named(named)),
+            _ => Ok(()),
+        }
+    }
+
     pub fn validate(&self) -> Result<(), ConfigError> {
         let j = &self.job;
         if j.name.is_empty() || !j.name.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_') {
@@ -782,6 +805,7 @@ impl RunConfig {
         }
         if let Some(c) = self.curriculum()? {
             c.validate(self.env.setting_names())?;
+            self.validate_phase_settings(&c)?;
         }
         Ok(())
     }
@@ -792,14 +816,38 @@ mod tests {
     use super::*;
 
     #[test]
-    fn embedded_default_is_td3_on_glide_default_with_the_paper_004_curriculum() {
+    fn embedded_default_is_the_landing_ppo_job() {
         let c = RunConfig::glide_default().expect("default parses");
-        assert!(matches!(&c.env, EnvSpec::Glide { glide } if glide.variant == glidepath_actor::env::GlideVariant::Default));
-        assert_eq!(c.algorithm.td3().expect("td3"), Td3Config { normalize_obs: true, ..Td3Config::paper_004() });
-        assert_eq!(c.curriculum().expect("curriculum"), Some(Curriculum::paper_004(false)));
+        let EnvSpec::Glide { glide } = &c.env else { panic!("a glide job") };
+        assert_eq!((glide.variant, glide.agent_hz, glide.heading_action), (glidepath_actor::env::GlideVariant::Default, 1.0, glidepath_actor::env::HeadingAction::AboutRunway));
+        assert!(matches!(glide.reward, glidepath_actor::env::GlideReward::Landing { .. }));
+        assert_eq!(glide.success, glidepath_actor::env::GlideSuccess::LinedUp);
+        assert_eq!(c.checkpoints.score, CheckpointScore::SuccessRate);
         assert!(c.grpc.coordinator.starts_with("127.0.0.1:"));
         // It survives a round trip (the coordinator hands it to actors as TOML).
         assert_eq!(RunConfig::parse(&c.to_toml().expect("toml"), "round trip").expect("parses"), c);
+    }
+
+    #[test]
+    fn paper_004s_own_setting_is_a_shipped_preset() {
+        let text = include_str!("../../deploy/glide-td3-paper004.toml");
+        let c = RunConfig::parse(text, "deploy/glide-td3-paper004.toml").expect("parses");
+        assert!(matches!(&c.env, EnvSpec::Glide { glide } if glide.variant == glidepath_actor::env::GlideVariant::Default && glide.agent_hz == 5.0));
+        assert_eq!(c.algorithm.td3().expect("td3"), Td3Config { normalize_obs: true, ..Td3Config::paper_004() });
+        assert_eq!(c.curriculum().expect("curriculum"), Some(Curriculum::paper_004(false)));
+    }
+
+    #[test]
+    fn every_curriculum_phase_is_validated_before_the_job_starts_naming_phase_and_key() {
+        let text = include_str!("../../deploy/glide-ppo.toml").replace("settings = { spawn_radius_km = 1.5 }", "settings = { spawn_radius_km = -0.5 }");
+        let e = RunConfig::parse(&text, "t").expect_err("refused").to_string();
+        assert!(e.contains("curriculum.phases[2]") && e.contains("spawn 1.5 km") && e.contains("spawn_radius_km"), "{e}");
+        // Settings add up over phases: a minimum raised above a maximum set earlier.
+        let text = include_str!("../../deploy/glide-ppo.toml")
+            .replace("settings = { spawn_radius_km = 0.5 }", "settings = { spawn_radius_km = 0.5, initial_altitude_max_ft = 3000.0 }")
+            .replace("settings = { spawn_radius_km = 2.0 }", "settings = { spawn_radius_km = 2.0, initial_altitude_min_ft = 3200.0 }");
+        let e = RunConfig::parse(&text, "t").expect_err("refused").to_string();
+        assert!(e.contains("curriculum.phases[3]") && e.contains("initial_altitude_ft"), "{e}");
     }
 
     #[test]
@@ -974,7 +1022,7 @@ mod tests {
 
     #[test]
     fn unknown_and_invalid_keys_are_named() {
-        let base = GLIDE_DEFAULT;
+        let base = include_str!("../../deploy/glide-td3-paper004.toml");
         let cases = [
             (base.replace("[job]", "[job]\nbatch = 3"), "batch"),
             (base.replace("preset = \"paper_004\"\n\n[checkpoints]", "preset = \"paper_004\"\nwindo = 5\n\n[checkpoints]"), "windo"),

@@ -102,6 +102,16 @@ impl Supervised {
         Ok(status)
     }
 
+    /// The last non-empty line the process wrote to its log (its error, when it failed),
+    /// and where the whole log is.
+    pub fn last_words(&self) -> String {
+        let text = std::fs::read_to_string(&self.log).unwrap_or_default();
+        match text.lines().rev().find(|l| !l.trim().is_empty()) {
+            Some(line) => format!("{} (log: {})", line.trim(), self.log.display()),
+            None => format!("see {}", self.log.display()),
+        }
+    }
+
     /// Schedule a restart after the backoff; returns the delay.
     pub fn schedule_restart(&mut self) -> Duration {
         if self.started_at.is_some_and(|t| t.elapsed() >= STABLE_AFTER) {

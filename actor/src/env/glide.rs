@@ -30,6 +30,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::{Env, EnvError, Space, Step};
+use crate::guidance::{DubinsGuidance, GuidanceInput};
 use crate::fdm::sim::state_in_wind;
 use crate::fdm::units::{FPM_TO_MPS, FT_TO_M, KT_TO_MPS, M_TO_FT};
 use crate::fdm::{
@@ -175,21 +176,77 @@ pub enum GlideReward {
         /// Shaping weight per km of 3-D distance to the target.
         per_km: f64,
     },
+    /// A landing lined up with the runway (Glidepath's, for issue "the glide that lands").
+    /// Φ(s) = −`per_km` · the Dubins baseline's approach mismatch in km
+    /// ([`crate::guidance::DubinsGuidance::approach_mismatch_m`]: how far the aircraft's
+    /// energy and pose are from a glide that ends at the target lined up). Each step
+    /// earns Φ(s') − Φ(s), the potential-based shaping of Ng, Harada and Russell (1999) at
+    /// γ = 1 with Φ(terminal) = 0, which leaves the optimal policy of the episodic task
+    /// unchanged; the terminal reward is then
+    /// - at the target from before the threshold: 2 + 8·a_ψ·a_y + Φ(s_T), where
+    ///   a_ψ = max(0, 1 − |e_ψ|/`heading_scale_deg`) values the runway heading and
+    ///   a_y = max(0, 1 − |y|/target radius) the centreline (the paper's heading bonus is
+    ///   1 of 10), and Φ(s_T) charges what an arrival still lacks of a lined-up glide —
+    ///   crosswise into the target sphere, the Dubins path back onto the final is a loop;
+    /// - from beyond the threshold −10, elsewhere −6·d as in the paper, each + Φ(s_T).
+    /// The two add up to Φ(s') − Φ(s) every step with Φ kept at the last state, which is
+    /// how it is computed. γ = 1 because below it a negative Φ paid for staying away
+    /// (BENCHMARKS.md, "Glide PPO with potential-based shaping").
+    Landing {
+        /// Shaping weight per km of approach mismatch.
+        per_km: f64,
+        /// Heading error at which an arrival's heading score reaches 0, degrees.
+        heading_scale_deg: f64,
+    },
 }
 
 impl GlideReward {
     fn validate(&self) -> Result<(), EnvError> {
         let bad = |field: &str, reason: String| Err(EnvError::InvalidSetting { field: field.into(), reason });
-        if let GlideReward::Potential { gamma, per_km } = *self {
+        if let GlideReward::Potential { gamma, .. } = *self {
             if !(gamma > 0.0 && gamma <= 1.0) {
                 return bad("reward.gamma", format!("must be a discount in (0, 1], got {gamma}"));
             }
+        }
+        if let GlideReward::Potential { per_km, .. } | GlideReward::Landing { per_km, .. } = *self {
             if !(per_km.is_finite() && per_km > 0.0) {
                 return bad("reward.per_km", format!("must be a positive weight, got {per_km}"));
             }
         }
+        if let GlideReward::Landing { heading_scale_deg, .. } = *self {
+            if !(heading_scale_deg > 0.0 && heading_scale_deg <= 180.0) {
+                return bad("reward.heading_scale_deg", format!("must be an angle in (0, 180], got {heading_scale_deg}"));
+            }
+        }
         Ok(())
     }
+}
+
+/// What counts as a successful episode for the training service's success rates
+/// (curriculum advances, checkpoint scores, the job's success target).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GlideSuccess {
+    /// Reaching the target sphere (paper 004's at-target rate).
+    #[default]
+    AtTarget,
+    /// Reaching it from before the threshold within `heading_tolerance_deg` of the runway
+    /// heading: a landing a pilot would call lined up.
+    LinedUp,
+}
+
+/// How the one-value heading action maps to a heading (Default and Wind variants).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum HeadingAction {
+    /// Paper 004: heading = (a + 1)·π, so the runway heading sits at both ends of the
+    /// action range (a = ±1) and a correction either side of it jumps across the range.
+    #[default]
+    Paper,
+    /// heading = runway heading + a·π: the runway heading at a = 0, corrections either
+    /// side of it small actions, and the jump moved to the reciprocal heading, which a
+    /// landing never needs to hold.
+    AboutRunway,
 }
 
 /// Fixed environment configuration (rebuild the env to change it).
@@ -213,8 +270,12 @@ pub struct GlideConfig {
     pub heading_tolerance_deg: f64,
     /// Runway (landing) heading, degrees true: 0 in training, any value when deployed.
     pub runway_heading_deg: f64,
-    /// Paper 004's reward (the default) or its potential-shaped variant.
+    /// Paper 004's reward (the default), its potential-shaped variant, or the landing one.
     pub reward: GlideReward,
+    /// How the Default and Wind variants' action maps to a heading.
+    pub heading_action: HeadingAction,
+    /// What the training service counts as a success.
+    pub success: GlideSuccess,
     /// Geodetic position and elevation of the target.
     pub target: Geodetic,
     pub autopilot: AutopilotConfig,
@@ -234,6 +295,8 @@ impl Default for GlideConfig {
             heading_tolerance_deg: 10.0,
             runway_heading_deg: 0.0,
             reward: GlideReward::Paper,
+            heading_action: HeadingAction::Paper,
+            success: GlideSuccess::AtTarget,
             target: Geodetic { lat_deg: 0.0, lon_deg: 0.0, alt_m: 0.0 },
             autopilot: AutopilotConfig::default(),
             settings: GlideSettings::default(),
@@ -287,10 +350,23 @@ pub enum Outcome {
 pub struct EpisodeMetrics {
     pub outcome: Outcome,
     pub at_target: bool,
+    /// At the target from before the threshold within the heading tolerance (§5.12.1's
+    /// x_max, 10°) of the runway heading.
+    pub lined_up: bool,
+    /// Whether the episode counts as a success under the config's `success`.
+    pub success: bool,
     /// On-track at the end, at-target included (as the paper counts it).
     pub on_track: bool,
     pub distance_km: f64,
     pub heading_error_deg: f64,
+    /// Right of the extended centreline at the end, m (signed).
+    pub cross_track_m: f64,
+    /// Sink rate at the end, ft/min (positive down).
+    pub sink_rate_fpm: f64,
+    /// Indicated airspeed at the end, kt.
+    pub airspeed_kt: f64,
+    /// Height above the target left at the end, ft.
+    pub height_ft: f64,
     pub episode_return: f64,
     pub time_s: f64,
 }
@@ -338,6 +414,8 @@ impl RunwayGeometry {
 struct Previous {
     track_error_km: f64,
     distance_km: f64,
+    /// Φ of the landing reward's shaping (0 under the other rewards).
+    potential: f64,
 }
 
 /// Area (§5.3) and the cross and vertical track errors (m) of a runway-frame position.
@@ -394,7 +472,7 @@ impl GlideEnv {
             rng: ChaCha8Rng::seed_from_u64(0),
             sim,
             trim,
-            previous: Previous { track_error_km: 0.0, distance_km: 0.0 },
+            previous: Previous { track_error_km: 0.0, distance_km: 0.0, potential: 0.0 },
             episode_return: 0.0,
             heading_cmd_rad: 0.0,
             done: true,
@@ -441,17 +519,30 @@ impl GlideEnv {
 
     /// The action that commands heading `heading_rad` (runway frame).
     pub fn action_for_heading(&self, heading_rad: f64) -> Vec<f32> {
-        match self.config.variant {
-            GlideVariant::TwoActions => vec![heading_rad.cos() as f32, heading_rad.sin() as f32],
-            _ => vec![(heading_rad.rem_euclid(TAU) / PI - 1.0).clamp(-1.0, 1.0) as f32],
+        match (self.config.variant, self.config.heading_action) {
+            (GlideVariant::TwoActions, _) => vec![heading_rad.cos() as f32, heading_rad.sin() as f32],
+            (_, HeadingAction::Paper) => vec![(heading_rad.rem_euclid(TAU) / PI - 1.0).clamp(-1.0, 1.0) as f32],
+            (_, HeadingAction::AboutRunway) => vec![(wrap_pi(heading_rad) / PI).clamp(-1.0, 1.0) as f32],
         }
     }
 
     fn heading_from_action(&self, a: &[f32]) -> f64 {
-        match self.config.variant {
+        match (self.config.variant, self.config.heading_action) {
             // atan2(0, 0) = 0: a zero vector commands the runway heading.
-            GlideVariant::TwoActions => (a[1] as f64).atan2(a[0] as f64).rem_euclid(TAU),
-            _ => (a[0] as f64 + 1.0) * PI,
+            (GlideVariant::TwoActions, _) => (a[1] as f64).atan2(a[0] as f64).rem_euclid(TAU),
+            (_, HeadingAction::Paper) => (a[0] as f64 + 1.0) * PI,
+            (_, HeadingAction::AboutRunway) => (a[0] as f64 * PI).rem_euclid(TAU),
+        }
+    }
+
+    /// Φ of the landing reward at the current state; 0 under the other rewards.
+    fn potential(&self) -> f64 {
+        match self.config.reward {
+            GlideReward::Landing { per_km, .. } => {
+                let mismatch_m = DubinsGuidance::default().approach_mismatch_m(&GuidanceInput::from_env(self), self.config.target_radius_km * 1000.0);
+                -per_km * mismatch_m / 1000.0
+            }
+            _ => 0.0,
         }
     }
 
@@ -529,10 +620,15 @@ impl GlideEnv {
         r_to_track + r_on_track + r_area2 + r_heading
     }
 
-    /// Sparse reward of §5.12.1 (Eq. 6–8).
+    /// Sparse reward of §5.12.1 (Eq. 6–8), or the landing reward's terminal values.
     fn sparse_reward(&self, g: &RunwayGeometry, outcome: Outcome) -> f64 {
         match outcome {
             Outcome::AtTarget if g.area == 1 => {
+                if let GlideReward::Landing { heading_scale_deg, .. } = self.config.reward {
+                    let a_heading = (1.0 - g.heading_error_rad.abs().to_degrees() / heading_scale_deg).max(0.0);
+                    let a_centreline = (1.0 - g.y_m.abs() / (self.config.target_radius_km * 1000.0)).max(0.0);
+                    return 2.0 + 8.0 * a_heading * a_centreline;
+                }
                 let scaled = (g.heading_error_rad.abs().to_degrees() / self.config.heading_tolerance_deg).clamp(0.0, 1.0);
                 9.0 + (1.0 - scaled)
             }
@@ -586,7 +682,7 @@ impl Env for GlideEnv {
         self.heading_cmd_rad = heading;
         self.episode_return = 0.0;
         let g = self.geometry();
-        self.previous = Previous { track_error_km: g.track_error_km(), distance_km: g.distance_km };
+        self.previous = Previous { track_error_km: g.track_error_km(), distance_km: g.distance_km, potential: self.potential() };
         self.done = false;
         self.observe(&g)
     }
@@ -627,23 +723,38 @@ impl Env for GlideEnv {
         // A non-finite state cannot be stepped further: end the episode with the error.
         let obs = self.observe(&g).inspect_err(|_| self.done = true)?;
         let on_track = self.on_track(&g);
+        let potential = self.potential();
         let mut reward = match self.config.reward {
             GlideReward::Paper => self.dense_reward(&g, on_track),
             GlideReward::Potential { gamma, per_km } => per_km * (self.previous.distance_km - gamma * g.distance_km),
+            // Φ kept at the last state: the shaping with Φ(terminal) = 0 plus the terminal
+            // reward's Φ(s_T) (see `GlideReward::Landing`).
+            GlideReward::Landing { .. } => potential - self.previous.potential,
         };
         if let Some(o) = outcome {
             reward += self.sparse_reward(&g, o);
         }
-        self.previous = Previous { track_error_km: g.track_error_km(), distance_km: g.distance_km };
+        self.previous = Previous { track_error_km: g.track_error_km(), distance_km: g.distance_km, potential };
         self.episode_return += reward;
         let metrics = outcome.map(|o| {
             self.done = true;
+            let at_target = o == Outcome::AtTarget;
+            let lined_up = at_target && g.area == 1 && g.heading_error_rad.abs().to_degrees() <= self.config.heading_tolerance_deg;
             EpisodeMetrics {
                 outcome: o,
-                at_target: o == Outcome::AtTarget,
+                at_target,
+                lined_up,
+                success: match self.config.success {
+                    GlideSuccess::AtTarget => at_target,
+                    GlideSuccess::LinedUp => lined_up,
+                },
                 on_track: o == Outcome::AtTarget || on_track,
                 distance_km: g.distance_km,
                 heading_error_deg: g.heading_error_rad.abs().to_degrees(),
+                cross_track_m: g.y_m,
+                sink_rate_fpm: -self.sim.flight_state().climb_rate_mps / FPM_TO_MPS,
+                airspeed_kt: self.sim.flight_state().cas_mps / KT_TO_MPS,
+                height_ft: g.h_m * M_TO_FT,
                 episode_return: self.episode_return,
                 time_s: self.sim.time_s(),
             }

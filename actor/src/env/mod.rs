@@ -10,7 +10,7 @@ pub mod vector;
 pub mod wrappers;
 
 pub use classic::{CartPole, Pendulum};
-pub use glide::{EpisodeMetrics, GlideConfig, GlideEnv, GlideInfo, GlideReward, GlideSettings, GlideVariant, Interval, Outcome, RunwayGeometry};
+pub use glide::{EpisodeMetrics, GlideConfig, GlideEnv, GlideInfo, GlideReward, GlideSettings, GlideSuccess, GlideVariant, HeadingAction, Interval, Outcome, RunwayGeometry};
 pub use space::Space;
 pub use tunable::Tunable;
 pub use vector::{VecEnv, VecStep};

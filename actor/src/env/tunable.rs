@@ -5,7 +5,7 @@
 use std::collections::BTreeMap;
 
 use super::classic::{CartPole, NoInfo, Pendulum};
-use super::glide::{GlideEnv, GlideInfo, Interval, Outcome};
+use super::glide::{GlideEnv, GlideInfo, GlideSettings, Interval, Outcome};
 use super::{Env, EnvError};
 
 pub trait Tunable: Env {
@@ -33,9 +33,26 @@ impl Tunable for GlideEnv {
     const SETTINGS: &'static [&'static str] = &["spawn_radius_km", "wind_speed_min_fpm", "wind_speed_max_fpm", "initial_altitude_min_ft", "initial_altitude_max_ft", "turbulence_w20_kt"];
 
     fn apply_settings(&mut self, settings: &BTreeMap<String, f64>) -> Result<(), EnvError> {
-        check_setting_names(settings.keys(), Self::SETTINGS)?;
-        let mut s = self.settings().clone();
-        for (name, &v) in settings {
+        let s = self.settings().with_named(settings)?;
+        self.set_settings(s)
+    }
+
+    fn outcome(info: &GlideInfo) -> Option<(&'static str, bool)> {
+        info.metrics.map(|m| match m.outcome {
+            Outcome::AtTarget => ("at_target", m.success),
+            Outcome::GroundContact => ("ground_contact", false),
+            Outcome::TimeLimit => ("time_limit", false),
+        })
+    }
+}
+
+impl GlideSettings {
+    /// These settings with `named` (name → value, the curriculum's form) applied over
+    /// them, validated; an unknown name or an invalid value is refused, naming it.
+    pub fn with_named(&self, named: &BTreeMap<String, f64>) -> Result<Self, EnvError> {
+        check_setting_names(named.keys(), GlideEnv::SETTINGS)?;
+        let mut s = self.clone();
+        for (name, &v) in named {
             match name.as_str() {
                 "spawn_radius_km" => s.spawn_radius_km = v,
                 "wind_speed_min_fpm" => s.wind_speed_fpm = Interval::new(v, s.wind_speed_fpm.max),
@@ -45,15 +62,8 @@ impl Tunable for GlideEnv {
                 _ => s.turbulence_w20_kt = v,
             }
         }
-        self.set_settings(s)
-    }
-
-    fn outcome(info: &GlideInfo) -> Option<(&'static str, bool)> {
-        info.metrics.map(|m| match m.outcome {
-            Outcome::AtTarget => ("at_target", m.at_target),
-            Outcome::GroundContact => ("ground_contact", false),
-            Outcome::TimeLimit => ("time_limit", false),
-        })
+        s.validate()?;
+        Ok(s)
     }
 }
 

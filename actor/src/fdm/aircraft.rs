@@ -268,10 +268,13 @@ mod tests {
         let ac = Aircraft::c172p();
         assert!((ac.mass_kg - 1880.0 * 0.453_592_37).abs() < 0.01);
         assert!((ac.wing_area_m2 - 16.165).abs() < 0.01);
-        assert!((ac.inertia[(0, 0)] - 948.0 * 1.355_817_96).abs() < 0.01);
-        // ARP is 2.2 in aft of and 22.9 in above the CG.
-        assert!((ac.arp_from_cg_m.x + 2.2 * 0.0254).abs() < 1e-9);
-        assert!((ac.arp_from_cg_m.z + 22.9 * 0.0254).abs() < 1e-9);
+        // Loaded with the pilot and full tanks, as JSBSim's c172p flies.
+        assert!((ac.inertia[(0, 0)] - 1524.5 * 1.355_817_96).abs() < 0.01);
+        assert!((ac.inertia[(0, 2)] + 16.7 * 1.355_817_96).abs() < 0.01);
+        // ARP (43.2, 0, 59.4) is 1.083 in aft of, 1.34 in right of and 21.661 in above the CG.
+        assert!((ac.arp_from_cg_m.x + 1.083 * 0.0254).abs() < 1e-9);
+        assert!((ac.arp_from_cg_m.y - 1.340 * 0.0254).abs() < 1e-9);
+        assert!((ac.arp_from_cg_m.z + 21.661 * 0.0254).abs() < 1e-9);
         assert!((ac.aero.cl_alpha.eval(0.0) - 0.25).abs() < 1e-12);
         assert!((ac.aero.cl_alpha.eval(0.095) - 0.78).abs() < 1e-9);
         assert_eq!(ac.aero.cl_alpha.eval(10.0), 1.15, "held past the table end");

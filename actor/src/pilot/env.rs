@@ -56,6 +56,26 @@ impl Default for ApproachSettings {
 }
 
 impl ApproachSettings {
+    /// These settings with `named` (name → value, the curriculum's form) applied over
+    /// them, validated on their own (what the data set must also offer is checked by
+    /// [`ApproachEnv::set_settings`]).
+    pub fn with_named(&self, named: &BTreeMap<String, f64>) -> Result<Self, EnvError> {
+        check_setting_names(named.keys(), ApproachEnv::SETTINGS)?;
+        let mut s = self.clone();
+        for (name, &v) in named {
+            match name.as_str() {
+                "first_fix_ratio" => s.first_fix_ratio = v,
+                "near_start_ratio" => s.near_start_ratio = v,
+                "near_start_nm" => s.near_start_nm = v,
+                "start_offset_cells" => s.start_offset_cells = v,
+                "max_start_nm" => s.max_start_nm = v,
+                _ => s.heading_tolerance_deg = v,
+            }
+        }
+        s.validate()?;
+        Ok(s)
+    }
+
     pub fn validate(&self) -> Result<(), EnvError> {
         let bad = |field: &str, reason: String| Err(EnvError::InvalidSetting { field: field.into(), reason });
         if !(0.0..=1.0).contains(&self.first_fix_ratio) {
@@ -277,18 +297,7 @@ impl Tunable for ApproachEnv {
     const SETTINGS: &'static [&'static str] = &["first_fix_ratio", "near_start_ratio", "near_start_nm", "start_offset_cells", "max_start_nm", "heading_tolerance_deg"];
 
     fn apply_settings(&mut self, settings: &BTreeMap<String, f64>) -> Result<(), EnvError> {
-        check_setting_names(settings.keys(), Self::SETTINGS)?;
-        let mut s = self.settings.clone();
-        for (name, &v) in settings {
-            match name.as_str() {
-                "first_fix_ratio" => s.first_fix_ratio = v,
-                "near_start_ratio" => s.near_start_ratio = v,
-                "near_start_nm" => s.near_start_nm = v,
-                "start_offset_cells" => s.start_offset_cells = v,
-                "max_start_nm" => s.max_start_nm = v,
-                _ => s.heading_tolerance_deg = v,
-            }
-        }
+        let s = self.settings.with_named(settings)?;
         self.set_settings(s)
     }
 

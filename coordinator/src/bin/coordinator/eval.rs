@@ -54,14 +54,38 @@ pub fn locate(checkpoint: &Path, config: Option<&Path>) -> Result<(PathBuf, RunC
     Ok((dir, RunConfig::load(&config_path)?))
 }
 
-fn rates(flights: &[Flight]) -> [f64; 5] {
+/// The table's rows: paper 004's metrics (Tables 5–8), then how the arrivals at the
+/// target were flown (a landing is judged there: lined up, on the centreline, sink, speed,
+/// height in hand).
+const ROWS: [&str; 10] = [
+    "At-target (%)",
+    "On-track, incl. at-target (%)",
+    "Distance to target when on-track (km)",
+    "Heading error, all episodes (°)",
+    "Heading error at the target (°)",
+    "Cross-track error at the target (m)",
+    "Sink rate at the target (ft/min)",
+    "Airspeed at the target (KIAS)",
+    "Height left at the target (ft)",
+    "Reward",
+];
+
+/// One seed's row values; a mean over no episodes (no arrival) is NaN.
+fn rates(flights: &[Flight]) -> [f64; ROWS.len()] {
     let n = flights.len().max(1) as f64;
     let on_track: Vec<f64> = flights.iter().filter(|f| f.metrics.on_track).map(|f| f.metrics.distance_km).collect();
+    let arrived: Vec<_> = flights.iter().filter(|f| f.metrics.at_target).map(|f| f.metrics).collect();
+    let at_target = |value: &dyn Fn(&glidepath_actor::env::EpisodeMetrics) -> f64| mean_std(&arrived.iter().map(value).collect::<Vec<_>>()).0;
     [
-        100.0 * flights.iter().filter(|f| f.metrics.at_target).count() as f64 / n,
+        100.0 * arrived.len() as f64 / n,
         100.0 * on_track.len() as f64 / n,
         mean_std(&on_track).0,
         flights.iter().map(|f| f.metrics.heading_error_deg).sum::<f64>() / n,
+        at_target(&|m| m.heading_error_deg),
+        at_target(&|m| m.cross_track_m.abs()),
+        at_target(&|m| m.sink_rate_fpm),
+        at_target(&|m| m.airspeed_kt),
+        at_target(&|m| m.height_ft),
         flights.iter().map(|f| f.metrics.episode_return).sum::<f64>() / n,
     ]
 }
@@ -122,12 +146,11 @@ fn print_table(args: &EvalArgs, checkpoint: &Path, policy: &Policy, agent: &[Vec
     println!("{} seeds × {per_seed} episodes each, mean ± std over seeds (paper 004 Tables 5–8)\n", args.seeds);
     println!("| metric | agent | Dubins baseline |");
     println!("|---|---|---|");
-    let names = ["At-target (%)", "On-track, incl. at-target (%)", "Distance to target when on-track (km)", "Heading error (°)", "Reward"];
     let per_seed_rates = |runs: &[Vec<Flight>]| runs.iter().map(|r| rates(r)).collect::<Vec<_>>();
     let (a, b) = (per_seed_rates(agent), per_seed_rates(baseline));
-    // A seed without an on-track episode has no on-track distance: it is left out of that
-    // row's mean, and a row no seed has reads "—".
-    let cell = |runs: &[[f64; 5]], i: usize| {
+    // A seed without an on-track episode (or an arrival) has no value in those rows: it is
+    // left out of that row's mean, and a row no seed has reads "—".
+    let cell = |runs: &[[f64; ROWS.len()]], i: usize| {
         let values: Vec<f64> = runs.iter().map(|r| r[i]).filter(|v| v.is_finite()).collect();
         if values.is_empty() {
             return "—".to_string();
@@ -135,7 +158,7 @@ fn print_table(args: &EvalArgs, checkpoint: &Path, policy: &Policy, agent: &[Vec
         let (m, sd) = mean_std(&values);
         if values.len() < runs.len() { format!("{m:.2} ± {sd:.2} ({} of {} seeds)", values.len(), runs.len()) } else { format!("{m:.2} ± {sd:.2}") }
     };
-    for (i, name) in names.iter().enumerate() {
+    for (i, name) in ROWS.iter().enumerate() {
         println!("| {name} | {} | {} |", cell(&a, i), cell(&b, i));
     }
 }

@@ -34,7 +34,7 @@ pub struct UpArgs {
 
 const METRICS: [&str; 8] = ["steps_per_second", "policy_version", "curriculum_phase", "at_target_rate", "mean_return", "learner_updates_per_second", "transitions_dropped", "episodes"];
 
-/// A learner or replay that exits unexpectedly more often than this in a row (without
+/// A learner, replay or actor that exits unexpectedly more often than this in a row (without
 /// running a minute between) ends the job: one that cannot start — a broken saved
 /// state, say — would otherwise restart forever.
 const MAX_RESTARTS_IN_A_ROW: u32 = 5;
@@ -333,7 +333,7 @@ fn supervise(config: &RunConfig, dir: &Path, service: &CoordinatorService, hub: 
             }
             if child.failures_in_a_row >= MAX_RESTARTS_IN_A_ROW {
                 service.lock().finish(&format!("the {} exited ({status}) after {} restarts in a row", child.name, child.failures_in_a_row));
-                pending_failure = Some(anyhow::anyhow!("the {} process exited unexpectedly ({status}) {} times in a row; see {}", child.name, child.failures_in_a_row + 1, dir.join("logs").join(format!("{}.log", child.name)).display()));
+                pending_failure = Some(anyhow::anyhow!("the {} process exited unexpectedly ({status}) {} times in a row: {}", child.name, child.failures_in_a_row + 1, child.last_words()));
             } else {
                 service.lock().count_restart(role);
                 let delay = child.schedule_restart();
@@ -352,7 +352,13 @@ fn supervise(config: &RunConfig, dir: &Path, service: &CoordinatorService, hub: 
                 if let Some(pid) = pid {
                     service.lock().actor_exited(&format!("{host}/{pid}/0"));
                 }
-                if service.lock().finished().is_none() {
+                if service.lock().finished().is_some() {
+                } else if a.failures_in_a_row >= MAX_RESTARTS_IN_A_ROW {
+                    // One that fails on every restart (bad settings, a missing file) would
+                    // be restarted for ever: end the job with what it said.
+                    service.lock().finish(&format!("{} exited ({status}) after {} restarts in a row", a.name, a.failures_in_a_row));
+                    pending_failure = Some(anyhow::anyhow!("{} exited unexpectedly ({status}) {} times in a row: {}", a.name, a.failures_in_a_row + 1, a.last_words()));
+                } else {
                     service.lock().count_restart(Role::Actor);
                     let delay = a.schedule_restart();
                     eprintln!("{} exited ({status}); restarting in {delay:?}", a.name);
