@@ -6,7 +6,7 @@ use glidepath_actor::env::{
     Env, EnvError, GlideConfig, GlideEnv, GlideReward, GlideSettings, GlideVariant, HeadingAction, Interval, Outcome, Space, VecEnv,
 };
 use glidepath_actor::guidance::{DubinsGuidance, GuidanceInput};
-use glidepath_actor::record::{EpisodeRecorder, EPISODE_TOPIC, LOCATION_TOPIC, STEP_TOPIC};
+use glidepath_actor::record::{EpisodeRecorder, EPISODE_START_TOPIC, EPISODE_TOPIC, LOCATION_TOPIC, STEP_TOPIC};
 
 fn env(variant: GlideVariant) -> GlideEnv {
     GlideEnv::new(GlideConfig { variant, ..GlideConfig::default() }).expect("valid config")
@@ -199,7 +199,7 @@ fn episodes_record_to_mcap_and_read_back() {
     let eps: Vec<_> = evaluate(&mut e, 2, 9, Some(&mut rec), |e, _| Ok(guidance.act(e))).unwrap().into_iter().map(|f| f.metrics).collect();
     rec.finish().unwrap();
     let bytes = buf.into_inner();
-    let (mut steps, mut fixes, mut episodes, mut last_time) = (0, 0, Vec::new(), 0);
+    let (mut steps, mut fixes, mut episodes, mut starts, mut last_time) = (0, 0, Vec::new(), Vec::new(), 0);
     for msg in mcap::MessageStream::new(&bytes).unwrap() {
         let msg = msg.unwrap();
         assert!(msg.log_time >= last_time || msg.channel.topic == EPISODE_TOPIC, "one timeline");
@@ -215,10 +215,12 @@ fn episodes_record_to_mcap_and_read_back() {
                 assert_eq!(msg.channel.schema.as_ref().unwrap().name, "foxglove.LocationFix");
             }
             EPISODE_TOPIC => episodes.push(v),
+            EPISODE_START_TOPIC => starts.push(v["seed"].as_u64()),
             t => panic!("unexpected topic {t}"),
         }
     }
     assert_eq!(episodes.len(), 2);
+    assert_eq!(starts, [Some(9), Some(10)], "each episode's reset seed is recorded");
     assert_eq!(steps, fixes);
     let expected_steps: f64 = eps.iter().map(|m| (m.time_s * 5.0).ceil() + 1.0).sum();
     assert!((steps as f64 - expected_steps).abs() <= 2.0, "{steps} steps vs {expected_steps}");

@@ -117,14 +117,15 @@ pub fn evaluate<W: std::io::Write + std::io::Seek>(
         let start_distance_km = g.x_m.hypot(g.y_m) / 1000.0;
         let mut track = vec![point(env)];
         if let Some(r) = recorder.as_deref_mut() {
-            r.record_step(&env.flight_state(), &[], 0.0, &GlideInfo { area: g.area, ..Default::default() })?;
+            r.record_start(env, seed.wrapping_add(k as u64))?;
+            r.record_step(env, &[], 0.0, &GlideInfo { area: g.area, ..Default::default() })?;
         }
         loop {
             let action = controller(env, &obs).map_err(DemoError::Controller)?;
             let step = env.step(&action)?;
             track.push(point(env));
             if let Some(r) = recorder.as_deref_mut() {
-                r.record_step(&env.flight_state(), &action, step.reward, &step.info)?;
+                r.record_step(env, &action, step.reward, &step.info)?;
             }
             if let Some(m) = step.info.metrics {
                 if let Some(r) = recorder.as_deref_mut() {

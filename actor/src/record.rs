@@ -8,6 +8,12 @@
 //!   Map panel.
 //! - `/glide/episode` (schema `glidepath.GlideEpisode`): the metrics of each finished
 //!   episode.
+//! - `/glide/episode_start` (schema `glidepath.GlideEpisodeStart`): what re-simulates an
+//!   episode — the environment's whole configuration and the reset seed — before its
+//!   first step; every step also carries the rigid-body state (`body_bits`: NED
+//!   position, body velocity, attitude quaternion w, i, j, k, body rates, each f64 as its
+//!   IEEE-754 bit pattern, so that no decimal round trip can change it), which
+//!   [`crate::replay`] checks bit for bit.
 //!
 //! Log times run on one simulated clock: episode k starts one second after episode k−1
 //! ended, so a whole file scrubs as one timeline.
@@ -18,12 +24,31 @@ use std::io::{Seek, Write};
 use serde::Serialize;
 use serde_json::json;
 
-use crate::env::{EpisodeMetrics, GlideInfo};
-use crate::fdm::FlightState;
+use crate::env::{EpisodeMetrics, GlideConfig, GlideEnv, GlideInfo};
+use crate::fdm::RigidBodyState;
 
 pub const STEP_TOPIC: &str = "/glide/step";
 pub const LOCATION_TOPIC: &str = "/glide/location";
 pub const EPISODE_TOPIC: &str = "/glide/episode";
+pub const EPISODE_START_TOPIC: &str = "/glide/episode_start";
+
+/// The rigid-body state as one row: NED position (3), body velocity (3), attitude
+/// quaternion (w, i, j, k), body rates (3).
+pub fn body_row(s: &RigidBodyState) -> [f64; 13] {
+    let (p, v, q, w) = (s.pos_ned, s.vel_body, s.attitude.quaternion(), s.omega_body);
+    [p.x, p.y, p.z, v.x, v.y, v.z, q.w, q.i, q.j, q.k, w.x, w.y, w.z]
+}
+
+/// The names of [`body_row`]'s values, for reports.
+pub const BODY_FIELDS: [&str; 13] = ["north_m", "east_m", "down_m", "u_mps", "v_mps", "w_mps", "q_w", "q_i", "q_j", "q_k", "p_radps", "q_radps", "r_radps"];
+
+/// The episode-start message: everything a re-simulation needs besides the actions.
+#[derive(Clone, Debug, Serialize, serde::Deserialize)]
+pub struct EpisodeStart {
+    pub episode: u32,
+    pub seed: u64,
+    pub config: GlideConfig,
+}
 
 /// Position covariance of a `foxglove.LocationFix`: unknown (type 0), all zero.
 const ZERO_COVARIANCE: [f64; 9] = [0.0; 9];
@@ -57,6 +82,7 @@ struct StepMessage<'a> {
     wind_east_mps: f64,
     wind_down_mps: f64,
     action: &'a [f32],
+    body_bits: [u64; 13],
     heading_cmd_deg: f64,
     reward: f64,
     area: u8,
@@ -77,6 +103,7 @@ pub struct EpisodeRecorder<W: Write + Seek> {
     step_channel: u16,
     location_channel: u16,
     episode_channel: u16,
+    start_channel: u16,
     sequence: u32,
     episode: u32,
     /// Log time (ns) at which the current episode began.
@@ -118,7 +145,13 @@ impl<W: Write + Seek> EpisodeRecorder<W> {
         let location_channel = writer.add_channel(s, LOCATION_TOPIC, "json", &none)?;
         let s = writer.add_schema("glidepath.GlideEpisode", "jsonschema", &episode_schema)?;
         let episode_channel = writer.add_channel(s, EPISODE_TOPIC, "json", &none)?;
-        Ok(Self { writer, step_channel, location_channel, episode_channel, sequence: 0, episode: 0, episode_start_ns: 0, last_ns: 0 })
+        let start_schema = json!({"title": "glidepath.GlideEpisodeStart", "type": "object",
+            "properties": {"episode": {"type": "integer"}, "seed": {"type": "integer"}, "config": {"type": "object"}}})
+        .to_string()
+        .into_bytes();
+        let s = writer.add_schema("glidepath.GlideEpisodeStart", "jsonschema", &start_schema)?;
+        let start_channel = writer.add_channel(s, EPISODE_START_TOPIC, "json", &none)?;
+        Ok(Self { writer, step_channel, location_channel, episode_channel, start_channel, sequence: 0, episode: 0, episode_start_ns: 0, last_ns: 0 })
     }
 
     fn write(&mut self, channel_id: u16, log_time: u64, data: &[u8]) -> Result<(), RecordError> {
@@ -129,8 +162,16 @@ impl<W: Write + Seek> EpisodeRecorder<W> {
         Ok(())
     }
 
-    /// Record the state after a step (or after reset, with an empty action).
-    pub fn record_step(&mut self, fs: &FlightState, action: &[f32], reward: f64, info: &GlideInfo) -> Result<(), RecordError> {
+    /// Record what re-simulates the episode `env` was just reset into with `seed`; call
+    /// it before the episode's first [`EpisodeRecorder::record_step`].
+    pub fn record_start(&mut self, env: &GlideEnv, seed: u64) -> Result<(), RecordError> {
+        let data = serde_json::to_vec(&EpisodeStart { episode: self.episode, seed, config: env.config().clone() })?;
+        self.write(self.start_channel, self.episode_start_ns, &data)
+    }
+
+    /// Record `env`'s state after a step (or after reset, with an empty action).
+    pub fn record_step(&mut self, env: &GlideEnv, action: &[f32], reward: f64, info: &GlideInfo) -> Result<(), RecordError> {
+        let fs = env.flight_state();
         let t_ns = self.episode_start_ns + (fs.time_s * 1e9).round() as u64;
         let msg = StepMessage {
             episode: self.episode,
@@ -152,6 +193,7 @@ impl<W: Write + Seek> EpisodeRecorder<W> {
             wind_east_mps: fs.wind_ned.y,
             wind_down_mps: fs.wind_ned.z,
             action,
+            body_bits: body_row(env.body_state()).map(f64::to_bits),
             heading_cmd_deg: info.heading_cmd_rad.to_degrees(),
             reward,
             area: info.area,

@@ -512,6 +512,13 @@ preset = "paper_004"
     for f in ["agent.mcap", "baseline.mcap", "top_view.png", "altitude.png", "success_vs_distance.png"] {
         assert!(std::fs::metadata(report.join(f)).is_ok_and(|m| m.len() > 1000), "{f} missing or empty");
     }
+    // The recorded agent episode re-simulates bit for bit; other files are named errors.
+    let replayed = coordinator().arg("replay").arg(report.join("agent.mcap")).args(["--episode", "0"]).output().expect("replay");
+    assert!(replayed.status.success() && String::from_utf8_lossy(&replayed.stdout).contains("identical bit for bit"), "{}", show(&replayed));
+    let missing = coordinator().arg("replay").arg(report.join("agent.mcap")).args(["--episode", "5"]).output().expect("replay");
+    assert!(!missing.status.success() && String::from_utf8_lossy(&missing.stderr).contains("no episode 5"), "{}", show(&missing));
+    let not_mcap = coordinator().arg("replay").arg(&cfg).output().expect("replay");
+    assert!(!not_mcap.status.success() && String::from_utf8_lossy(&not_mcap.stderr).contains("not an MCAP file"), "{}", show(&not_mcap));
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -13,25 +13,21 @@ use std::collections::BTreeMap;
 use std::io::Cursor;
 use std::path::Path;
 
+use glidepath_mcap_read::{for_each_record, McapReadError};
 use mcap::records::Record;
-use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use serde::{Deserialize, Serialize};
 use serde_json::json;
 
 pub const TRANSITION_TOPIC: &str = "/demonstration/transition";
 const METADATA_NAME: &str = "glidepath.demonstrations";
-/// Largest decompressed chunk accepted; sizes are checked before the reader sees the file.
-pub const MAX_CHUNK_BYTES: u64 = 1 << 30;
-/// Longest record accepted inside a chunk (a transition is a few hundred bytes).
-const MAX_RECORD_BYTES: usize = 16 << 20;
-const MCAP_MAGIC_LEN: usize = 8;
-const OP_CHUNK: u8 = 0x06;
 
 #[derive(Debug, thiserror::Error)]
 pub enum DemoError {
     #[error("cannot read or write {path}: {source}")]
     Io { path: String, source: std::io::Error },
-    #[error("not a readable MCAP file: {0}")]
+    #[error(transparent)]
+    Read(#[from] McapReadError),
+    #[error("cannot write the MCAP file: {0}")]
     Mcap(#[from] mcap::McapError),
     #[error("the file has no `{METADATA_NAME}` metadata record (observation and action sizes)")]
     NoMetadata,
@@ -41,10 +37,6 @@ pub enum DemoError {
     BadTransition { index: usize, reason: String },
     #[error("the file holds no transitions on {TRANSITION_TOPIC}")]
     Empty,
-    #[error("record at byte {offset} declares {length} bytes but only {available} follow: the file is truncated or corrupted")]
-    RecordOverrun { offset: usize, length: u64, available: usize },
-    #[error("chunk at byte {offset} declares {size} decompressed bytes, more than the {MAX_CHUNK_BYTES}-byte limit")]
-    ChunkTooLarge { offset: usize, size: u64 },
 }
 
 #[derive(Serialize, Deserialize)]
@@ -132,38 +124,24 @@ impl Demonstrations {
         Ok(out.into_inner())
     }
 
-    /// Decode an MCAP file, checking every transition.
-    ///
-    /// Reads with mcap's sans-io reader and a record-length limit: its `MessageStream`
-    /// sets none inside chunks, so a corrupted record length would make it allocate
-    /// without bound and abort (found by the fuzz test below).
+    /// Decode an MCAP file, checking every transition (lengths bounded by
+    /// `glidepath_mcap_read` before they are trusted).
     pub fn from_mcap(bytes: &[u8]) -> Result<Self, DemoError> {
-        check_record_sizes(bytes)?;
-        let options = LinearReaderOptions::default().with_record_length_limit(bytes.len().max(MAX_RECORD_BYTES));
-        let mut reader = LinearReader::new_with_options(options);
-        let mut rest = bytes;
         let (mut dims, mut channel, mut messages) = (None, None, Vec::new());
-        while let Some(event) = reader.next_event() {
-            match event? {
-                LinearReadEvent::ReadRequest(need) => {
-                    let n = need.min(rest.len());
-                    reader.insert(n).copy_from_slice(&rest[..n]);
-                    reader.notify_read(n);
-                    rest = &rest[n..];
+        for_each_record(bytes, |record| {
+            match record {
+                Record::Channel(c) if c.topic == TRANSITION_TOPIC => channel = Some(c.id),
+                Record::Message { header, data } => messages.push((header.channel_id, data.into_owned())),
+                Record::Metadata(meta) if meta.name == METADATA_NAME => {
+                    let field = |name: &'static str| {
+                        meta.metadata.get(name).and_then(|v| v.parse::<usize>().ok()).filter(|v| *v > 0).ok_or(DemoError::BadMetadata { field: name })
+                    };
+                    dims = Some((field("obs_dim")?, field("act_dim")?));
                 }
-                LinearReadEvent::Record { data, opcode } => match mcap::parse_record(opcode, data)? {
-                    Record::Channel(c) if c.topic == TRANSITION_TOPIC => channel = Some(c.id),
-                    Record::Message { header, data } => messages.push((header.channel_id, data.into_owned())),
-                    Record::Metadata(meta) if meta.name == METADATA_NAME => {
-                        let field = |name: &'static str| {
-                            meta.metadata.get(name).and_then(|v| v.parse::<usize>().ok()).filter(|v| *v > 0).ok_or(DemoError::BadMetadata { field: name })
-                        };
-                        dims = Some((field("obs_dim")?, field("act_dim")?));
-                    }
-                    _ => {}
-                },
+                _ => {}
             }
-        }
+            Ok::<(), DemoError>(())
+        })?;
         let (obs_dim, act_dim) = dims.ok_or(DemoError::NoMetadata)?;
         let mut demos = Self::new(obs_dim, act_dim);
         for (index, (_, data)) in messages.iter().filter(|(c, _)| Some(*c) == channel).enumerate() {
@@ -199,31 +177,6 @@ impl Demonstrations {
     }
 }
 
-/// Walk the top-level records (opcode u8, length u64 LE, body) between the leading and
-/// trailing magic, refusing any whose length runs past the file or whose chunk declares
-/// more than [`MAX_CHUNK_BYTES`] decompressed. Malformed magic is left to the mcap reader.
-fn check_record_sizes(bytes: &[u8]) -> Result<(), DemoError> {
-    let end = bytes.len().saturating_sub(MCAP_MAGIC_LEN);
-    let mut at = MCAP_MAGIC_LEN;
-    while at + 9 <= end {
-        let length = u64::from_le_bytes(bytes[at + 1..at + 9].try_into().expect("8 bytes"));
-        let body = at + 9;
-        let available = end - body;
-        if length > available as u64 {
-            return Err(DemoError::RecordOverrun { offset: at, length, available });
-        }
-        // A chunk body starts with start time, end time, then the decompressed size.
-        if bytes[at] == OP_CHUNK && length >= 24 {
-            let size = u64::from_le_bytes(bytes[body + 16..body + 24].try_into().expect("8 bytes"));
-            if size > MAX_CHUNK_BYTES {
-                return Err(DemoError::ChunkTooLarge { offset: at, size });
-            }
-        }
-        at = body + length as usize;
-    }
-    Ok(())
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -239,17 +192,10 @@ mod tests {
     #[test]
     fn oversized_chunk_is_refused_before_decoding() {
         let mut bytes = sample().to_mcap().unwrap();
-        // Find the chunk record and declare an absurd decompressed size.
-        let mut at = MCAP_MAGIC_LEN;
-        loop {
-            let length = u64::from_le_bytes(bytes[at + 1..at + 9].try_into().unwrap()) as usize;
-            if bytes[at] == OP_CHUNK {
-                bytes[at + 9 + 16..at + 9 + 24].copy_from_slice(&u64::MAX.to_le_bytes());
-                break;
-            }
-            at += 9 + length;
-        }
-        assert!(matches!(Demonstrations::from_mcap(&bytes), Err(DemoError::ChunkTooLarge { size: u64::MAX, .. })));
+        // Declare an absurd decompressed size in the chunk record.
+        let at = glidepath_mcap_read::first_chunk_offset(&bytes).expect("a chunk");
+        bytes[at + 9 + 16..at + 9 + 24].copy_from_slice(&u64::MAX.to_le_bytes());
+        assert!(matches!(Demonstrations::from_mcap(&bytes), Err(DemoError::Read(McapReadError::ChunkTooLarge { size: u64::MAX, .. }))));
     }
 
     #[test]

@@ -505,6 +505,10 @@ impl GlideEnv {
     pub fn flight_state(&self) -> FlightState {
         self.sim.flight_state()
     }
+    /// The rigid-body state the simulation integrates (what re-simulation compares).
+    pub fn body_state(&self) -> &crate::fdm::RigidBodyState {
+        self.sim.state()
+    }
     /// The still-air glide trim the episode started in.
     pub fn trim(&self) -> &GlideTrim {
         &self.trim

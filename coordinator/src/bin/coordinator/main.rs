@@ -14,9 +14,9 @@ mod roles;
 mod soak;
 mod up;
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand};
 use glidepath_coordinator::auth::{Credentials, Secret, Tls};
 use glidepath_coordinator::checkpoints::error_chain;
@@ -134,10 +134,18 @@ enum Command {
         #[arg(long, default_value_t = 1)]
         threads: usize,
     },
-    /// The replay process (started by `up`).
-    Replay {
+    /// The replay-buffer process (started by `up`).
+    ReplayService {
         #[arg(long)]
         run_dir: PathBuf,
+    },
+    /// Re-simulate episode K of a glide recording (`coordinator eval`'s agent.mcap and
+    /// baseline.mcap, the demo's --mcap) from its configuration, seed and actions, and
+    /// check that every step's state equals the recording bit for bit.
+    Replay {
+        file: PathBuf,
+        #[arg(long, default_value_t = 0)]
+        episode: u32,
     },
 }
 
@@ -227,7 +235,26 @@ fn main() -> Result<()> {
             pilot::eval(pilot::EvalArgs { checkpoint, config, runway, rollouts, out, stochastic }).map(|_| ())
         }
         Command::Learner { run_dir, coordinator, threads } => roles::learner(&run_dir, &coordinator, threads),
-        Command::Replay { run_dir } => roles::replay(&run_dir),
+        Command::ReplayService { run_dir } => roles::replay(&run_dir),
+        Command::Replay { file, episode } => replay(&file, episode),
+    }
+}
+
+fn replay(file: &Path, episode: u32) -> Result<()> {
+    use glidepath_actor::replay::{read_episode, resimulate, Resimulation};
+    let bytes = std::fs::read(file).with_context(|| format!("reading {}", file.display()))?;
+    let recorded = read_episode(&bytes, episode).with_context(|| format!("{}", file.display()))?;
+    match resimulate(&recorded).with_context(|| format!("re-simulating episode {episode} of {}", file.display()))? {
+        Resimulation::Identical { steps } => {
+            println!("episode {episode} of {} (seed {}): {steps} steps re-simulated, every state identical bit for bit", file.display(), recorded.start.seed);
+            Ok(())
+        }
+        Resimulation::Differs { step, field, recorded, simulated } => {
+            bail!("episode {episode} of {} differs first at step {step} (0 is the reset): {field} recorded {recorded:e}, simulated {simulated:e}", file.display())
+        }
+        Resimulation::Length { recorded, simulated } => {
+            bail!("episode {episode} of {}: the recording has {recorded} steps, the re-simulation ended after {simulated}", file.display())
+        }
     }
 }
 

@@ -79,7 +79,7 @@ fn job_processes(up: u32) -> Vec<(i32, String)> {
                 "coordinator"
             } else if cmd.contains(" learner ") {
                 "learner"
-            } else if cmd.contains(" replay ") {
+            } else if cmd.contains(" replay-service ") {
                 "replay"
             } else if cmd.contains("actor") {
                 "actor"

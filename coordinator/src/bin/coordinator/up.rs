@@ -214,7 +214,7 @@ pub fn up(args: UpArgs) -> Result<JobEnd> {
         Some(t) => s.env(TOKEN_ENV, t.expose()),
         None => s,
     };
-    let mut replay = Supervised::new("replay", &me, vec!["replay".into(), "--run-dir".into(), run.clone()], &logs);
+    let mut replay = Supervised::new("replay", &me, vec!["replay-service".into(), "--run-dir".into(), run.clone()], &logs);
     let mut learner = with_token(Supervised::new("learner", &me, vec!["learner".into(), "--run-dir".into(), run.clone(), "--coordinator".into(), url.clone(), "--threads".into(), args.learner_threads.to_string()], &logs))
         .env(LEARNER_TOKEN_ENV, learner_token.expose());
     let n_actors = config.actors.processes();
@@ -399,7 +399,7 @@ fn supervise(config: &RunConfig, dir: &Path, service: &CoordinatorService, hub: 
         let dropped = a.dropped();
         let phase = status.curriculum.as_ref().map_or(0, |c| c.phase);
         let msg = format!(
-            "{:.0} steps/s  v{}  phase {phase}  at-target {:.1} %  return {:.1}  {:.1} updates/s  dropped {dropped}",
+            "{:.0} steps/s  v{}  phase {phase}  success {:.1} %  return {:.1}  {:.1} updates/s  dropped {dropped}",
             status.steps_per_second, status.policy_version, 100.0 * status.success_rate, status.mean_return, status.updates_per_second
         );
         bar.set_position(status.env_steps.min(config.job.total_steps));
