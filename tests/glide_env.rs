@@ -103,6 +103,24 @@ fn curriculum_settings_change_between_episodes_without_rebuilding() {
     assert!(d0 <= 0.5 + 1e-4 && d3 > 1.0, "max spawn distance {d0} km then {d3} km");
 }
 
+/// The wind's direction is a curriculum setting: one interval of directions, whichever
+/// bound is named, and the wind each episode draws comes from inside it.
+#[test]
+fn wind_directions_are_curriculum_settings() {
+    use glidepath_actor::env::Tunable;
+    let mut e = env(GlideVariant::Wind);
+    let named = |pairs: &[(&str, f64)]| pairs.iter().map(|&(k, v)| (k.to_owned(), v)).collect::<std::collections::BTreeMap<_, _>>();
+    e.apply_settings(&named(&[("wind_speed_min_fpm", 1000.0), ("wind_speed_max_fpm", 2000.0), ("wind_from_min_deg", 200.0), ("wind_from_max_deg", 220.0)])).unwrap();
+    assert_eq!(e.settings().wind_from_deg, vec![Interval::new(200.0, 220.0)]);
+    for seed in 0..20 {
+        e.reset(Some(seed), None).unwrap();
+        let from = e.wind().from_deg;
+        assert!((200.0..=220.0).contains(&from), "wind from {from}°");
+    }
+    let e2 = e.apply_settings(&named(&[("wind_from_min_deg", 230.0)])).err().expect("min above max is refused");
+    assert!(e2.to_string().contains("wind_from_deg"), "{e2}");
+}
+
 #[test]
 fn runway_heading_only_rotates_the_frame() {
     let fly = |heading_deg: f64| {

@@ -766,7 +766,9 @@ impl RunConfig {
             return Err(invalid("actors.batch_len", "must be at least 1"));
         }
         if let EnvSpec::Glide { glide } = &self.env {
-            glide.validate().map_err(|e| invalid("env.glide", e.to_string()))?;
+            // Building it trims the aircraft: a setting it cannot fly (a glide speed below
+            // the stall, say) is refused here, not by actors failing on every restart.
+            GlideEnv::new(glide.clone()).map_err(|e| invalid("env.glide", e.to_string()))?;
         }
         if let EnvSpec::Approach { settings, max_steps, .. } = &self.env {
             settings.validate().map_err(|e| invalid("env.settings", e.to_string()))?;
@@ -835,6 +837,17 @@ mod tests {
         assert!(matches!(&c.env, EnvSpec::Glide { glide } if glide.variant == glidepath_actor::env::GlideVariant::Default && glide.agent_hz == 5.0));
         assert_eq!(c.algorithm.td3().expect("td3"), Td3Config { normalize_obs: true, ..Td3Config::paper_004() });
         assert_eq!(c.curriculum().expect("curriculum"), Some(Curriculum::paper_004(false)));
+    }
+
+    #[test]
+    fn the_wind_curriculum_preset_steps_speed_bands_then_directions_and_an_unknown_preset_is_named() {
+        let wind = GLIDE_DEFAULT.replace("variant = \"default\"", "variant = \"wind\"") + "\n[curriculum]\npreset = \"glide_wind\"\n";
+        let c = RunConfig::parse(&wind, "t").expect("parses").curriculum().expect("curriculum").expect("some");
+        let last = c.phases.last().expect("phases");
+        assert_eq!((last.settings["wind_speed_max_fpm"], last.settings["wind_from_min_deg"], last.settings["wind_from_max_deg"]), (3000.0, 0.0, 360.0));
+        assert_eq!(c.phases[2].settings["wind_from_max_deg"], 90.0);
+        let e = RunConfig::parse(&wind.replace("glide_wind", "glide_gale"), "t").expect_err("refused").to_string();
+        assert!(e.contains("glide_gale"), "{e}");
     }
 
     #[test]
@@ -1032,6 +1045,7 @@ mod tests {
             (base.replace("total_steps = ", "total_steps = 0 #"), "job.total_steps"),
             (base.replace("preset = \"paper_004\"\n\n[checkpoints]", "preset = \"paper_000\"\n\n[checkpoints]"), "phases[0].settings.heading_tolerance_deg"),
             (base.replace("coordinator = \"127.0.0.1:50051\"", "coordinator = \"localhost\""), "grpc.coordinator"),
+            (base.replace("variant = \"default\"", "variant = \"default\"\nautopilot = { target_ias_kt = 20.0 }"), "autopilot.target_ias_kt"),
         ];
         for (text, key) in cases {
             let err = RunConfig::parse(&text, "test").expect_err(key).to_string();

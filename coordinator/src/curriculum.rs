@@ -66,6 +66,7 @@ impl Curriculum {
             "paper_004" => Ok(Self::paper_004(false)),
             "paper_004_wind" => Ok(Self::paper_004(true)),
             "paper_000" => Ok(Self::paper_000()),
+            "glide_wind" => Ok(Self::glide_wind()),
             other => Err(CurriculumError::UnknownPreset(other.to_owned())),
         }
     }
@@ -89,6 +90,29 @@ impl Curriculum {
             })
             .collect();
         Self { phases, window: default_window() }
+    }
+
+    /// Wind phases for the landing job (Glidepath's): speed bands of steady wind from
+    /// the east — a crosswind on the runway heading 0 of training — up to paper 004's
+    /// 3000 ft/min, then the directions it blows from widened to half and then all of the
+    /// compass. Each advances once 80 % of 100 episodes succeed.
+    pub fn glide_wind() -> Self {
+        let phase = |name: &str, max_fpm: f64, from: (f64, f64), advance: bool| Phase {
+            name: name.to_owned(),
+            settings: settings(&[("wind_speed_min_fpm", 0.0), ("wind_speed_max_fpm", max_fpm), ("wind_from_min_deg", from.0), ("wind_from_max_deg", from.1)]),
+            advance: advance.then_some(Advance::SuccessRateAtLeast(0.8)),
+            anneal_steps: 0,
+        };
+        Self {
+            phases: vec![
+                phase("≤ 600 ft/min from 090°", 600.0, (90.0, 90.0), true),
+                phase("≤ 1500 ft/min from 090°", 1500.0, (90.0, 90.0), true),
+                phase("≤ 3000 ft/min from 090°", 3000.0, (90.0, 90.0), true),
+                phase("≤ 3000 ft/min from 000–180°", 3000.0, (0.0, 180.0), true),
+                phase("≤ 3000 ft/min from any direction", 3000.0, (0.0, 360.0), false),
+            ],
+            window: default_window(),
+        }
     }
 
     /// Paper 000 §6.2: start within 5 NM with a 20° heading tolerance, extended to 15 NM

@@ -102,11 +102,12 @@ impl Supervised {
         Ok(status)
     }
 
-    /// The last non-empty line the process wrote to its log (its error, when it failed),
-    /// and where the whole log is.
+    /// The error the process last reported in its log — the binaries' `Error: …` line
+    /// (a backtrace may follow it), else the last non-empty line — and where the log is.
     pub fn last_words(&self) -> String {
         let text = std::fs::read_to_string(&self.log).unwrap_or_default();
-        match text.lines().rev().find(|l| !l.trim().is_empty()) {
+        let error = text.lines().rev().find(|l| l.starts_with("Error: ")).or_else(|| text.lines().rev().find(|l| !l.trim().is_empty()));
+        match error {
             Some(line) => format!("{} (log: {})", line.trim(), self.log.display()),
             None => format!("see {}", self.log.display()),
         }
@@ -186,6 +187,17 @@ impl Supervised {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn last_words_are_the_error_a_process_reported_before_its_backtrace() {
+        let dir = std::env::temp_dir().join(format!("glidepath-last-words-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let mut s = Supervised::new("probe", Path::new("/bin/sh"), vec!["-c".into(), "echo starting; echo 'Error: no steady glide at 10.3 m/s' >&2; echo; echo 'Stack backtrace:' >&2; echo '  20: _start' >&2; exit 1".into()], &dir);
+        s.start().unwrap();
+        assert!(s.wait_for_exit(Duration::from_secs(10)).unwrap());
+        assert!(s.last_words().starts_with("Error: no steady glide at 10.3 m/s (log: "), "{}", s.last_words());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 
     #[test]
     fn backoff_doubles_up_to_thirty_seconds() {

@@ -456,6 +456,22 @@ fn unknown_config_keys_are_refused_before_anything_starts() {
     assert!(!dir.exists(), "a run directory was created for a refused configuration");
 }
 
+/// A curriculum phase an actor could not apply (issue 26's case: a negative spawn radius
+/// in a copy of deploy/glide-ppo.toml) is refused before anything starts, naming the
+/// phase and the setting, where actors used to fail on it and restart for ever.
+#[test]
+fn an_invalid_curriculum_phase_is_refused_before_anything_starts() {
+    let dir = run_dir("badphase");
+    std::fs::create_dir_all(dir.parent().expect("parent")).expect("tmp");
+    let cfg = dir.with_extension("toml");
+    let text = include_str!("../../deploy/glide-ppo.toml").replace("settings = { spawn_radius_km = 1.0 }", "settings = { spawn_radius_km = -0.5 }");
+    std::fs::write(&cfg, text).expect("write");
+    let out = coordinator().args(["up", "--config"]).arg(&cfg).arg("--run-dir").arg(&dir).output().expect("up");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("curriculum.phases[1]") && err.contains("spawn 1 km") && err.contains("spawn_radius_km"), "{}", show(&out));
+    assert!(!dir.exists(), "a run directory was created for a refused configuration");
+}
+
 #[test]
 fn glide_job_with_the_paper_curriculum_then_eval_beside_the_baseline() {
     let dir = run_dir("glide");

@@ -91,3 +91,43 @@ pub fn first_chunk_offset(bytes: &[u8]) -> Option<usize> {
     }
     None
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A valid file: one message on one channel.
+    fn sample() -> Vec<u8> {
+        let mut out = std::io::Cursor::new(Vec::new());
+        let mut w = mcap::Writer::new(&mut out).unwrap();
+        let schema = w.add_schema("s", "jsonschema", b"{}").unwrap();
+        let channel = w.add_channel(schema, "/t", "json", &Default::default()).unwrap();
+        w.write_to_known_channel(&mcap::records::MessageHeader { channel_id: channel, sequence: 1, log_time: 0, publish_time: 0 }, b"{\"a\":1}").unwrap();
+        w.finish().unwrap();
+        drop(w);
+        out.into_inner()
+    }
+
+    fn messages(bytes: &[u8]) -> Result<Vec<Vec<u8>>, McapReadError> {
+        let mut out = Vec::new();
+        for_each_record(bytes, |r| {
+            if let Record::Message { data, .. } = r {
+                out.push(data.into_owned());
+            }
+            Ok::<(), McapReadError>(())
+        })?;
+        Ok(out)
+    }
+
+    #[test]
+    fn a_valid_file_reads_and_damaged_lengths_are_refused_before_anything_is_allocated() {
+        let bytes = sample();
+        assert_eq!(messages(&bytes).unwrap(), vec![b"{\"a\":1}".to_vec()]);
+        assert!(matches!(messages(b"time,lat\n0,1\n"), Err(McapReadError::NoMagic)));
+        assert!(matches!(messages(&bytes[..bytes.len() - 20]), Err(McapReadError::RecordOverrun { .. })));
+        let mut huge = bytes.clone();
+        let at = first_chunk_offset(&huge).expect("a chunk");
+        huge[at + 1..at + 9].copy_from_slice(&u64::MAX.to_le_bytes());
+        assert!(matches!(messages(&huge), Err(McapReadError::RecordOverrun { length: u64::MAX, .. })));
+    }
+}

@@ -30,7 +30,10 @@ pub fn check_setting_names<'a>(names: impl IntoIterator<Item = &'a String>, know
 }
 
 impl Tunable for GlideEnv {
-    const SETTINGS: &'static [&'static str] = &["spawn_radius_km", "wind_speed_min_fpm", "wind_speed_max_fpm", "initial_altitude_min_ft", "initial_altitude_max_ft", "turbulence_w20_kt"];
+    const SETTINGS: &'static [&'static str] = &[
+        "spawn_radius_km", "wind_speed_min_fpm", "wind_speed_max_fpm", "wind_from_min_deg", "wind_from_max_deg",
+        "initial_altitude_min_ft", "initial_altitude_max_ft", "turbulence_w20_kt",
+    ];
 
     fn apply_settings(&mut self, settings: &BTreeMap<String, f64>) -> Result<(), EnvError> {
         let s = self.settings().with_named(settings)?;
@@ -57,6 +60,10 @@ impl GlideSettings {
                 "spawn_radius_km" => s.spawn_radius_km = v,
                 "wind_speed_min_fpm" => s.wind_speed_fpm = Interval::new(v, s.wind_speed_fpm.max),
                 "wind_speed_max_fpm" => s.wind_speed_fpm = Interval::new(s.wind_speed_fpm.min, v),
+                // One interval of directions replaces the list; the other bound is the
+                // first interval's.
+                "wind_from_min_deg" => s.wind_from_deg = vec![Interval::new(v, s.wind_from_deg.first().map_or(v, |d| d.max))],
+                "wind_from_max_deg" => s.wind_from_deg = vec![Interval::new(s.wind_from_deg.first().map_or(v, |d| d.min), v)],
                 "initial_altitude_min_ft" => s.initial_altitude_ft = Interval::new(v, s.initial_altitude_ft.max),
                 "initial_altitude_max_ft" => s.initial_altitude_ft = Interval::new(s.initial_altitude_ft.min, v),
                 _ => s.turbulence_w20_kt = v,
