@@ -138,11 +138,9 @@ impl DubinsGuidance {
     pub fn heading_command(&self, inp: &GuidanceInput) -> f64 {
         let plan = self.plan(inp);
         let (v, air_distance, (tx, ty)) = (plan.speed_mps, plan.air_distance_m, plan.target);
-        let path_to_final = |d: f64| plan.path_to_final(d);
-        let total = |d: f64| plan.total(d);
         // Out of reach even with the shortest final: stretch nothing, fly straight at where
         // the target will be (the best chance of reaching it at all).
-        if total(self.min_final_m) > air_distance {
+        if plan.total(self.min_final_m) > air_distance {
             return (ty - inp.y_m).atan2(tx - inp.x_m).rem_euclid(std::f64::consts::TAU);
         }
         // Choose the final-leg length whose total path uses exactly the air distance left:
@@ -150,9 +148,9 @@ impl DubinsGuidance {
         let (mut lo, mut hi) = (self.min_final_m, air_distance.max(self.min_final_m));
         for _ in 0..40 {
             let mid = 0.5 * (lo + hi);
-            if total(mid) < air_distance { lo = mid } else { hi = mid }
+            if plan.total(mid) < air_distance { lo = mid } else { hi = mid }
         }
-        match path_to_final(lo) {
+        match plan.path_to_final(lo) {
             Some(path) if path.length() > v * self.lookahead_s => {
                 let q = path.sample(v * self.lookahead_s);
                 (std::f64::consts::FRAC_PI_2 - q.rot()).rem_euclid(std::f64::consts::TAU)
