@@ -134,3 +134,38 @@ fn steady_wind_moves_the_ground_track_by_the_wind() {
     let last = b.last().unwrap();
     assert!((last.ground_speed_mps - a.last().unwrap().ground_speed_mps).abs() > 1.0, "wind changes ground speed");
 }
+
+/// The α̇ terms (JSBSim c172p CLadot 1.7, Cmadot −7.27) act in transients only: an elevator
+/// step from the trimmed glide pitches the aircraft with its short-period mode more damped
+/// than with them zeroed (Cmadot adds to Cmq's damping), and the trim is unchanged.
+#[test]
+fn alpha_rate_terms_damp_the_short_period_and_leave_the_trim_alone() {
+    let response = |aircraft: Aircraft| {
+        let ac = Arc::new(aircraft);
+        let config = SimConfig::default();
+        let trim = trim_glide(&ac, &config.atmosphere, ALT, AutopilotConfig::default().target_ias_mps()).expect("trim");
+        let att = UnitQuaternion::from_euler_angles(0.0, trim.pitch_rad(), 0.0);
+        let state = state_in_wind(Vector3::new(0.0, 0.0, -ALT), att, trim.air_velocity_body(), Vector3::zeros(), &WindConfig::calm());
+        let mut sim = Simulation::new(ac, config, WindConfig::calm(), state);
+        // Two degrees of up elevator (negative: trailing edge up), held for 3 s.
+        sim.set_controls(glidepath_actor::fdm::Controls { elevator: trim.elevator_rad - 2f64.to_radians(), ..Default::default() });
+        let q: Vec<f64> = (0..360).map(|_| {
+            sim.step();
+            sim.flight_state().omega_body.y
+        }).collect();
+        (trim, q)
+    };
+    let mut without = Aircraft::c172p();
+    without.aero.cl_alpha_dot = 0.0;
+    without.aero.cm_alpha_dot = 0.0;
+    let ((trim_with, q_with), (trim_without, q_without)) = (response(Aircraft::c172p()), response(without));
+    assert!((trim_with.pitch_rad() - trim_without.pitch_rad()).abs() < 1e-12 && (trim_with.elevator_rad - trim_without.elevator_rad).abs() < 1e-12);
+    let peak = |q: &[f64]| q.iter().copied().fold(0.0, f64::max);
+    // The overshoot: how far the pitch rate falls back from its first peak within 3 s.
+    let overshoot = |q: &[f64]| {
+        let at = q.iter().position(|&v| v == peak(q)).expect("a peak");
+        peak(q) - q[at..].iter().copied().fold(f64::INFINITY, f64::min)
+    };
+    assert!(peak(&q_with) > 0.01, "up elevator pitches up: {:.4} rad/s", peak(&q_with));
+    assert!(peak(&q_with) < peak(&q_without) && overshoot(&q_with) < overshoot(&q_without), "peak {:.4} vs {:.4} rad/s, overshoot {:.4} vs {:.4}", peak(&q_with), peak(&q_without), overshoot(&q_with), overshoot(&q_without));
+}

@@ -12,6 +12,7 @@ use std::time::{Duration, Instant};
 
 use glidepath_actor::env::{CartPole, Env, Pendulum, VecEnv};
 use glidepath_learner::adversarial::{AdversarialConfig, Adversary, Discriminator};
+use glidepath_learner::eval::evaluate_policy;
 use glidepath_learner::acting::{OffPolicyActor, OnPolicyActor, ServiceActor};
 use glidepath_learner::ppo::{Ppo, PpoConfig};
 use glidepath_learner::recurrent_ppo::{RecurrentPpo, RecurrentPpoConfig};
@@ -269,7 +270,7 @@ fn ppo_job_learns_and_actors_follow_new_policies<R: ReplayUnderTest>(t: Transpor
         _ => None,
     };
     // The discriminator's reward moves under the generator: imitation gets more steps.
-    let steps_per_actor: u64 = if adversary.is_some() { 24_576 } else { 16_384 };
+    let steps_per_actor: u64 = if adversary.is_some() { 32_768 } else { 16_384 };
     let job = job(t.name());
     let make_env = if matches!(kind, OnPolicyJob::Recurrent) { CartPole::velocity_masked } else { CartPole::new };
     let probe = make_env();
@@ -347,16 +348,19 @@ fn ppo_job_learns_and_actors_follow_new_policies<R: ReplayUnderTest>(t: Transpor
     for r in &reports {
         let v = &r.versions_used;
         assert!(v.len() >= 60 && v.windows(2).all(|w| w[0] < w[1]), "{what}: policy versions used {v:?}");
-        // Random CartPole play lasts about 22 steps. Measured here (2026-12-16), means of an
-        // actor's last 20 episodes: PPO 274–344, recurrent PPO 455–464 (32 k steps); GAIL
-        // 238–386 and AIRL 118–306 at 32 k steps, so imitation gets 48 k and a lower bar.
-        // Which actor's rollout comes first in an update depends on timing: runs differ.
         let last: Vec<f64> = r.returns.iter().rev().take(20).copied().collect();
-        let mean = last.iter().sum::<f64>() / last.len() as f64;
-        let bar = if adversary.is_some() { 100.0 } else { 150.0 };
-        eprintln!("{what}: {} updates, an actor's last 20 episodes average {mean:.1}", stats.gradient_steps);
-        assert!(mean > bar, "{what}: mean return of the last 20 episodes {mean}: {:?}", &r.returns[r.returns.len().saturating_sub(40)..]);
+        eprintln!("{what}: {} updates, an actor's last 20 episodes average {:.1}", stats.gradient_steps, last.iter().sum::<f64>() / last.len() as f64);
     }
+    // What the job learned, judged as a user would: the final policy, deterministic, on
+    // 20 fresh episodes (random play lasts about 22 steps, the expert 500). The actors'
+    // sampled episodes vary more: AIRL's last 20 at 48 k steps averaged 57–455 over seven
+    // runs, since which actor's rollout comes first in an update depends on timing.
+    // Measured here (2026-12-21, five runs of this file): the final policy's return was
+    // 500 in 19 of 25 jobs; the others PPO 393, 478 and 498, GAIL 402 and 140, AIRL 153.
+    let eval = evaluate_policy(&mut make_env(), &trainer.current_policy().expect("policy"), 20, 50_000).expect("evaluation");
+    eprintln!("{what}: the final policy's deterministic return {:.1} ± {:.1}", eval.mean, eval.std);
+    let bar = if adversary.is_some() { 100.0 } else { 150.0 };
+    assert!(eval.mean > bar, "{what}: the final policy's deterministic returns {:?}", eval.returns);
 }
 
 #[test]

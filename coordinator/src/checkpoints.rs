@@ -94,6 +94,17 @@ impl CheckpointHub {
         }
     }
 
+    /// Hold the latest stored version for an evaluation (see
+    /// `CheckpointStore::hold_latest`): its version and directory.
+    pub fn hold_latest(&self) -> Option<(u64, std::path::PathBuf)> {
+        self.store.lock().unwrap_or_else(PoisonError::into_inner).hold_latest()
+    }
+
+    /// Let a held version go unscored (its evaluation failed).
+    pub fn release(&self, version: u64) -> Result<(), StoreError> {
+        self.store.lock().unwrap_or_else(PoisonError::into_inner).release(version)
+    }
+
     /// The stored version with the best score, if any is scored.
     pub fn best(&self) -> Option<u64> {
         self.store.lock().unwrap_or_else(PoisonError::into_inner).best()

@@ -53,6 +53,33 @@ pub struct RunConfig {
     pub curriculum: Option<CurriculumSpec>,
     #[serde(default)]
     pub checkpoints: CheckpointsConfig,
+    /// Separate deterministic evaluation episodes that score checkpoints (Stable-Baselines3's
+    /// `EvalCallback`); without it, versions are scored on training episodes.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub evaluation: Option<EvaluationConfig>,
+}
+
+/// `[evaluation]`: every `every_steps` environment steps the coordinator flies the latest
+/// stored policy, deterministically, on `episodes` episodes from fixed starts (episode `k`
+/// reset with seed `seed + k`) at the curriculum's final settings, while training goes on.
+/// That score ranks the versions (the best is kept), and `job.success_target` applies to
+/// its success rate instead of the training episodes'.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EvaluationConfig {
+    /// SB3's `eval_freq`, in environment steps of all actors together.
+    pub every_steps: u64,
+    /// SB3's `n_eval_episodes`.
+    pub episodes: usize,
+    /// The first start's seed. Away from `coordinator eval`'s starts (1,000,000 on): the
+    /// starts that pick the best version are not the ones that report it.
+    pub seed: u64,
+}
+
+impl Default for EvaluationConfig {
+    fn default() -> Self {
+        Self { every_steps: 100_000, episodes: 50, seed: 2_000_000 }
+    }
 }
 
 /// Same-host jobs default to shared memory.
@@ -748,6 +775,14 @@ impl RunConfig {
                 return Err(invalid(key, format!("`{addr}` is not a loopback address: the replay serves the learner on this host only")));
             }
         }
+        if let Some(e) = &self.evaluation {
+            if e.every_steps == 0 {
+                return Err(invalid("evaluation.every_steps", "must be at least 1 environment step"));
+            }
+            if e.episodes == 0 {
+                return Err(invalid("evaluation.episodes", "must be at least 1 episode"));
+            }
+        }
         if self.checkpoints.keep_last == 0 {
             return Err(invalid("checkpoints.keep_last", "must be at least 1"));
         }
@@ -825,6 +860,7 @@ mod tests {
         assert!(matches!(glide.reward, glidepath_actor::env::GlideReward::Landing { .. }));
         assert_eq!(glide.success, glidepath_actor::env::GlideSuccess::LinedUp);
         assert_eq!(c.checkpoints.score, CheckpointScore::SuccessRate);
+        assert_eq!(c.evaluation, Some(EvaluationConfig { every_steps: 200_000, episodes: 50, seed: 2_000_000 }));
         assert!(c.grpc.coordinator.starts_with("127.0.0.1:"));
         // It survives a round trip (the coordinator hands it to actors as TOML).
         assert_eq!(RunConfig::parse(&c.to_toml().expect("toml"), "round trip").expect("parses"), c);

@@ -9,6 +9,8 @@
 //! - [`config`]: the run configuration (`run.toml`), validated before anything starts.
 //! - [`curriculum`]: curricula as data (phases, advance conditions, annealing) and their
 //!   state; presets of papers 004 and 000.
+//! - [`evaluation`]: checkpoints scored on deterministic episodes from fixed starts, on
+//!   a thread beside the job (SB3's `EvalCallback`).
 //! - [`job`]: a job's live state and the gRPC coordinator service (registration,
 //!   heartbeats, learner reports, status with the transition accounting).
 //! - [`metrics`]: the job's scalars as CSV and TensorBoard event files.
@@ -22,6 +24,7 @@ pub mod auth;
 pub mod checkpoints;
 pub mod config;
 pub mod curriculum;
+pub mod evaluation;
 pub mod job;
 pub mod metrics;
 pub mod store;

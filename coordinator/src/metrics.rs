@@ -72,13 +72,20 @@ fn now_s() -> f64 {
 }
 
 impl MetricsWriter {
-    /// Open in `dir` (appending to a CSV already there, as a resumed job does).
+    /// Open `metrics.csv` in `dir` (appending to a CSV already there, as a resumed job
+    /// does) and a TensorBoard event file.
     pub fn create(dir: &Path, names: &[&'static str]) -> Result<Self, MetricsError> {
+        Self::create_named(dir, "metrics", names)
+    }
+
+    /// As [`Self::create`], writing `STEM.csv`; the event file's name ends in `.STEM`, so
+    /// that two writers of one process never open the same file.
+    pub fn create_named(dir: &Path, stem: &str, names: &[&'static str]) -> Result<Self, MetricsError> {
         let err = |path: &Path| {
             let path = path.to_path_buf();
             move |source| MetricsError { path, source }
         };
-        let csv_path = dir.join("metrics.csv");
+        let csv_path = dir.join(format!("{stem}.csv"));
         let fresh = !csv_path.exists();
         let mut csv = BufWriter::new(File::options().create(true).append(true).open(&csv_path).map_err(err(&csv_path))?);
         if fresh {
@@ -87,7 +94,7 @@ impl MetricsWriter {
         let tb = dir.join("tensorboard");
         std::fs::create_dir_all(&tb).map_err(err(&tb))?;
         let host = std::fs::read_to_string("/proc/sys/kernel/hostname").map(|h| h.trim().to_owned()).unwrap_or_else(|_| "localhost".into());
-        let events_path = tb.join(format!("events.out.tfevents.{}.{host}.{}", now_s() as u64, std::process::id()));
+        let events_path = tb.join(format!("events.out.tfevents.{}.{host}.{}.{stem}", now_s() as u64, std::process::id()));
         let mut events = BufWriter::new(File::create(&events_path).map_err(err(&events_path))?);
         let header = Event { wall_time: now_s(), step: 0, file_version: Some("brain.Event:2".into()), summary: None };
         record(&mut events, &header.encode_to_vec()).map_err(err(&events_path))?;
@@ -140,14 +147,21 @@ mod tests {
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).expect("dir");
         let mut w = MetricsWriter::create(&dir, &["mean_return", "at_target_rate"]).expect("writer");
+        // A second writer of the same process beside it keeps to its own files.
+        let mut evaluations = MetricsWriter::create_named(&dir, "evaluations", &["eval/mean_reward"]).expect("writer");
         w.write(1000, &[-850.5, 0.25]).expect("row");
+        evaluations.write(1500, &[3.5]).expect("row");
         w.write(2000, &[-700.0, 0.5]).expect("row");
-        drop(w);
+        drop((w, evaluations));
+        let eval_csv = std::fs::read_to_string(dir.join("evaluations.csv")).expect("csv");
+        assert!(eval_csv.starts_with("wall_time_s,env_step,eval/mean_reward\n") && eval_csv.trim_end().ends_with(",1500,3.5"), "{eval_csv}");
         let csv = std::fs::read_to_string(dir.join("metrics.csv")).expect("csv");
         let lines: Vec<&str> = csv.lines().collect();
         assert_eq!(lines[0], "wall_time_s,env_step,mean_return,at_target_rate");
         assert!(lines[2].ends_with(",2000,-700,0.5"), "{}", lines[2]);
-        let tb = std::fs::read_dir(dir.join("tensorboard")).expect("tb").next().expect("one file").expect("entry").path();
+        let files: Vec<PathBuf> = std::fs::read_dir(dir.join("tensorboard")).expect("tb").map(|e| e.expect("entry").path()).collect();
+        assert_eq!(files.len(), 2, "{files:?}");
+        let tb = files.iter().find(|p| p.to_string_lossy().ends_with(".metrics")).expect("the metrics' event file").clone();
         let records = read_records(&std::fs::read(tb).expect("events"));
         assert_eq!(records.len(), 3);
         assert_eq!(Event::decode(records[0].as_slice()).expect("header").file_version.as_deref(), Some("brain.Event:2"));

@@ -9,10 +9,12 @@
 //! - The last `keep_last` versions and the best by evaluation score are kept; older ones
 //!   are deleted after each publication.
 //! - Reads go through `Policy::load`, which checks the weights hash and every shape.
+//! - A version held for evaluation ([`CheckpointStore::hold_latest`]) is not pruned until
+//!   its score is recorded or it is released, so the score always finds it.
 //! - Scores live in `ROOT/scores.toml` (written atomically), so the best version is
 //!   still known after a resume.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 use glidepath_learner::Policy;
@@ -42,6 +44,8 @@ pub struct CheckpointStore {
     keep_last: usize,
     /// Stored versions and their evaluation scores, where evaluated.
     entries: BTreeMap<u64, Option<f64>>,
+    /// Versions being evaluated: kept until scored or released.
+    held: BTreeSet<u64>,
     /// The latest version's bundle and its info, kept for fast serving.
     latest: Option<(CheckpointInfo, Vec<u8>)>,
 }
@@ -85,7 +89,7 @@ impl CheckpointStore {
 
     fn scan(root: &Path, keep_last: usize, writer: bool) -> Result<Self, StoreError> {
         let io = |source| StoreError::Io { path: root.to_path_buf(), source };
-        let mut store = Self { root: root.to_path_buf(), keep_last, entries: BTreeMap::new(), latest: None };
+        let mut store = Self { root: root.to_path_buf(), keep_last, entries: BTreeMap::new(), held: BTreeSet::new(), latest: None };
         for item in std::fs::read_dir(root).map_err(io)? {
             let item = item.map_err(io)?;
             let name = item.file_name().to_string_lossy().into_owned();
@@ -169,10 +173,27 @@ impl CheckpointStore {
         Ok(info)
     }
 
-    /// Record an evaluation score (higher is better) for a stored version.
+    /// Record an evaluation score (higher is better) for a stored version, releasing it
+    /// if it was held.
     pub fn record_score(&mut self, version: u64, score: f64) -> Result<(), StoreError> {
         *self.entries.get_mut(&version).ok_or(StoreError::NotFound(version))? = Some(score);
-        self.write_scores()
+        self.held.remove(&version);
+        self.write_scores()?;
+        self.prune()
+    }
+
+    /// Keep the latest version (its directory, for an evaluation to load) until its score
+    /// is recorded or [`Self::release`] lets it go; its version and directory.
+    pub fn hold_latest(&mut self) -> Option<(u64, PathBuf)> {
+        let version = *self.entries.keys().next_back()?;
+        self.held.insert(version);
+        Some((version, version_dir(&self.root, version)))
+    }
+
+    /// Let a held version be pruned again (its evaluation failed).
+    pub fn release(&mut self, version: u64) -> Result<(), StoreError> {
+        self.held.remove(&version);
+        self.prune()
     }
 
     fn write_scores(&self) -> Result<(), StoreError> {
@@ -214,7 +235,7 @@ impl CheckpointStore {
     fn prune(&mut self) -> Result<(), StoreError> {
         let best = self.best();
         let recent: Vec<u64> = self.entries.keys().rev().take(self.keep_last).copied().collect();
-        let doomed: Vec<u64> = self.entries.keys().copied().filter(|v| !recent.contains(v) && Some(*v) != best).collect();
+        let doomed: Vec<u64> = self.entries.keys().copied().filter(|v| !recent.contains(v) && Some(*v) != best && !self.held.contains(v)).collect();
         let pruned = !doomed.is_empty();
         for v in doomed {
             let dir = version_dir(&self.root, v);

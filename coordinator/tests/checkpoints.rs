@@ -91,6 +91,38 @@ fn the_store_keeps_the_last_k_and_the_best_and_never_reuses_a_version() {
     std::fs::remove_dir_all(&root).expect("cleanup");
 }
 
+/// A version under evaluation outlives newer publications until its score arrives, and is
+/// then kept if it is the best and pruned if not; a released one is pruned at once.
+#[test]
+fn a_version_held_for_evaluation_is_kept_until_its_score_arrives() {
+    let root = scratch("held");
+    let mut store = CheckpointStore::open(&root, 1).expect("open");
+    store.publish(&policy(1, vec![16], 1)).expect("publish");
+    let (held, dir) = store.hold_latest().expect("a version");
+    assert_eq!(held, 1);
+    for v in 2..=4 {
+        store.publish(&policy(v, vec![16], v)).expect("publish");
+    }
+    assert_eq!(store.versions(), vec![1, 4], "the held version survives keep_last = 1");
+    assert!(dir.join("metadata.toml").exists());
+    store.record_score(1, 0.5).expect("score");
+    assert_eq!((store.versions(), store.best()), (vec![1, 4], Some(1)), "scored best: kept");
+    let (held, _) = store.hold_latest().expect("a version");
+    store.publish(&policy(5, vec![16], 5)).expect("publish");
+    store.record_score(held, 0.9).expect("score");
+    assert_eq!((store.versions(), store.best()), (vec![4, 5], Some(4)), "a better one replaces the best");
+    let (held, _) = store.hold_latest().expect("a version");
+    store.publish(&policy(6, vec![16], 6)).expect("publish");
+    store.record_score(held, 0.1).expect("score");
+    assert_eq!(store.versions(), vec![4, 6], "a worse one is pruned once scored");
+    let (held, _) = store.hold_latest().expect("a version");
+    store.publish(&policy(7, vec![16], 7)).expect("publish");
+    assert_eq!(store.versions(), vec![4, 6, 7]);
+    store.release(held).expect("release");
+    assert_eq!(store.versions(), vec![4, 7], "a released version is pruned");
+    std::fs::remove_dir_all(&root).expect("cleanup");
+}
+
 /// A client that must not be answered: it fails to connect or its first call fails.
 async fn refused(why: &str, result: Result<CheckpointClient, FetchError>) {
     let outcome = match result {

@@ -277,6 +277,9 @@ fn up_over_zenoh_runs_to_its_budget_with_every_transition_accounted() {
 fn ppo_job_runs_to_its_budget(transport: &str, recurrent: bool) {
     let dir = run_dir(&format!("ppo-{transport}-{recurrent}"));
     let cfg = ppo_config(&dir, transport, 8192);
+    // Scored on evaluation episodes of their own (SB3's EvalCallback).
+    let text = std::fs::read_to_string(&cfg).expect("cfg") + "\n[evaluation]\nevery_steps = 2048\nepisodes = 3\n";
+    std::fs::write(&cfg, text).expect("write");
     if recurrent {
         let text = std::fs::read_to_string(&cfg).expect("cfg").replace("kind = \"cartpole\"", "kind = \"cartpole_no_velocity\"").replace(
             "kind = \"ppo\"\npreset = \"cartpole\"",
@@ -307,6 +310,17 @@ fn ppo_job_runs_to_its_budget(transport: &str, recurrent: bool) {
     let store = CheckpointStore::open(&dir.join("checkpoints"), 5).expect("store");
     let latest = store.load(store.latest().expect("a checkpoint").version).expect("loads");
     assert_eq!(latest.meta.algorithm, if recurrent { "recurrent_ppo" } else { "ppo" });
+    // The evaluation curve: a row per evaluation (version, mean return, std, length,
+    // success), at least two in 8192 steps; the best stored version is the evaluated
+    // version with the highest mean return, kept however many versions came after it.
+    let csv = std::fs::read_to_string(dir.join("evaluations.csv")).expect("evaluations.csv");
+    let rows: Vec<Vec<f64>> = csv.lines().skip(1).map(|l| l.split(',').map(|v| v.parse().expect("a number")).collect()).collect();
+    assert!(csv.starts_with("wall_time_s,env_step,eval/policy_version,eval/mean_reward,") && rows.len() >= 2, "{transport}: {csv}");
+    assert!(rows.iter().all(|r| r[3] >= 8.0 && r[3] == r[5] && r[6].is_nan()), "{transport}: CartPole's return is its length, and it has no outcome: {csv}");
+    let best = rows.iter().max_by(|a, b| a[3].total_cmp(&b[3])).expect("a row");
+    let best_version = store.best().expect("a best version");
+    assert_eq!(rows.iter().find(|r| r[2] == best_version as f64).map(|r| r[3]), Some(best[3]), "{transport}: best is v{best_version}: {csv}");
+    assert!(store.load(best_version).is_ok());
     let left = processes_of(&dir, &coordinator_url(&cfg));
     assert!(left.is_empty(), "{transport}: processes left running: {left:?}");
     let _ = std::fs::remove_dir_all(&dir);

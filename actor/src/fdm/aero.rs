@@ -50,8 +50,9 @@ impl AirData {
     }
 }
 
-/// Loads at the centre of gravity for air data `ad`, body rates `omega` and controls `c`.
-pub fn aero_loads(ac: &Aircraft, ad: &AirData, omega: &Vector3<f64>, c: &Controls) -> Loads {
+/// Loads at the centre of gravity for air data `ad`, body rates `omega`, the rate of
+/// change of the angle of attack `alpha_dot` (rad/s) and controls `c`.
+pub fn aero_loads(ac: &Aircraft, ad: &AirData, omega: &Vector3<f64>, alpha_dot: f64, c: &Controls) -> Loads {
     if ad.airspeed_mps < 1.0 {
         return Loads::default();
     }
@@ -63,12 +64,12 @@ pub fn aero_loads(ac: &Aircraft, ad: &AirData, omega: &Vector3<f64>, c: &Control
 
     let cd = a.cd0 + ac.windmill_cd + a.cd_alpha.eval(alpha) + a.cd_elevator * c.elevator.abs() + a.cd_beta * beta.abs();
     let cy = a.cy_beta.eval(beta) + a.cy_rudder * c.rudder + b2v * (a.cy_p.eval(alpha) * p + a.cy_r.eval(alpha) * r);
-    let cl = a.cl_alpha.eval(alpha) + a.cl_elevator * c.elevator + c2v * a.cl_q * q;
+    let cl = a.cl_alpha.eval(alpha) + a.cl_elevator * c.elevator + c2v * (a.cl_q * q + a.cl_alpha_dot * alpha_dot);
     let croll = a.croll_beta.eval(beta)
         + b2v * (a.croll_p * p + a.croll_r.eval(alpha) * r)
         + a.croll_aileron * c.aileron
         + a.croll_rudder * c.rudder;
-    let cm = a.cm0 + a.cm_alpha * alpha + c2v * a.cm_q * q + a.cm_elevator * c.elevator;
+    let cm = a.cm0 + a.cm_alpha * alpha + c2v * (a.cm_q * q + a.cm_alpha_dot * alpha_dot) + a.cm_elevator * c.elevator;
     let cn = a.cn_beta.eval(beta) + b2v * (a.cn_p * p + a.cn_r * r) + a.cn_aileron * c.aileron + a.cn_rudder * c.rudder;
 
     let qs = ad.qbar_pa * ac.wing_area_m2;

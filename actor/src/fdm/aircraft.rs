@@ -106,12 +106,16 @@ pub struct AeroCoefficients {
     pub cy_rudder: f64,
     pub cl_elevator: f64,
     pub cl_q: f64,
+    /// Lift per rad/s of α̇ (times c/2V).
+    pub cl_alpha_dot: f64,
     pub croll_p: f64,
     pub croll_aileron: f64,
     pub croll_rudder: f64,
     pub cm0: f64,
     pub cm_alpha: f64,
     pub cm_q: f64,
+    /// Pitching moment per rad/s of α̇ (times c/2V).
+    pub cm_alpha_dot: f64,
     pub cm_elevator: f64,
     pub cn_p: f64,
     pub cn_r: f64,
@@ -214,8 +218,8 @@ impl Aircraft {
         let a = &f.aero;
         let scalars = [
             ("cd0", a.cd0), ("cd_elevator", a.cd_elevator), ("cd_beta", a.cd_beta), ("cy_rudder", a.cy_rudder),
-            ("cl_elevator", a.cl_elevator), ("cl_q", a.cl_q), ("croll_p", a.croll_p), ("croll_aileron", a.croll_aileron),
-            ("croll_rudder", a.croll_rudder), ("cm0", a.cm0), ("cm_alpha", a.cm_alpha), ("cm_q", a.cm_q),
+            ("cl_elevator", a.cl_elevator), ("cl_q", a.cl_q), ("cl_alpha_dot", a.cl_alpha_dot), ("croll_p", a.croll_p), ("croll_aileron", a.croll_aileron),
+            ("croll_rudder", a.croll_rudder), ("cm0", a.cm0), ("cm_alpha", a.cm_alpha), ("cm_q", a.cm_q), ("cm_alpha_dot", a.cm_alpha_dot),
             ("cm_elevator", a.cm_elevator), ("cn_p", a.cn_p), ("cn_r", a.cn_r), ("cn_aileron", a.cn_aileron),
             ("cn_rudder", a.cn_rudder),
         ];

@@ -71,6 +71,9 @@ pub struct Simulation {
     steady_wind_ned: Vector3<f64>,
     turbulence: Option<DrydenTurbulence>,
     gust_body: Vector3<f64>,
+    /// α̇ of the last step, rad/s: the lift and moment it adds depend on the acceleration
+    /// they cause, so (as JSBSim does) the step before's stands in for this step's.
+    alpha_dot: f64,
     state: RigidBodyState,
     controls: Controls,
     time_s: f64,
@@ -93,6 +96,7 @@ impl Simulation {
             wind,
             turbulence,
             gust_body: Vector3::zeros(),
+            alpha_dot: 0.0,
             state,
             controls: Controls::default(),
             time_s: 0.0,
@@ -131,15 +135,24 @@ impl Simulation {
             let v_air = self.state.vel_body - self.state.attitude.inverse_transform_vector(&self.steady_wind_ned);
             self.gust_body = turb.step(dt, v_air.norm(), height.max(0.0));
         }
-        let (ac, wind, gust, controls, aero_on) =
-            (&*self.aircraft, self.steady_wind_ned, self.gust_body, self.controls, self.config.aerodynamics);
+        let (ac, wind, gust, controls, aero_on, alpha_dot) =
+            (&*self.aircraft, self.steady_wind_ned, self.gust_body, self.controls, self.config.aerodynamics, self.alpha_dot);
+        let steady_air = |s: &RigidBodyState| s.vel_body - s.attitude.inverse_transform_vector(&wind);
+        let air_before = steady_air(&self.state);
         self.state = rk4_step(&self.state, &self.mass, G0, dt, |s| {
             if !aero_on {
                 return Loads::default();
             }
             let v_air = s.vel_body - s.attitude.inverse_transform_vector(&wind) - gust;
-            aero_loads(ac, &AirData::from_air_velocity(&v_air, air.density_kg_m3), &s.omega_body, &controls)
+            aero_loads(ac, &AirData::from_air_velocity(&v_air, air.density_kg_m3), &s.omega_body, alpha_dot, &controls)
         });
+        // α̇ = (u·ẇ − w·u̇)/(u² + w²), as JSBSim's FGAuxiliary forms it, with the
+        // accelerations relative to the steady air mass (so that a steady wind only moves
+        // the flight) and the gusts' own rate left out, as JSBSim leaves it out.
+        let accel = (steady_air(&self.state) - air_before) / dt;
+        let v = self.air_velocity_body();
+        let uw = v.x * v.x + v.z * v.z;
+        self.alpha_dot = if uw > 1.0 { (v.x * accel.z - v.z * accel.x) / uw } else { 0.0 };
         self.time_s += dt;
     }
 

@@ -57,7 +57,7 @@ pub fn trim_glide(ac: &Aircraft, atm: &Atmosphere, altitude_m: f64, cas_mps: f64
         let (alpha, de, gamma) = (x[0], x[1], x[2]);
         let v_air = Vector3::new(tas * alpha.cos(), 0.0, tas * alpha.sin());
         let ad = AirData::from_air_velocity(&v_air, air.density_kg_m3);
-        let loads = aero_loads(ac, &ad, &Vector3::zeros(), &Controls { elevator: de, ..Default::default() });
+        let loads = aero_loads(ac, &ad, &Vector3::zeros(), 0.0, &Controls { elevator: de, ..Default::default() });
         let att = UnitQuaternion::from_euler_angles(0.0, gamma + alpha, 0.0);
         let g_body = att.inverse_transform_vector(&Vector3::new(0.0, 0.0, G0));
         let acc = loads.force / ac.mass_kg + g_body;

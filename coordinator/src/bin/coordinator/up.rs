@@ -14,6 +14,7 @@ use glidepath_coordinator::auth::{Gate, LEARNER_TOKEN_ENV, Secret, TOKEN_ENV, Tl
 use glidepath_coordinator::checkpoints::CheckpointHub;
 use glidepath_actor::pilot::mdp::EmpiricalMdp;
 use glidepath_coordinator::config::{EnvSpec, RunConfig};
+use glidepath_coordinator::evaluation::{EvaluationResult, Evaluator};
 use glidepath_coordinator::job::{CoordinatorService, JobProgress, JobState, Role, render_status};
 use glidepath_coordinator::metrics::MetricsWriter;
 use glidepath_coordinator::store::CheckpointStore;
@@ -32,7 +33,10 @@ pub struct UpArgs {
     pub learner_threads: usize,
 }
 
-const METRICS: [&str; 8] = ["steps_per_second", "policy_version", "curriculum_phase", "at_target_rate", "mean_return", "learner_updates_per_second", "transitions_dropped", "episodes"];
+const METRICS: [&str; 8] = ["steps_per_second", "policy_version", "curriculum_phase", "success_rate", "mean_return", "learner_updates_per_second", "transitions_dropped", "episodes"];
+
+/// `evaluations.csv` and the TensorBoard tags of the evaluation curve (SB3's names).
+const EVALUATION_METRICS: [&str; 5] = ["eval/policy_version", "eval/mean_reward", "eval/std_reward", "eval/mean_ep_length", "eval/success_rate"];
 
 /// A learner, replay or actor that exits unexpectedly more often than this in a row (without
 /// running a minute between) ends the job: one that cannot start — a broken saved
@@ -160,6 +164,8 @@ pub fn up(args: UpArgs) -> Result<JobEnd> {
     };
     let dir = run_dir.path.clone();
     save_progress(&dir, &progress)?;
+    // Built here, so that an evaluation environment that cannot be built fails first.
+    let mut evaluator = Evaluator::spawn(&config, progress.earlier_env_steps).context("[evaluation]")?;
     let curriculum = config.curriculum()?;
     let state = JobState::new(&config.job.name, config.to_toml()?, curriculum.clone(), progress, config.job.success_window).with_pacing(config.pacing()?).with_score(config.checkpoints.score);
     let service = CoordinatorService::new(state);
@@ -230,7 +236,7 @@ pub fn up(args: UpArgs) -> Result<JobEnd> {
     }
     println!("job {} in {}: replay, learner and {n_actors} actors started; gRPC on {addr}; logs in {}", config.job.name, dir.display(), logs.display());
 
-    let result = supervise(&config, &dir, &service, &hub, &mut replay, &mut learner, &mut actors);
+    let result = supervise(&config, &dir, &service, &hub, evaluator.as_mut(), &mut replay, &mut learner, &mut actors);
     // Stop in order: actors (they flush), the learner, then — once the replay has
     // everything the actors sent — the replay.
     service.lock().finish("stopped");
@@ -306,9 +312,20 @@ fn drain_replay(runtime: &tokio::runtime::Runtime, config: &RunConfig, service: 
 }
 
 #[allow(clippy::too_many_arguments)]
-fn supervise(config: &RunConfig, dir: &Path, service: &CoordinatorService, hub: &CheckpointHub, replay: &mut Supervised, learner: &mut Supervised, actors: &mut [Supervised]) -> Result<()> {
+fn supervise(
+    config: &RunConfig,
+    dir: &Path,
+    service: &CoordinatorService,
+    hub: &CheckpointHub,
+    mut evaluator: Option<&mut Evaluator>,
+    replay: &mut Supervised,
+    learner: &mut Supervised,
+    actors: &mut [Supervised],
+) -> Result<()> {
     let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
     let mut metrics = MetricsWriter::create(dir, &METRICS)?;
+    let mut evaluation_metrics = evaluator.is_some().then(|| MetricsWriter::create_named(dir, "evaluations", &EVALUATION_METRICS)).transpose()?;
+    let mut last_evaluation: Option<EvaluationResult> = None;
     let bar = ProgressBar::new(config.job.total_steps);
     bar.set_style(ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {human_pos}/{human_len} steps  {msg}").map_err(|e| anyhow::anyhow!("{e}"))?.progress_chars("=> "));
     let plain = !std::io::stderr().is_terminal();
@@ -377,9 +394,45 @@ fn supervise(config: &RunConfig, dir: &Path, service: &CoordinatorService, hub: 
             }
         }
         poll_replay(&runtime, config, service);
+        // With [evaluation], evaluation episodes score the versions; else training ones.
         let scores = service.lock().take_scores();
-        for (version, score) in scores {
-            hub.record_score(version, score)?;
+        if evaluator.is_none() {
+            for (version, score) in scores {
+                hub.record_score(version, score)?;
+            }
+        }
+        if let Some(ev) = evaluator.as_deref_mut() {
+            match ev.finished() {
+                Some((_, Ok(r))) => {
+                    hub.record_score(r.version, r.score(config.checkpoints.score))?;
+                    let e = &r.episodes;
+                    let success = e.success_rate();
+                    if let Some(w) = evaluation_metrics.as_mut() {
+                        w.write(r.env_steps, &[r.version as f64, e.mean, e.std, e.mean_length(), success.unwrap_or(f64::NAN)])?;
+                    }
+                    println!("{}", describe(&r));
+                    if let (Some(target), Some(rate)) = (config.job.success_target, success) {
+                        if rate >= target {
+                            service.lock().finish(&format!("success target reached in evaluation ({:.1} % of {} episodes, version {})", 100.0 * rate, e.returns.len(), r.version));
+                        }
+                    }
+                    last_evaluation = Some(r);
+                }
+                Some((version, Err(e))) => {
+                    let _ = hub.release(version);
+                    if service.lock().finished().is_none() {
+                        service.lock().finish("an evaluation failed");
+                        pending_failure = Some(anyhow::Error::new(e).context("[evaluation]"));
+                    }
+                }
+                None => {}
+            }
+            let steps = service.lock().env_steps();
+            if ev.due(steps) && service.lock().finished().is_none() {
+                if let Some((version, version_dir)) = hub.hold_latest() {
+                    ev.start(version, version_dir, steps)?;
+                }
+            }
         }
         let status = {
             let mut s = service.lock();
@@ -388,7 +441,7 @@ fn supervise(config: &RunConfig, dir: &Path, service: &CoordinatorService, hub: 
             if s.env_steps() >= config.job.total_steps {
                 s.finish("step budget reached");
             }
-            if let (Some(target), Some(rate)) = (config.job.success_target, s.final_phase_success_rate()) {
+            if let (Some(target), Some(rate), None) = (config.job.success_target, s.final_phase_success_rate(), &config.evaluation) {
                 if rate >= target {
                     s.finish(&format!("success target reached ({:.1} % over {} episodes)", 100.0 * rate, config.job.success_window));
                 }
@@ -398,10 +451,13 @@ fn supervise(config: &RunConfig, dir: &Path, service: &CoordinatorService, hub: 
         let a = status.accounting.unwrap_or_default();
         let dropped = a.dropped();
         let phase = status.curriculum.as_ref().map_or(0, |c| c.phase);
-        let msg = format!(
+        let mut msg = format!(
             "{:.0} steps/s  v{}  phase {phase}  success {:.1} %  return {:.1}  {:.1} updates/s  dropped {dropped}",
             status.steps_per_second, status.policy_version, 100.0 * status.success_rate, status.mean_return, status.updates_per_second
         );
+        if let Some(r) = &last_evaluation {
+            msg += &format!("  eval v{}: {}", r.version, r.episodes.success_rate().map_or_else(|| format!("return {:.1}", r.episodes.mean), |s| format!("success {:.1} %", 100.0 * s)));
+        }
         bar.set_position(status.env_steps.min(config.job.total_steps));
         bar.set_message(msg.clone());
         if plain && last_line.elapsed() >= Duration::from_secs(10) {
@@ -420,4 +476,11 @@ fn supervise(config: &RunConfig, dir: &Path, service: &CoordinatorService, hub: 
             return pending_failure.map_or(Ok(()), Err);
         }
     }
+}
+
+/// The line an evaluation prints.
+fn describe(r: &EvaluationResult) -> String {
+    let e = &r.episodes;
+    let success = e.success_rate().map_or(String::new(), |s| format!(", success {:.1} %", 100.0 * s));
+    format!("evaluation at {} steps, version {}: return {:.2} ± {:.2}, length {:.1}{success} over {} episodes", r.env_steps, r.version, e.mean, e.std, e.mean_length(), e.returns.len())
 }
