@@ -448,3 +448,32 @@ fn random_actions_in_severe_weather_stay_finite() {
         }
     }
 }
+
+/// `observe_plan` appends the Dubins baseline's heading command (sin, cos) and approach
+/// mismatch: a controller that flies the observed command lands as the baseline does, on
+/// the same windy starts, and the plain observations are unchanged.
+#[test]
+fn the_observed_plan_is_the_baselines_and_flying_it_lands_like_the_baseline() {
+    let config = GlideConfig {
+        variant: GlideVariant::Wind,
+        agent_hz: 1.0,
+        heading_action: HeadingAction::AboutRunway,
+        settings: GlideSettings { wind_speed_fpm: Interval::new(0.0, 3000.0), spawn_radius_km: 2.0, ..GlideSettings::default() },
+        ..GlideConfig::default()
+    };
+    let mut plain = GlideEnv::new(config.clone()).expect("env");
+    let mut planned = GlideEnv::new(GlideConfig { observe_plan: true, ..config }).expect("env");
+    assert_eq!(planned.observation_space().flat_dim(), 16 + glidepath_actor::env::glide::PLAN_OBSERVATIONS);
+    let (a, b) = (plain.reset(Some(3), None).expect("reset"), planned.reset(Some(3), None).expect("reset"));
+    assert_eq!(&b[..16], &a[..]);
+    let guidance = DubinsGuidance::default();
+    let input = GuidanceInput::from_env(&planned);
+    let command = guidance.heading_command(&input);
+    assert_eq!(&b[16..], &[command.sin() as f32, command.cos() as f32, (guidance.approach_mismatch_m(&input, 100.0) / 1000.0) as f32]);
+    let baseline = evaluate::<std::io::Cursor<Vec<u8>>>(&mut plain, 10, 500, None, |e, _| Ok(guidance.act(e))).expect("baseline");
+    let follower = evaluate::<std::io::Cursor<Vec<u8>>>(&mut planned, 10, 500, None, |e, obs| Ok(e.action_for_heading(f64::from(obs[16]).atan2(f64::from(obs[17]))))).expect("follower");
+    for (x, y) in baseline.iter().zip(&follower) {
+        assert_eq!(x.metrics.outcome, y.metrics.outcome);
+        assert!((x.metrics.heading_error_deg - y.metrics.heading_error_deg).abs() < 1.0, "{:?} vs {:?}", x.metrics, y.metrics);
+    }
+}

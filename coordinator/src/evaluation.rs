@@ -33,6 +33,8 @@ pub enum EvaluationError {
     Config(#[from] ConfigError),
     #[error("the evaluation environment: the PILOT data set {path}: {reason}")]
     Mdp { path: PathBuf, reason: String },
+    #[error("starting the evaluation thread: {0}")]
+    Spawn(std::io::Error),
     #[error("the evaluation thread stopped")]
     ThreadGone,
 }
@@ -136,7 +138,7 @@ impl Evaluator {
                     }
                 }
             })
-            .map_err(|_| EvaluationError::ThreadGone)?;
+            .map_err(EvaluationError::Spawn)?;
         let next_at = (env_steps / settings.every_steps + 1) * settings.every_steps;
         Ok(Some(Self { settings, requests, results, running: false, next_at }))
     }
@@ -168,15 +170,6 @@ impl Evaluator {
                 (0, Err(EvaluationError::ThreadGone))
             }),
         }
-    }
-
-    /// Block until the running evaluation (if any) finishes.
-    pub fn wait(&mut self) -> Option<(u64, Result<EvaluationResult, EvaluationError>)> {
-        if !self.running {
-            return None;
-        }
-        self.running = false;
-        Some(self.results.recv().unwrap_or((0, Err(EvaluationError::ThreadGone))))
     }
 }
 
@@ -248,6 +241,17 @@ mod tests {
         let _ = std::fs::remove_dir_all(&dir);
     }
 
+    fn wait(e: &mut Evaluator) -> (u64, Result<EvaluationResult, EvaluationError>) {
+        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+        loop {
+            if let Some(done) = e.finished() {
+                return done;
+            }
+            assert!(std::time::Instant::now() < deadline, "no evaluation result within 60 s");
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+    }
+
     #[test]
     fn evaluations_fall_due_every_n_steps_one_at_a_time() {
         let c = config("cartpole", "");
@@ -256,11 +260,11 @@ mod tests {
         assert!(!e.due(299) && e.due(300), "a resumed job evaluates at the next multiple");
         e.start(1, dir.clone(), 310).expect("start");
         assert!(!e.due(1000), "one at a time");
-        let (version, result) = e.wait().expect("a result");
+        let (version, result) = wait(&mut e);
         assert_eq!((version, result.expect("evaluates").env_steps), (1, 310));
         assert!(!e.due(399) && e.due(400));
         e.start(2, dir.join("missing"), 400).expect("start");
-        let (version, result) = e.wait().expect("a result");
+        let (version, result) = wait(&mut e);
         assert!(version == 2 && result.unwrap_err().to_string().contains("version 2"));
         assert!(Evaluator::spawn(&RunConfig { evaluation: None, ..c }, 0).expect("spawn").is_none());
         let _ = std::fs::remove_dir_all(&dir);

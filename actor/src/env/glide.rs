@@ -49,6 +49,9 @@ pub enum GlideVariant {
     TwoActions,
 }
 
+/// Observations `observe_plan` appends.
+pub const PLAN_OBSERVATIONS: usize = 3;
+
 impl GlideVariant {
     pub fn obs_dim(self) -> usize {
         match self {
@@ -276,6 +279,12 @@ pub struct GlideConfig {
     pub heading_action: HeadingAction,
     /// What the training service counts as a success.
     pub success: GlideSuccess,
+    /// Append the classical plan to the observations: the Dubins baseline's heading
+    /// command (runway frame, as sin and cos) and its approach mismatch (km). The policy
+    /// then learns what to do with the plan — follow it, or do better — rather than
+    /// planning a wind-corrected path from raw geometry (Johannink et al. 2019's residual
+    /// idea, here as an input).
+    pub observe_plan: bool,
     /// Geodetic position and elevation of the target.
     pub target: Geodetic,
     pub autopilot: AutopilotConfig,
@@ -297,6 +306,7 @@ impl Default for GlideConfig {
             reward: GlideReward::Paper,
             heading_action: HeadingAction::Paper,
             success: GlideSuccess::AtTarget,
+            observe_plan: false,
             target: Geodetic { lat_deg: 0.0, lon_deg: 0.0, alt_m: 0.0 },
             autopilot: AutopilotConfig::default(),
             settings: GlideSettings::default(),
@@ -455,7 +465,8 @@ impl GlideEnv {
     pub fn with_aircraft(config: GlideConfig, aircraft: Arc<Aircraft>) -> Result<Self, EnvError> {
         config.validate()?;
         let trim = Self::trim_for(&config, &aircraft, config.settings.initial_altitude_ft.min * FT_TO_M)?;
-        let obs_space = Space::uniform_box(config.variant.obs_dim(), f32::NEG_INFINITY, f32::INFINITY);
+        let obs_dim = config.variant.obs_dim() + if config.observe_plan { PLAN_OBSERVATIONS } else { 0 };
+        let obs_space = Space::uniform_box(obs_dim, f32::NEG_INFINITY, f32::INFINITY);
         let act_space = Space::uniform_box(config.variant.act_dim(), -1.0, 1.0);
         let sim = Simulation::new(
             aircraft.clone(),
@@ -599,6 +610,11 @@ impl GlideEnv {
             GlideVariant::TwoActions => {
                 obs.extend([g.heading_rad.sin(), g.heading_rad.cos(), g.heading_error_rad.sin(), g.heading_error_rad.cos()]);
             }
+        }
+        if self.config.observe_plan {
+            let (guidance, input) = (DubinsGuidance::default(), GuidanceInput::from_env(self));
+            let command = guidance.heading_command(&input);
+            obs.extend([command.sin(), command.cos(), guidance.approach_mismatch_m(&input, self.config.target_radius_km * 1000.0) / 1000.0]);
         }
         if let Some(i) = obs.iter().position(|v| !v.is_finite()) {
             return Err(EnvError::NonFinite(format!("observation {i} = {}", obs[i])));
