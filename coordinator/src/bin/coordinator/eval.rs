@@ -57,8 +57,9 @@ pub fn locate(checkpoint: &Path, config: Option<&Path>) -> Result<(PathBuf, RunC
 /// The table's rows: paper 004's metrics (Tables 5–8), then how the arrivals at the
 /// target were flown (a landing is judged there: lined up, on the centreline, sink, speed,
 /// height in hand).
-const ROWS: [&str; 10] = [
+const ROWS: [&str; 11] = [
     "At-target (%)",
+    "Lined up: at-target within the heading tolerance (%)",
     "On-track, incl. at-target (%)",
     "Distance to target when on-track (km)",
     "Heading error, all episodes (°)",
@@ -78,6 +79,7 @@ fn rates(flights: &[Flight]) -> [f64; ROWS.len()] {
     let at_target = |value: &dyn Fn(&glidepath_actor::env::EpisodeMetrics) -> f64| mean_std(&arrived.iter().map(value).collect::<Vec<_>>()).0;
     [
         100.0 * arrived.len() as f64 / n,
+        100.0 * arrived.iter().filter(|m| m.lined_up).count() as f64 / n,
         100.0 * on_track.len() as f64 / n,
         mean_std(&on_track).0,
         flights.iter().map(|f| f.metrics.heading_error_deg).sum::<f64>() / n,
