@@ -867,6 +867,17 @@ mod tests {
     }
 
     #[test]
+    fn the_wind_preset_is_the_default_in_wind_with_the_plan_observed() {
+        let c = RunConfig::parse(include_str!("../../deploy/glide-wind-ppo.toml"), "deploy/glide-wind-ppo.toml").expect("parses");
+        let d = RunConfig::glide_default().expect("default");
+        let (EnvSpec::Glide { glide }, EnvSpec::Glide { glide: calm }) = (&c.env, &d.env) else { panic!("glide jobs") };
+        assert!(glide.observe_plan && glide.variant == glidepath_actor::env::GlideVariant::Wind);
+        assert_eq!((glide.settings.wind_speed_fpm.max, glide.settings.wind_from_deg.len()), (3000.0, 1));
+        assert_eq!((&glide.reward, glide.agent_hz, glide.heading_action, glide.success), (&calm.reward, calm.agent_hz, calm.heading_action, calm.success));
+        assert_eq!((&c.algorithm, &c.evaluation, &c.checkpoints), (&d.algorithm, &d.evaluation, &d.checkpoints));
+    }
+
+    #[test]
     fn paper_004s_own_setting_is_a_shipped_preset() {
         let text = include_str!("../../deploy/glide-td3-paper004.toml");
         let c = RunConfig::parse(text, "deploy/glide-td3-paper004.toml").expect("parses");
