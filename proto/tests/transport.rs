@@ -154,6 +154,14 @@ fn job_names_outside_the_safe_set_are_refused() {
     }
 }
 
+/// A file under deploy/, found from the package directory cargo gives the test when it
+/// runs it (not when it built it: a build cache shared between checkouts keeps a test
+/// binary whose sources did not change, with the old checkout's path).
+fn deploy_file(name: &str) -> String {
+    let package = std::env::var("CARGO_MANIFEST_DIR").expect("cargo test sets CARGO_MANIFEST_DIR");
+    format!("{package}/../deploy/{name}")
+}
+
 /// Router mode (several hosts): a router opened from deploy/zenohd.json5 — only its
 /// listening address moved to a free loopback port — relays between client senders and a
 /// client receiver, losing nothing.
@@ -161,7 +169,7 @@ fn job_names_outside_the_safe_set_are_refused() {
 fn zenoh_through_the_deploy_router_config() {
     use zenoh::Wait;
     let port = free_port();
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../deploy/zenohd.json5");
+    let path = deploy_file("zenohd.json5");
     let mut config = zenoh::Config::from_file(path).expect("deploy/zenohd.json5 is a valid zenoh configuration");
     config.insert_json5("listen/endpoints", &format!("[\"tcp/127.0.0.1:{port}\"]")).expect("endpoint");
     let _router = zenoh::open(config).wait().expect("router opens");
@@ -207,7 +215,7 @@ impl Pki {
 
     /// deploy/zenoh/FILE with its certificate paths moved here (and `renames` applied).
     fn deployed(&self, file: &str, renames: &[(&str, &str)]) -> std::path::PathBuf {
-        let path = format!("{}/../deploy/zenoh/{file}", env!("CARGO_MANIFEST_DIR"));
+        let path = deploy_file(&format!("zenoh/{file}"));
         let mut text = std::fs::read_to_string(&path).expect("a deploy file").replace("/etc/glidepath/zenoh/", &format!("{}/", self.dir.display()));
         for (from, to) in renames {
             text = text.replace(from, to);
