@@ -6,7 +6,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use glidepath_actor::env::{CartPole, GlideConfig, GlideEnv, Pendulum, Tunable};
+use glidepath_actor::env::{CartPole, Env, EnvError, GlideConfig, GlideEnv, Pendulum, Space, Tunable};
 use glidepath_actor::pilot::env::{ApproachEnv, ApproachSettings};
 use glidepath_actor::pilot::mdp::MdpConfig;
 use glidepath_learner::adversarial::{AdversarialConfig, Adversary, AirlReward};
@@ -267,6 +267,20 @@ impl EnvSpec {
 }
 
 impl EnvSpec {
+    /// The job's observation and action spaces, from one environment of its kind.
+    pub fn spaces(&self) -> Result<(Space, Space), EnvError> {
+        fn of(e: &impl Env) -> (Space, Space) {
+            (e.observation_space().clone(), e.action_space().clone())
+        }
+        Ok(match self {
+            EnvSpec::Glide { glide } => of(&GlideEnv::new(glide.clone())?),
+            EnvSpec::Pendulum => of(&Pendulum::new()),
+            EnvSpec::CartPole => of(&CartPole::new()),
+            EnvSpec::CartPoleNoVelocity => of(&CartPole::velocity_masked()),
+            EnvSpec::Approach { .. } => ApproachEnv::spaces(),
+        })
+    }
+
     pub fn name(&self) -> &'static str {
         match self {
             EnvSpec::Glide { .. } => "glide",

@@ -13,6 +13,8 @@
 //!   a thread beside the job (SB3's `EvalCallback`).
 //! - [`job`]: a job's live state and the gRPC coordinator service (registration,
 //!   heartbeats, learner reports, status with the transition accounting).
+//! - [`learning`]: the job's learner built from its run configuration and the one loop
+//!   that drives every algorithm (publish, save, diagnostics, report); the learner process.
 //! - [`metrics`]: the job's scalars as CSV and TensorBoard event files.
 //! - [`supervisor`]: child processes in their own process groups, bound to the
 //!   coordinator's life, restarted with backoff.
@@ -26,6 +28,7 @@ pub mod config;
 pub mod curriculum;
 pub mod evaluation;
 pub mod job;
+pub mod learning;
 pub mod metrics;
 pub mod store;
 pub mod supervisor;

@@ -182,6 +182,24 @@ fn status_of(dir: &Path) -> JobStatus {
     JobStatus::decode(std::fs::read(dir.join("status.pb")).expect("status.pb").as_slice()).expect("status")
 }
 
+/// The learner's diagnostics (`train.csv`): its column names after wall time and step,
+/// and its rows.
+fn train_csv(dir: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
+    let csv = std::fs::read_to_string(dir.join("train.csv")).expect("train.csv");
+    let mut lines = csv.lines();
+    let header: Vec<String> = lines.next().expect("a header").split(',').map(str::to_owned).collect();
+    assert_eq!(header[..2], ["wall_time_s", "env_step"], "{csv}");
+    let rows = lines.map(|l| l.split(',').map(|v| v.parse().expect("a number")).collect()).collect();
+    (header[2..].to_vec(), rows)
+}
+
+/// The column `name` of the learner's diagnostics.
+fn train_column(dir: &Path, name: &str) -> Vec<f64> {
+    let (names, rows) = train_csv(dir);
+    let i = names.iter().position(|n| n == name).unwrap_or_else(|| panic!("no {name} among {names:?}"));
+    rows.iter().map(|r| r[2 + i]).collect()
+}
+
 fn job_runs_to_its_budget(transport: &str) {
     let dir = run_dir(transport);
     let cfg = config(&dir, transport, 3000);
@@ -218,7 +236,16 @@ fn job_runs_to_its_budget(transport: &str) {
     // Metrics: CSV rows and a TensorBoard event file.
     let csv = std::fs::read_to_string(dir.join("metrics.csv")).expect("metrics.csv");
     assert!(csv.lines().count() >= 2 && csv.starts_with("wall_time_s,env_step,steps_per_second"), "{csv}");
-    assert!(std::fs::read_dir(dir.join("tensorboard")).expect("tensorboard").count() == 1);
+    // The job's and the learner's event files.
+    assert!(std::fs::read_dir(dir.join("tensorboard")).expect("tensorboard").count() == 2);
+    // The learner's diagnostics under SB3's names: the critic's loss and Q estimate, the
+    // actor's loss once it has been stepped, the gradient steps counting up to the last.
+    let (names, _) = train_csv(&dir);
+    assert_eq!(names, ["train/critic_loss", "train/actor_loss", "train/mean_q", "train/n_updates", "train/learning_rate", "train/replay_ratio"], "{transport}");
+    let updates = train_column(&dir, "train/n_updates");
+    assert!(updates.len() >= 2 && updates.windows(2).all(|w| w[0] < w[1]) && *updates.last().expect("a row") <= s.learner_updates as f64, "{transport}: {updates:?}");
+    assert!(train_column(&dir, "train/critic_loss").iter().all(|v| v.is_finite() && *v >= 0.0), "{transport}");
+    assert!(train_column(&dir, "train/actor_loss").last().is_some_and(|v| v.is_finite()), "{transport}");
     // Nothing of the job is left running.
     let url = coordinator_url(&cfg);
     let left = processes_of(&dir, &url);
@@ -310,6 +337,15 @@ fn ppo_job_runs_to_its_budget(transport: &str, recurrent: bool) {
     let store = CheckpointStore::open(&dir.join("checkpoints"), 5).expect("store");
     let latest = store.load(store.latest().expect("a checkpoint").version).expect("loads");
     assert_eq!(latest.meta.algorithm, if recurrent { "recurrent_ppo" } else { "ppo" });
+    // The learner's diagnostics, a row for each report that followed an update: SB3's
+    // PPO figures, entropy_loss being −entropy (positive for two actions in play).
+    let updates = train_column(&dir, "train/n_updates");
+    assert!(updates.len() >= 5 && updates.windows(2).all(|w| w[0] < w[1]), "{transport}: {updates:?}");
+    for name in ["train/approx_kl", "train/clip_fraction", "train/explained_variance", "train/policy_gradient_loss", "train/value_loss", "train/learning_rate"] {
+        assert!(train_column(&dir, name).iter().all(|v| v.is_finite()), "{transport}: {name}");
+    }
+    assert!(train_column(&dir, "train/entropy_loss").iter().all(|v| *v < 0.0), "{transport}");
+    assert!(train_column(&dir, "train/clip_fraction").iter().all(|v| (0.0..=1.0).contains(v)), "{transport}");
     // The evaluation curve: a row per evaluation (version, mean return, std, length,
     // success), at least two in 8192 steps; the best stored version is the evaluated
     // version with the highest mean return, kept however many versions came after it.
@@ -374,6 +410,13 @@ fn gail_up_loads_demonstrations_in_the_replay_and_trains_on_them() {
     let log = |name: &str| std::fs::read_to_string(dir.join("logs").join(name)).expect("log");
     assert!(log("replay.log").contains("5000 expert transitions (10 episodes)"), "{}", log("replay.log"));
     assert!(log("learner.log").contains("gail discriminator on 5000 expert transitions"), "{}", log("learner.log"));
+    // The discriminator's round beside PPO's figures, under `imitation`'s names.
+    let (names, rows) = train_csv(&dir);
+    assert!(names.ends_with(&["disc/disc_loss", "disc/disc_acc_expert", "disc/disc_acc_gen", "disc/mean_learned_reward"].map(String::from)) && rows.len() >= 5, "{names:?}");
+    assert!(train_column(&dir, "disc/disc_loss").iter().all(|v| v.is_finite() && *v > 0.0));
+    for name in ["disc/disc_acc_expert", "disc/disc_acc_gen"] {
+        assert!(train_column(&dir, name).iter().all(|v| (0.0..=1.0).contains(v)), "{name}");
+    }
     let left = processes_of(&dir, &coordinator_url(&cfg));
     assert!(left.is_empty(), "processes left running: {left:?}");
     for f in [&dir, &expert, &wrong] {

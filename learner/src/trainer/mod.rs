@@ -3,11 +3,16 @@
 //! replay process ([`RemoteReplay`](glidepath_replay::RemoteReplay)), the loop is the same —
 //! and new policies come out, each with the next policy version.
 //!
+//! - [`Learner`]: what every trainer offers the loop that drives it (Acme's learner
+//!   interface): train for a while, the current policy, progress, diagnostics, saved state.
 //! - [`Td3Trainer`]: TD3/DDPG gradient steps on sampled minibatches.
 //! - [`PpoTrainer`]: PPO and recurrent-PPO updates on rollouts from the on-policy queue.
 
 mod ppo;
 mod td3;
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
 
 use glidepath_proto::v1::EpisodeSummary;
 use glidepath_proto::wire::Rejection;
@@ -33,6 +38,9 @@ pub struct TrainerStats {
     pub transitions: u64,
     pub gradient_steps: u64,
     pub policy_version: u64,
+    /// Environment steps the learner has trained from, those before a restart included
+    /// (the x axis of its diagnostics).
+    pub env_steps: u64,
     /// TD3: gradient steps per transition received after `learning_starts`. PPO: the
     /// share of the transitions received that updates trained on (stale and overflowed
     /// rollouts lower it).
@@ -49,3 +57,55 @@ pub struct TrainerTick {
     pub rejected: Vec<Rejection>,
 }
 
+
+/// When a learner saves what a restarted one continues from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SavePoint {
+    /// Just after this version was published (the PPO optimiser state goes with it).
+    Published(u64),
+    /// Every `checkpoints.learner_state_every_s` of training.
+    Periodic,
+    /// The job stops, or the process was told to terminate.
+    Stop,
+}
+
+/// Where a learner keeps that state in its run directory.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct StateFiles {
+    /// TD3's networks, optimisers and counters; PPO's Adam moments and random stream.
+    pub learner_state: PathBuf,
+    /// A GAIL / AIRL discriminator's reward network: what a later stage's
+    /// `[algorithm.learned_reward]` names.
+    pub reward: PathBuf,
+    /// That discriminator's Adam moments and random stream, saved after the reward file.
+    pub discriminator_state: PathBuf,
+}
+
+impl StateFiles {
+    pub fn in_run_dir(run_dir: &Path) -> Self {
+        Self { learner_state: run_dir.join("learner-state"), reward: run_dir.join("reward.safetensors"), discriminator_state: run_dir.join("discriminator-state") }
+    }
+}
+
+/// A learner as the service drives it: the same loop runs every algorithm, whether its
+/// replay is in this process or in the replay process.
+pub trait Learner {
+    /// Receive from the replay and train for about `budget` of wall time.
+    fn run_for(&mut self, budget: Duration) -> Result<TrainerTick, TrainerError>;
+
+    /// The policy to hand to actors now, tagged with the current version.
+    fn current_policy(&self) -> Result<Policy, TrainError>;
+
+    fn stats(&self) -> TrainerStats;
+
+    /// The names of [`Self::take_diagnostics`]' values, fixed for the learner's life:
+    /// Stable-Baselines3's where it logs the same figure (`train/approx_kl`, ...).
+    fn diagnostic_names(&self) -> &'static [&'static str];
+
+    /// What the updates since the last call measured, in the order of
+    /// [`Self::diagnostic_names`]; `None` when no update ran since.
+    fn take_diagnostics(&mut self) -> Option<Vec<f64>>;
+
+    /// Save what a restarted learner continues from, as `at` calls for.
+    fn save_state(&self, files: &StateFiles, at: SavePoint) -> Result<(), TrainError>;
+}

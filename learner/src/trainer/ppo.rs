@@ -23,12 +23,12 @@ use burn::module::Module;
 use glidepath_proto::wire::{Limits, Rejection};
 use glidepath_replay::{AccessError, ReplayAccess, ReplayService, Storage};
 
-use super::{TrainerError, TrainerStats, TrainerTick};
+use super::{Learner, SavePoint, StateFiles, TrainerError, TrainerStats, TrainerTick};
 use crate::adversarial::{Discriminator, DiscriminatorStats};
 use crate::checkpoint::Policy;
 use crate::error::{ConfigError, TrainError};
 use crate::learned_reward::FrozenReward;
-use crate::ppo::Ppo;
+use crate::ppo::{Ppo, PpoStats};
 use crate::recurrent_ppo::{RecurrentPpo, RecurrentRollout};
 use crate::rollout::Rollout;
 
@@ -119,8 +119,9 @@ pub struct PpoTrainer<R: ReplayAccess> {
     /// GAIL / AIRL (feed-forward PPO only): the discriminator whose reward replaces the
     /// environment's.
     pub discriminator: Option<Discriminator>,
-    /// What the discriminator's latest round did.
-    pub last_round: Option<DiscriminatorStats>,
+    /// What the updates since the diagnostics were last taken did: the latest update's
+    /// figures and its discriminator round's.
+    fresh: Option<(PpoStats, Option<DiscriminatorStats>)>,
     /// A learned reward, frozen, in place of the environment's.
     pub frozen_reward: Option<FrozenReward>,
     pub replay: R,
@@ -142,7 +143,7 @@ impl<R: ReplayAccess> PpoTrainer<R> {
             OnPolicy::Ppo(p) => p.total_timesteps = total_timesteps,
             OnPolicy::Recurrent(r) => r.total_timesteps = total_timesteps,
         }
-        Self { algorithm, discriminator: None, last_round: None, frozen_reward: None, replay, version: first_version, pending: Vec::new(), last_arrival: Instant::now(), trained: 0, incarnation: 0 }
+        Self { algorithm, discriminator: None, fresh: None, frozen_reward: None, replay, version: first_version, pending: Vec::new(), last_arrival: Instant::now(), trained: 0, incarnation: 0 }
     }
 
     /// Train on the discriminator's reward instead of the environment's (GAIL / AIRL).
@@ -169,7 +170,11 @@ impl<R: ReplayAccess> PpoTrainer<R> {
 
     pub fn stats(&self) -> TrainerStats {
         let transitions = self.replay.progress().received;
-        TrainerStats { transitions, gradient_steps: self.algorithm.updates(), policy_version: self.version, replay_ratio: self.trained as f64 / transitions.max(1) as f64 }
+        let env_steps = match &self.algorithm {
+            OnPolicy::Ppo(p) => p.timesteps,
+            OnPolicy::Recurrent(r) => r.timesteps,
+        };
+        TrainerStats { transitions, gradient_steps: self.algorithm.updates(), policy_version: self.version, env_steps, replay_ratio: self.trained as f64 / transitions.max(1) as f64 }
     }
 
     fn pending_envs(&self) -> usize {
@@ -245,10 +250,11 @@ impl<R: ReplayAccess> PpoTrainer<R> {
                     norm.stats.update(&rollout.env_obs);
                 }
                 ppo.timesteps += len;
-                if let Some(d) = &mut self.discriminator {
-                    self.last_round = Some(d.round(ppo, &mut rollout)?);
-                }
-                ppo.update(&rollout)?;
+                let round = match &mut self.discriminator {
+                    Some(d) => Some(d.round(ppo, &mut rollout)?),
+                    None => None,
+                };
+                self.fresh = Some((ppo.update(&rollout)?, round));
             }
             OnPolicy::Recurrent(rppo) => {
                 if let Some(norm) = &mut rppo.obs_norm {
@@ -262,11 +268,74 @@ impl<R: ReplayAccess> PpoTrainer<R> {
                 let per_state: Vec<usize> = states.iter().map(|s| s.len() / 4).collect();
                 let initial: Vec<f32> = (0..4).flat_map(|k| states.iter().zip(&per_state).flat_map(move |(s, m)| s[k * m..(k + 1) * m].iter().copied())).collect();
                 let data = RecurrentRollout::replay(rollout, &initial, &rppo.model.valid()).map_err(TrainError::Rollout)?;
-                rppo.update(&data)?;
+                self.fresh = Some((rppo.update(&data)?, None));
             }
         }
         self.trained += len;
         self.version += 1;
         Ok(())
+    }
+}
+
+/// Stable-Baselines3's PPO names (its `entropy_loss` is −entropy), then the cloning loss
+/// kept beside PPO's (0 without one), the gradient norm before clipping and the epochs run
+/// before the target-KL stop.
+const PPO_DIAGNOSTICS: &[&str] = &[
+    "train/approx_kl", "train/clip_fraction", "train/entropy_loss", "train/explained_variance", "train/policy_gradient_loss",
+    "train/value_loss", "train/learning_rate", "train/n_updates", "train/behaviour_cloning_loss", "train/grad_norm", "train/epochs",
+];
+
+/// The same, then the discriminator's round under `imitation`'s names: its loss and its
+/// accuracy on expert and on generated transitions, and the mean learned reward.
+const ADVERSARIAL_DIAGNOSTICS: &[&str] = &[
+    "train/approx_kl", "train/clip_fraction", "train/entropy_loss", "train/explained_variance", "train/policy_gradient_loss",
+    "train/value_loss", "train/learning_rate", "train/n_updates", "train/behaviour_cloning_loss", "train/grad_norm", "train/epochs",
+    "disc/disc_loss", "disc/disc_acc_expert", "disc/disc_acc_gen", "disc/mean_learned_reward",
+];
+
+impl<R: ReplayAccess> Learner for PpoTrainer<R> {
+    fn run_for(&mut self, budget: Duration) -> Result<TrainerTick, TrainerError> {
+        PpoTrainer::run_for(self, budget)
+    }
+
+    fn current_policy(&self) -> Result<Policy, TrainError> {
+        PpoTrainer::current_policy(self)
+    }
+
+    fn stats(&self) -> TrainerStats {
+        PpoTrainer::stats(self)
+    }
+
+    fn diagnostic_names(&self) -> &'static [&'static str] {
+        if self.discriminator.is_some() { ADVERSARIAL_DIAGNOSTICS } else { PPO_DIAGNOSTICS }
+    }
+
+    fn take_diagnostics(&mut self) -> Option<Vec<f64>> {
+        let (s, round) = self.fresh.take()?;
+        let mut v = vec![
+            f64::from(s.approx_kl), f64::from(s.clip_fraction), -f64::from(s.entropy), s.explained_variance, f64::from(s.policy_loss),
+            f64::from(s.value_loss), s.learning_rate, s.update as f64, f64::from(s.behaviour_cloning_loss), f64::from(s.grad_norm), s.epochs as f64,
+        ];
+        if self.discriminator.is_some() {
+            let d = round.unwrap_or_default();
+            v.extend([f64::from(d.disc_loss), f64::from(d.expert_accuracy), f64::from(d.generator_accuracy), f64::from(d.mean_learned_reward)]);
+        }
+        Some(v)
+    }
+
+    /// The optimiser state beside each published version (a restarted learner continues
+    /// from a stored policy with the moments that go with it); a discriminator's reward
+    /// network, then its optimiser state, periodically and at the stop.
+    fn save_state(&self, files: &StateFiles, at: SavePoint) -> Result<(), TrainError> {
+        match at {
+            SavePoint::Published(version) => self.algorithm.save_optimizer_state(&files.learner_state, version),
+            SavePoint::Periodic | SavePoint::Stop => match &self.discriminator {
+                Some(d) => {
+                    d.model.save(&files.reward)?;
+                    d.save_optimizer_state(&files.discriminator_state)
+                }
+                None => Ok(()),
+            },
+        }
     }
 }

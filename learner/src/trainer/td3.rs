@@ -16,10 +16,10 @@ use glidepath_proto::wire::Limits;
 use glidepath_replay::{AccessError, ReplayAccess, ReplayProgress, ReplayService, Storage};
 use rand::Rng;
 
-use super::{TrainerError, TrainerStats, TrainerTick};
+use super::{Learner, SavePoint, StateFiles, TrainerError, TrainerStats, TrainerTick};
 use crate::checkpoint::Policy;
 use crate::error::{ConfigError, TrainError};
-use crate::td3::{Td3, Td3Config};
+use crate::td3::{Td3, Td3Config, Td3Step};
 
 pub struct Td3Trainer<R: ReplayAccess> {
     pub td3: Td3,
@@ -38,7 +38,36 @@ pub struct Td3Trainer<R: ReplayAccess> {
     /// While a restored learner, or one whose replay restarted, cannot train yet: the
     /// transitions the replay had received, and when, at the last publication.
     refill: Option<(u64, Instant)>,
+    /// The gradient steps since the diagnostics were last taken.
+    since_taken: StepMeans,
+    /// The actor loss last reported (NaN before the first actor step).
+    last_actor_loss: f64,
 }
+
+/// Sums over gradient steps, for their means.
+#[derive(Clone, Copy, Debug, Default)]
+struct StepMeans {
+    steps: u32,
+    critic_loss: f64,
+    mean_q: f64,
+    actor_steps: u32,
+    actor_loss: f64,
+}
+
+impl StepMeans {
+    fn add(&mut self, s: &Td3Step) {
+        self.steps += 1;
+        self.critic_loss += f64::from(s.critic_loss);
+        self.mean_q += f64::from(s.mean_q);
+        if let Some(a) = s.actor_loss {
+            self.actor_steps += 1;
+            self.actor_loss += f64::from(a);
+        }
+    }
+}
+
+/// Stable-Baselines3's TD3 names, and the critic's mean Q estimate on the minibatches.
+const DIAGNOSTICS: &[&str] = &["train/critic_loss", "train/actor_loss", "train/mean_q", "train/n_updates", "train/learning_rate", "train/replay_ratio"];
 
 /// The replay service a TD3 job needs (the same for the in-process and the replay-process
 /// set-up): off-policy storage sized and discounted as the configuration says.
@@ -64,7 +93,7 @@ impl<R: ReplayAccess> Td3Trainer<R> {
         // A restored learner may face paced actors (its replay restarted shortly before it
         // did, say): it too publishes while it cannot train (`follow_replay_restart`).
         let refill = (td3.gradient_steps > 0).then(|| (0, Instant::now()));
-        Ok(Self { td3, replay, publish_every, version: first_version, target_ratio, start_gradient_steps, start_timesteps, incarnation, after_restart: false, refill })
+        Ok(Self { td3, replay, publish_every, version: first_version, target_ratio, start_gradient_steps, start_timesteps, incarnation, after_restart: false, refill, since_taken: StepMeans::default(), last_actor_loss: f64::NAN })
     }
 
     pub fn stats(&self) -> TrainerStats {
@@ -74,6 +103,7 @@ impl<R: ReplayAccess> Td3Trainer<R> {
             transitions,
             gradient_steps: self.td3.gradient_steps,
             policy_version: self.version,
+            env_steps: self.td3.timesteps,
             replay_ratio: (self.td3.gradient_steps - self.start_gradient_steps) as f64 / after_start as f64,
         }
     }
@@ -164,7 +194,8 @@ impl<R: ReplayAccess> Td3Trainer<R> {
                     Err(AccessError::Reconnected { .. }) => break,
                     Err(e) => return Err(e.into()),
                 };
-                let (_, td) = self.td3.train_on(&batch)?;
+                let (step, td) = self.td3.train_on(&batch)?;
+                self.since_taken.add(&step);
                 // Uniform replay has no priorities to update: one call per gradient step
                 // (an RPC to a replay process), not two.
                 let reattached = match self.td3.config.prioritized_replay.is_some().then(|| self.replay.update_priorities(&batch.indices, &td)) {
@@ -183,5 +214,46 @@ impl<R: ReplayAccess> Td3Trainer<R> {
             }
         }
         Ok(tick)
+    }
+}
+
+impl<R: ReplayAccess> Learner for Td3Trainer<R> {
+    fn run_for(&mut self, budget: Duration) -> Result<TrainerTick, TrainerError> {
+        Td3Trainer::run_for(self, budget)
+    }
+
+    fn current_policy(&self) -> Result<Policy, TrainError> {
+        Td3Trainer::current_policy(self)
+    }
+
+    fn stats(&self) -> TrainerStats {
+        Td3Trainer::stats(self)
+    }
+
+    fn diagnostic_names(&self) -> &'static [&'static str] {
+        DIAGNOSTICS
+    }
+
+    fn take_diagnostics(&mut self) -> Option<Vec<f64>> {
+        let m = std::mem::take(&mut self.since_taken);
+        if m.steps == 0 {
+            return None;
+        }
+        let n = f64::from(m.steps);
+        // No actor step among them (fewer steps than policy_delay): the last actor loss.
+        if m.actor_steps > 0 {
+            self.last_actor_loss = m.actor_loss / f64::from(m.actor_steps);
+        }
+        let c = &self.td3.config;
+        Some(vec![m.critic_loss / n, self.last_actor_loss, m.mean_q / n, self.td3.gradient_steps as f64, c.actor_lr, self.stats().replay_ratio])
+    }
+
+    /// The whole training state (networks, targets, Adam moments, counters, random
+    /// stream) periodically and at the stop; publications carry no state of their own.
+    fn save_state(&self, files: &StateFiles, at: SavePoint) -> Result<(), TrainError> {
+        match at {
+            SavePoint::Published(_) => Ok(()),
+            SavePoint::Periodic | SavePoint::Stop => self.td3.save_training_state(&files.learner_state),
+        }
     }
 }

@@ -235,7 +235,7 @@ pub fn run(a: RunArgs) -> Result<()> {
             }
         }
         if let Some(toml::Value::Table(r)) = algorithm.get_mut("learned_reward") {
-            r.insert("file".into(), crate::roles::reward_file(&airl_dir).display().to_string().into());
+            r.insert("file".into(), glidepath_learner::trainer::StateFiles::in_run_dir(&airl_dir).reward.display().to_string().into());
         }
         t.insert("algorithm".into(), algorithm.into());
         let mut grpc = t.get("grpc").and_then(|v| v.as_table()).cloned().unwrap_or_default();
@@ -514,7 +514,7 @@ pub fn eval(a: EvalArgs) -> Result<String> {
     // states, for their action and for the two they take most.
     let reward_file = match config.learned_reward() {
         Some(spec) => Some(spec.file.clone()),
-        None => checkpoint.parent().and_then(|p| p.parent()).map(|run| crate::roles::reward_file(run)).filter(|f| f.exists()),
+        None => checkpoint.parent().and_then(|p| p.parent()).map(|run| glidepath_learner::trainer::StateFiles::in_run_dir(run).reward).filter(|f| f.exists()),
     };
     if let Some(file) = reward_file {
         let reward = glidepath_learner::learned_reward::LearnedReward::load(&file).with_context(|| format!("loading {}", file.display()))?;

@@ -100,7 +100,7 @@ fn prepare_environment(config: &RunConfig) -> Result<Option<Secret>> {
         );
     }
     check_demonstrations(config)?;
-    crate::roles::frozen_reward(config)?;
+    glidepath_coordinator::learning::frozen_reward(config)?;
     Ok(token)
 }
 
@@ -111,7 +111,7 @@ fn check_demonstrations(config: &RunConfig) -> Result<()> {
     let cloning = config.behaviour_cloning().map(|b| ("algorithm.behaviour_cloning.demonstrations", b.demonstrations.as_path()));
     for (key, path) in imitation.into_iter().chain(cloning) {
         let demos = Demonstrations::load(path).with_context(|| format!("{key}: cannot use {}", path.display()))?;
-        let (obs, act) = crate::roles::spaces(&config.env)?;
+        let (obs, act) = config.env.spaces()?;
         if (demos.obs_dim, demos.act_dim) != (obs.flat_dim(), act.flat_dim()) {
             bail!(
                 "{key}: {} has observation/action sizes {}/{}, the {} environment {}/{}",
