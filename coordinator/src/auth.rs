@@ -168,6 +168,31 @@ impl Credentials {
     }
 }
 
+/// The flags of a client of a job's coordinator from any host (`coordinator status`,
+/// `actor`).
+#[derive(Clone, Debug, Default, clap::Args)]
+pub struct ClientArgs {
+    /// A file holding the job's token, for a coordinator reachable from other hosts
+    /// (the environment variable GLIDEPATH_TOKEN takes precedence).
+    #[arg(long)]
+    pub token_file: Option<PathBuf>,
+    /// The certificate authority (PEM) to verify a TLS coordinator (`https://…`) against.
+    #[arg(long)]
+    pub tls_ca: Option<PathBuf>,
+    /// The name the coordinator's certificate carries (default: the URL's host).
+    #[arg(long, requires = "tls_ca")]
+    pub tls_server_name: Option<String>,
+}
+
+impl ClientArgs {
+    /// What a client of the coordinator at `url` presents: the job token, and TLS where
+    /// a certificate authority is given. Never the learner's token.
+    pub fn credentials(&self, url: &str) -> Result<Credentials, AuthError> {
+        let tls = self.tls_ca.as_deref().map(|ca| Tls::client_for(url, ca, self.tls_server_name.as_deref())).transpose()?;
+        Ok(Credentials { job: Secret::job_token(self.token_file.as_deref())?, learner: None, tls })
+    }
+}
+
 impl tonic::service::Interceptor for Credentials {
     fn call(&mut self, mut request: Request<()>) -> Result<Request<()>, Status> {
         let header = |value: &str| value.parse().map_err(|_| Status::internal("a token does not fit in a gRPC header"));

@@ -18,7 +18,7 @@ use glidepath_coordinator::checkpoints::CheckpointClient;
 use glidepath_coordinator::config::{AlgorithmSpec, EnvSpec, RunConfig};
 use glidepath_learner::Policy;
 use glidepath_learner::acting::{OffPolicyActor, OnPolicyActor, ServiceActor};
-use glidepath_coordinator::auth::{Credentials, Secret, Tls};
+use glidepath_coordinator::auth::{ClientArgs, Credentials};
 use glidepath_proto::v1::coordinator_client::CoordinatorClient;
 use tonic::service::interceptor::InterceptedService;
 use glidepath_proto::v1::frame::Body;
@@ -36,16 +36,8 @@ struct Args {
     /// Compute threads for policy inference.
     #[arg(long, default_value_t = 1)]
     threads: usize,
-    /// A file holding the job's token, for a coordinator reachable from other hosts
-    /// (the environment variable GLIDEPATH_TOKEN takes precedence).
-    #[arg(long)]
-    token_file: Option<std::path::PathBuf>,
-    /// The certificate authority (PEM) to verify a TLS coordinator (`https://…`) against.
-    #[arg(long)]
-    tls_ca: Option<std::path::PathBuf>,
-    /// The name the coordinator's certificate carries (default: the URL's host).
-    #[arg(long, requires = "tls_ca")]
-    tls_server_name: Option<String>,
+    #[command(flatten)]
+    client: ClientArgs,
     /// This host's zenoh configuration file (TLS certificates, access control), in place
     /// of the one the job's configuration names on the coordinator's host.
     #[arg(long)]
@@ -62,8 +54,7 @@ fn main() -> Result<()> {
     let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build().context("starting the async runtime")?;
     let host = std::fs::read_to_string("/proc/sys/kernel/hostname").map(|h| h.trim().to_owned()).unwrap_or_else(|_| "localhost".into());
     let actor_id = format!("{host}/{}/0", std::process::id());
-    let tls = args.tls_ca.as_deref().map(|ca| Tls::client_for(&args.coordinator, ca, args.tls_server_name.as_deref())).transpose().context("--tls-ca")?;
-    let credentials = Credentials { job: Secret::job_token(args.token_file.as_deref())?, learner: None, tls };
+    let credentials = args.client.credentials(&args.coordinator)?;
     let channel = runtime.block_on(connect(&args.coordinator, &credentials))?;
     let mut coordinator = CoordinatorClient::with_interceptor(channel, credentials.clone());
     let registration = runtime

@@ -5,7 +5,8 @@
 //! - `coordinator eval --checkpoint …`: paper 004's metrics of a glide policy beside the
 //!   classical baseline, with MCAP recordings and plots.
 //! - `coordinator pilot import`: recorded ADS-B approaches to a runway → a PILOT data set.
-//! - `coordinator learner` / `coordinator replay`: the processes `up` starts.
+//! - `coordinator learner` / `coordinator replay-service`: the processes `up` starts
+//!   (hidden from `--help`).
 
 mod eval;
 mod interrupt;
@@ -18,7 +19,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand};
-use glidepath_coordinator::auth::{Credentials, Secret, Tls};
+use glidepath_coordinator::auth::{ClientArgs, Credentials};
 use glidepath_coordinator::checkpoints::error_chain;
 use glidepath_coordinator::job::render_status;
 use glidepath_proto::v1::coordinator_client::CoordinatorClient;
@@ -35,7 +36,8 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Start a job: replay, learner and actors as supervised processes. Without
-    /// --config: TD3 on the glide `Default` environment with paper 004's curriculum.
+    /// --config: the embedded glide job (coordinator/default-run.toml: PPO learns to
+    /// glide the engine-off C172P onto the runway threshold, lined up).
     Up {
         #[arg(long)]
         config: Option<PathBuf>,
@@ -56,15 +58,8 @@ enum Command {
         coordinator: String,
         #[arg(long)]
         run_dir: Option<PathBuf>,
-        /// A file holding the job's token (`GLIDEPATH_TOKEN` takes precedence).
-        #[arg(long)]
-        token_file: Option<PathBuf>,
-        /// The certificate authority (PEM) to verify a TLS coordinator (`https://…`) against.
-        #[arg(long)]
-        tls_ca: Option<PathBuf>,
-        /// The name the coordinator's certificate carries (default: the URL's host).
-        #[arg(long, requires = "tls_ca")]
-        tls_server_name: Option<String>,
+        #[command(flatten)]
+        client: ClientArgs,
     },
     /// Run a whole job on two cores for a set time with faults injected (an actor
     /// SIGKILLed every --kill-actor-every-s, the learner once half-way, with
@@ -73,7 +68,7 @@ enum Command {
     /// a throughput drop over 20 % between windows, unaccounted transitions or a panic.
     /// Writes RUN_DIR/soak-report.md and soak.csv.
     Soak {
-        /// The job (default: the embedded glide TD3 job).
+        /// The job (default: the embedded glide job, as `up` runs it).
         #[arg(long)]
         config: Option<PathBuf>,
         #[arg(long)]
@@ -120,12 +115,14 @@ enum Command {
         #[arg(long, default_value_t = 8)]
         record: usize,
     },
-    /// PILOT (paper 000) data preparation.
+    /// PILOT (paper 000): import recorded ADS-B approaches, run the whole pipeline,
+    /// evaluate a policy on held-out flights.
     Pilot {
         #[command(subcommand)]
         command: PilotCommand,
     },
     /// The learner process (started by `up`).
+    #[command(hide = true)]
     Learner {
         #[arg(long)]
         run_dir: PathBuf,
@@ -135,6 +132,7 @@ enum Command {
         threads: usize,
     },
     /// The replay-buffer process (started by `up`).
+    #[command(hide = true)]
     ReplayService {
         #[arg(long)]
         run_dir: PathBuf,
@@ -221,11 +219,7 @@ fn main() -> Result<()> {
             }
             Ok(())
         }
-        Command::Status { coordinator, run_dir, token_file, tls_ca, tls_server_name } => {
-            let tls = tls_ca.as_deref().map(|ca| Tls::client_for(&coordinator, ca, tls_server_name.as_deref())).transpose().context("--tls-ca")?;
-            let credentials = Credentials { job: Secret::job_token(token_file.as_deref())?, learner: None, tls };
-            status(&coordinator, run_dir, credentials)
-        }
+        Command::Status { coordinator, run_dir, client } => status(&coordinator, run_dir, client.credentials(&coordinator)?),
         Command::Eval { checkpoint, config, episodes, seeds, out, record } => eval::eval(eval::EvalArgs { checkpoint, config, episodes, seeds, out, record }),
         Command::Pilot { command: PilotCommand::Import(args) } => pilot::import(args),
         Command::Pilot { command: PilotCommand::Run { import, evaluate, airl_steps, rppo_steps, rollouts, learner_threads, grpc, replay_grpc } } => {
