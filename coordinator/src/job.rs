@@ -8,7 +8,7 @@ use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 use std::time::{Duration, Instant};
 
 use glidepath_proto::v1::coordinator_server::{Coordinator, CoordinatorServer};
-use glidepath_proto::v1::{Accounting, ActorStatus, Heartbeat, HeartbeatReply, JobStatus, LearnerReply, LearnerReport, RegisterActor, Registration, ReplayState, Restarts, StatusRequest};
+use glidepath_proto::v1::{Accounting, ActorStatus, EpisodeSummary, Heartbeat, HeartbeatReply, JobStatus, LearnerReply, LearnerReport, RegisterActor, Registration, ReplayState, Restarts, StatusRequest};
 use serde::{Deserialize, Serialize};
 use tonic::{Request, Response, Status};
 
@@ -225,6 +225,40 @@ impl JobState {
         std::mem::take(&mut self.scores)
     }
 
+    /// An episode an actor reported: counted, kept for the success window, observed by
+    /// the curriculum, and — one of the final phase's — the score of the version that
+    /// acted in it.
+    pub fn record_episode(&mut self, e: &EpisodeSummary) {
+        let env_steps = self.env_steps();
+        self.progress.episodes += 1;
+        self.recent.push_back((e.episode_return, e.success, e.curriculum_phase));
+        while self.recent.len() > self.success_window.max(100) {
+            self.recent.pop_front();
+        }
+        if let Some(c) = &self.curriculum {
+            self.progress.curriculum.observe(c, e, env_steps);
+        }
+        // Returns of easier phases do not compare with the final phase's: only its
+        // episodes score versions.
+        let last = self.final_phase();
+        if e.curriculum_phase != last {
+            return;
+        }
+        let window = match self.score {
+            CheckpointScore::MeanReturn => SCORE_WINDOW,
+            CheckpointScore::SuccessRate => self.success_window,
+        };
+        let latest: Vec<(f64, bool)> = self.recent.iter().rev().filter(|r| r.2 == last).take(window).map(|r| (r.0, r.1)).collect();
+        if latest.len() >= SCORE_MIN_EPISODES {
+            let n = latest.len() as f64;
+            let score = match self.score {
+                CheckpointScore::MeanReturn => latest.iter().map(|r| r.0).sum::<f64>() / n,
+                CheckpointScore::SuccessRate => latest.iter().filter(|r| r.1).count() as f64 / n,
+            };
+            self.scores.insert(e.policy_version, score);
+        }
+    }
+
     pub fn finish(&mut self, reason: &str) {
         self.finished.get_or_insert_with(|| reason.to_owned());
     }
@@ -421,34 +455,8 @@ impl Coordinator for CoordinatorService {
         // A last beat: the actor has flushed everything and leaves the job.
         a.alive = !b.last;
         a.left = b.last;
-        let env_steps = s.env_steps();
         for e in &b.episodes {
-            s.progress.episodes += 1;
-            s.recent.push_back((e.episode_return, e.success, e.curriculum_phase));
-            while s.recent.len() > s.success_window.max(100) {
-                s.recent.pop_front();
-            }
-            if let Some(c) = &s.curriculum {
-                s.progress.curriculum.observe(c, e, env_steps);
-            }
-            // Returns of easier phases do not compare with the final phase's: only its
-            // episodes score versions.
-            let last = s.final_phase();
-            if e.curriculum_phase == last {
-                let window = match s.score {
-                    CheckpointScore::MeanReturn => SCORE_WINDOW,
-                    CheckpointScore::SuccessRate => s.success_window,
-                };
-                let latest: Vec<(f64, bool)> = s.recent.iter().rev().filter(|r| r.2 == last).take(window).map(|r| (r.0, r.1)).collect();
-                if latest.len() >= SCORE_MIN_EPISODES {
-                    let n = latest.len() as f64;
-                    let score = match s.score {
-                        CheckpointScore::MeanReturn => latest.iter().map(|r| r.0).sum::<f64>() / n,
-                        CheckpointScore::SuccessRate => latest.iter().filter(|r| r.1).count() as f64 / n,
-                    };
-                    s.scores.insert(e.policy_version, score);
-                }
-            }
+            s.record_episode(e);
         }
         let steps_per_version = s.pacing.per_actor(s.actors_alive()).unwrap_or(0);
         Ok(Response::new(HeartbeatReply { curriculum: s.settings(), stop: s.finished.is_some(), steps_per_version }))
@@ -529,7 +537,6 @@ pub fn render_status(s: &JobStatus) -> String {
 mod tests {
     use super::*;
     use crate::curriculum::{Advance, Phase};
-    use glidepath_proto::v1::EpisodeSummary;
 
     #[tokio::test]
     async fn a_silent_actor_is_counted_dead_until_it_beats_again_and_an_exited_one_for_good() {
