@@ -44,9 +44,13 @@ fn ppo_solves_cartpole_within_100k_steps() {
 
 #[test]
 fn td3_solves_pendulum_within_20k_steps() {
-    // rl-zoo3: −152 ± 90 at 20 k steps; the gate is −200.
+    // rl-zoo3: −152 ± 90 at 20 k steps; the gate is −200. rl-zoo's [400, 300]
+    // networks run the multi-seed gate in `glidepath-learner verify`; this one-seed check
+    // of the algorithm uses [64, 64], about 25× fewer operations per gradient step
+    // (seed 0: −120.8, 2026-12-22).
     let probe = Pendulum::new();
-    let mut td3 = Td3::new(Td3Config::pendulum(), probe.observation_space(), probe.action_space(), 0).unwrap();
+    let config = Td3Config { actor_hidden: vec![64, 64], critic_hidden: vec![64, 64], ..Td3Config::pendulum() };
+    let mut td3 = Td3::new(config, probe.observation_space(), probe.action_space(), 0).unwrap();
     let mut env = VecEnv::new(vec![Pendulum::new()]).unwrap();
     td3.learn(&mut env, 20_000, 0, |_, _| {}).unwrap();
     let policy = td3.policy().unwrap();
@@ -62,9 +66,10 @@ fn recurrent_ppo_uses_memory_on_velocity_masked_cartpole() {
     // can recover them. The published gate (≥ 450 within 100 k, mean of 3 seeds) runs in
     // `glidepath-learner verify`; this quick check is the ablation on one seed: broken
     // state carrying, resets or sequence replay would bring recurrent PPO down to the
-    // memoryless level.
-    let recurrent = run_recurrent_ppo(0, 100_000, 450.0).unwrap();
-    let (memoryless, _) = run_ppo(0, true, 100_000, 450.0).unwrap();
+    // memoryless level. At sb3-contrib's 50 k-step budget seed 0 kept 500 against the
+    // memoryless 43.7 (2026-12-22).
+    let recurrent = run_recurrent_ppo(0, 50_000, 450.0).unwrap();
+    let (memoryless, _) = run_ppo(0, true, 50_000, 450.0).unwrap();
     assert!(memoryless.final_return < 100.0, "plain PPO on masked CartPole: {:.1}", memoryless.final_return);
     assert!(
         recurrent.kept_return >= 200.0 && recurrent.kept_return >= 4.0 * memoryless.final_return,

@@ -2,7 +2,9 @@
 //! deploy/soak.toml --run-dir runs/soak`, recorded in BENCHMARKS.md): the shipped soak job
 //! on two cores with an actor SIGKILLed every 30 s and the learner once, judged by
 //! `coordinator soak` itself — RSS growth, throughput between windows, accounting,
-//! panics, a clean stop.
+//! panics, a clean stop. It needs both cores to itself for three minutes, so it is not
+//! part of the README's test command: run it with `cargo test --release -p
+//! glidepath-coordinator --test soak -- --ignored` (docs/commands.md "Longer checks").
 
 use std::process::Command;
 
@@ -10,6 +12,7 @@ mod common;
 use common::free_port;
 
 #[test]
+#[ignore = "a 3-minute soak that needs both cores to itself: cargo test --release -p glidepath-coordinator --test soak -- --ignored"]
 fn a_three_minute_soak_with_faults_passes() {
     let dir = std::env::temp_dir().join(format!("glidepath-soak-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
