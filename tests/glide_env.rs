@@ -205,6 +205,12 @@ fn baseline_guidance_copes_with_paper_wind() {
     // Paper 004 Table 8 (learned TD3, 0–3000 ft/min): 15 % at-target. Measured for the
     // baseline: 76 % over 100 episodes, seed 0.
     assert!(t.at_target_rate() >= 0.5, "{t}");
+    // Every episode ends one way: lined up, at the target otherwise, on the ground, or
+    // out of time.
+    let e = t.ends();
+    assert_eq!(e.lined_up + e.at_target_not_lined_up + e.ground_contact + e.time_limit, 30, "{e:?}");
+    assert_eq!(e.lined_up + e.at_target_not_lined_up, (t.at_target_rate() * 30.0).round() as usize, "{e:?}");
+    assert!(e.ground_contact_turned_away <= e.ground_contact, "{e:?}");
 }
 
 #[test]

@@ -6,7 +6,7 @@ use std::fs::File;
 use std::io::BufWriter;
 use std::path::PathBuf;
 
-use crate::env::{Env, EnvError, EpisodeMetrics, GlideConfig, GlideEnv, GlideInfo, GlideSettings, GlideVariant, Interval};
+use crate::env::{Env, EnvError, EpisodeMetrics, Outcome, GlideConfig, GlideEnv, GlideInfo, GlideSettings, GlideVariant, Interval};
 use crate::guidance::DubinsGuidance;
 use crate::record::{EpisodeRecorder, RecordError};
 
@@ -67,6 +67,17 @@ impl MetricsTable {
     pub fn heading_error_deg(&self) -> (f64, f64) {
         mean_std(&self.episodes.iter().map(|m| m.heading_error_deg).collect::<Vec<_>>())
     }
+    /// How the episodes ended.
+    pub fn ends(&self) -> Ends {
+        let count = |p: &dyn Fn(&EpisodeMetrics) -> bool| self.episodes.iter().filter(|m| p(m)).count();
+        Ends {
+            lined_up: count(&|m| m.lined_up),
+            at_target_not_lined_up: count(&|m| m.at_target && !m.lined_up),
+            ground_contact: count(&|m| m.outcome == Outcome::GroundContact),
+            ground_contact_turned_away: count(&|m| m.outcome == Outcome::GroundContact && m.heading_error_deg > 90.0),
+            time_limit: count(&|m| m.outcome == Outcome::TimeLimit),
+        }
+    }
     pub fn reward(&self) -> (f64, f64) {
         mean_std(&self.episodes.iter().map(|m| m.episode_return).collect::<Vec<_>>())
     }
@@ -82,8 +93,27 @@ impl fmt::Display for MetricsTable {
         writeln!(f, "  On-track (includes at-target)      {:6.1} %", 100.0 * self.on_track_rate())?;
         writeln!(f, "  Distance to target (when on-track) {d:6.3} km ± {ds:.3} km")?;
         writeln!(f, "  Heading error                      {h:6.2}° ± {hs:.2}°")?;
+        let e = self.ends();
+        writeln!(
+            f,
+            "  Ends: lined up {}, at target not lined up {}, ground contact {} ({} turned away from the runway heading by over 90°), time limit {}",
+            e.lined_up, e.at_target_not_lined_up, e.ground_contact, e.ground_contact_turned_away, e.time_limit
+        )?;
         writeln!(f, "  Reward                             {r:8.2} ± {rs:.2}")
     }
+}
+
+/// How a set of episodes ended; the first, second, third and fifth counts add up to
+/// the episodes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Ends {
+    pub lined_up: usize,
+    pub at_target_not_lined_up: usize,
+    pub ground_contact: usize,
+    /// Ground contacts heading more than 90° off the runway heading: most often a loop
+    /// back after passing over the target too high.
+    pub ground_contact_turned_away: usize,
+    pub time_limit: usize,
 }
 
 /// One flown episode: its metrics, where it started, and its track.
