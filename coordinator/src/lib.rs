@@ -27,6 +27,7 @@ pub mod checkpoints;
 pub mod config;
 pub mod curriculum;
 pub mod evaluation;
+pub mod glide_eval;
 pub mod job;
 pub mod learning;
 pub mod metrics;

@@ -220,7 +220,7 @@ fn main() -> Result<()> {
             Ok(())
         }
         Command::Status { coordinator, run_dir, client } => status(&coordinator, run_dir, client.credentials(&coordinator)?),
-        Command::Eval { checkpoint, config, episodes, seeds, out, record } => eval::eval(eval::EvalArgs { checkpoint, config, episodes, seeds, out, record }),
+        Command::Eval { checkpoint, config, episodes, seeds, out, record } => eval::eval(glidepath_coordinator::glide_eval::EvalArgs { checkpoint, config, episodes, seeds, out, record }),
         Command::Pilot { command: PilotCommand::Import(args) } => pilot::import(args),
         Command::Pilot { command: PilotCommand::Run { import, evaluate, airl_steps, rppo_steps, rollouts, learner_threads, grpc, replay_grpc } } => {
             pilot::run(pilot::RunArgs { import, evaluate, airl_steps, rppo_steps, rollouts, learner_threads, grpc, replay_grpc })

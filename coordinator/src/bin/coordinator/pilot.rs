@@ -305,7 +305,7 @@ pub fn eval(a: EvalArgs) -> Result<String> {
     if a.rollouts == 0 {
         anyhow::bail!("--rollouts must be at least 1");
     }
-    let (checkpoint, config) = crate::eval::locate(&a.checkpoint, a.config.as_deref())?;
+    let (checkpoint, config) = glidepath_coordinator::glide_eval::locate(&a.checkpoint, a.config.as_deref())?;
     let EnvSpec::Approach { dataset, mdp: mdp_config, max_steps, settings } = &config.env else {
         anyhow::bail!("coordinator pilot eval flies PILOT policies; this run's environment is {}", config.env.name())
     };
