@@ -1,5 +1,7 @@
 //! Glidepath coordinator: what a job keeps and serves besides training itself.
 //!
+//! - [`acting`]: the actor's loop (act, send, beat, follow policies and the curriculum,
+//!   stop), the same over gRPC in the actor process and in one process.
 //! - [`store`]: `CheckpointStore`, the versioned checkpoint directory of a run (keep the
 //!   last K and the best by evaluation, atomic writes, hash-checked reads).
 //! - [`checkpoints`]: the gRPC checkpoint service over a store (latest, fetch in chunks
@@ -22,6 +24,7 @@
 //! The binaries: `coordinator` (up, status, and the learner and replay processes) and
 //! `actor`.
 
+pub mod acting;
 pub mod auth;
 pub mod checkpoints;
 pub mod config;

@@ -5,7 +5,6 @@
 //! steps and episodes in heartbeats, applies the curriculum settings the replies carry,
 //! and switches policy as soon as the checkpoint service announces a new version.
 
-use std::collections::BTreeMap;
 use std::sync::{mpsc, Arc};
 use std::time::{Duration, Instant};
 
@@ -14,6 +13,7 @@ use clap::Parser;
 use glidepath_actor::env::{CartPole, GlideEnv, Pendulum, Tunable, VecEnv};
 use glidepath_actor::pilot::env::ApproachEnv;
 use glidepath_actor::pilot::mdp::EmpiricalMdp;
+use glidepath_coordinator::acting::{self, ActorLink, COORDINATOR_PATIENCE, Outbox};
 use glidepath_coordinator::checkpoints::CheckpointClient;
 use glidepath_coordinator::config::{AlgorithmSpec, EnvSpec, RunConfig};
 use glidepath_learner::Policy;
@@ -21,10 +21,8 @@ use glidepath_learner::acting::{OffPolicyActor, OnPolicyActor, ServiceActor};
 use glidepath_coordinator::auth::{ClientArgs, Credentials};
 use glidepath_proto::v1::coordinator_client::CoordinatorClient;
 use tonic::service::interceptor::InterceptedService;
-use glidepath_proto::v1::frame::Body;
-use glidepath_proto::v1::{CurriculumSettings, EpisodeSummary, Heartbeat, RegisterActor};
-use glidepath_proto::transport::{TransportConfig, TransportError};
-use glidepath_proto::wire;
+use glidepath_proto::v1::{CurriculumSettings, Heartbeat, HeartbeatReply, RegisterActor};
+use glidepath_proto::transport::TransportConfig;
 use tonic::transport::Channel;
 
 #[derive(Parser)]
@@ -44,9 +42,6 @@ struct Args {
     zenoh_config: Option<std::path::PathBuf>,
 }
 
-const HEARTBEAT_EVERY: Duration = Duration::from_millis(500);
-/// The job is considered gone when the coordinator cannot be reached for this long.
-const COORDINATOR_PATIENCE: Duration = Duration::from_secs(30);
 
 fn main() -> Result<()> {
     let args = Args::parse();
@@ -142,45 +137,6 @@ async fn follow_policies(url: String, credentials: Credentials, mut after: u64, 
     }
 }
 
-/// Frames to the replay service, numbered in order, and the transitions put in them.
-struct Outbox {
-    sender: Box<dyn glidepath_proto::transport::FrameSender>,
-    actor_id: String,
-    seq: u64,
-    /// Transitions in every frame so far, delivered or not (the next frame's
-    /// `transitions_before`).
-    sent: u64,
-    /// Whether the last send found no replay receiving.
-    replay_away: bool,
-}
-
-impl Outbox {
-    fn send(&mut self, batch: Option<glidepath_proto::v1::TransitionBatch>) -> Result<()> {
-        let Some(b) = batch else { return Ok(()) };
-        let n = u64::from(b.len);
-        let frame = wire::encode(&self.actor_id, self.seq, self.sent, Body::Transitions(b));
-        self.seq += 1;
-        self.sent += n;
-        match self.sender.send(&frame) {
-            Ok(()) => {
-                if std::mem::take(&mut self.replay_away) {
-                    eprintln!("actor {}: the replay service receives again", self.actor_id);
-                }
-                Ok(())
-            }
-            // A replay that is down (the coordinator restarts it) loses these; the next
-            // frame it receives tells it how many, and the actor steps on meanwhile.
-            Err(e @ TransportError::NoReceiver { .. }) => {
-                if !std::mem::replace(&mut self.replay_away, true) {
-                    eprintln!("actor {}: {e}; stepping on, frames are dropped (and counted) until it returns", self.actor_id);
-                }
-                Ok(())
-            }
-            Err(e) => Err(e).context("sending to the replay service"),
-        }
-    }
-}
-
 impl Session {
     /// The algorithm's actor over `envs`, acting with the first published policy.
     fn run<E: Tunable + 'static>(self, envs: Vec<E>) -> Result<()> {
@@ -212,87 +168,26 @@ impl Session {
         self.drive(actor, policies)
     }
 
-    /// Act, send, beat and follow new policies until the coordinator says stop.
+    /// The library's actor loop, heartbeats over gRPC.
     fn drive(mut self, mut actor: Box<dyn ServiceActor>, policies: mpsc::Receiver<Policy>) -> Result<()> {
-        let mut curriculum = self.curriculum.take();
-        if let Some(c) = &curriculum {
-            apply(actor.as_mut(), c)?;
-        }
         let sender = self.config.transport.sender(&self.config.job.transport_key()).context("opening the transport")?;
-        let mut out = Outbox { sender, actor_id: self.actor_id.clone(), seq: 0, sent: 0, replay_away: false };
-        let mut episodes: Vec<EpisodeSummary> = Vec::new();
-        let mut last_beat = Instant::now() - HEARTBEAT_EVERY;
-        let mut last_contact = Instant::now();
-        loop {
-            if last_beat.elapsed() >= HEARTBEAT_EVERY {
-                last_beat = Instant::now();
-                let beat = Heartbeat {
-                    actor_id: self.actor_id.clone(),
-                    policy_version: actor.policy_version(),
-                    transitions_produced: actor.steps(),
-                    transitions_sent: out.sent,
-                    episodes: std::mem::take(&mut episodes),
-                    waiting_for_policy: !actor.may_act(),
-                    last: false,
-                };
-                match self.runtime.block_on(self.coordinator.beat(beat.clone())) {
-                    Ok(reply) => {
-                        last_contact = Instant::now();
-                        let reply = reply.into_inner();
-                        // Settings change with the phase, and within an annealed one.
-                        if reply.curriculum.is_some() && reply.curriculum != curriculum {
-                            curriculum = reply.curriculum;
-                            if let Some(c) = &curriculum {
-                                apply(actor.as_mut(), c)?;
-                            }
-                        }
-                        // The job's pace shared among the actors alive now: joining
-                        // actors do not raise the transitions per gradient step.
-                        if reply.steps_per_version > 0 {
-                            actor.set_pace(Some(reply.steps_per_version));
-                        }
-                        if reply.stop {
-                            return self.finish(actor, out, std::mem::take(&mut episodes));
-                        }
-                    }
-                    Err(status) => {
-                        // Keep the episodes for the next beat.
-                        episodes = beat.episodes;
-                        if last_contact.elapsed() > COORDINATOR_PATIENCE {
-                            bail!("the coordinator has not answered for {COORDINATOR_PATIENCE:?}: {status}");
-                        }
-                    }
-                }
-            }
-            if !actor.may_act() {
-                // Paced: hand over what is pending and wait for the next version.
-                out.send(actor.flush())?;
-                if let Ok(p) = policies.recv_timeout(Duration::from_millis(100)) {
-                    let newest = policies.try_iter().last().unwrap_or(p);
-                    out.send(actor.set_policy(newest)?)?;
-                }
-                continue;
-            }
-            if let Some(p) = policies.try_iter().last() {
-                out.send(actor.set_policy(p)?)?;
-            }
-            let step = actor.act()?;
-            out.send(step.batch)?;
-            episodes.extend(step.episodes);
-        }
-    }
-
-    /// Stop: send the partial batch, tell the coordinator the final counts.
-    fn finish(mut self, mut actor: Box<dyn ServiceActor>, mut out: Outbox, episodes: Vec<EpisodeSummary>) -> Result<()> {
-        out.send(actor.flush())?;
-        let beat = Heartbeat { actor_id: self.actor_id.clone(), policy_version: actor.policy_version(), transitions_produced: actor.steps(), transitions_sent: out.sent, episodes, waiting_for_policy: false, last: true };
-        self.runtime.block_on(self.coordinator.beat(beat)).context("final heartbeat")?;
-        eprintln!("actor {}: stopped after {} steps with policy version {}", self.actor_id, actor.steps(), actor.policy_version());
+        let mut out = Outbox::new(sender, &self.actor_id);
+        let curriculum = self.curriculum.take();
+        let mut link = GrpcBeats { runtime: &self.runtime, coordinator: &mut self.coordinator };
+        let stopped = acting::drive(actor.as_mut(), &policies, &mut out, &mut link, &self.actor_id, curriculum)?;
+        eprintln!("actor {}: stopped after {} steps with policy version {}", self.actor_id, stopped.steps, stopped.policy_version);
         Ok(())
     }
 }
 
-fn apply(actor: &mut dyn ServiceActor, c: &CurriculumSettings) -> Result<()> {
-    let settings: BTreeMap<String, f64> = c.settings.iter().map(|(k, v)| (k.clone(), *v)).collect();
-    actor.apply_curriculum(c.phase, &settings).with_context(|| format!("applying curriculum phase {} ({})", c.phase, c.phase_name))
+/// Heartbeats to the coordinator over gRPC.
+struct GrpcBeats<'a> {
+    runtime: &'a tokio::runtime::Runtime,
+    coordinator: &'a mut CoordinatorClient<InterceptedService<Channel, Credentials>>,
+}
+
+impl ActorLink for GrpcBeats<'_> {
+    fn beat(&mut self, beat: Heartbeat) -> Result<HeartbeatReply, tonic::Status> {
+        self.runtime.block_on(self.coordinator.beat(beat)).map(tonic::Response::into_inner)
+    }
 }
