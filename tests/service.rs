@@ -1,5 +1,6 @@
-//! The training service in one process: actor threads step their environments with the
-//! published policy and stream frames over a real transport; the trainer ingests them
+//! The training service in one process: actor threads run the actor process's loop
+//! (`acting::drive`, heartbeats answered by a step budget) and stream frames over a real
+//! transport; the trainer ingests them
 //! into the replay service, trains, and publishes policies that the actors switch to.
 //! TD3 (Pendulum, at the replay ratio), PPO and GAIL / AIRL (CartPole, synchronous
 //! rollouts; the discriminator's expert demonstrations held by the replay service) run
@@ -22,8 +23,9 @@ use glidepath_learner::{Policy, demonstrations};
 use glidepath_proto::transport::iceoryx2::Iceoryx2Config;
 use glidepath_proto::transport::zenoh::ZenohConfig;
 use glidepath_proto::transport::TransportConfig;
-use glidepath_proto::v1::frame::Body;
-use glidepath_proto::wire::{self, Limits};
+use glidepath_coordinator::acting::{self, ActorLink, Outbox};
+use glidepath_proto::v1::{Heartbeat, HeartbeatReply};
+use glidepath_proto::wire::Limits;
 use glidepath_replay::{LocalReplay, Ledger, RemoteReplay, ReplayAccess, ReplayServer, ReplayService};
 
 fn job(tag: &str) -> String {
@@ -47,73 +49,47 @@ fn config() -> Td3Config {
 
 struct ActorReport {
     steps: u64,
+    /// The policy versions its heartbeats reported, each once, in order.
     versions_used: Vec<u64>,
     /// Episode returns in the order the episodes ended.
     returns: Vec<f64>,
 }
 
-/// Drive `actor` as an actor process does, sending as `actor_id`, until it has taken
-/// `steps` steps.
+/// Heartbeats answered as the coordinator answers one actor of a job with a step budget:
+/// stop once it has produced `steps`. Records what the beats carry.
+struct Budget {
+    steps: u64,
+    versions: Vec<u64>,
+    returns: Vec<f64>,
+}
+
+impl ActorLink for Budget {
+    fn beat(&mut self, beat: Heartbeat) -> Result<HeartbeatReply, tonic::Status> {
+        if self.versions.last() != Some(&beat.policy_version) {
+            self.versions.push(beat.policy_version);
+        }
+        self.returns.extend(beat.episodes.iter().map(|e| e.episode_return));
+        Ok(HeartbeatReply { stop: beat.transitions_produced >= self.steps, ..HeartbeatReply::default() })
+    }
+}
+
+/// Run `actor` with the actor process's own loop (`acting::drive`), sending as
+/// `actor_id`, until it has taken at least `steps` steps.
 fn run_actor(t: TransportConfig, job: String, actor_id: &str, mut actor: Box<dyn ServiceActor>, policies: mpsc::Receiver<Policy>, steps: u64) -> ActorReport {
-    let mut sender = t.sender(&job).expect("sender");
-    let (mut seq, mut sent) = (0, 0);
-    let mut send = |body: Body| {
-        let len = match &body {
-            Body::Transitions(b) => u64::from(b.len),
-            Body::Episode(_) => 0,
-        };
-        sender.send(&wire::encode(actor_id, seq, sent, body)).expect("send");
-        seq += 1;
-        sent += len;
-    };
-    let mut report = ActorReport { steps: 0, versions_used: vec![actor.policy_version()], returns: Vec::new() };
-    while actor.steps() < steps {
-        if !actor.may_act() {
-            // Out of steps for this version: hand over what is pending, wait for the next.
-            if let Some(b) = actor.flush() {
-                send(Body::Transitions(b));
-            }
-            match policies.recv_timeout(Duration::from_secs(60)) {
-                Ok(p) => {
-                    actor.set_policy(p).expect("same spaces");
-                    report.versions_used.push(actor.policy_version());
-                }
-                Err(e) => panic!("no new policy while paced: {e}"),
-            }
-            continue;
-        }
-        // Switch to the newest policy as soon as one is published.
-        if let Some(p) = policies.try_iter().last() {
-            if let Some(cut) = actor.set_policy(p).expect("same spaces") {
-                send(Body::Transitions(cut));
-            }
-            report.versions_used.push(actor.policy_version());
-        }
-        let out = actor.act().expect("act");
-        if let Some(b) = out.batch {
-            send(Body::Transitions(b));
-        }
-        for e in out.episodes {
-            report.returns.push(e.episode_return);
-            send(Body::Episode(e));
-        }
-    }
-    if let Some(b) = actor.flush() {
-        send(Body::Transitions(b));
-    }
-    report.steps = actor.steps();
-    report
+    let mut out = Outbox::new(t.sender(&job).expect("sender"), actor_id);
+    let mut link = Budget { steps, versions: Vec::new(), returns: Vec::new() };
+    let stopped = acting::drive(actor.as_mut(), &policies, &mut out, &mut link, actor_id, None).expect("the actor's loop");
+    assert_eq!(out.sent(), stopped.steps, "everything stepped was sent");
+    ActorReport { steps: stopped.steps, versions_used: link.versions, returns: link.returns }
 }
 
 /// Feed `trainer` until every actor thread has finished, handing each published policy to
-/// every actor; returns the episodes the trainer saw.
-fn train_until_done<A>(mut run_for: impl FnMut() -> TrainerTick, actors: &[std::thread::JoinHandle<A>], to_actors: &[mpsc::Sender<Policy>], what: &str) -> usize {
-    let mut episodes = 0;
+/// every actor.
+fn train_until_done<A>(mut run_for: impl FnMut() -> TrainerTick, actors: &[std::thread::JoinHandle<A>], to_actors: &[mpsc::Sender<Policy>], what: &str) {
     let deadline = Instant::now() + Duration::from_secs(240);
     while !actors.iter().all(|a| a.is_finished()) && Instant::now() < deadline {
         let tick = run_for();
         assert!(tick.rejected.is_empty(), "{what}: frames refused: {:?}", tick.rejected);
-        episodes += tick.episodes.len();
         for p in tick.published {
             // Each actor gets its own copy, through the bundle the checkpoint service serves.
             let bundle = p.to_bundle().expect("bundle");
@@ -122,25 +98,20 @@ fn train_until_done<A>(mut run_for: impl FnMut() -> TrainerTick, actors: &[std::
             }
         }
     }
-    episodes
 }
 
 /// Where the replay service runs, and how the test reads its ledger at the end.
 trait ReplayUnderTest: ReplayAccess + Sized {
     fn open(t: &TransportConfig, job: &str, service: ReplayService) -> (Self, Box<dyn Fn(&Self) -> Ledger>);
-    /// Whether episode summaries come back through the replay (only in-process).
-    const EPISODES: bool;
 }
 
 impl ReplayUnderTest for LocalReplay {
-    const EPISODES: bool = true;
     fn open(t: &TransportConfig, job: &str, service: ReplayService) -> (Self, Box<dyn Fn(&Self) -> Ledger>) {
         (LocalReplay::new(service, t.receiver(job).expect("receiver")), Box::new(|r: &Self| r.service().ledger().clone()))
     }
 }
 
 impl ReplayUnderTest for RemoteReplay {
-    const EPISODES: bool = false;
     fn open(t: &TransportConfig, job: &str, service: ReplayService) -> (Self, Box<dyn Fn(&Self) -> Ledger>) {
         let server = ReplayServer::new(service);
         let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
@@ -196,21 +167,19 @@ fn td3_job_trains_and_actors_follow_new_policies<R: ReplayUnderTest>(t: Transpor
         std::thread::spawn(move || run_actor(t, job, "test/0/0", Box::new(actor), rx, 2_000))
     };
     let actors = [actor];
-    let mut episodes = train_until_done(|| trainer.run_for(Duration::from_millis(50)).expect("trainer"), &actors, &[tx], t.name());
+    train_until_done(|| trainer.run_for(Duration::from_millis(50)).expect("trainer"), &actors, &[tx], t.name());
     let [actor] = actors;
     let report = actor.join().expect("actor thread");
     // Whatever is still in flight arrives.
     let drain = Instant::now();
     while ledger_of(&trainer.replay).received < report.steps && drain.elapsed() < Duration::from_secs(10) {
-        episodes += trainer.run_for(Duration::from_millis(50)).expect("trainer").episodes.len();
+        trainer.run_for(Duration::from_millis(50)).expect("trainer");
     }
     let ledger = ledger_of(&trainer.replay);
     assert_eq!(ledger.received, report.steps, "{}: every transition the actor produced arrived", t.name());
     assert!(ledger.balanced(), "{}: {ledger:?}", t.name());
     assert_eq!(ledger.missing_frames, 0);
-    if R::EPISODES {
-        assert_eq!(episodes, report.returns.len(), "{}: every episode summary arrived", t.name());
-    }
+    assert!(report.returns.len() >= 5, "{}: the beats carried the episodes: {:?}", t.name(), report.returns);
     let stats = trainer.stats();
     // Paced actors keep the replay ratio near the configuration's one step per transition.
     assert!(stats.replay_ratio > 0.9 && stats.replay_ratio <= 1.0 + 1e-9, "{}: replay ratio {stats:?}", t.name());
@@ -347,7 +316,8 @@ fn ppo_job_learns_and_actors_follow_new_policies<R: ReplayUnderTest>(t: Transpor
     }
     for r in &reports {
         let v = &r.versions_used;
-        assert!(v.len() >= 60 && v.windows(2).all(|w| w[0] < w[1]), "{what}: policy versions used {v:?}");
+        // One rollout per version, beats every half second: a new version in most beats.
+        assert!(v.len() >= 10 && v.windows(2).all(|w| w[0] < w[1]), "{what}: policy versions used {v:?}");
         let last: Vec<f64> = r.returns.iter().rev().take(20).copied().collect();
         eprintln!("{what}: {} updates, an actor's last 20 episodes average {:.1}", stats.gradient_steps, last.iter().sum::<f64>() / last.len() as f64);
     }
