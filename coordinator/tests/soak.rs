@@ -17,7 +17,10 @@ fn a_three_minute_soak_with_faults_passes() {
     let dir = std::env::temp_dir().join(format!("glidepath-soak-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).expect("dir");
-    let shipped = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../deploy/soak.toml")).expect("deploy/soak.toml");
+    // Read at run time: a test binary from a shared build cache may outlive the clone it
+    // was built in.
+    let package = std::env::var("CARGO_MANIFEST_DIR").expect("cargo test sets CARGO_MANIFEST_DIR");
+    let shipped = std::fs::read_to_string(format!("{package}/../deploy/soak.toml")).expect("deploy/soak.toml");
     // Its own job name (iceoryx2 services are named by it) and ports, beside other tests.
     let config = shipped.replace("name = \"soak\"", &format!("name = \"soak-test-{}\"", std::process::id()))
         + &format!("\n[grpc]\ncoordinator = \"127.0.0.1:{}\"\nreplay = \"127.0.0.1:{}\"\n", free_port(), free_port());

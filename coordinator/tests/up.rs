@@ -602,7 +602,9 @@ preset = "paper_004"
 #[test]
 fn pilot_run_imports_trains_airl_then_rppo_on_the_frozen_reward_and_evaluates() {
     let data = run_dir("pilot");
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    // Read at run time: a test binary from a shared build cache may outlive the clone it
+    // was built in.
+    let root = Path::new(&std::env::var("CARGO_MANIFEST_DIR").expect("cargo test sets CARGO_MANIFEST_DIR")).join("..");
     let grpc = format!("127.0.0.1:{}", free_port());
     // Two rollouts of each stage's preset (2 actors × 4 environments × 2048 steps each): at
     // least one update, the budget may stop the second.
