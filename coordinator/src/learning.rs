@@ -41,6 +41,9 @@ const REFUSAL_LOG_EVERY: Duration = Duration::from_secs(60);
 /// One tick of the loop: short enough that a stop or a report is never late by much.
 const TICK: Duration = Duration::from_millis(200);
 
+/// How often the learner process writes a diagnostics row, at most.
+const DIAGNOSTICS_EVERY: Duration = Duration::from_secs(1);
+
 #[derive(Debug, thiserror::Error)]
 pub enum LearningError {
     #[error(transparent)]
@@ -220,19 +223,23 @@ pub struct DriveOptions<'a> {
     pub state_every: Duration,
     /// Where the learner's diagnostics go (none: not written).
     pub diagnostics: Option<&'a mut MetricsWriter>,
+    /// At most one diagnostics row this often (TD3 trains every tick: its row is the mean
+    /// over the gradient steps since the last one).
+    pub diagnostics_every: Duration,
 }
 
 /// The one loop of every learner: publish the first policy, then train, publish, save,
 /// log and report until the coordinator says stop or the process is terminated; the
 /// state is saved at either. `log` gets the lines worth a user's attention.
 pub fn drive(learner: &mut dyn Learner, link: &mut dyn LearnerLink, options: DriveOptions<'_>, log: &mut dyn FnMut(String)) -> Result<Stopped, LearningError> {
-    let DriveOptions { files, state_every, mut diagnostics } = options;
+    let DriveOptions { files, state_every, mut diagnostics, diagnostics_every } = options;
     let first = learner.current_policy()?;
     link.publish(&first)?;
     learner.save_state(files, SavePoint::Published(first.meta.policy_version))?;
     log(format!("published version {}; training", first.meta.policy_version));
     let mut refusals = RefusalLog::new(REFUSAL_LOG_EVERY);
     let mut last_save = Instant::now();
+    let mut last_diagnostics: Option<Instant> = None;
     loop {
         // One tick. Its result is looked at after the termination flag: the SIGTERM of the
         // coordinator's death comes as its sockets (and the replay's) close, failing
@@ -252,8 +259,12 @@ pub fn drive(learner: &mut dyn Learner, link: &mut dyn LearnerLink, options: Dri
                 learner.save_state(files, SavePoint::Periodic)?;
             }
             let stats = learner.stats();
-            if let (Some(w), Some(values)) = (diagnostics.as_deref_mut(), learner.take_diagnostics()) {
-                w.write(stats.env_steps, &values)?;
+            let diagnostics_due = last_diagnostics.is_none_or(|t| t.elapsed() >= diagnostics_every);
+            if let Some(w) = diagnostics.as_deref_mut().filter(|_| diagnostics_due) {
+                if let Some(values) = learner.take_diagnostics() {
+                    w.write(stats.env_steps, &values)?;
+                    last_diagnostics = Some(Instant::now());
+                }
             }
             link.report(&stats)
         })();
@@ -340,7 +351,12 @@ pub fn learner_process(run_dir: &Path, coordinator: &str, threads: usize) -> Res
     let mut log = |line: String| eprintln!("learner: {line}");
     let mut learner = build_learner(&config, &files, newest, &mut |v| link.fetch(v), replay, &mut log)?;
     let mut diagnostics = MetricsWriter::create_named(run_dir, "train", learner.diagnostic_names())?;
-    let options = DriveOptions { files: &files, state_every: Duration::from_secs_f64(config.checkpoints.learner_state_every_s), diagnostics: Some(&mut diagnostics) };
+    let options = DriveOptions {
+        files: &files,
+        state_every: Duration::from_secs_f64(config.checkpoints.learner_state_every_s),
+        diagnostics: Some(&mut diagnostics),
+        diagnostics_every: DIAGNOSTICS_EVERY,
+    };
     drive(learner.as_mut(), &mut link, options, &mut log)
 }
 
@@ -437,7 +453,7 @@ mod tests {
         let mut learner = counting(&saves);
         let mut link = Recording { published: Vec::new(), reports: 0, stop_after: 6, terminate: false, terminated: false };
         let mut writer = MetricsWriter::create_named(&dir, "train", learner.diagnostic_names()).expect("writer");
-        let options = DriveOptions { files: &files, state_every: Duration::ZERO, diagnostics: Some(&mut writer) };
+        let options = DriveOptions { files: &files, state_every: Duration::ZERO, diagnostics: Some(&mut writer), diagnostics_every: Duration::ZERO };
         let stopped = drive(&mut learner, &mut link, options, &mut |_| {}).expect("drive");
         assert_eq!(stopped, Stopped::ByCoordinator);
         // The first policy, then every other tick's new version, in order.
@@ -459,13 +475,29 @@ mod tests {
     }
 
     #[test]
+    fn diagnostics_rows_are_rate_limited() {
+        let dir = std::env::temp_dir().join(format!("glidepath-drive-rate-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        let files = StateFiles::in_run_dir(&dir);
+        let saves = Rc::new(RefCell::new(Vec::new()));
+        let mut learner = counting(&saves);
+        let mut link = Recording { published: Vec::new(), reports: 0, stop_after: 6, terminate: false, terminated: false };
+        let mut writer = MetricsWriter::create_named(&dir, "train", learner.diagnostic_names()).expect("writer");
+        let options = DriveOptions { files: &files, state_every: Duration::from_secs(3600), diagnostics: Some(&mut writer), diagnostics_every: Duration::from_secs(3600) };
+        drive(&mut learner, &mut link, options, &mut |_| {}).expect("drive");
+        let csv = std::fs::read_to_string(dir.join("train.csv")).expect("csv");
+        assert_eq!(csv.lines().count(), 2, "the header and the first row only: {csv}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
     fn a_terminated_learner_saves_its_state_and_says_so() {
         let dir = std::env::temp_dir().join(format!("glidepath-drive-term-{}", std::process::id()));
         let files = StateFiles::in_run_dir(&dir);
         let saves = Rc::new(RefCell::new(Vec::new()));
         let mut learner = counting(&saves);
         let mut link = Recording { published: Vec::new(), reports: 0, stop_after: 3, terminate: true, terminated: false };
-        let options = DriveOptions { files: &files, state_every: Duration::from_secs(3600), diagnostics: None };
+        let options = DriveOptions { files: &files, state_every: Duration::from_secs(3600), diagnostics: None, diagnostics_every: Duration::ZERO };
         let mut lines = Vec::new();
         let stopped = drive(&mut learner, &mut link, options, &mut |l| lines.push(l)).expect("drive");
         assert_eq!(stopped, Stopped::Terminated);
