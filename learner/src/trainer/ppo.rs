@@ -64,8 +64,17 @@ impl OnPolicy {
     /// algorithm); returns the step count it carries.
     pub fn restore_policy(&mut self, policy: &Policy) -> Result<u64, crate::checkpoint::CheckpointError> {
         match self {
-            OnPolicy::Ppo(p) => p.restore_policy(policy).map(|_| p.timesteps),
-            OnPolicy::Recurrent(r) => r.restore_policy(policy).map(|_| r.timesteps),
+            OnPolicy::Ppo(p) => p.restore_policy(policy)?,
+            OnPolicy::Recurrent(r) => r.restore_policy(policy)?,
+        }
+        Ok(self.timesteps())
+    }
+
+    /// Environment steps trained from, those before a restart included.
+    pub fn timesteps(&self) -> u64 {
+        match self {
+            OnPolicy::Ppo(p) => p.timesteps,
+            OnPolicy::Recurrent(r) => r.timesteps,
         }
     }
 
@@ -170,11 +179,7 @@ impl<R: ReplayAccess> PpoTrainer<R> {
 
     pub fn stats(&self) -> TrainerStats {
         let transitions = self.replay.progress().received;
-        let env_steps = match &self.algorithm {
-            OnPolicy::Ppo(p) => p.timesteps,
-            OnPolicy::Recurrent(r) => r.timesteps,
-        };
-        TrainerStats { transitions, gradient_steps: self.algorithm.updates(), policy_version: self.version, env_steps, replay_ratio: self.trained as f64 / transitions.max(1) as f64 }
+        TrainerStats { transitions, gradient_steps: self.algorithm.updates(), policy_version: self.version, env_steps: self.algorithm.timesteps(), replay_ratio: self.trained as f64 / transitions.max(1) as f64 }
     }
 
     fn pending_envs(&self) -> usize {
