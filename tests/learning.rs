@@ -50,9 +50,9 @@ fn td3_solves_pendulum_within_20k_steps() {
     // (seed 0: −120.8, 2026-12-22).
     let probe = Pendulum::new();
     let config = Td3Config { actor_hidden: vec![64, 64], critic_hidden: vec![64, 64], ..Td3Config::pendulum() };
-    let mut td3 = Td3::new(config, probe.observation_space(), probe.action_space(), 0).unwrap();
-    let mut env = VecEnv::new(vec![Pendulum::new()]).unwrap();
-    td3.learn(&mut env, 20_000, 0, |_, _| {}).unwrap();
+    let td3 = Td3::new(config, probe.observation_space(), probe.action_space(), 0).unwrap();
+    let env = VecEnv::new(vec![Pendulum::new()]).unwrap();
+    let td3 = td3.learn(env, 20_000, 0, |_, _| {}).unwrap();
     let policy = td3.policy().unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(0);
     let mut state = policy.initial_state();

@@ -2,7 +2,7 @@
 //! (`acting::drive`, heartbeats answered by a step budget) and stream frames over a real
 //! transport; the trainer ingests them
 //! into the replay service, trains, and publishes policies that the actors switch to.
-//! TD3 (Pendulum, at the replay ratio), PPO and GAIL / AIRL (CartPole, synchronous
+//! TD3 (Pendulum, at the replay ratio, one- and three-step returns), PPO and GAIL / AIRL (CartPole, synchronous
 //! rollouts; the discriminator's expert demonstrations held by the replay service) run
 //! over zenoh and iceoryx2, with the replay service in the trainer's process and behind
 //! its gRPC service (as the replay process runs it).
@@ -18,7 +18,7 @@ use glidepath_learner::acting::{OffPolicyActor, OnPolicyActor, ServiceActor};
 use glidepath_learner::ppo::{Ppo, PpoConfig};
 use glidepath_learner::recurrent_ppo::{RecurrentPpo, RecurrentPpoConfig};
 use glidepath_learner::td3::{Td3, Td3Config};
-use glidepath_learner::trainer::{OnPolicy, PpoTrainer, Td3Trainer, TrainerTick, ppo_replay_service, td3_replay_service};
+use glidepath_learner::trainer::{Learner, OnPolicy, PpoTrainer, Td3Trainer, TrainerTick, ppo_replay_service, td3_replay_service};
 use glidepath_learner::{Policy, demonstrations};
 use glidepath_proto::transport::iceoryx2::Iceoryx2Config;
 use glidepath_proto::transport::zenoh::ZenohConfig;
@@ -151,16 +151,18 @@ fn ledger_of(server: &ReplayServer) -> Ledger {
     }
 }
 
-fn td3_job_trains_and_actors_follow_new_policies<R: ReplayUnderTest>(t: TransportConfig) {
+/// `n_step` > 1: the actor folds n-step returns, which the replay stores with their γ^k.
+fn td3_job_trains_and_actors_follow_new_policies<R: ReplayUnderTest>(t: TransportConfig, n_step: usize) {
     let job = job(t.name());
     let probe = Pendulum::new();
-    let td3 = Td3::new(config(), probe.observation_space(), probe.action_space(), 0).expect("td3");
+    let config = Td3Config { n_step, ..config() };
+    let td3 = Td3::new(config.clone(), probe.observation_space(), probe.action_space(), 0).expect("td3");
     let service = td3_replay_service(&td3.config, td3.actor_net.obs_dim, td3.actor_net.low.len(), Limits::default()).expect("replay");
     let (replay, ledger_of) = R::open(&t, &job, service);
     let mut trainer = Td3Trainer::new(td3, replay, 100, 0).expect("trainer");
     let env = VecEnv::new(vec![Pendulum::new(), Pendulum::new()]).expect("envs");
     // The trainer publishes every 100 gradient steps at one gradient step per transition.
-    let actor = OffPolicyActor::new(env, trainer.current_policy().expect("policy"), &config(), 7, 64).expect("actor").pace(Some(100));
+    let actor = OffPolicyActor::new(env, trainer.current_policy().expect("policy"), &config, 7, 64).expect("actor").pace(Some(100));
     let (tx, rx) = mpsc::channel();
     let actor = {
         let (t, job) = (t.clone(), job.clone());
@@ -187,26 +189,30 @@ fn td3_job_trains_and_actors_follow_new_policies<R: ReplayUnderTest>(t: Transpor
     let v = &report.versions_used;
     assert!(v.len() >= 3 && v.windows(2).all(|w| w[0] < w[1]), "{}: policy versions used {v:?}", t.name());
     assert!(*v.last().expect("versions") >= stats.policy_version.saturating_sub(5), "{}: actor lagged: {v:?} vs {stats:?}", t.name());
+    let batch = trainer.replay.sample(256, 1.0, 3).expect("sample");
+    let full = config.gamma.powi(n_step as i32);
+    let at_full = batch.discounts.iter().filter(|d| (**d - full).abs() < 1e-6).count();
+    assert!(at_full > 200, "{}: {at_full} of 256 sampled transitions discounted by γ^{n_step}: {:?}", t.name(), &batch.discounts[..8]);
 }
 
 #[test]
 fn td3_job_over_zenoh() {
-    td3_job_trains_and_actors_follow_new_policies::<LocalReplay>(zenoh());
+    td3_job_trains_and_actors_follow_new_policies::<LocalReplay>(zenoh(), 1);
 }
 
 #[test]
 fn td3_job_over_iceoryx2() {
-    td3_job_trains_and_actors_follow_new_policies::<LocalReplay>(iceoryx2());
+    td3_job_trains_and_actors_follow_new_policies::<LocalReplay>(iceoryx2(), 1);
 }
 
 #[test]
-fn td3_job_over_zenoh_with_replay_behind_grpc() {
-    td3_job_trains_and_actors_follow_new_policies::<RemoteReplay>(zenoh());
+fn td3_n_step_job_over_zenoh_with_replay_behind_grpc() {
+    td3_job_trains_and_actors_follow_new_policies::<RemoteReplay>(zenoh(), 3);
 }
 
 #[test]
 fn td3_job_over_iceoryx2_with_replay_behind_grpc() {
-    td3_job_trains_and_actors_follow_new_policies::<RemoteReplay>(iceoryx2());
+    td3_job_trains_and_actors_follow_new_policies::<RemoteReplay>(iceoryx2(), 1);
 }
 
 /// A CartPole expert for imitation jobs: a linear rule on (x, ẋ, θ, θ̇) that balances for

@@ -13,9 +13,8 @@ use glidepath_actor::env::EnvError;
 use glidepath_learner::acting::ServiceActor;
 use glidepath_learner::{Policy, TrainError};
 use glidepath_proto::transport::{FrameSender, TransportError};
-use glidepath_proto::v1::frame::Body;
 use glidepath_proto::v1::{CurriculumSettings, EpisodeSummary, Heartbeat, HeartbeatReply, TransitionBatch};
-use glidepath_proto::wire;
+use glidepath_proto::wire::FrameStream;
 
 /// How often an actor beats.
 pub const HEARTBEAT_EVERY: Duration = Duration::from_millis(500);
@@ -44,35 +43,28 @@ pub trait ActorLink {
 /// Frames to the replay service, numbered in order, and the transitions put in them.
 pub struct Outbox {
     sender: Box<dyn FrameSender>,
-    actor_id: String,
-    seq: u64,
-    /// Transitions in every frame so far, delivered or not (the next frame's
-    /// `transitions_before`).
-    sent: u64,
+    stream: FrameStream,
     /// Whether the last send found no replay receiving.
     replay_away: bool,
 }
 
 impl Outbox {
     pub fn new(sender: Box<dyn FrameSender>, actor_id: &str) -> Self {
-        Self { sender, actor_id: actor_id.to_owned(), seq: 0, sent: 0, replay_away: false }
+        Self { sender, stream: FrameStream::new(actor_id), replay_away: false }
     }
 
     /// Transitions sent so far.
     pub fn sent(&self) -> u64 {
-        self.sent
+        self.stream.sent()
     }
 
     pub fn send(&mut self, batch: Option<TransitionBatch>) -> Result<(), ActingError> {
         let Some(b) = batch else { return Ok(()) };
-        let n = u64::from(b.len);
-        let frame = wire::encode(&self.actor_id, self.seq, self.sent, Body::Transitions(b));
-        self.seq += 1;
-        self.sent += n;
+        let frame = self.stream.transitions(b);
         match self.sender.send(&frame) {
             Ok(()) => {
                 if std::mem::take(&mut self.replay_away) {
-                    eprintln!("actor {}: the replay service receives again", self.actor_id);
+                    eprintln!("actor {}: the replay service receives again", self.stream.actor_id());
                 }
                 Ok(())
             }
@@ -80,7 +72,7 @@ impl Outbox {
             // frame it receives tells it how many, and the actor steps on meanwhile.
             Err(e @ TransportError::NoReceiver { .. }) => {
                 if !std::mem::replace(&mut self.replay_away, true) {
-                    eprintln!("actor {}: {e}; stepping on, frames are dropped (and counted) until it returns", self.actor_id);
+                    eprintln!("actor {}: {e}; stepping on, frames are dropped (and counted) until it returns", self.stream.actor_id());
                 }
                 Ok(())
             }
@@ -120,7 +112,7 @@ pub fn drive(
                 actor_id: actor_id.to_owned(),
                 policy_version: actor.policy_version(),
                 transitions_produced: actor.steps(),
-                transitions_sent: out.sent,
+                transitions_sent: out.sent(),
                 episodes: std::mem::take(&mut episodes),
                 waiting_for_policy: !actor.may_act(),
                 last: false,
@@ -174,7 +166,7 @@ pub fn drive(
 /// Stop: send the partial batch, tell the coordinator the final counts.
 fn finish(actor: &mut dyn ServiceActor, out: &mut Outbox, link: &mut dyn ActorLink, actor_id: &str, episodes: Vec<EpisodeSummary>) -> Result<Stopped, ActingError> {
     out.send(actor.flush())?;
-    let beat = Heartbeat { actor_id: actor_id.to_owned(), policy_version: actor.policy_version(), transitions_produced: actor.steps(), transitions_sent: out.sent, episodes, waiting_for_policy: false, last: true };
+    let beat = Heartbeat { actor_id: actor_id.to_owned(), policy_version: actor.policy_version(), transitions_produced: actor.steps(), transitions_sent: out.sent(), episodes, waiting_for_policy: false, last: true };
     link.beat(beat).map_err(ActingError::LastBeat)?;
     Ok(Stopped { steps: actor.steps(), policy_version: actor.policy_version() })
 }

@@ -827,9 +827,7 @@ impl RunConfig {
         }
         match &self.algorithm {
             AlgorithmSpec::Td3 { publish_every, .. } => {
-                if self.algorithm.td3()?.n_step != 1 {
-                    return Err(invalid("algorithm.set.n_step", "must be 1 through the replay service"));
-                }
+                self.algorithm.td3()?;
                 if *publish_every == 0 {
                     return Err(invalid("algorithm.publish_every", "must be at least 1"));
                 }

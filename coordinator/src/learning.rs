@@ -384,8 +384,12 @@ mod tests {
     }
 
     impl Learner for Counting {
+        /// One tick per `run_for`, whatever its budget.
         fn run_for(&mut self, budget: Duration) -> Result<TrainerTick, TrainerError> {
             std::thread::sleep(budget / 20);
+            self.round(Duration::ZERO)
+        }
+        fn round(&mut self, _: Duration) -> Result<TrainerTick, TrainerError> {
             self.ticks += 1;
             let mut tick = TrainerTick::default();
             if self.ticks % 2 == 0 {

@@ -52,6 +52,7 @@ fn rollout(n: usize) -> Rollout {
         last_values: vec![5.0],
         episode_returns: vec![],
         episode_lengths: vec![],
+        action_masks: vec![],
     }
 }
 
@@ -74,17 +75,20 @@ fn td3_samples_per_s(steps: usize) -> f64 {
     let probe = Pendulum::new();
     let mut td3 = Td3::new(Td3Config::pendulum(), probe.observation_space(), probe.action_space(), 0).expect("config");
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    let mut buffer = ReplayBuffer::uniform(4096, 3, 1).expect("buffer");
     for _ in 0..2048 {
         let o: Vec<f32> = (0..3).map(|_| rng.random_range(-1.0..1.0)).collect();
         let t = Transition { next_obs: o.clone(), obs: o, action: vec![rng.random_range(-1.0..1.0)], reward: -1.0, terminated: false, discount: 0.98 };
-        td3.buffer.push(&t).expect("push");
+        buffer.push(&t).expect("push");
     }
+    // Each gradient step samples its minibatch, as the trainer does.
+    let mut train = |rng: &mut rand_chacha::ChaCha8Rng| td3.train_on(&buffer.sample(256, 1.0, rng).expect("sample")).expect("train");
     for _ in 0..5 {
-        td3.train_step().expect("warm-up");
+        train(&mut rng);
     }
     let t0 = Instant::now();
     for _ in 0..steps {
-        td3.train_step().expect("train");
+        train(&mut rng);
     }
     (steps * 256) as f64 / t0.elapsed().as_secs_f64()
 }

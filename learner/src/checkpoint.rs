@@ -95,10 +95,33 @@ pub struct CurriculumMark {
 }
 
 /// The inference network, on the inference device.
-enum Net {
+pub(crate) enum Net {
     ActorCritic(ActorCritic),
     Recurrent(RecurrentActorCritic),
     Deterministic(DeterministicActor),
+}
+
+/// The networks a [`Policy`] acts with.
+pub(crate) trait InferenceNet: Module {
+    fn into_net(self) -> Net;
+}
+
+impl InferenceNet for ActorCritic {
+    fn into_net(self) -> Net {
+        Net::ActorCritic(self)
+    }
+}
+
+impl InferenceNet for RecurrentActorCritic {
+    fn into_net(self) -> Net {
+        Net::Recurrent(self)
+    }
+}
+
+impl InferenceNet for DeterministicActor {
+    fn into_net(self) -> Net {
+        Net::Deterministic(self)
+    }
 }
 
 /// What a policy carries between steps of one environment: the LSTM state for recurrent
@@ -129,11 +152,14 @@ impl Policy {
         Ok(Self { meta, net, log_std })
     }
 
-    /// Build from the network an algorithm trains; `meta.weights_sha256` is filled in.
-    pub(crate) fn from_module<M: Module>(mut meta: CheckpointMeta, module: &M) -> Result<Self, CheckpointError> {
-        let tensors = export(module);
+    /// Wrap the network an algorithm trains (its inference copy, `valid()`);
+    /// `meta.weights_sha256` is filled in. The module is taken as it is rather than
+    /// rebuilt from its weights: the serial runner publishes a policy every gradient step.
+    pub(crate) fn from_module<M: InferenceNet>(mut meta: CheckpointMeta, module: M) -> Result<Self, CheckpointError> {
+        let tensors = export(&module);
         meta.weights_sha256 = sha256_hex(&encode_weights(&tensors)?);
-        Self::from_parts(meta, &tensors)
+        let log_std = tensors.get("log_std").map(|t| t.values.clone()).unwrap_or_default();
+        Ok(Self { meta, net: module.into_net(), log_std })
     }
 
     /// Metadata for a freshly trained policy (the hash is filled in when it is built).

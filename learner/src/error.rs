@@ -36,6 +36,12 @@ pub enum TrainError {
     State { path: std::path::PathBuf, reason: String },
     #[error("rollout cannot be trained on: {0}")]
     Rollout(String),
+    #[error("replay service")]
+    ReplayAccess(#[from] glidepath_replay::AccessError),
+    #[error("the replay service refused a frame of this process's own actor: {0}")]
+    Refused(glidepath_proto::wire::Rejection),
+    #[error("sending to the replay service")]
+    Transport(#[from] glidepath_proto::transport::TransportError),
 }
 
 /// Checks shared by the algorithms' `validate` methods.

@@ -11,6 +11,7 @@
 //! - [`td3`]: TD3 and DDPG.
 //! - [`acting`]: the actor side of TD3/DDPG and PPO for actor processes (batches for the transport).
 //! - [`trainer`]: the learner side of TD3/DDPG and PPO jobs: replay service in, policies out.
+//! - [`serial`]: an actor and a learner in lockstep in one thread (in-process training).
 //! - [`training_state`]: what a restarted learner continues from beyond the stored policies.
 //! - [`verify`]: the multi-seed verification against published results.
 //! - [`demonstrations`]: expert transitions and their MCAP files.
@@ -33,6 +34,7 @@ pub mod ppo;
 pub mod recurrent_ppo;
 pub mod rollout;
 pub mod schedule;
+pub mod serial;
 pub mod td3;
 pub mod trainer;
 pub mod training_state;

@@ -527,7 +527,7 @@ impl Ppo {
     /// The current policy, as an actor would load it from a checkpoint.
     pub fn policy(&self) -> Result<Policy, CheckpointError> {
         let meta = Policy::meta("ppo", &self.observation_space, &self.action_space, NetworkSpec::ActorCritic(self.net.clone()), self.obs_norm.clone(), self.timesteps, self.updates);
-        Policy::from_module(meta, &self.model.valid())
+        Policy::from_module(meta, self.model.valid())
     }
 }
 

@@ -659,7 +659,7 @@ impl RecurrentPpo {
     pub fn policy(&self) -> Result<Policy, CheckpointError> {
         let spec = NetworkSpec::RecurrentActorCritic(self.net.clone());
         let meta = Policy::meta("recurrent_ppo", &self.observation_space, &self.action_space, spec, self.obs_norm.clone(), self.timesteps, self.updates);
-        Policy::from_module(meta, &self.model.valid())
+        Policy::from_module(meta, self.model.valid())
     }
 }
 

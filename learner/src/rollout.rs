@@ -95,6 +95,7 @@ impl Rollout {
             recurrent_state: Vec::new(),
             raw_obs: if normalized { self.env_obs.clone() } else { Vec::new() },
             action_masks: self.action_masks.clone(),
+            discounts: Vec::new(),
         }
     }
 

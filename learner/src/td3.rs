@@ -8,19 +8,24 @@
 
 use burn::module::{Module, ModuleVisitor, Param};
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
-use glidepath_actor::env::{Env, Space, VecEnv};
-use glidepath_replay::{Batch, NStep, Priority, ReplayBuffer, Transition};
+use glidepath_actor::env::{Space, Tunable, VecEnv};
+use glidepath_proto::transport::in_process;
+use glidepath_proto::wire::Limits;
+use glidepath_replay::{Batch, LocalReplay, Priority};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
+use crate::acting::OffPolicyActor;
 use crate::checkpoint::{CheckpointError, NetworkSpec, Policy};
 use crate::normalize::ObsNormalizer;
 use crate::error::{ConfigError, TrainError, check};
 use crate::networks::{Critic, CriticConfig, DeterministicActor, DeterministicActorConfig};
 use crate::nn::params::polyak;
 use crate::nn::{Activation, Tensor, infer_device, matrix, scalar, train_device, values, vector};
+use crate::serial;
+use crate::trainer::{Td3Trainer, td3_replay_service};
 
 mod state;
 
@@ -35,8 +40,8 @@ pub enum Exploration {
     OrnsteinUhlenbeck { theta: f32, sigma: f32, scale: f32 },
 }
 
-/// The actor side of TD3: the actions to explore with. The same code runs in
-/// [`Td3::learn`] and in an actor process acting with a loaded [`Policy`].
+/// The actor side of TD3: the actions to explore with, as [`OffPolicyActor`] takes them
+/// (in an actor process and in [`Td3::learn`] alike).
 #[derive(Clone, Debug)]
 pub struct Explorer {
     exploration: Exploration,
@@ -248,17 +253,6 @@ impl Td3Config {
     }
 }
 
-#[derive(Clone, Debug, Default, PartialEq, Serialize)]
-pub struct Td3Stats {
-    pub timesteps: u64,
-    pub gradient_steps: u64,
-    pub critic_loss: f32,
-    pub actor_loss: f32,
-    pub mean_q: f32,
-    /// Returns of the episodes finished since the last stats.
-    pub episode_returns: Vec<f64>,
-}
-
 pub struct Td3 {
     pub config: Td3Config,
     observation_space: Space,
@@ -271,9 +265,6 @@ pub struct Td3 {
     critic_target: Critic,
     actor_optim: ModuleOptimizer,
     critic_optim: ModuleOptimizer,
-    pub buffer: ReplayBuffer,
-    nstep: Vec<NStep>,
-    explorer: Explorer,
     rng: ChaCha8Rng,
     obs_norm: Option<ObsNormalizer>,
     pub timesteps: u64,
@@ -298,19 +289,12 @@ impl Td3 {
         let device = train_device();
         let actor = actor_net.init(&device, &mut rng);
         let critic = critic_net.init(&device, &mut rng);
-        let buffer = match config.prioritized_replay {
-            Some(p) => ReplayBuffer::prioritized(config.buffer_size, obs_dim, act_dim, p),
-            None => ReplayBuffer::uniform(config.buffer_size, obs_dim, act_dim),
-        }
-        .map_err(|e| ConfigError::new("prioritized_replay", e.to_string()))?;
         let adam = AdamConfig::new().with_epsilon(config.adam_eps);
         Ok(Self {
             actor_target: actor.valid(),
             critic_target: critic.valid(),
             actor_optim: adam.init(),
             critic_optim: adam.init(),
-            nstep: (0..config.n_envs).map(|_| NStep::new(config.n_step, config.gamma)).collect(),
-            explorer: Explorer::new(&config, config.n_envs, act_dim),
             obs_norm: config.normalize_obs.then(|| ObsNormalizer::new(obs_dim)),
             observation_space: obs_space.clone(),
             action_space: act_space.clone(),
@@ -319,7 +303,6 @@ impl Td3 {
             critic_net,
             actor,
             critic,
-            buffer,
             rng,
             timesteps: 0,
             gradient_steps: 0,
@@ -352,15 +335,6 @@ impl Td3 {
         let span = self.config.beta_annealing_timesteps.max(1) as f64;
         let f = (self.timesteps as f64 / span).min(1.0);
         p.beta_start + (self.config.final_beta - p.beta_start) * f
-    }
-
-    /// One gradient step on a minibatch of the in-process buffer, whose priorities are
-    /// then updated from the TD errors.
-    pub fn train_step(&mut self) -> Result<Td3Step, TrainError> {
-        let batch = self.buffer.sample(self.config.batch_size, self.beta(), &mut self.rng)?;
-        let (step, td) = self.train_on(&batch)?;
-        self.buffer.update_priorities(&batch.indices, &td)?;
-        Ok(step)
     }
 
     /// One gradient step of the critic and, every `policy_delay` steps, of the actor and
@@ -436,72 +410,33 @@ impl Td3 {
         Ok((Td3Step { critic_loss: critic_value, actor_loss: actor_value, mean_q }, td))
     }
 
-    /// Collect and train until `total_timesteps` environment steps (summed over
-    /// environments); `on_episodes` receives stats whenever episodes finish.
-    pub fn learn<E: Env>(&mut self, env: &mut VecEnv<E>, total_timesteps: u64, seed: u64, mut on_episodes: impl FnMut(&Self, &Td3Stats)) -> Result<(), TrainError> {
+    /// Collect and train in this process until `total_timesteps` environment steps
+    /// (summed over environments): the service's actor ([`OffPolicyActor`]), replay
+    /// service and trainer ([`Td3Trainer`]) in lockstep through the serial runner, the
+    /// actor acting with the newest networks at every step. `on_episodes` sees the
+    /// returns of the episodes that ended at each step.
+    pub fn learn<E: Tunable>(self, env: VecEnv<E>, total_timesteps: u64, seed: u64, mut on_episodes: impl FnMut(&Td3, &[f64])) -> Result<Td3, TrainError> {
         let n = self.config.n_envs;
         if env.num_envs() != n {
             return Err(ConfigError::new("n_envs", format!("is {n} but the vectorised environment has {}", env.num_envs())).into());
         }
         let (o, d) = (self.actor_net.obs_dim, self.act_dim());
-        let mut obs = env.reset(Some(seed))?;
-        let mut returns = vec![0.0; n];
-        let mut stats = Td3Stats::default();
-        let mut since_train = 0;
-        while self.timesteps < total_timesteps {
-            let Self { explorer, rng, actor, actor_net, obs_norm, .. } = self;
-            let actions = explorer.actions(rng, || actor_actions(actor, actor_net.obs_dim, &normalized(obs_norm, &obs)));
-            let env_actions: Vec<f32> = actions.chunks(d).flat_map(|a| self.to_env_action(a)).collect();
-            let step = env.step(&env_actions)?;
-            for e in 0..n {
-                returns[e] += step.rewards[e];
-                let done = step.terminated[e] || step.truncated[e];
-                // A truncated episode's next state is its real last observation, and it bootstraps.
-                let next = step.final_obs[e].clone().unwrap_or_else(|| step.obs[e * o..(e + 1) * o].to_vec());
-                let t = Transition {
-                    obs: obs[e * o..(e + 1) * o].to_vec(),
-                    action: actions[e * d..(e + 1) * d].to_vec(),
-                    reward: step.rewards[e] as f32,
-                    next_obs: next,
-                    terminated: step.terminated[e],
-                    discount: self.config.gamma,
-                };
-                for t in self.nstep[e].push(t, done) {
-                    self.buffer.push(&t)?;
-                }
-                if done {
-                    stats.episode_returns.push(returns[e]);
-                    returns[e] = 0.0;
-                    self.explorer.episode_ended(e);
-                }
-            }
-            obs = step.obs;
-            self.timesteps += n as u64;
-            since_train += 1;
-            if self.timesteps as usize >= self.config.learning_starts && since_train >= self.config.train_freq && self.buffer.len() >= self.config.batch_size {
-                since_train = 0;
-                for _ in 0..self.config.gradient_steps {
-                    let step = self.train_step()?;
-                    stats.critic_loss = step.critic_loss;
-                    stats.actor_loss = step.actor_loss.unwrap_or(stats.actor_loss);
-                    stats.mean_q = step.mean_q;
-                }
-            }
-            if !stats.episode_returns.is_empty() {
-                stats.timesteps = self.timesteps;
-                stats.gradient_steps = self.gradient_steps;
-                on_episodes(self, &stats);
-                stats.episode_returns.clear();
-            }
-        }
-        Ok(())
+        let (mut sender, receiver) = in_process::channel();
+        let replay = LocalReplay::new(td3_replay_service(&self.config, o, d, Limits::default())?, Box::new(receiver));
+        let mut actor = OffPolicyActor::new(env, self.policy()?, &self.config, seed, n)?;
+        let mut trainer = Td3Trainer::new(self, replay, 1, 0)?;
+        serial::run(&mut actor, &mut trainer, &mut sender, total_timesteps, |t, episodes| {
+            let returns: Vec<f64> = episodes.iter().map(|e| e.episode_return).collect();
+            on_episodes(&t.td3, &returns);
+        })?;
+        Ok(trainer.td3)
     }
 
     /// The current deterministic policy, as an actor would load it from a checkpoint.
     pub fn policy(&self) -> Result<Policy, CheckpointError> {
         let spec = NetworkSpec::DeterministicActor(self.actor_net.clone());
         let meta = Policy::meta(if self.config.twin_q { "td3" } else { "ddpg" }, &self.observation_space, &self.action_space, spec, self.obs_norm.clone(), self.timesteps, self.gradient_steps);
-        Policy::from_module(meta, &self.actor.valid())
+        Policy::from_module(meta, self.actor.valid())
     }
 }
 

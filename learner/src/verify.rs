@@ -216,11 +216,11 @@ pub fn run_recurrent_ppo(seed: u64, budget: u64, threshold: f64) -> Result<SeedR
 }
 
 pub fn run_td3(seed: u64, config: Td3Config, budget: u64, threshold: f64) -> Result<(SeedRun, Policy), TrainError> {
-    let mut env = vec_env(1, Pendulum::new);
+    let env = vec_env(1, Pendulum::new);
     let probe = Pendulum::new();
-    let mut algo = Td3::new(config, probe.observation_space(), probe.action_space(), seed)?;
+    let algo = Td3::new(config, probe.observation_space(), probe.action_space(), seed)?;
     let mut tracker = Tracker::new(threshold, 2_000);
-    algo.learn(&mut env, budget, seed, |a, _| tracker.maybe_eval(a.timesteps, || policy_return(&mut Pendulum::new(), &a.policy().expect("policy"), EVAL_EPISODES)))?;
+    let algo = algo.learn(env, budget, seed, |a, _| tracker.maybe_eval(a.timesteps, || policy_return(&mut Pendulum::new(), &a.policy().expect("policy"), EVAL_EPISODES)))?;
     let policy = algo.policy().expect("policy");
     let r = policy_return(&mut Pendulum::new(), &policy, EVAL_EPISODES);
     Ok((tracker.finish(seed, algo.timesteps, r), policy))

@@ -7,8 +7,9 @@ use prost::Message;
 use crate::v1::{Frame, TransitionBatch, frame::Body};
 
 /// The frame layout this build reads and writes (2: frames carry `transitions_before`,
-/// which the replay's accounting relies on).
-pub const SCHEMA_VERSION: u32 = 2;
+/// which the replay's accounting relies on; 3: off-policy batches may carry n-step
+/// `discounts`, which an older replay would ignore and mis-discount).
+pub const SCHEMA_VERSION: u32 = 3;
 
 /// Limits a receiver enforces before and after decoding.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -101,6 +102,40 @@ pub fn encode(actor_id: &str, seq: u64, transitions_before: u64, body: Body) -> 
     Frame { schema_version: SCHEMA_VERSION, actor_id: actor_id.to_owned(), seq, transitions_before, body: Some(body) }.encode_to_vec()
 }
 
+/// One sender's frames, numbered as [`decode`]'s receiver expects: `seq` counts frames
+/// from 0 and `transitions_before` the transitions of every earlier frame, delivered or
+/// not, so the receiver can tell duplicates, gaps and losses apart.
+#[derive(Clone, Debug)]
+pub struct FrameStream {
+    actor_id: String,
+    seq: u64,
+    sent: u64,
+}
+
+impl FrameStream {
+    pub fn new(actor_id: &str) -> Self {
+        Self { actor_id: actor_id.to_owned(), seq: 0, sent: 0 }
+    }
+
+    pub fn actor_id(&self) -> &str {
+        &self.actor_id
+    }
+
+    /// Transitions in every frame so far.
+    pub fn sent(&self) -> u64 {
+        self.sent
+    }
+
+    /// The next frame, carrying `batch`.
+    pub fn transitions(&mut self, batch: TransitionBatch) -> Vec<u8> {
+        let n = u64::from(batch.len);
+        let frame = encode(&self.actor_id, self.seq, self.sent, Body::Transitions(batch));
+        self.seq += 1;
+        self.sent += n;
+        frame
+    }
+}
+
 /// Decode and validate a frame.
 pub fn decode(bytes: &[u8], limits: &Limits) -> Result<Frame, Rejection> {
     if bytes.len() > limits.max_frame_bytes {
@@ -164,6 +199,12 @@ fn validate_batch(b: &TransitionBatch, limits: &Limits) -> Result<(), Rejection>
     for (field, values) in [("obs", &b.obs), ("next_obs", &b.next_obs), ("actions", &b.actions), ("rewards", &b.rewards)] {
         finite(field, values)?;
     }
+    if !b.discounts.is_empty() {
+        expect_len("discounts", &b.discounts, len)?;
+        if let Some(index) = b.discounts.iter().position(|d| !(*d > 0.0 && *d <= 1.0)) {
+            return Err(invalid("discounts", format!("value {index} is {}, expected a discount in (0, 1]", b.discounts[index])));
+        }
+    }
     if !b.raw_obs.is_empty() {
         expect_len("raw_obs", &b.raw_obs, len * obs_dim)?;
         finite("raw_obs", &b.raw_obs)?;
@@ -187,6 +228,9 @@ fn validate_batch(b: &TransitionBatch, limits: &Limits) -> Result<(), Rejection>
             && b.raw_obs.is_empty()
             && b.action_masks.is_empty());
         return if on_policy { Err(invalid("n_envs", "is 0 but on-policy fields are set")) } else { Ok(()) };
+    }
+    if !b.discounts.is_empty() {
+        return Err(invalid("discounts", "are set on an on-policy batch (n-step returns are off-policy only)"));
     }
     let n_envs = b.n_envs as usize;
     if len % n_envs != 0 {
@@ -250,6 +294,15 @@ mod tests {
     }
 
     #[test]
+    fn a_stream_numbers_its_frames_and_counts_the_transitions_before_each() {
+        let mut stream = FrameStream::new("host/1/0");
+        let frames: Vec<Frame> = [3, 1, 2].iter().map(|&n| decode(&stream.transitions(batch(n)), &Limits::default()).expect("valid")).collect();
+        let numbers: Vec<(u64, u64)> = frames.iter().map(|f| (f.seq, f.transitions_before)).collect();
+        assert_eq!(numbers, [(0, 0), (1, 3), (2, 4)]);
+        assert_eq!(stream.sent(), 6);
+    }
+
+    #[test]
     fn a_valid_batch_round_trips() {
         let frame = decode(&encode_batch(batch(4)), &Limits::default()).expect("valid");
         assert_eq!(frame.actor_id, "host/1/0");
@@ -265,6 +318,17 @@ mod tests {
     }
 
     #[test]
+    fn n_step_discounts_match_len_and_lie_in_the_unit_interval() {
+        let mut b = batch(4);
+        b.discounts = vec![0.99, 0.98, 0.97, 1.0];
+        assert!(decode(&encode_batch(b.clone()), &Limits::default()).is_ok());
+        b.discounts[2] = 0.0;
+        assert_eq!(decode(&encode_batch(b.clone()), &Limits::default()).unwrap_err(), Rejection::Invalid { field: "discounts", problem: "value 2 is 0, expected a discount in (0, 1]".into() });
+        b.discounts.pop();
+        assert_eq!(decode(&encode_batch(b), &Limits::default()).unwrap_err(), Rejection::Invalid { field: "discounts", problem: "has 3 values, expected 4".into() });
+    }
+
+    #[test]
     fn non_finite_values_are_refused_with_their_position() {
         let mut b = batch(4);
         b.rewards[2] = f32::NAN;
@@ -277,8 +341,9 @@ mod tests {
     #[test]
     fn other_schema_versions_oversized_and_garbage_frames_are_refused() {
         let mut frame = Frame::decode(encode_batch(batch(1)).as_slice()).expect("decodes");
-        // Version 1 frames lack `transitions_before`; a later version may change more.
-        for other in [1, SCHEMA_VERSION + 1] {
+        // Version 1 frames lack `transitions_before`, version 2 the n-step discounts; a
+        // later version may change more.
+        for other in [1, 2, SCHEMA_VERSION + 1] {
             frame.schema_version = other;
             assert_eq!(decode(&frame.encode_to_vec(), &Limits::default()).unwrap_err(), Rejection::WrongSchema { found: other });
         }
@@ -299,6 +364,9 @@ mod tests {
         b.episode_starts = vec![false; 4];
         b.last_values = vec![0.0; 2];
         assert!(decode(&encode_batch(b.clone()), &Limits::default()).is_ok());
+        let mut discounted = b.clone();
+        discounted.discounts = vec![0.99; 4];
+        assert!(matches!(decode(&encode_batch(discounted), &Limits::default()).unwrap_err(), Rejection::Invalid { field: "discounts", .. }));
         let mut raw = b.clone();
         raw.raw_obs = vec![0.0; 4 * 2];
         assert!(decode(&encode_batch(raw.clone()), &Limits::default()).is_ok());

@@ -30,10 +30,18 @@ impl NStep {
             self.window.pop_front();
         }
         if episode_end {
-            while !self.window.is_empty() {
-                out.push(self.head());
-                self.window.pop_front();
-            }
+            out.extend(self.drain());
+        }
+        out
+    }
+
+    /// Everything in the window as shorter transitions (as an episode end would), for an
+    /// actor that stops or pauses mid-episode; the window restarts empty.
+    pub fn drain(&mut self) -> Vec<Transition> {
+        let mut out = Vec::with_capacity(self.window.len());
+        while !self.window.is_empty() {
+            out.push(self.head());
+            self.window.pop_front();
         }
         out
     }
@@ -73,5 +81,16 @@ mod tests {
         let summary: Vec<_> = b.iter().map(|t| (t.obs[0], t.next_obs[0], t.reward, t.discount, t.terminated)).collect();
         assert_eq!(summary, vec![(1.0, 4.0, 1.75, 0.125, true), (2.0, 4.0, 1.5, 0.25, true), (3.0, 4.0, 1.0, 0.5, true)]);
         assert!(acc.push(step(10, false), false).is_empty(), "the window restarts after an episode end");
+    }
+
+    #[test]
+    fn a_drained_window_gives_its_shorter_returns_and_restarts() {
+        let mut acc = NStep::new(3, 0.5);
+        acc.push(step(0, false), false);
+        acc.push(step(1, false), false);
+        let held: Vec<_> = acc.drain().iter().map(|t| (t.obs[0], t.next_obs[0], t.reward, t.discount)).collect();
+        assert_eq!(held, vec![(0.0, 2.0, 1.5, 0.25), (1.0, 2.0, 1.0, 0.5)]);
+        assert!(acc.drain().is_empty());
+        assert!(acc.push(step(2, false), false).is_empty());
     }
 }

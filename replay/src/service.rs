@@ -295,7 +295,8 @@ impl ReplayService {
                         reward: batch.rewards[i],
                         next_obs: &batch.next_obs[i * o..(i + 1) * o],
                         terminated: batch.terminated[i],
-                        discount: *gamma,
+                        // An n-step transition's own γ^k; one-step batches leave it to γ.
+                        discount: batch.discounts.get(i).copied().unwrap_or(*gamma),
                     };
                     let full = buffer.len() == buffer.capacity();
                     // Shapes and finiteness were checked by wire::decode; a failure here
@@ -465,6 +466,17 @@ mod tests {
         let b = s.sample(4, 1.0, &mut rng).expect("sample");
         assert_eq!(b.obs.len(), 8);
         assert!(b.discounts.iter().all(|d| (*d - 0.99).abs() < 1e-7));
+    }
+
+    #[test]
+    fn n_step_transitions_keep_the_discount_their_actor_sent() {
+        let mut s = off_policy(10);
+        let mut b = batch(4, 0, 0);
+        b.discounts = vec![0.99f32.powi(3); 4];
+        s.ingest(&frame("a", 0, b));
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+        let sampled = s.sample(4, 1.0, &mut rng).expect("sample");
+        assert!(sampled.discounts.iter().all(|d| (*d - 0.99f32.powi(3)).abs() < 1e-7), "{:?}", sampled.discounts);
     }
 
     #[test]

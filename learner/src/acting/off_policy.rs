@@ -10,14 +10,18 @@
 //! This is the rate limiting of Reverb's sample-to-insert ratio, carried by the policy
 //! stream that actors watch anyway.
 //!
-//! Transitions are the ones [`Td3::learn`](crate::td3::Td3::learn) stores in-process:
-//! actions in the normalised box, `next_obs` the real last observation where an episode
-//! ended, `terminated` only for terminal states (time-limit cuts bootstrap).
+//! Transitions: actions in the normalised box, `next_obs` the real last observation where
+//! an episode ended, `terminated` only for terminal states (time-limit cuts bootstrap).
+//! With `n_step` > 1 the actor folds each environment's steps into n-step transitions
+//! before sending them (Ape-X's actors do the same), so the replay stores and the learner
+//! trains on exactly what [`Td3::learn`](crate::td3::Td3::learn), which runs this actor,
+//! trains on in one process.
 
 use std::collections::BTreeMap;
 
 use glidepath_actor::env::{EnvError, Tunable, VecEnv};
 use glidepath_proto::v1::{EpisodeSummary, TransitionBatch};
+use glidepath_replay::{NStep, Transition};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -31,6 +35,10 @@ pub struct OffPolicyActor<E: Tunable> {
     obs: Vec<f32>,
     policy: Policy,
     explorer: Explorer,
+    /// Per environment: the window of steps an n-step transition is folded from.
+    nstep: Vec<NStep>,
+    /// Whether batches carry each transition's discount (n-step) or leave it to γ.
+    n_step_discounts: bool,
     rng: ChaCha8Rng,
     batch_len: usize,
     pending: TransitionBatch,
@@ -60,6 +68,8 @@ impl<E: Tunable> OffPolicyActor<E> {
             obs,
             policy,
             explorer,
+            nstep: (0..n).map(|_| NStep::new(config.n_step, config.gamma)).collect(),
+            n_step_discounts: config.n_step > 1,
             rng: ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_ac70),
             batch_len: batch_len.max(1).div_ceil(n) * n,
             pending: TransitionBatch::default(),
@@ -89,6 +99,20 @@ impl<E: Tunable> OffPolicyActor<E> {
     pub fn pace(mut self, steps_per_version: Option<u64>) -> Self {
         self.steps_per_version = steps_per_version;
         self
+    }
+
+    fn append(&mut self, t: &Transition, truncated: bool) {
+        let b = &mut self.pending;
+        b.obs.extend(&t.obs);
+        b.actions.extend(&t.action);
+        b.rewards.push(t.reward);
+        b.next_obs.extend(&t.next_obs);
+        b.terminated.push(t.terminated);
+        b.truncated.push(truncated);
+        if self.n_step_discounts {
+            b.discounts.push(t.discount);
+        }
+        b.len += 1;
     }
 
     fn take_pending(&mut self) -> Option<TransitionBatch> {
@@ -121,22 +145,27 @@ impl<E: Tunable> OffPolicyActor<E> {
         let step = self.env.step(&env_actions)?;
         let version = self.policy_version();
         let mut out = ActorOutput::default();
-        let b = &mut self.pending;
-        if b.len == 0 {
-            *b = TransitionBatch { policy_version: version, obs_dim: o as u32, act_dim: d as u32, ..TransitionBatch::default() };
+        if self.pending.len == 0 {
+            self.pending = TransitionBatch { policy_version: version, obs_dim: o as u32, act_dim: d as u32, ..TransitionBatch::default() };
         }
         for e in 0..n {
             let done = step.terminated[e] || step.truncated[e];
-            b.obs.extend(&self.obs[e * o..(e + 1) * o]);
-            b.actions.extend(&actions[e * d..(e + 1) * d]);
-            b.rewards.push(step.rewards[e] as f32);
-            b.next_obs.extend(step.final_obs[e].as_deref().unwrap_or(&step.obs[e * o..(e + 1) * o]));
-            b.terminated.push(step.terminated[e]);
-            b.truncated.push(step.truncated[e]);
-            b.len += 1;
+            let one_step = Transition {
+                obs: self.obs[e * o..(e + 1) * o].to_vec(),
+                action: actions[e * d..(e + 1) * d].to_vec(),
+                reward: step.rewards[e] as f32,
+                next_obs: step.final_obs[e].clone().unwrap_or_else(|| step.obs[e * o..(e + 1) * o].to_vec()),
+                terminated: step.terminated[e],
+                discount: 0.0,
+            };
+            let ready = self.nstep[e].push(one_step, done);
+            let emitted = ready.len() as u32;
+            for t in ready {
+                self.append(&t, done && !step.terminated[e]);
+            }
             self.returns[e] += step.rewards[e];
             self.lengths[e] += 1;
-            self.open[e] = if done { 0 } else { self.open[e] + 1 };
+            self.open[e] = if done { 0 } else { self.open[e] + emitted };
             if done {
                 let (outcome, success) = E::outcome(&step.infos[e]).unwrap_or(("", false));
                 out.episodes.push(EpisodeSummary {
@@ -192,11 +221,61 @@ impl<E: Tunable> ServiceActor for OffPolicyActor<E> {
         self.step()
     }
 
+    /// The partial batch, with every environment's n-step window folded into shorter
+    /// transitions (each a valid k-step target, bootstrapping from its last state), so
+    /// nothing stepped is held back when the actor pauses or stops.
     fn flush(&mut self) -> Option<TransitionBatch> {
+        let held: Vec<Transition> = self.nstep.iter_mut().flat_map(NStep::drain).collect();
+        if !held.is_empty() && self.pending.len == 0 {
+            let (o, d) = (self.env.obs_dim() as u32, self.env.act_dim() as u32);
+            self.pending = TransitionBatch { policy_version: self.policy_version(), obs_dim: o, act_dim: d, ..TransitionBatch::default() };
+        }
+        for t in &held {
+            self.append(t, false);
+        }
         self.take_pending()
     }
 
     fn steps(&self) -> u64 {
         self.steps
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use glidepath_actor::env::{Env, Pendulum};
+    use glidepath_proto::wire::{self, FrameStream, Limits};
+    use glidepath_proto::v1::frame::Body;
+
+    use super::*;
+    use crate::td3::Td3;
+
+    /// Three-step returns folded by the actor: each transition's reward is the discounted
+    /// sum of its three steps and its discount γ³, and a flush sends the window's
+    /// shorter tails, so every step taken reaches the replay exactly once.
+    #[test]
+    fn n_step_transitions_are_folded_before_they_are_sent() {
+        let p = Pendulum::new();
+        let config = Td3Config { n_step: 3, gamma: 0.9, learning_starts: 0, actor_hidden: vec![8], critic_hidden: vec![8], ..Td3Config::pendulum() };
+        let td3 = Td3::new(config.clone(), p.observation_space(), p.action_space(), 0).expect("td3");
+        let actor_with = |config: &Td3Config| OffPolicyActor::new(VecEnv::new(vec![Pendulum::new()]).expect("env"), td3.policy().expect("policy"), config, 5, 1000).expect("actor");
+        let mut reference = actor_with(&Td3Config { n_step: 1, ..config.clone() });
+        let mut actor = actor_with(&config);
+        for _ in 0..5 {
+            assert!(actor.act().expect("acts").batch.is_none());
+            reference.act().expect("acts");
+        }
+        let (folded, steps) = (actor.flush().expect("a batch"), reference.flush().expect("a batch"));
+        assert_eq!(folded.len, 5, "every step once");
+        assert_eq!(folded.discounts, [0.9f32.powi(3), 0.9f32.powi(3), 0.9f32.powi(3), 0.9f32.powi(2), 0.9]);
+        assert!(steps.discounts.is_empty(), "one-step batches leave the discount to the replay");
+        let r = &steps.rewards;
+        let expected = r[0] + 0.9 * r[1] + 0.81 * r[2];
+        assert!((folded.rewards[0] - expected).abs() < 1e-4, "{} vs {expected}", folded.rewards[0]);
+        assert_eq!(&folded.next_obs[..3], &steps.next_obs[6..9], "bootstraps from the third step's state");
+        assert_eq!(&folded.next_obs[12..15], &steps.next_obs[12..15], "the tails end at the last state");
+        // The batch travels as the service sends it.
+        let frame = wire::decode(&FrameStream::new("a/1/0").transitions(folded.clone()), &Limits::default()).expect("valid");
+        assert_eq!(frame.body, Some(Body::Transitions(folded)));
     }
 }

@@ -12,7 +12,7 @@ mod ppo;
 mod td3;
 
 use std::path::{Path, PathBuf};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use glidepath_proto::v1::EpisodeSummary;
 use glidepath_proto::wire::Rejection;
@@ -55,7 +55,21 @@ pub struct TrainerTick {
     pub episodes: Vec<EpisodeSummary>,
     /// Frames refused, with why (the replay ledger counts them too).
     pub rejected: Vec<Rejection>,
+    /// Gradient steps (TD3) or updates (PPO) taken.
+    pub updates: u64,
 }
+
+impl TrainerTick {
+    fn absorb(&mut self, later: TrainerTick) {
+        self.published.extend(later.published);
+        self.episodes.extend(later.episodes);
+        self.rejected.extend(later.rejected);
+        self.updates += later.updates;
+    }
+}
+
+/// How long a round waits for frames when it has nothing to train on.
+const ROUND_WAIT: Duration = Duration::from_millis(20);
 
 
 /// When a learner saves what a restarted one continues from.
@@ -90,8 +104,20 @@ impl StateFiles {
 /// A learner as the service drives it: the same loop runs every algorithm, whether its
 /// replay is in this process or in the replay process.
 pub trait Learner {
+    /// One round: let in what the replay received (waiting up to `wait` when there is
+    /// nothing to train on), then a short burst of the updates that are due. The serial
+    /// runner calls it with no wait until it trains nothing.
+    fn round(&mut self, wait: Duration) -> Result<TrainerTick, TrainerError>;
+
     /// Receive from the replay and train for about `budget` of wall time.
-    fn run_for(&mut self, budget: Duration) -> Result<TrainerTick, TrainerError>;
+    fn run_for(&mut self, budget: Duration) -> Result<TrainerTick, TrainerError> {
+        let start = Instant::now();
+        let mut tick = TrainerTick::default();
+        while start.elapsed() < budget {
+            tick.absorb(self.round(ROUND_WAIT)?);
+        }
+        Ok(tick)
+    }
 
     /// The policy to hand to actors now, tagged with the current version.
     fn current_policy(&self) -> Result<Policy, TrainError>;

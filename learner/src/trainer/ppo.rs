@@ -186,56 +186,55 @@ impl<R: ReplayAccess> PpoTrainer<R> {
         self.pending.iter().map(|(r, _)| r.n_envs).sum()
     }
 
-    /// Receive rollouts and update for about `budget` of wall time.
-    pub fn run_for(&mut self, budget: Duration) -> Result<TrainerTick, TrainerError> {
-        let start = Instant::now();
+    /// One round: receive rollouts (waiting up to `wait`, at most 2 ms while some are
+    /// pending), and update once the rollouts of `n_envs` environments are in.
+    pub fn round(&mut self, wait: Duration) -> Result<TrainerTick, TrainerError> {
         let mut tick = TrainerTick::default();
         let ((obs_dim, head), c) = (self.algorithm.obs_dim_and_head(), self.algorithm.config());
         let (n_steps, n_envs) = (c.n_steps, c.n_envs);
-        while start.elapsed() < budget {
-            let pumped = self.replay.pump(Duration::from_millis(if self.pending.is_empty() { 20 } else { 2 }))?;
-            tick.episodes.extend(pumped.episodes);
-            tick.rejected.extend(pumped.rejected);
-            // A restarted replay lost the rollouts it held. With none pending here, the
-            // actors (each collecting a set number of rollouts per version) would wait
-            // for a version no update will make: publish the policy again instead.
-            let incarnation = pumped.progress.incarnation;
-            let restarted = self.incarnation != 0 && incarnation != self.incarnation;
-            self.incarnation = incarnation;
-            if restarted && self.pending.is_empty() {
-                self.version += 1;
-                tick.published.push(self.current_policy()?);
-            }
-            while self.pending_envs() < n_envs {
-                let next = match self.replay.next_rollout(self.version) {
-                    Ok(next) => next,
-                    // A restarted replay: its queue starts empty; the actors refill it.
-                    Err(AccessError::Reconnected { .. }) => None,
-                    Err(e) => return Err(e.into()),
-                };
-                let Some(mut batch) = next else { break };
-                let states = std::mem::take(&mut batch.recurrent_state);
-                let expected_states = |n_envs: usize| match &self.algorithm {
-                    OnPolicy::Ppo(_) => 0,
-                    OnPolicy::Recurrent(r) => 4 * n_envs * r.net.lstm_hidden,
-                };
-                match Rollout::from_batch(batch, obs_dim, &head, n_steps) {
-                    Ok(r) if states.len() != expected_states(r.n_envs) => tick.rejected.push(Rejection::Invalid {
-                        field: "recurrent_state",
-                        problem: format!("has {} values; this learner needs {} for {} environments", states.len(), expected_states(r.n_envs), r.n_envs),
-                    }),
-                    Ok(r) => {
-                        self.pending.push((r, states));
-                        self.last_arrival = Instant::now();
-                    }
-                    Err(rejection) => tick.rejected.push(rejection),
+        let pumped = self.replay.pump(if self.pending.is_empty() { wait } else { wait.min(Duration::from_millis(2)) })?;
+        tick.episodes.extend(pumped.episodes);
+        tick.rejected.extend(pumped.rejected);
+        // A restarted replay lost the rollouts it held. With none pending here, the
+        // actors (each collecting a set number of rollouts per version) would wait
+        // for a version no update will make: publish the policy again instead.
+        let incarnation = pumped.progress.incarnation;
+        let restarted = self.incarnation != 0 && incarnation != self.incarnation;
+        self.incarnation = incarnation;
+        if restarted && self.pending.is_empty() {
+            self.version += 1;
+            tick.published.push(self.current_policy()?);
+        }
+        while self.pending_envs() < n_envs {
+            let next = match self.replay.next_rollout(self.version) {
+                Ok(next) => next,
+                // A restarted replay: its queue starts empty; the actors refill it.
+                Err(AccessError::Reconnected { .. }) => None,
+                Err(e) => return Err(e.into()),
+            };
+            let Some(mut batch) = next else { break };
+            let states = std::mem::take(&mut batch.recurrent_state);
+            let expected_states = |n_envs: usize| match &self.algorithm {
+                OnPolicy::Ppo(_) => 0,
+                OnPolicy::Recurrent(r) => 4 * n_envs * r.net.lstm_hidden,
+            };
+            match Rollout::from_batch(batch, obs_dim, &head, n_steps) {
+                Ok(r) if states.len() != expected_states(r.n_envs) => tick.rejected.push(Rejection::Invalid {
+                    field: "recurrent_state",
+                    problem: format!("has {} values; this learner needs {} for {} environments", states.len(), expected_states(r.n_envs), r.n_envs),
+                }),
+                Ok(r) => {
+                    self.pending.push((r, states));
+                    self.last_arrival = Instant::now();
                 }
+                Err(rejection) => tick.rejected.push(rejection),
             }
-            let due = self.pending_envs() >= n_envs || (!self.pending.is_empty() && self.last_arrival.elapsed() >= ROLLOUT_PATIENCE);
-            if due {
-                self.update()?;
-                tick.published.push(self.current_policy()?);
-            }
+        }
+        let due = self.pending_envs() >= n_envs || (!self.pending.is_empty() && self.last_arrival.elapsed() >= ROLLOUT_PATIENCE);
+        if due {
+            self.update()?;
+            tick.updates += 1;
+            tick.published.push(self.current_policy()?);
         }
         Ok(tick)
     }
@@ -299,8 +298,8 @@ const ADVERSARIAL_DIAGNOSTICS: &[&str] = &[
 ];
 
 impl<R: ReplayAccess> Learner for PpoTrainer<R> {
-    fn run_for(&mut self, budget: Duration) -> Result<TrainerTick, TrainerError> {
-        PpoTrainer::run_for(self, budget)
+    fn round(&mut self, wait: Duration) -> Result<TrainerTick, TrainerError> {
+        PpoTrainer::round(self, wait)
     }
 
     fn current_policy(&self) -> Result<Policy, TrainError> {

@@ -1,13 +1,14 @@
 //! The learner side of a TD3/DDPG job: gradient steps run at the configuration's replay
 //! ratio on minibatches the replay service samples;
 //! every `publish_every` gradient steps a new [`Policy`] is published with the next
-//! policy version. The gradient step itself is [`Td3::train_on`], the same code the
-//! in-process [`Td3::learn`] runs.
+//! policy version. In-process training ([`Td3::learn`]) is this trainer too, driven by
+//! the serial runner.
 //!
-//! Replay ratio: in-process TD3 takes `gradient_steps` steps every `train_freq` steps of
+//! Replay ratio: SB3's TD3 takes `gradient_steps` steps every `train_freq` steps of
 //! `n_envs` environments. Here the trainer takes at most
 //! `gradient_steps / (train_freq · n_envs)` gradient steps per transition received after
-//! `learning_starts`, and waits for transitions when it is ahead. Actors are not slowed
+//! `learning_starts` (the same count, spread evenly), and waits for transitions when it
+//! is ahead. Actors are not slowed
 //! when the learner falls behind: the ratio reached is reported ([`TrainerStats`]).
 
 use std::time::{Duration, Instant};
@@ -81,9 +82,6 @@ impl<R: ReplayAccess> Td3Trainer<R> {
     /// versions count up from it, so a restarted learner never reuses one.
     pub fn new(td3: Td3, replay: R, publish_every: u64, first_version: u64) -> Result<Self, TrainError> {
         let c = &td3.config;
-        if c.n_step != 1 {
-            return Err(ConfigError::new("n_step", "must be 1 when training through the replay service (n-step returns are assembled in-process only)").into());
-        }
         if publish_every == 0 {
             return Err(ConfigError::new("publish_every", "must be at least 1").into());
         }
@@ -173,53 +171,56 @@ impl<R: ReplayAccess> Td3Trainer<R> {
         self.current_policy()
     }
 
-    /// Receive and train for about `budget` of wall time.
-    pub fn run_for(&mut self, budget: Duration) -> Result<TrainerTick, TrainerError> {
-        let start = Instant::now();
+    /// One round: receive (waiting up to `wait` only when no training is due), then at
+    /// most a short burst of the gradient steps due, so frames keep being drained between
+    /// bursts.
+    pub fn round(&mut self, wait: Duration) -> Result<TrainerTick, TrainerError> {
         let mut tick = TrainerTick::default();
-        while start.elapsed() < budget {
-            // Block for frames only when there is no training to do.
-            let wait = if self.gradient_steps_allowed() > 0 { Duration::ZERO } else { Duration::from_millis(20) };
-            let pumped = self.replay.pump(wait)?;
-            tick.episodes.extend(pumped.episodes);
-            tick.rejected.extend(pumped.rejected);
-            tick.published.extend(self.follow_replay_restart()?);
-            self.td3.timesteps = self.start_timesteps + self.replay.progress().received;
-            // Train in short bursts so frames keep being drained between them.
-            for _ in 0..self.gradient_steps_allowed().min(8) {
-                let seed = self.td3.rng().random();
-                let batch = match self.replay.sample(self.td3.config.batch_size, self.td3.beta(), seed) {
-                    Ok(b) => b,
-                    // The replay restarted: re-read its (new) counts before sampling again.
-                    Err(AccessError::Reconnected { .. }) => break,
-                    Err(e) => return Err(e.into()),
-                };
-                let (step, td) = self.td3.train_on(&batch)?;
-                self.since_taken.add(&step);
-                // Uniform replay has no priorities to update: one call per gradient step
-                // (an RPC to a replay process), not two.
-                let reattached = match self.td3.config.prioritized_replay.is_some().then(|| self.replay.update_priorities(&batch.indices, &td)) {
-                    None | Some(Ok(())) => false,
-                    Some(Err(AccessError::Reconnected { .. })) => true,
-                    Some(Err(e)) => return Err(e.into()),
-                };
-                if self.td3.gradient_steps % self.publish_every == 0 {
-                    self.version += 1;
-                    tick.published.push(self.current_policy()?);
-                }
-                // A restarted replay holds too little to sample yet: back to pumping.
-                if reattached {
-                    break;
-                }
+        let wait = if self.gradient_steps_allowed() > 0 { Duration::ZERO } else { wait };
+        let pumped = self.replay.pump(wait)?;
+        tick.episodes.extend(pumped.episodes);
+        tick.rejected.extend(pumped.rejected);
+        tick.published.extend(self.follow_replay_restart()?);
+        self.td3.timesteps = self.start_timesteps + self.replay.progress().received;
+        let mut publish = false;
+        for _ in 0..self.gradient_steps_allowed().min(8) {
+            let seed = self.td3.rng().random();
+            let batch = match self.replay.sample(self.td3.config.batch_size, self.td3.beta(), seed) {
+                Ok(b) => b,
+                // The replay restarted: re-read its (new) counts before sampling again.
+                Err(AccessError::Reconnected { .. }) => break,
+                Err(e) => return Err(e.into()),
+            };
+            let (step, td) = self.td3.train_on(&batch)?;
+            self.since_taken.add(&step);
+            tick.updates += 1;
+            // Uniform replay has no priorities to update: one call per gradient step
+            // (an RPC to a replay process), not two.
+            let reattached = match self.td3.config.prioritized_replay.is_some().then(|| self.replay.update_priorities(&batch.indices, &td)) {
+                None | Some(Ok(())) => false,
+                Some(Err(AccessError::Reconnected { .. })) => true,
+                Some(Err(e)) => return Err(e.into()),
+            };
+            publish |= self.td3.gradient_steps % self.publish_every == 0;
+            // A restarted replay holds too little to sample yet: back to pumping.
+            if reattached {
+                break;
             }
+        }
+        // One publication per burst at most: a burst is shorter than `publish_every` in
+        // the service, and in the serial runner (which publishes every step) only the
+        // newest policy acts.
+        if publish {
+            self.version += 1;
+            tick.published.push(self.current_policy()?);
         }
         Ok(tick)
     }
 }
 
 impl<R: ReplayAccess> Learner for Td3Trainer<R> {
-    fn run_for(&mut self, budget: Duration) -> Result<TrainerTick, TrainerError> {
-        Td3Trainer::run_for(self, budget)
+    fn round(&mut self, wait: Duration) -> Result<TrainerTick, TrainerError> {
+        Td3Trainer::round(self, wait)
     }
 
     fn current_policy(&self) -> Result<Policy, TrainError> {

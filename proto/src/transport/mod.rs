@@ -1,5 +1,5 @@
 //! The transition transport: one interface, [`FrameSender`] / [`FrameReceiver`], with two
-//! implementations chosen by [`TransportConfig`]:
+//! implementations between processes, chosen by [`TransportConfig`]:
 //!
 //! - [`zenoh`](self::zenoh): TCP between hosts (peer mode, the receiver listens and senders
 //!   connect; or everyone a client of a `zenohd` router). Lossless: publishers use
@@ -7,10 +7,13 @@
 //! - [`iceoryx2`](self::iceoryx2): zero-copy shared memory between processes of one host,
 //!   with one event notification per frame so the receiver sleeps instead of polling.
 //!
+//! and [`in_process`](self::in_process) between threads, for the serial runner.
+//!
 //! Frames are opaque bytes here ([`crate::wire`] encodes and validates them). Many senders
 //! feed one receiver (the replay service); order is kept per sender.
 
 pub mod iceoryx2;
+pub mod in_process;
 pub mod zenoh;
 
 use std::time::Duration;
