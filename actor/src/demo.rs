@@ -23,7 +23,7 @@ pub struct DemoArgs {
 }
 
 #[derive(Debug, thiserror::Error)]
-pub enum DemoError {
+pub enum FlightError {
     #[error(transparent)]
     Env(#[from] EnvError),
     #[error(transparent)]
@@ -135,7 +135,7 @@ pub fn evaluate<W: std::io::Write + std::io::Seek>(
     seed: u64,
     mut recorder: Option<&mut EpisodeRecorder<W>>,
     mut controller: impl FnMut(&GlideEnv, &[f32]) -> Result<Vec<f32>, String>,
-) -> Result<Vec<Flight>, DemoError> {
+) -> Result<Vec<Flight>, FlightError> {
     let mut out = Vec::with_capacity(episodes);
     let point = |env: &GlideEnv| {
         let g = env.geometry();
@@ -151,7 +151,7 @@ pub fn evaluate<W: std::io::Write + std::io::Seek>(
             r.record_step(env, &[], 0.0, &GlideInfo { area: g.area, ..Default::default() })?;
         }
         loop {
-            let action = controller(env, &obs).map_err(DemoError::Controller)?;
+            let action = controller(env, &obs).map_err(FlightError::Controller)?;
             let step = env.step(&action)?;
             track.push(point(env));
             if let Some(r) = recorder.as_deref_mut() {
@@ -170,9 +170,9 @@ pub fn evaluate<W: std::io::Write + std::io::Seek>(
     Ok(out)
 }
 
-pub fn run_demo(args: &DemoArgs) -> Result<MetricsTable, DemoError> {
+pub fn run_demo(args: &DemoArgs) -> Result<MetricsTable, FlightError> {
     if args.episodes == 0 {
-        return Err(DemoError::NoEpisodes);
+        return Err(FlightError::NoEpisodes);
     }
     let settings = GlideSettings {
         spawn_radius_km: args.spawn_radius_km,
@@ -185,7 +185,7 @@ pub fn run_demo(args: &DemoArgs) -> Result<MetricsTable, DemoError> {
     let guidance = DubinsGuidance::default();
     let episodes = match &args.mcap {
         Some(path) => {
-            let file = File::create(path).map_err(|source| DemoError::Io { path: path.display().to_string(), source })?;
+            let file = File::create(path).map_err(|source| FlightError::Io { path: path.display().to_string(), source })?;
             let mut rec = EpisodeRecorder::new(BufWriter::new(file))?;
             let eps = evaluate(&mut env, args.episodes, args.seed, Some(&mut rec), |e, _| Ok(guidance.act(e)))?;
             rec.finish()?;

@@ -4,7 +4,7 @@
 //! - [`env`]: the Gymnasium-style environment interface, the glide guidance environments
 //!   of paper 004, and the vectorised runner.
 //! - [`guidance`]: the classical (non-learning) baseline guidance.
-//! - [`record`]: MCAP episode recording; [`replay`]: re-simulating a recorded episode.
+//! - [`record`]: MCAP episode recording; [`resimulation`]: re-simulating a recorded episode.
 //! - [`pilot`]: PILOT's ADS-B import (paper 000).
 
 pub mod env;
@@ -13,4 +13,4 @@ pub mod demo;
 pub mod guidance;
 pub mod pilot;
 pub mod record;
-pub mod replay;
+pub mod resimulation;

@@ -13,7 +13,7 @@
 //!   first step; every step also carries the rigid-body state (`body_bits`: NED
 //!   position, body velocity, attitude quaternion w, i, j, k, body rates, each f64 as its
 //!   IEEE-754 bit pattern, so that no decimal round trip can change it), which
-//!   [`crate::replay`] checks bit for bit.
+//!   [`crate::resimulation`] checks bit for bit.
 //!
 //! Log times run on one simulated clock: episode k starts one second after episode k−1
 //! ended, so a whole file scrubs as one timeline.

@@ -21,7 +21,7 @@ use serde::{Deserialize, Serialize};
 use crate::curriculum::{Curriculum, CurriculumError};
 
 #[derive(Debug, thiserror::Error)]
-pub enum ConfigError {
+pub enum RunConfigError {
     #[error("cannot read the run configuration {path}")]
     Read { path: String, source: std::io::Error },
     #[error("run configuration {path}: {message}")]
@@ -32,8 +32,8 @@ pub enum ConfigError {
     Curriculum(#[from] CurriculumError),
 }
 
-fn invalid(key: &str, reason: impl Into<String>) -> ConfigError {
-    ConfigError::Invalid { key: key.to_owned(), reason: reason.into() }
+fn invalid(key: &str, reason: impl Into<String>) -> RunConfigError {
+    RunConfigError::Invalid { key: key.to_owned(), reason: reason.into() }
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -460,7 +460,7 @@ fn default_publish_every() -> u64 {
 
 /// A preset's hyper-parameters with `set` on top, by field name (unknown names refused).
 /// `key` names the `set` table in errors.
-fn with_overrides<C: Serialize + serde::de::DeserializeOwned>(base: &C, set: &toml::Table, key: &str, what: &str) -> Result<C, ConfigError> {
+fn with_overrides<C: Serialize + serde::de::DeserializeOwned>(base: &C, set: &toml::Table, key: &str, what: &str) -> Result<C, RunConfigError> {
     let mut table = toml::Table::try_from(base).map_err(|e| invalid("algorithm", e.to_string()))?;
     for (k, v) in set {
         // A field the preset leaves unset (`None`) is absent from its table: whether
@@ -489,7 +489,7 @@ impl AlgorithmSpec {
     }
 
     /// The TD3 hyper-parameters: preset, then `set` on top (unknown names refused).
-    pub fn td3(&self) -> Result<Td3Config, ConfigError> {
+    pub fn td3(&self) -> Result<Td3Config, RunConfigError> {
         let AlgorithmSpec::Td3 { preset, set, .. } = self else {
             return Err(invalid("algorithm.kind", format!("is `{}`, not td3", self.name())));
         };
@@ -555,12 +555,12 @@ pub enum CheckpointScore {
 pub const GLIDE_DEFAULT: &str = include_str!("../default-run.toml");
 
 impl RunConfig {
-    pub fn glide_default() -> Result<Self, ConfigError> {
+    pub fn glide_default() -> Result<Self, RunConfigError> {
         Self::parse(GLIDE_DEFAULT, "<embedded default>")
     }
 
-    pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read { path: path.display().to_string(), source })?;
+    pub fn load(path: &Path) -> Result<Self, RunConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| RunConfigError::Read { path: path.display().to_string(), source })?;
         let mut config = Self::parse(&text, &path.display().to_string())?;
         // Absolute, so that run.toml (written into the run directory) and the processes
         // that read it find the same file.
@@ -602,18 +602,18 @@ impl RunConfig {
     }
 
     /// Parse and validate; `origin` names the text in errors.
-    pub fn parse(text: &str, origin: &str) -> Result<Self, ConfigError> {
-        let config: Self = toml::from_str(text).map_err(|e| ConfigError::Parse { path: origin.to_owned(), message: e.to_string() })?;
+    pub fn parse(text: &str, origin: &str) -> Result<Self, RunConfigError> {
+        let config: Self = toml::from_str(text).map_err(|e| RunConfigError::Parse { path: origin.to_owned(), message: e.to_string() })?;
         config.validate()?;
         Ok(config)
     }
 
-    pub fn to_toml(&self) -> Result<String, ConfigError> {
+    pub fn to_toml(&self) -> Result<String, RunConfigError> {
         toml::to_string(self).map_err(|e| invalid("(whole file)", e.to_string()))
     }
 
     /// The curriculum, presets resolved; `None` when the job has none.
-    pub fn curriculum(&self) -> Result<Option<Curriculum>, ConfigError> {
+    pub fn curriculum(&self) -> Result<Option<Curriculum>, RunConfigError> {
         let Some(spec) = &self.curriculum else { return Ok(None) };
         let mut c = match (&spec.preset, &spec.phases) {
             (Some(p), None) => Curriculum::preset(p)?,
@@ -628,7 +628,7 @@ impl RunConfig {
 
     /// The PPO hyper-parameters: preset, then `set` on top, with `n_envs` the
     /// environments of every local actor unless `set` names it.
-    pub fn ppo(&self) -> Result<PpoConfig, ConfigError> {
+    pub fn ppo(&self) -> Result<PpoConfig, RunConfigError> {
         let AlgorithmSpec::Ppo { preset, set, .. } = &self.algorithm else {
             return Err(invalid("algorithm.kind", format!("is `{}`, not ppo", self.algorithm.name())));
         };
@@ -645,7 +645,7 @@ impl RunConfig {
 
     /// The recurrent-PPO hyper-parameters: preset, then `set` on top (the LSTM's keys
     /// and PPO's), with `n_envs` derived as for PPO.
-    pub fn recurrent_ppo(&self) -> Result<RecurrentPpoConfig, ConfigError> {
+    pub fn recurrent_ppo(&self) -> Result<RecurrentPpoConfig, RunConfigError> {
         let AlgorithmSpec::RecurrentPpo { preset, set, .. } = &self.algorithm else {
             return Err(invalid("algorithm.kind", format!("is `{}`, not recurrent_ppo", self.algorithm.name())));
         };
@@ -668,7 +668,7 @@ impl RunConfig {
     }
 
     /// The PPO settings an on-policy actor collects with (PPO's, or recurrent PPO's).
-    pub fn on_policy_ppo(&self) -> Result<PpoConfig, ConfigError> {
+    pub fn on_policy_ppo(&self) -> Result<PpoConfig, RunConfigError> {
         match &self.algorithm {
             AlgorithmSpec::RecurrentPpo { .. } => Ok(self.recurrent_ppo()?.ppo),
             _ => self.ppo(),
@@ -693,7 +693,7 @@ impl RunConfig {
 
     /// The GAIL / AIRL discriminator settings (with the job's PPO as the generator) and
     /// the demonstrations file; `None` for jobs without `[algorithm.imitation]`.
-    pub fn imitation(&self) -> Result<Option<(AdversarialConfig, &Path)>, ConfigError> {
+    pub fn imitation(&self) -> Result<Option<(AdversarialConfig, &Path)>, RunConfigError> {
         let AlgorithmSpec::Ppo { imitation: Some(spec), .. } = &self.algorithm else { return Ok(None) };
         let adversary = match spec.adversary.as_str() {
             "gail" => Adversary::Gail,
@@ -720,7 +720,7 @@ impl RunConfig {
     /// How TD3/DDPG actors are paced to the learner's versions: the configured steps per
     /// actor, or `publish_every` gradient steps' worth of transitions at the configured
     /// replay ratio shared among the actors alive.
-    pub fn pacing(&self) -> Result<Pacing, ConfigError> {
+    pub fn pacing(&self) -> Result<Pacing, RunConfigError> {
         let AlgorithmSpec::Td3 { publish_every, steps_per_version, .. } = &self.algorithm else { return Ok(Pacing::Unpaced) };
         Ok(match steps_per_version {
             Some(0) => Pacing::Unpaced,
@@ -736,7 +736,7 @@ impl RunConfig {
     /// Steps each actor may take per policy version before the coordinator says how many
     /// actors share the job (`None`: unpaced): as if the configured local actors were all
     /// (one when none run here).
-    pub fn steps_per_version(&self) -> Result<Option<u64>, ConfigError> {
+    pub fn steps_per_version(&self) -> Result<Option<u64>, RunConfigError> {
         Ok(self.pacing()?.per_actor(self.actors.processes()))
     }
 
@@ -745,8 +745,8 @@ impl RunConfig {
     /// joins in a phase applies that phase's settings over the environment's own; one that
     /// went through the phases before holds what they left (a setting a phase leaves out
     /// keeps its value): both are checked.
-    fn validate_phase_settings(&self, c: &Curriculum) -> Result<(), ConfigError> {
-        fn check<S: Clone>(base: &S, c: &Curriculum, apply: impl Fn(&S, &BTreeMap<String, f64>) -> Result<S, glidepath_actor::env::EnvError>) -> Result<(), ConfigError> {
+    fn validate_phase_settings(&self, c: &Curriculum) -> Result<(), RunConfigError> {
+        fn check<S: Clone>(base: &S, c: &Curriculum, apply: impl Fn(&S, &BTreeMap<String, f64>) -> Result<S, glidepath_actor::env::EnvError>) -> Result<(), RunConfigError> {
             let mut accumulated = base.clone();
             for (i, p) in c.phases.iter().enumerate() {
                 let named = |e: glidepath_actor::env::EnvError| invalid(&format!("curriculum.phases[{i}] (\"{}\")", p.name), e.to_string());
@@ -762,7 +762,7 @@ impl RunConfig {
         }
     }
 
-    pub fn validate(&self) -> Result<(), ConfigError> {
+    pub fn validate(&self) -> Result<(), RunConfigError> {
         let j = &self.job;
         if j.name.is_empty() || !j.name.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_') {
             return Err(invalid("job.name", format!("`{}` must be non-empty letters, digits, '-' or '_' (it names transport keys)", j.name)));

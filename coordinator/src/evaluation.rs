@@ -19,7 +19,7 @@ use glidepath_learner::Policy;
 use glidepath_learner::checkpoint::CheckpointError;
 use glidepath_learner::eval::{EvalError, Evaluation, evaluate_policy};
 
-use crate::config::{CheckpointScore, ConfigError, EnvSpec, EvaluationConfig, RunConfig};
+use crate::config::{CheckpointScore, RunConfigError, EnvSpec, EvaluationConfig, RunConfig};
 
 #[derive(Debug, thiserror::Error)]
 pub enum EvaluationError {
@@ -30,7 +30,7 @@ pub enum EvaluationError {
     #[error("the evaluation environment: {0}")]
     Env(#[from] EnvError),
     #[error("the evaluation environment: {0}")]
-    Config(#[from] ConfigError),
+    Config(#[from] RunConfigError),
     #[error("the evaluation environment: the PILOT data set {path}: {reason}")]
     Mdp { path: PathBuf, reason: String },
     #[error("starting the evaluation thread: {0}")]

@@ -7,7 +7,7 @@ use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
-use glidepath_actor::demo::{DemoError, Flight, evaluate, mean_std};
+use glidepath_actor::demo::{FlightError, Flight, evaluate, mean_std};
 use glidepath_actor::env::{Env, EnvError, GlideEnv, Tunable};
 use glidepath_actor::guidance::DubinsGuidance;
 use glidepath_actor::record::{EpisodeRecorder, RecordError};
@@ -16,7 +16,7 @@ use glidepath_learner::checkpoint::CheckpointError;
 use glidepath_learner::plots::{PlotError, curves};
 use rand::SeedableRng;
 
-use crate::config::{ConfigError, EnvSpec, RunConfig};
+use crate::config::{RunConfigError, EnvSpec, RunConfig};
 use crate::store::{CheckpointStore, StoreError};
 
 #[derive(Clone, Debug)]
@@ -31,7 +31,7 @@ pub struct EvalArgs {
 }
 
 #[derive(Debug, thiserror::Error)]
-pub enum EvalError {
+pub enum GlideEvalError {
     #[error("--episodes ({episodes}) must be at least --seeds ({seeds}) and --seeds at least 1")]
     Counts { episodes: usize, seeds: usize },
     #[error("{0} is neither a checkpoint directory (metadata.toml) nor a run directory (checkpoints/)")]
@@ -45,7 +45,7 @@ pub enum EvalError {
     #[error(transparent)]
     Store(#[from] StoreError),
     #[error(transparent)]
-    Config(#[from] ConfigError),
+    Config(#[from] RunConfigError),
     #[error("loading {path}")]
     Load { path: PathBuf, source: CheckpointError },
     #[error("the policy does not fit the environment")]
@@ -53,7 +53,7 @@ pub enum EvalError {
     #[error("the environment")]
     Env(#[from] EnvError),
     #[error("flying the episodes")]
-    Fly(#[from] DemoError),
+    Fly(#[from] FlightError),
     #[error("recording")]
     Record(#[from] RecordError),
     #[error(transparent)]
@@ -67,7 +67,7 @@ pub const EVAL_SEED: u64 = 1_000_000;
 
 /// A checkpoint directory, or a run directory (its best-scored checkpoint, else its
 /// latest), and the run configuration beside it (or `config`).
-pub fn locate(checkpoint: &Path, config: Option<&Path>) -> Result<(PathBuf, RunConfig), EvalError> {
+pub fn locate(checkpoint: &Path, config: Option<&Path>) -> Result<(PathBuf, RunConfig), GlideEvalError> {
     let (dir, run_dir) = if checkpoint.join("metadata.toml").exists() {
         (checkpoint.to_path_buf(), checkpoint.parent().and_then(Path::parent).map(Path::to_path_buf))
     } else if checkpoint.join("checkpoints").is_dir() {
@@ -75,15 +75,15 @@ pub fn locate(checkpoint: &Path, config: Option<&Path>) -> Result<(PathBuf, RunC
         // read only, since the job may still be writing it.
         let root = checkpoint.join("checkpoints");
         let store = CheckpointStore::open_read_only(&root)?;
-        let version = store.best().or_else(|| store.latest().map(|i| i.version)).ok_or_else(|| EvalError::NoCheckpoint(checkpoint.to_path_buf()))?;
+        let version = store.best().or_else(|| store.latest().map(|i| i.version)).ok_or_else(|| GlideEvalError::NoCheckpoint(checkpoint.to_path_buf()))?;
         (root.join(format!("v{version:010}")), Some(checkpoint.to_path_buf()))
     } else {
-        return Err(EvalError::NotACheckpoint(checkpoint.to_path_buf()));
+        return Err(GlideEvalError::NotACheckpoint(checkpoint.to_path_buf()));
     };
     let config_path = match (config, &run_dir) {
         (Some(c), _) => c.to_path_buf(),
         (None, Some(r)) => r.join("run.toml"),
-        (None, None) => return Err(EvalError::NoConfig(checkpoint.to_path_buf())),
+        (None, None) => return Err(GlideEvalError::NoConfig(checkpoint.to_path_buf())),
     };
     Ok((dir, RunConfig::load(&config_path)?))
 }
@@ -137,13 +137,13 @@ pub struct Evaluation {
 
 /// Fly the policy and the baseline; the first `record` episodes of the first seed go to
 /// `out/agent.mcap` and `out/baseline.mcap`, and the plots to `out/`.
-pub fn eval(args: &EvalArgs) -> Result<Evaluation, EvalError> {
+pub fn eval(args: &EvalArgs) -> Result<Evaluation, GlideEvalError> {
     if args.seeds == 0 || args.episodes < args.seeds {
-        return Err(EvalError::Counts { episodes: args.episodes, seeds: args.seeds });
+        return Err(GlideEvalError::Counts { episodes: args.episodes, seeds: args.seeds });
     }
     let (checkpoint, config) = locate(&args.checkpoint, args.config.as_deref())?;
-    let EnvSpec::Glide { glide } = &config.env else { return Err(EvalError::NotGlide(config.env.name())) };
-    let policy = Policy::load(&checkpoint).map_err(|source| EvalError::Load { path: checkpoint.clone(), source })?;
+    let EnvSpec::Glide { glide } = &config.env else { return Err(GlideEvalError::NotGlide(config.env.name())) };
+    let policy = Policy::load(&checkpoint).map_err(|source| GlideEvalError::Load { path: checkpoint.clone(), source })?;
     let mut env = GlideEnv::new(glide.clone())?;
     // Evaluate at the curriculum's final (hardest) settings, as the paper does.
     if let Some(c) = config.curriculum()? {
@@ -151,25 +151,25 @@ pub fn eval(args: &EvalArgs) -> Result<Evaluation, EvalError> {
             env.apply_settings(&last.settings)?;
         }
     }
-    policy.check_spaces(env.observation_space(), env.action_space()).map_err(EvalError::Spaces)?;
-    std::fs::create_dir_all(&args.out).map_err(|source| EvalError::Io { path: args.out.clone(), source })?;
+    policy.check_spaces(env.observation_space(), env.action_space()).map_err(GlideEvalError::Spaces)?;
+    std::fs::create_dir_all(&args.out).map_err(|source| GlideEvalError::Io { path: args.out.clone(), source })?;
     let per_seed = args.episodes / args.seeds;
     let guidance = DubinsGuidance::default();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
     let (mut agent, mut baseline): (Vec<Vec<Flight>>, Vec<Vec<Flight>>) = (Vec::new(), Vec::new());
     for s in 0..args.seeds {
         let seed = EVAL_SEED + (s * per_seed) as u64;
-        let record = |name: &str| -> Result<Option<EpisodeRecorder<BufWriter<File>>>, EvalError> {
+        let record = |name: &str| -> Result<Option<EpisodeRecorder<BufWriter<File>>>, GlideEvalError> {
             if s > 0 || args.record == 0 {
                 return Ok(None);
             }
             let path = args.out.join(format!("{name}.mcap"));
-            let file = File::create(&path).map_err(|source| EvalError::Io { path: path.clone(), source })?;
+            let file = File::create(&path).map_err(|source| GlideEvalError::Io { path: path.clone(), source })?;
             Ok(Some(EpisodeRecorder::new(BufWriter::new(file))?))
         };
         // The first `record` episodes of seed 0 are recorded; the rest are flown unrecorded.
         let n_rec = if s == 0 { args.record.min(per_seed) } else { 0 };
-        let mut fly = |name: &str, act: &mut dyn FnMut(&GlideEnv, &[f32]) -> Result<Vec<f32>, String>| -> Result<Vec<Flight>, EvalError> {
+        let mut fly = |name: &str, act: &mut dyn FnMut(&GlideEnv, &[f32]) -> Result<Vec<f32>, String>| -> Result<Vec<Flight>, GlideEvalError> {
             let mut rec = record(name)?;
             let mut flights = evaluate(&mut env, n_rec, seed, rec.as_mut(), &mut *act)?;
             if let Some(r) = rec {
@@ -290,7 +290,7 @@ mod tests {
     fn what_is_not_a_checkpoint_is_named() {
         let dir = std::env::temp_dir().join(format!("glidepath-glide-eval-{}", std::process::id()));
         std::fs::create_dir_all(&dir).expect("dir");
-        assert!(matches!(locate(&dir, None), Err(EvalError::NotACheckpoint(p)) if p == dir));
+        assert!(matches!(locate(&dir, None), Err(GlideEvalError::NotACheckpoint(p)) if p == dir));
         let args = EvalArgs { checkpoint: dir.clone(), config: None, episodes: 2, seeds: 3, out: dir.join("out"), record: 0 };
         let e = eval(&args).err().expect("refused");
         assert_eq!(e.to_string(), "--episodes (2) must be at least --seeds (3) and --seeds at least 1");

@@ -32,7 +32,7 @@ use tonic::service::interceptor::InterceptedService;
 
 use crate::auth::{AuthError, Credentials, Tls};
 use crate::checkpoints::{CheckpointClient, FetchError};
-use crate::config::{AlgorithmSpec, ConfigError, RunConfig};
+use crate::config::{AlgorithmSpec, RunConfigError, RunConfig};
 use crate::metrics::{MetricsError, MetricsWriter};
 
 /// Refusals of one cause are logged at most this often (the first at once).
@@ -47,7 +47,7 @@ const DIAGNOSTICS_EVERY: Duration = Duration::from_secs(1);
 #[derive(Debug, thiserror::Error)]
 pub enum LearningError {
     #[error(transparent)]
-    Config(#[from] ConfigError),
+    Config(#[from] RunConfigError),
     #[error("the environment")]
     Env(#[from] EnvError),
     #[error(transparent)]

@@ -18,6 +18,7 @@
 //! - [`learning`]: the job's learner built from its run configuration and the one loop
 //!   that drives every algorithm (publish, save, diagnostics, report); the learner process.
 //! - [`metrics`]: the job's scalars as CSV and TensorBoard event files.
+//! - [`pilot`]: PILOT's import (ADS-B → data set, MDP, demonstrations) and evaluation.
 //! - [`supervisor`]: child processes in their own process groups, bound to the
 //!   coordinator's life, restarted with backoff.
 //!
@@ -34,5 +35,6 @@ pub mod glide_eval;
 pub mod job;
 pub mod learning;
 pub mod metrics;
+pub mod pilot;
 pub mod store;
 pub mod supervisor;

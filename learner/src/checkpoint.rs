@@ -28,7 +28,7 @@ use crate::networks::{
     ActionHead, ActorCritic, ActorCriticConfig, DeterministicActor, DeterministicActorConfig, RecurrentActorCritic, RecurrentActorCriticConfig,
     RecurrentState,
 };
-use crate::nn::params::{ImportError, NamedTensor, export, import};
+use crate::nn::params::{WeightsError, NamedTensor, export, import};
 use crate::nn::{infer_device, matrix, values, vector};
 use crate::normalize::ObsNormalizer;
 
@@ -50,7 +50,7 @@ pub enum CheckpointError {
     #[error("checkpoint format {found} is not supported (this build reads format {FORMAT_VERSION})")]
     Format { found: u32 },
     #[error("the checkpoint does not fit the network its metadata describes")]
-    Shape(#[from] ImportError),
+    Shape(#[from] WeightsError),
     #[error("the checkpoint's {which} space is {found}, the caller expects {expected}")]
     SpaceMismatch { which: &'static str, expected: String, found: String },
     #[error("the policy was trained with action masks: it needs the environment's mask of {n} flags allowing at least one action, got {found}")]

@@ -34,8 +34,9 @@ pub enum TrainError {
     Checkpoint(#[from] crate::checkpoint::CheckpointError),
     #[error("training state {path}: {reason}")]
     State { path: std::path::PathBuf, reason: String },
-    #[error("rollout cannot be trained on: {0}")]
-    Rollout(String),
+    /// A rollout whose parts do not fit this learner (the actors' policy was another).
+    #[error("rollout cannot be trained on: its {what} has {found} values, this learner needs {expected}")]
+    Rollout { what: &'static str, found: usize, expected: usize },
     #[error("replay service")]
     ReplayAccess(#[from] glidepath_replay::AccessError),
     #[error("the replay service refused a frame of this process's own actor: {0}")]

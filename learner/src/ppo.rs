@@ -581,7 +581,7 @@ mod tests {
         assert!((stats.entropy - std::f32::consts::LN_2).abs() < 0.05, "entropy {}", stats.entropy);
         // Without the masks the update would see another distribution than the actors'.
         let unmasked = Rollout { action_masks: Vec::new(), ..rollout.clone() };
-        assert!(matches!(ppo.update(&unmasked), Err(TrainError::Rollout(_))));
+        assert!(matches!(ppo.update(&unmasked), Err(TrainError::Rollout { what: "action masks", .. })));
         // The published policy needs the masks and obeys them.
         let policy = ppo.policy().expect("policy");
         assert!(policy.masks_actions());

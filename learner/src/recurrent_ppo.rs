@@ -124,10 +124,11 @@ impl RecurrentRollout {
     /// stepping `model` over its observations — exactly the states the actor had when the
     /// model is the one that collected it (synchronous PPO), since the LSTM is
     /// deterministic given observations and episode starts.
-    pub fn replay(rollout: Rollout, initial_states: &[f32], model: &RecurrentActorCritic) -> Result<Self, String> {
+    pub fn replay(rollout: Rollout, initial_states: &[f32], model: &RecurrentActorCritic) -> Result<Self, TrainError> {
         let (n, obs_dim, h) = (rollout.n_envs, rollout.obs_dim, model.actor_lstm.hidden_size);
+        // Four states (actor and critic, hidden and cell) of every environment.
         if initial_states.len() != 4 * n * h {
-            return Err(format!("{} initial LSTM values for {n} environments; this learner's LSTM needs {} (4 × {n} × {h})", initial_states.len(), 4 * n * h));
+            return Err(TrainError::Rollout { what: "initial LSTM state", found: initial_states.len(), expected: 4 * n * h });
         }
         let device = model.device();
         let part = |k: usize| matrix(&initial_states[k * n * h..(k + 1) * n * h], n, h, &device);
@@ -685,7 +686,8 @@ mod tests {
             let err = replayed.states[k].iter().zip(&data.states[k]).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
             assert!(replayed.states[k].len() == data.states[k].len() && err < 1e-5, "state {k}: max difference {err}");
         }
-        assert!(RecurrentRollout::replay(data.rollout.clone(), &initial[1..], &algo.model.valid()).is_err(), "a wrong state count is refused");
+        let refused = RecurrentRollout::replay(data.rollout.clone(), &initial[1..], &algo.model.valid());
+        assert!(matches!(refused, Err(TrainError::Rollout { what: "initial LSTM state", .. })), "a wrong state count is refused");
     }
 
     #[test]

@@ -185,7 +185,8 @@ impl Rollout {
             return Ok(None);
         }
         if self.action_masks.len() != self.len() * w {
-            return Err(TrainError::Rollout(format!("the policy masks its actions, but the rollout carries {} mask flags for {} steps of {w} actions", self.action_masks.len(), self.len())));
+            // The policy masks its actions; the rollout must carry the masks they were drawn under.
+            return Err(TrainError::Rollout { what: "action masks", found: self.action_masks.len(), expected: self.len() * w });
         }
         Ok(Some(rows.flat_map(|i| self.action_masks[i * w..(i + 1) * w].iter().copied()).collect()))
     }

@@ -30,15 +30,24 @@ pub(crate) struct RngPosition {
     pub(crate) word_pos: String,
 }
 
+/// A saved random-stream position that cannot be resumed.
+#[derive(Debug, thiserror::Error)]
+pub(crate) enum RngPositionError {
+    #[error("the seed is not 32 hex bytes")]
+    Seed,
+    #[error("word_pos: {0}")]
+    WordPos(std::num::ParseIntError),
+}
+
 impl RngPosition {
     pub(crate) fn of(rng: &ChaCha8Rng) -> Self {
         Self { seed: rng.get_seed().iter().map(|b| format!("{b:02x}")).collect(), stream: rng.get_stream(), word_pos: rng.get_word_pos().to_string() }
     }
 
-    pub(crate) fn restore(&self) -> Result<ChaCha8Rng, String> {
+    pub(crate) fn restore(&self) -> Result<ChaCha8Rng, RngPositionError> {
         let bytes: Vec<u8> = (0..self.seed.len() / 2).filter_map(|i| u8::from_str_radix(self.seed.get(2 * i..2 * i + 2)?, 16).ok()).collect();
-        let seed: [u8; 32] = bytes.try_into().map_err(|_| "the seed is not 32 hex bytes".to_owned())?;
-        let word_pos: u128 = self.word_pos.parse().map_err(|e| format!("word_pos: {e}"))?;
+        let seed: [u8; 32] = bytes.try_into().map_err(|_| RngPositionError::Seed)?;
+        let word_pos: u128 = self.word_pos.parse().map_err(RngPositionError::WordPos)?;
         let mut rng = <ChaCha8Rng as rand::SeedableRng>::from_seed(seed);
         rng.set_stream(self.stream);
         rng.set_word_pos(word_pos);

@@ -340,7 +340,7 @@ impl GlideConfig {
         if !self.runway_heading_deg.is_finite() {
             return bad("runway_heading_deg", "must be finite".into());
         }
-        self.autopilot.validate().map_err(|reason| EnvError::InvalidSetting { field: "autopilot".into(), reason })?;
+        self.autopilot.validate().map_err(|e| EnvError::InvalidSetting { field: format!("autopilot.{}", e.field), reason: e.reason })?;
         self.reward.validate()?;
         self.settings.validate()
     }

@@ -59,13 +59,21 @@ impl Default for AutopilotConfig {
     }
 }
 
+/// An autopilot setting that cannot be flown, naming it.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("autopilot.{field} {reason}")]
+pub struct InvalidAutopilot {
+    pub field: &'static str,
+    pub reason: String,
+}
+
 impl AutopilotConfig {
     pub fn target_ias_mps(&self) -> f64 {
         self.target_ias_kt * KT_TO_MPS
     }
 
     /// Every gain finite and non-negative, limits positive.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), InvalidAutopilot> {
         let fields = [
             ("target_ias_kt", self.target_ias_kt), ("bank_limit_deg", self.bank_limit_deg),
             ("speed_kp", self.speed_kp), ("speed_ki", self.speed_ki), ("pitch_authority_deg", self.pitch_authority_deg),
@@ -75,14 +83,14 @@ impl AutopilotConfig {
         ];
         for (name, v) in fields {
             if !v.is_finite() || v < 0.0 {
-                return Err(format!("autopilot.{name} must be a finite non-negative number, got {v}"));
+                return Err(InvalidAutopilot { field: name, reason: format!("must be a finite non-negative number, got {v}") });
             }
         }
         if !(self.bank_limit_deg > 0.0 && self.bank_limit_deg < 80.0) {
-            return Err(format!("autopilot.bank_limit_deg must be in (0, 80), got {}", self.bank_limit_deg));
+            return Err(InvalidAutopilot { field: "bank_limit_deg", reason: format!("must be in (0, 80), got {}", self.bank_limit_deg) });
         }
         if self.target_ias_kt <= 10.0 {
-            return Err(format!("autopilot.target_ias_kt must exceed 10 kt, got {}", self.target_ias_kt));
+            return Err(InvalidAutopilot { field: "target_ias_kt", reason: format!("must exceed 10 kt, got {}", self.target_ias_kt) });
         }
         Ok(())
     }
@@ -156,8 +164,9 @@ mod tests {
     #[test]
     fn invalid_gains_are_named() {
         let cfg = AutopilotConfig { pitch_kp: f64::NAN, ..Default::default() };
-        assert!(cfg.validate().unwrap_err().contains("pitch_kp"));
+        assert_eq!(cfg.validate().unwrap_err().field, "pitch_kp");
         let cfg = AutopilotConfig { bank_limit_deg: 0.0, ..Default::default() };
-        assert!(cfg.validate().unwrap_err().contains("bank_limit_deg"));
+        let e = cfg.validate().unwrap_err();
+        assert_eq!(e.to_string(), "autopilot.bank_limit_deg must be in (0, 80), got 0");
     }
 }

@@ -40,7 +40,7 @@ pub fn export<M: Module>(module: &M) -> BTreeMap<String, NamedTensor> {
 
 /// Why `tensors` cannot be loaded into a module, naming the parameter.
 #[derive(Debug, thiserror::Error, PartialEq)]
-pub enum ImportError {
+pub enum WeightsError {
     #[error("parameter `{0}` is missing from the checkpoint")]
     Missing(String),
     #[error("parameter `{name}` has shape {found:?} in the checkpoint but the network expects {expected:?}")]
@@ -61,7 +61,7 @@ impl PathStack {
 
 /// Replace every parameter of `module` with the tensor of the same name; shapes must match
 /// exactly and every name must be used.
-pub fn import<M: Module>(module: M, tensors: &BTreeMap<String, NamedTensor>) -> Result<M, ImportError> {
+pub fn import<M: Module>(module: M, tensors: &BTreeMap<String, NamedTensor>) -> Result<M, WeightsError> {
     assign(module, tensors, None)
 }
 
@@ -86,14 +86,14 @@ pub fn param_ids<M: Module>(module: &M) -> BTreeMap<String, u64> {
 
 /// [`import`], also giving every parameter the id it had when saved (`ids`, from
 /// [`param_ids`]), so that a saved optimizer state applies to it again.
-pub fn import_with_ids<M: Module>(module: M, tensors: &BTreeMap<String, NamedTensor>, ids: &BTreeMap<String, u64>) -> Result<M, ImportError> {
+pub fn import_with_ids<M: Module>(module: M, tensors: &BTreeMap<String, NamedTensor>, ids: &BTreeMap<String, u64>) -> Result<M, WeightsError> {
     if let Some(name) = param_ids(&module).keys().find(|n| !ids.contains_key(*n)) {
-        return Err(ImportError::Missing(format!("{name} (its id)")));
+        return Err(WeightsError::Missing(format!("{name} (its id)")));
     }
     assign(module, tensors, Some(ids))
 }
 
-fn assign<M: Module>(module: M, tensors: &BTreeMap<String, NamedTensor>, ids: Option<&BTreeMap<String, u64>>) -> Result<M, ImportError> {
+fn assign<M: Module>(module: M, tensors: &BTreeMap<String, NamedTensor>, ids: Option<&BTreeMap<String, u64>>) -> Result<M, WeightsError> {
     check(&export(&module), tensors)?;
     struct Assign<'a> {
         path: PathStack,
@@ -123,15 +123,15 @@ fn assign<M: Module>(module: M, tensors: &BTreeMap<String, NamedTensor>, ids: Op
     Ok(module.map(&mut Assign { path: PathStack::default(), tensors, ids }))
 }
 
-fn check(expected: &BTreeMap<String, NamedTensor>, found: &BTreeMap<String, NamedTensor>) -> Result<(), ImportError> {
+fn check(expected: &BTreeMap<String, NamedTensor>, found: &BTreeMap<String, NamedTensor>) -> Result<(), WeightsError> {
     for (name, e) in expected {
-        let f = found.get(name).ok_or_else(|| ImportError::Missing(name.clone()))?;
+        let f = found.get(name).ok_or_else(|| WeightsError::Missing(name.clone()))?;
         if f.shape != e.shape || f.values.len() != e.values.len() {
-            return Err(ImportError::Shape { name: name.clone(), expected: e.shape.clone(), found: f.shape.clone() });
+            return Err(WeightsError::Shape { name: name.clone(), expected: e.shape.clone(), found: f.shape.clone() });
         }
     }
     if let Some(extra) = found.keys().find(|k| !expected.contains_key(*k)) {
-        return Err(ImportError::Unexpected(extra.clone()));
+        return Err(WeightsError::Unexpected(extra.clone()));
     }
     Ok(())
 }
@@ -210,6 +210,6 @@ mod tests {
         // Wrong shapes are named.
         let other = MlpConfig::new(4, &[5], 2, Activation::Tanh).init(&dev, &mut rng);
         let err = import(other, &export(&a)).unwrap_err();
-        assert_eq!(err, ImportError::Shape { name: "layers.0.weight".into(), expected: vec![4, 5], found: vec![3, 5] });
+        assert_eq!(err, WeightsError::Shape { name: "layers.0.weight".into(), expected: vec![4, 5], found: vec![3, 5] });
     }
 }

@@ -271,7 +271,7 @@ impl<R: ReplayAccess> PpoTrainer<R> {
                 // four states, every part's rows in turn.
                 let per_state: Vec<usize> = states.iter().map(|s| s.len() / 4).collect();
                 let initial: Vec<f32> = (0..4).flat_map(|k| states.iter().zip(&per_state).flat_map(move |(s, m)| s[k * m..(k + 1) * m].iter().copied())).collect();
-                let data = RecurrentRollout::replay(rollout, &initial, &rppo.model.valid()).map_err(TrainError::Rollout)?;
+                let data = RecurrentRollout::replay(rollout, &initial, &rppo.model.valid())?;
                 self.fresh = Some((rppo.update(&data)?, None));
             }
         }

@@ -153,7 +153,7 @@ enum PilotCommand {
     /// `traffic` CSV, gzip allowed), clean and resample them, split them by flight, and
     /// write OUT/dataset.json and OUT/import-report.txt (what was kept and dropped, and
     /// why, the grid, the empirical MDP and how random play fares in it).
-    Import(pilot::ImportArgs),
+    Import(glidepath_coordinator::pilot::ImportArgs),
     /// The whole PILOT pipeline for one or more runways, each stage a `coordinator up`
     /// job: import (OUT/dataset.json, the MDP, the expert demonstrations), AIRL
     /// (deploy/pilot-airl.toml, in OUT/airl), recurrent PPO on the frozen learned reward
@@ -162,7 +162,7 @@ enum PilotCommand {
     Run {
         /// The import, as for `pilot import`.
         #[command(flatten)]
-        import: pilot::ImportArgs,
+        import: glidepath_coordinator::pilot::ImportArgs,
         /// The runways evaluated (default: every pooled runway with held-out flights).
         #[arg(long, value_delimiter = ',')]
         evaluate: Vec<String>,
@@ -221,12 +221,14 @@ fn main() -> Result<()> {
         }
         Command::Status { coordinator, run_dir, client } => status(&coordinator, run_dir, client.credentials(&coordinator)?),
         Command::Eval { checkpoint, config, episodes, seeds, out, record } => eval::eval(glidepath_coordinator::glide_eval::EvalArgs { checkpoint, config, episodes, seeds, out, record }),
-        Command::Pilot { command: PilotCommand::Import(args) } => pilot::import(args),
+        Command::Pilot { command: PilotCommand::Import(args) } => Ok(pilot::print_written(&glidepath_coordinator::pilot::import(&args)?)),
         Command::Pilot { command: PilotCommand::Run { import, evaluate, airl_steps, rppo_steps, rollouts, learner_threads, grpc, replay_grpc } } => {
             pilot::run(pilot::RunArgs { import, evaluate, airl_steps, rppo_steps, rollouts, learner_threads, grpc, replay_grpc })
         }
         Command::Pilot { command: PilotCommand::Eval { checkpoint, config, runway, rollouts, out, stochastic } } => {
-            pilot::eval(pilot::EvalArgs { checkpoint, config, runway, rollouts, out, stochastic }).map(|_| ())
+            // Alone, Ctrl-C ends the process: nothing to ask between rollouts.
+            let args = glidepath_coordinator::pilot::EvalArgs { checkpoint, config, runway, rollouts, out, stochastic };
+            Ok(pilot::print_written(&glidepath_coordinator::pilot::eval(&args, &|| false)?))
         }
         Command::Learner { run_dir, coordinator, threads } => roles::learner(&run_dir, &coordinator, threads),
         Command::ReplayService { run_dir } => roles::replay(&run_dir),
@@ -235,7 +237,7 @@ fn main() -> Result<()> {
 }
 
 fn replay(file: &Path, episode: u32) -> Result<()> {
-    use glidepath_actor::replay::{read_episode, resimulate, Resimulation};
+    use glidepath_actor::resimulation::{read_episode, resimulate, Resimulation};
     let bytes = std::fs::read(file).with_context(|| format!("reading {}", file.display()))?;
     let recorded = read_episode(&bytes, episode).with_context(|| format!("{}", file.display()))?;
     match resimulate(&recorded).with_context(|| format!("re-simulating episode {episode} of {}", file.display()))? {

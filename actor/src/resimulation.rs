@@ -15,7 +15,7 @@ use crate::env::{Env, EnvError, GlideEnv};
 use crate::record::{body_row, EpisodeStart, BODY_FIELDS, EPISODE_START_TOPIC, STEP_TOPIC};
 
 #[derive(Debug, thiserror::Error)]
-pub enum ReplayError {
+pub enum ResimulationError {
     #[error(transparent)]
     Read(#[from] McapReadError),
     #[error("not a Glidepath glide recording with re-simulation data: it has no {EPISODE_START_TOPIC} messages")]
@@ -55,7 +55,7 @@ struct StepFields {
 }
 
 /// Read episode `episode` of an MCAP recording.
-pub fn read_episode(bytes: &[u8], episode: u32) -> Result<RecordedEpisode, ReplayError> {
+pub fn read_episode(bytes: &[u8], episode: u32) -> Result<RecordedEpisode, ResimulationError> {
     let (mut channels, mut start, mut steps, mut episodes) = (BTreeMap::new(), None, Vec::new(), Vec::new());
     for_each_record(bytes, |record| {
         match record {
@@ -71,7 +71,7 @@ pub fn read_episode(bytes: &[u8], episode: u32) -> Result<RecordedEpisode, Repla
                     episodes.push(s.episode);
                     if s.episode == episode {
                         if serde_json::to_value(&s.config).map_err(|e| malformed(EPISODE_START_TOPIC, e))? != value["config"] {
-                            return Err(ReplayError::InexactConfig);
+                            return Err(ResimulationError::InexactConfig);
                         }
                         start = Some(s);
                     }
@@ -89,23 +89,23 @@ pub fn read_episode(bytes: &[u8], episode: u32) -> Result<RecordedEpisode, Repla
         Ok(())
     })?;
     if episodes.is_empty() {
-        return Err(ReplayError::NotARecording);
+        return Err(ResimulationError::NotARecording);
     }
     let Some(start) = start else {
         let available = match (episodes.iter().min(), episodes.iter().max()) {
             (Some(lo), Some(hi)) => format!("{lo}–{hi}"),
             _ => String::new(),
         };
-        return Err(ReplayError::NoEpisode { requested: episode, available });
+        return Err(ResimulationError::NoEpisode { requested: episode, available });
     };
     if steps.is_empty() {
-        return Err(ReplayError::NoSteps(episode));
+        return Err(ResimulationError::NoSteps(episode));
     }
     Ok(RecordedEpisode { start, steps })
 }
 
-fn malformed(topic: &'static str, e: serde_json::Error) -> ReplayError {
-    ReplayError::Malformed { topic, reason: e.to_string() }
+fn malformed(topic: &'static str, e: serde_json::Error) -> ResimulationError {
+    ResimulationError::Malformed { topic, reason: e.to_string() }
 }
 
 /// What a re-simulation found.
@@ -120,7 +120,7 @@ pub enum Resimulation {
 }
 
 /// Fly `episode`'s actions again from its configuration and seed, comparing every state.
-pub fn resimulate(episode: &RecordedEpisode) -> Result<Resimulation, ReplayError> {
+pub fn resimulate(episode: &RecordedEpisode) -> Result<Resimulation, ResimulationError> {
     let mut env = GlideEnv::new(episode.start.config.clone())?;
     env.reset(Some(episode.start.seed), None)?;
     let compare = |step: usize, env: &GlideEnv| {
@@ -195,11 +195,11 @@ mod tests {
     #[test]
     fn files_that_are_not_recordings_or_are_truncated_are_clear_errors() {
         let bytes = recording();
-        assert!(matches!(read_episode(&bytes, 7), Err(ReplayError::NoEpisode { requested: 7, .. })), "{:?}", read_episode(&bytes, 7).err());
-        assert!(matches!(read_episode(b"episode,step\n1,2\n", 0), Err(ReplayError::Read(McapReadError::NoMagic))));
+        assert!(matches!(read_episode(&bytes, 7), Err(ResimulationError::NoEpisode { requested: 7, .. })), "{:?}", read_episode(&bytes, 7).err());
+        assert!(matches!(read_episode(b"episode,step\n1,2\n", 0), Err(ResimulationError::Read(McapReadError::NoMagic))));
         let truncated = &bytes[..bytes.len() / 2];
         let e = read_episode(truncated, 1).err().expect("a truncated file is refused");
-        assert!(matches!(e, ReplayError::Read(_) | ReplayError::NoEpisode { .. }), "{e}");
+        assert!(matches!(e, ResimulationError::Read(_) | ResimulationError::NoEpisode { .. }), "{e}");
         // An MCAP file of something else.
         let mut other = std::io::Cursor::new(Vec::new());
         let mut w = mcap::Writer::new(&mut other).unwrap();
@@ -208,7 +208,7 @@ mod tests {
         w.write_to_known_channel(&mcap::records::MessageHeader { channel_id: channel, sequence: 1, log_time: 0, publish_time: 0 }, b"{}").unwrap();
         w.finish().unwrap();
         drop(w);
-        assert!(matches!(read_episode(&other.into_inner(), 0), Err(ReplayError::NotARecording)));
+        assert!(matches!(read_episode(&other.into_inner(), 0), Err(ResimulationError::NotARecording)));
     }
 
     mod fuzz {

@@ -1,0 +1,580 @@
+//! PILOT (paper 000) around its two training jobs: [`import`] turns recorded ADS-B
+//! approaches to a runway into a data set, its empirical MDP and the experts'
+//! demonstrations, with a report; [`eval`] flies a trained policy and the
+//! behaviour-cloning baseline from the held-out flights and compares their profiles with
+//! the recorded approaches (§7). `coordinator pilot run` chains import, the AIRL and
+//! R-PPO jobs, and eval.
+
+use std::path::{Path, PathBuf};
+
+use glidepath_actor::env::EnvError;
+use glidepath_actor::pilot::dataset::DatasetError;
+use glidepath_actor::pilot::mdp::MdpError;
+use glidepath_actor::pilot::runway::RunwayError;
+use glidepath_actor::record::RecordError;
+use glidepath_learner::checkpoint::CheckpointError;
+use glidepath_learner::plots::PlotError;
+use glidepath_replay::DemoError;
+use glidepath_actor::pilot::approach::{AltitudeCorrection, ImportConfig};
+use glidepath_actor::pilot::dataset::{PilotDataset, SplitConfig};
+use glidepath_actor::pilot::features::{approach_states, STATE_DIM, STATE_NAMES, STATE_UNITS};
+use glidepath_actor::pilot::labels::{label_approach, ApproachAction, N_ACTIONS};
+use glidepath_learner::demonstrations::Demonstrations;
+use glidepath_actor::env::{Env, Tunable};
+use glidepath_actor::pilot::env::{ApproachEnv, ApproachOutcome, ApproachSettings};
+use glidepath_actor::pilot::mdp::{EmpiricalMdp, MdpConfig};
+use glidepath_actor::pilot::scene::{TrajectorySet, write_scene};
+use rand::{Rng, SeedableRng};
+
+use crate::config::RunConfigError;
+use crate::glide_eval::GlideEvalError;
+
+#[derive(Debug, thiserror::Error)]
+pub enum PilotError {
+    #[error("give --qnh-hpa or --altitude-offset-ft, not both")]
+    BothAltitudeCorrections,
+    #[error("--rollouts must be at least 1")]
+    NoRollouts,
+    #[error("coordinator pilot eval flies PILOT policies; this run's environment is {0}")]
+    NotApproach(String),
+    #[error("{dataset} has no held-out (test) flight to {runway}")]
+    NoHeldOut { dataset: PathBuf, runway: String },
+    #[error("no held-out flight to {runway} comes within the MDP's fallback radius ({radius} cells) of a training state:\n{flights}")]
+    NoStartInSupport { runway: String, radius: f64, flights: String },
+    #[error("interrupted while evaluating on {0}")]
+    Interrupted(String),
+    #[error("cannot write {path}")]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("loading {path}")]
+    Load { path: PathBuf, source: CheckpointError },
+    #[error("writing {path}")]
+    Scene { path: PathBuf, source: RecordError },
+    #[error(transparent)]
+    Dataset(#[from] DatasetError),
+    #[error(transparent)]
+    Mdp(#[from] MdpError),
+    #[error(transparent)]
+    Runway(#[from] RunwayError),
+    #[error(transparent)]
+    Demonstrations(#[from] DemoError),
+    #[error(transparent)]
+    Env(#[from] EnvError),
+    #[error(transparent)]
+    Policy(#[from] CheckpointError),
+    #[error(transparent)]
+    Plot(#[from] PlotError),
+    #[error(transparent)]
+    Locate(#[from] GlideEvalError),
+    #[error(transparent)]
+    Config(#[from] RunConfigError),
+}
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> PilotError + '_ {
+    move |source| PilotError::Io { path: path.to_path_buf(), source }
+}
+
+/// A report and the files written with it.
+#[derive(Clone, Debug)]
+pub struct Written {
+    pub report: String,
+    pub files: Vec<PathBuf>,
+}
+
+/// `coordinator pilot import`'s arguments (and the import part of `pilot run`'s).
+#[derive(clap::Args)]
+pub struct ImportArgs {
+    #[arg(long, default_value = "data/adsb/paris_2021-10-07_lfpg.csv.gz")]
+    pub adsb: PathBuf,
+    /// Runway definitions: TOML `[[runway]]` tables or an ILS nav.dat CSV.
+    #[arg(long, default_value = "data/adsb/lfpg_ils_navdat2013.csv")]
+    pub runways: PathBuf,
+    /// The runway to approach, e.g. `26L` or `LFPG 26L`; several (`--runway 26L
+    /// --runway 08R`, or `26L,08R`) pool their approaches in the runway frame.
+    #[arg(long, required = true, value_delimiter = ',')]
+    pub runway: Vec<String>,
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Correct barometric altitudes with this QNH instead of the ground readings.
+    #[arg(long)]
+    pub qnh_hpa: Option<f64>,
+    /// Or add this many feet to barometric altitudes.
+    #[arg(long)]
+    pub altitude_offset_ft: Option<f64>,
+    /// Seed of the train / validation / test split (and, in `pilot run`, of both
+    /// training stages).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+}
+
+/// `coordinator pilot import`: the data set, its MDP, the demonstrations and the report,
+/// written into `a.out`.
+pub fn import(a: &ImportArgs) -> Result<Written, PilotError> {
+    let altitude = match (a.qnh_hpa, a.altitude_offset_ft) {
+        (Some(_), Some(_)) => return Err(PilotError::BothAltitudeCorrections),
+        (Some(hpa), None) => AltitudeCorrection::Qnh { hpa },
+        (None, Some(ft)) => AltitudeCorrection::Offset { ft },
+        (None, None) => ImportConfig::default().altitude,
+    };
+    let config = ImportConfig { altitude, ..ImportConfig::default() };
+    let split = SplitConfig { seed: a.seed, ..SplitConfig::default() };
+    let (dataset, read, reports) = PilotDataset::import(&a.adsb, &a.runways, &a.runway, config, split)?;
+    std::fs::create_dir_all(&a.out).map_err(io(&a.out))?;
+    let file = a.out.join("dataset.json");
+    dataset.save(&file)?;
+    let mut text = format!("{}: {read}\n", a.adsb.display());
+    for (runway, report) in dataset.runways.iter().zip(&reports) {
+        let count = |set: &[String]| dataset.set_on(set, &runway.name).count();
+        let (train, validation, test) = (count(&dataset.split.train), count(&dataset.split.validation), count(&dataset.split.test));
+        text += &format!("{report}split: {train} train, {validation} validation, {test} test flights\n");
+    }
+    let mdp_file = a.out.join("mdp.json");
+    let (mdp, _) = EmpiricalMdp::load_or_build(&file, &MdpConfig::default(), &mdp_file)?;
+    let demos = expert_demonstrations(&dataset, &mdp)?;
+    let demos_file = a.out.join("demonstrations.mcap");
+    demos.save(&demos_file)?;
+    let text = text + &format!("expert demonstrations: {} transitions of {} training approaches, each to the success distance\n", demos.len(), demos.episodes());
+    let text = text + &grid_summary(mdp)?;
+    let report_file = a.out.join("import-report.txt");
+    std::fs::write(&report_file, &text).map_err(io(&report_file))?;
+    Ok(Written { report: text, files: vec![file, mdp_file, demos_file, report_file] })
+}
+
+/// The training approaches as AIRL's expert demonstrations: the 9-D states, the labelled
+/// action index, and an end where the MDP's episodes end — the first step that reaches
+/// the success distance (an expert state beyond it is one no generator can visit).
+fn expert_demonstrations(d: &PilotDataset, mdp: &EmpiricalMdp) -> Result<Demonstrations, PilotError> {
+    let mut demos = Demonstrations::new(STATE_DIM, 1);
+    let f32s = |s: &[f64; STATE_DIM]| s.map(|v| v as f32);
+    for (approach, course) in d.with_courses(&d.split.train)? {
+        let states = approach_states(approach, course);
+        let labels = label_approach(&states, mdp.grid.width[2]);
+        for (t, action) in labels.iter().enumerate() {
+            if states[t][0] <= mdp.success_nm {
+                break;
+            }
+            let end = states[t + 1][0] <= mdp.success_nm || t + 2 == states.len();
+            demos.push(&f32s(&states[t]), &[action.index() as f32], &f32s(&states[t + 1]), end, end);
+            if end {
+                break;
+            }
+        }
+    }
+    Ok(demos)
+}
+
+/// The empirical MDP of the training flights: its grid, the expert action labels, its
+/// size, and how play fares in it.
+fn grid_summary(mdp: EmpiricalMdp) -> Result<String, PilotError> {
+    let grid = &mdp.grid;
+    let states = mdp.steps.len() + mdp.starts.len();
+    let mut out = format!("grid of the {states} training states (bounds at the 0.5 / 99.5 % quantiles):\n");
+    for i in 0..9 {
+        out += &format!(
+            "  {:<8} [{:>9.2}, {:>9.2}] {:<6} Freedman–Diaconis {:>8.3}, width {:>7.3}, {} bins\n",
+            STATE_NAMES[i], grid.lower[i], grid.upper[i], STATE_UNITS[i], grid.freedman_diaconis[i], grid.width[i], grid.bins[i]
+        );
+    }
+    let mut counts = [0usize; N_ACTIONS];
+    for s in &mdp.steps {
+        counts[usize::from(s.action)] += 1;
+    }
+    let total = mdp.steps.len();
+    out += &format!("expert action labels ({total} steps):");
+    for (i, n) in counts.iter().enumerate() {
+        if let Some(a) = ApproachAction::from_index(i) {
+            out += &format!(" {} {:.1} %,", a.name(), 100.0 * *n as f64 / total.max(1) as f64);
+        }
+    }
+    out.pop();
+    out.push('\n');
+    out += &format!(
+        "empirical MDP: {} observed transitions in {} (cell, action) pairs, {} start states, {} distance bands of safety envelopes, success within {:.2} NM\n",
+        mdp.steps.len(), mdp.observed_pairs(), mdp.starts.len(), mdp.envelopes.len(), mdp.success_nm
+    );
+    let triples = mdp.conditional_means.len();
+    let counts: usize = mdp.conditional_means.iter().map(|(_, _, n)| *n as usize).sum();
+    out += &format!(
+        "conditional feature statistics μ(s, a → s'): {triples} (cell, action, next cell) triples, {:.2} transitions each on average\n",
+        counts as f64 / triples.max(1) as f64
+    );
+    out += &random_play(mdp)?;
+    Ok(out)
+}
+
+/// How episodes end in the MDP (§6.2's first phase and the full 15 NM range) under
+/// random actions, and under the action of the nearest expert state (a 1-nearest-neighbour
+/// copy of the experts): the first measures how much of the action space the data cover,
+/// the second whether the MDP carries an expert-like policy through whole approaches.
+fn random_play(mdp: EmpiricalMdp) -> Result<String, PilotError> {
+    const EPISODES: u64 = 200;
+    let mdp = std::sync::Arc::new(mdp);
+    let nearest_expert = |s: &[f32]| usize::from(mdp.nearest_expert_action(&std::array::from_fn(|d| f64::from(s[d]))));
+    let mut out = String::new();
+    for (name, ratio, copy) in [
+        ("random actions, starts ≤ 5 NM", 1.0, false),
+        ("random actions, starts ≤ 15 NM", 0.0, false),
+        ("nearest expert's action, starts ≤ 5 NM", 1.0, true),
+        ("nearest expert's action, starts ≤ 15 NM", 0.0, true),
+    ] {
+        let mut env = ApproachEnv::new(mdp.clone(), ApproachSettings { near_start_ratio: ratio, ..ApproachSettings::default() }, 1200)?;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+        let mut ends = std::collections::BTreeMap::<&str, usize>::new();
+        let mut steps = 0usize;
+        for episode in 0..EPISODES {
+            let mut obs = env.reset(Some(episode), None)?;
+            loop {
+                let action = if copy { nearest_expert(&obs) } else { rng.random_range(0..N_ACTIONS) };
+                let s = env.step(&[action as f32])?;
+                steps += 1;
+                if let Some((end, _)) = ApproachEnv::outcome(&s.info) {
+                    *ends.entry(end).or_default() += 1;
+                    break;
+                }
+                obs = s.obs;
+            }
+        }
+        let shares: Vec<String> = ends.iter().map(|(k, n)| format!("{k} {:.1} %", 100.0 * *n as f64 / EPISODES as f64)).collect();
+        out += &format!("{name}, {EPISODES} episodes: {:.1} steps per episode; {}\n", steps as f64 / EPISODES as f64, shares.join(", "));
+    }
+    Ok(out)
+}
+
+#[derive(Clone, Debug)]
+pub struct EvalArgs {
+    pub checkpoint: PathBuf,
+    pub config: Option<PathBuf>,
+    pub runway: String,
+    pub rollouts: usize,
+    pub out: PathBuf,
+    /// Sample the policy's actions instead of taking the most likely one.
+    pub stochastic: bool,
+}
+
+/// A controller's rollouts: the states flown and how each ended.
+struct Rollouts {
+    name: &'static str,
+    states: Vec<Vec<[f64; STATE_DIM]>>,
+    ends: std::collections::BTreeMap<&'static str, usize>,
+    /// How the rollouts from each start ended, in the order of the starts.
+    ends_by_start: Vec<std::collections::BTreeMap<&'static str, usize>>,
+    /// How often each of the 9 actions was taken.
+    actions: [usize; N_ACTIONS],
+    /// Out-of-distribution ends by the whole NM the agent was at and the action that
+    /// found no observed transition within reach.
+    left_the_data: std::collections::BTreeMap<(u32, usize), usize>,
+}
+
+/// `coordinator pilot eval`: paper 000 §7 on one runway's held-out flights — Monte-Carlo
+/// rollouts of the trained policy and of the behaviour-cloning baseline (the action of the
+/// nearest expert state, a 1-nearest-neighbour classifier of the expert labels) from the
+/// test flights' first states, compared with that runway's recorded approaches by distance
+/// to the threshold. `interrupted` is asked before each rollout (Ctrl-C in `pilot run`).
+pub fn eval(a: &EvalArgs, interrupted: &dyn Fn() -> bool) -> Result<Written, PilotError> {
+    use glidepath_actor::pilot::profile::{bands, coverage, distance_grid, ks_statistic, resample, COMPARED};
+    use crate::config::EnvSpec;
+    use glidepath_learner::Policy;
+    if a.rollouts == 0 {
+        return Err(PilotError::NoRollouts);
+    }
+    let (checkpoint, config) = crate::glide_eval::locate(&a.checkpoint, a.config.as_deref())?;
+    let EnvSpec::Approach { dataset, mdp: mdp_config, max_steps, settings } = &config.env else {
+        return Err(PilotError::NotApproach(config.env.name().to_owned()));
+    };
+    let data = PilotDataset::load(dataset)?;
+    let runway = glidepath_actor::pilot::runway::find_runway(&data.runways, &a.runway)?.clone();
+    let (mdp, _) = EmpiricalMdp::load_or_build(dataset, mdp_config, &EnvSpec::mdp_file(dataset))?;
+    let policy = Policy::load(&checkpoint).map_err(|source| PilotError::Load { path: checkpoint.clone(), source })?;
+    let (obs_space, act_space) = ApproachEnv::spaces();
+    policy.check_spaces(&obs_space, &act_space)?;
+    // Each held-out flight's first state inside the MDP's support: an empirical MDP
+    // steps nothing from a state farther than the fallback radius from every observed
+    // one, so a rollout from there would end at once whatever the controller does.
+    let held_out: Vec<_> = data.set_on(&data.split.test, &runway.name).collect();
+    if held_out.is_empty() {
+        return Err(PilotError::NoHeldOut { dataset: dataset.clone(), runway: runway.name.clone() });
+    }
+    let mut starts: Vec<[f64; STATE_DIM]> = Vec::new();
+    let mut start_names: Vec<String> = Vec::new();
+    let mut start_lines = String::new();
+    for ap in &held_out {
+        let states = approach_states(ap, runway.course_deg);
+        let first = states.iter().find(|s| s[0] > mdp.success_nm && mdp.support_distance(s) <= mdp_config.fallback_radius);
+        start_lines += &match first {
+            Some(s) => {
+                starts.push(*s);
+                start_names.push(ap.flight.clone());
+                format!(
+                    "- {}: recorded from {:.2} NM ({:.1} cells from the nearest training state); rollouts start at {:.2} NM, {:.0} ft, {:.0} kt ({:.1} cells)\n",
+                    ap.flight, states[0][0], mdp.support_distance(&states[0]), s[0], s[2], s[3], mdp.support_distance(s)
+                )
+            }
+            None => format!("- {}: no state within {} cells of a training state; not used\n", ap.flight, mdp_config.fallback_radius),
+        };
+    }
+    if starts.is_empty() {
+        return Err(PilotError::NoStartInSupport { runway: runway.name.clone(), radius: mdp_config.fallback_radius, flights: start_lines });
+    }
+    // The curriculum's final (tightest) settings, as in training's last phase.
+    let mut tolerance = settings.heading_tolerance_deg;
+    if let Some(c) = config.curriculum()? {
+        if let Some(t) = c.phases.last().and_then(|p| p.settings.get("heading_tolerance_deg")) {
+            tolerance = *t;
+        }
+    }
+    let mdp = std::sync::Arc::new(mdp);
+    let mut env = ApproachEnv::new(mdp.clone(), ApproachSettings { heading_tolerance_deg: tolerance, ..ApproachSettings::default() }, *max_steps)?;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+    let nearest_expert = |s: &[f32]| f32::from(mdp.nearest_expert_action(&std::array::from_fn(|d| f64::from(s[d]))));
+    // A policy trained with action masks acts under the environment's (the behaviour-
+    // cloning baseline does not use them).
+    let mut fly = |name: &'static str, act: &mut dyn FnMut(&[f32], bool, &[bool]) -> Result<f32, PilotError>| -> Result<Rollouts, PilotError> {
+        let mut r = Rollouts { name, states: Vec::new(), ends: Default::default(), ends_by_start: vec![Default::default(); starts.len()], actions: [0; N_ACTIONS], left_the_data: Default::default() };
+        for i in 0..a.rollouts {
+            if interrupted() {
+                return Err(PilotError::Interrupted(a.runway.clone()));
+            }
+            let mut obs = env.reset_to(starts[i % starts.len()], EVAL_SEED + i as u64);
+            let mut states = vec![*env.state()];
+            let mut first = true;
+            loop {
+                let mask = env.action_mask().unwrap_or_default();
+                let action = act(&obs, first, &mask)?;
+                first = false;
+                let index = (action.max(0.0) as usize).min(N_ACTIONS - 1);
+                r.actions[index] += 1;
+                let from_nm = env.state()[0];
+                let s = env.step(&[action])?;
+                states.push(*env.state());
+                if let Some((end, _)) = ApproachEnv::outcome(&s.info) {
+                    if s.info.outcome == Some(ApproachOutcome::OutOfDistribution) {
+                        *r.left_the_data.entry((from_nm.max(0.0) as u32, index)).or_default() += 1;
+                    }
+                    *r.ends.entry(end).or_default() += 1;
+                    *r.ends_by_start[i % starts.len()].entry(end).or_default() += 1;
+                    break;
+                }
+                obs = s.obs;
+            }
+            r.states.push(states);
+        }
+        Ok(r)
+    };
+    let mut state = policy.initial_state();
+    let agent = fly(if policy.meta.algorithm.contains("recurrent") { "R-PPO policy" } else { "PPO (AIRL generator) policy" }, &mut |obs, start, mask| Ok(policy.act_masked(obs, Some(mask), &mut state, start, !a.stochastic, &mut rng)?[0]))?;
+    let clone = fly("behaviour cloning (nearest expert)", &mut |obs, _, _| Ok(nearest_expert(obs)))?;
+    let experts: Vec<Vec<[f64; STATE_DIM]>> = data.approaches.iter().filter(|ap| ap.runway == runway.name).map(|ap| approach_states(ap, runway.course_deg)).collect();
+    let held_out_states: Vec<Vec<[f64; STATE_DIM]>> = held_out.iter().map(|ap| approach_states(ap, runway.course_deg)).collect();
+    let training_states: Vec<Vec<[f64; STATE_DIM]>> = data.with_courses(&data.split.train)?.into_iter().map(|(ap, course)| approach_states(ap, course)).collect();
+
+    std::fs::create_dir_all(&a.out).map_err(io(&a.out))?;
+    let grid = distance_grid(15.0, 0.25);
+    let mut text = format!(
+        "PILOT evaluation of {} (policy version {}, {} actions{}) on {}: {} rollouts per controller from {} held-out flights, against {} recorded approaches to {}\n\n{start_lines}\n",
+        checkpoint.display(),
+        policy.meta.policy_version,
+        if a.stochastic { "sampled" } else { "most likely" },
+        // Masked, the policy cannot take an action without observed support: it ends out of
+        // distribution only where no action has any.
+        if policy.masks_actions() { " among those the data support (action masking on)" } else { "" },
+        runway.name,
+        a.rollouts,
+        starts.len(),
+        experts.len(),
+        runway.name
+    );
+    // Rollouts end at the success distance (1.10 NM on LFPG), so the nearest distance the
+    // distributions are compared at is the first grid point beyond it, not 1 NM.
+    let near = grid.iter().rev().copied().find(|g| *g >= mdp.success_nm.max(1.0)).unwrap_or(1.0);
+    let ks_at = [near, 3.0, 5.0, 10.0];
+    text += &format!("| variable | controller | share of the grid inside the expert P10–P90 | mean abs. difference of means | KS at {near} / 3 / 5 / 10 NM |\n|---|---|---|---|---|\n");
+    // Every band at every grid distance, for plots and checks of one's own.
+    let mut csv = String::from("variable,distance_nm,who,mean,p10,p90,n\n");
+    for (dim, label) in COMPARED {
+        let expert_r: Vec<Vec<Option<f64>>> = experts.iter().map(|s| resample(s, dim, &grid)).collect();
+        let expert_b = bands(&expert_r, 3);
+        let mut series = vec![
+            ("expert mean".to_owned(), grid.iter().zip(&expert_b).filter_map(|(g, b)| b.map(|b| (*g, b.mean))).collect::<Vec<_>>()),
+            ("expert P10".to_owned(), grid.iter().zip(&expert_b).filter_map(|(g, b)| b.map(|b| (*g, b.p10))).collect()),
+            ("expert P90".to_owned(), grid.iter().zip(&expert_b).filter_map(|(g, b)| b.map(|b| (*g, b.p90))).collect()),
+        ];
+        // References from the recordings themselves: the mean of the held-out flights (what
+        // a controller reproducing them would reach) and of the MDP's training flights
+        // (what replaying them would reach; pooled runways each in their own frame).
+        for (name, flights) in [("recorded held-out flights", &held_out_states), ("recorded training flights", &training_states)] {
+            let b = bands(&flights.iter().map(|s| resample(s, dim, &grid)).collect::<Vec<_>>(), 3);
+            let (inside, mad, n) = coverage(&b, &expert_b);
+            text += &format!("| {label} | {name} ({}) | {:.1} % of {n} distances | {mad:.1} | — |\n", flights.len(), 100.0 * inside);
+        }
+        for r in [&agent, &clone] {
+            let resampled: Vec<Vec<Option<f64>>> = r.states.iter().map(|s| resample(s, dim, &grid)).collect();
+            let b = bands(&resampled, 10);
+            let (inside, mad, n) = coverage(&b, &expert_b);
+            let ks: Vec<String> = ks_at
+                .iter()
+                .map(|nm| {
+                    let i = grid.iter().position(|g| (g - nm).abs() < 1e-9).unwrap_or(0);
+                    let x: Vec<f64> = resampled.iter().filter_map(|v| v[i]).collect();
+                    let y: Vec<f64> = expert_r.iter().filter_map(|v| v[i]).collect();
+                    ks_statistic(&x, &y).map_or("—".into(), |k| format!("{k:.2}"))
+                })
+                .collect();
+            text += &format!("| {label} | {} | {:.1} % of {n} distances | {mad:.1} | {} |\n", r.name, 100.0 * inside, ks.join(" / "));
+            series.push((format!("{} mean", r.name), grid.iter().zip(&b).filter_map(|(g, b)| b.map(|b| (*g, b.mean))).collect()));
+            for (who, bs) in [(r.name, &b), ("experts", &expert_b)] {
+                if who == "experts" && r.name != agent.name {
+                    continue;
+                }
+                for (g, band) in grid.iter().zip(bs.iter()) {
+                    if let Some(x) = band {
+                        csv += &format!("{},{g},{who},{},{},{},{}\n", STATE_NAMES[dim], x.mean, x.p10, x.p90, x.n);
+                    }
+                }
+            }
+        }
+        let file = a.out.join(format!("{}.png", label.split(' ').next().unwrap_or("profile")));
+        glidepath_learner::plots::curves(&file, &format!("{} by distance to the threshold, {}", label, runway.name), "distance to the threshold (NM)", label, &series, None)?;
+    }
+    text += "\n| controller | how rollouts ended | actions taken |\n|---|---|---|\n";
+    for r in [&agent, &clone] {
+        let shares: Vec<String> = r.ends.iter().map(|(k, n)| format!("{k} {:.1} %", 100.0 * *n as f64 / a.rollouts as f64)).collect();
+        let total = r.actions.iter().sum::<usize>().max(1) as f64;
+        let actions: Vec<String> = (0..N_ACTIONS)
+            .filter(|&i| r.actions[i] > 0)
+            .filter_map(|i| ApproachAction::from_index(i).map(|act| format!("{} {:.1} %", act.name(), 100.0 * r.actions[i] as f64 / total)))
+            .collect();
+        text += &format!("| {} | {} | {} |\n", r.name, shares.join(", "), actions.join(", "));
+    }
+    // Where rollouts left the data, and with which action: an empirical MDP has no
+    // transition for an action no expert took near the agent's state.
+    text += "\n| controller | out-of-distribution ends: the agent's distance (NM) and the action no observed transition within reach had |\n|---|---|\n";
+    for r in [&agent, &clone] {
+        let mut places: Vec<(&(u32, usize), &usize)> = r.left_the_data.iter().collect();
+        places.sort_by(|x, y| y.1.cmp(x.1).then(x.0.cmp(y.0)));
+        let listed: Vec<String> = places.iter().take(6).filter_map(|((nm, i), n)| ApproachAction::from_index(*i).map(|act| format!("{} at {nm}–{} NM: {n}", act.name(), nm + 1))).collect();
+        text += &format!("| {} | {} |\n", r.name, if listed.is_empty() { "none".to_owned() } else { listed.join("; ") });
+    }
+    text += "\n| start (held-out flight) | policy's rollouts ended | behaviour cloning's |\n|---|---|---|\n";
+    for (k, name) in start_names.iter().enumerate() {
+        let ended = |r: &Rollouts| r.ends_by_start[k].iter().map(|(e, n)| format!("{e} {n}")).collect::<Vec<_>>().join(", ");
+        text += &format!("| {name} | {} | {} |\n", ended(&agent), ended(&clone));
+    }
+    // Whether a controller acts as the experts did where they were: along each held-out
+    // flight, its action from the expert's own state against the expert's label (a
+    // recurrent policy carries its state along the flight).
+    text += "\n| expert label on the held-out flights | steps | policy takes it | behaviour cloning takes it |\n|---|---|---|---|\n";
+    let mut agree = [[0usize; 3]; N_ACTIONS];
+    for states in &held_out_states {
+        let mut memory = policy.initial_state();
+        for (t, label) in label_approach(states, mdp.grid.width[2]).into_iter().enumerate() {
+            let obs: Vec<f32> = states[t].iter().map(|&v| v as f32).collect();
+            let chosen = policy.act_masked(&obs, Some(&mdp.action_mask(&states[t])), &mut memory, t == 0, !a.stochastic, &mut rng)?[0];
+            let row = &mut agree[label.index()];
+            row[0] += 1;
+            row[1] += usize::from(chosen as usize == label.index());
+            row[2] += usize::from(usize::from(mdp.nearest_expert_action(&states[t])) == label.index());
+        }
+    }
+    for (i, [n, by_policy, by_clone]) in agree.iter().enumerate() {
+        if let (true, Some(act)) = (*n > 0, ApproachAction::from_index(i)) {
+            let share = |k: usize| 100.0 * k as f64 / *n as f64;
+            text += &format!("| {} | {n} | {:.1} % | {:.1} % |\n", act.name(), share(*by_policy), share(*by_clone));
+        }
+    }
+    // What the learned reward says where the experts flew: AIRL's g(s, a) from their
+    // states, for their action and for the two they take most.
+    let reward_file = match config.learned_reward() {
+        Some(spec) => Some(spec.file.clone()),
+        None => checkpoint.parent().and_then(|p| p.parent()).map(|run| glidepath_learner::trainer::StateFiles::in_run_dir(run).reward).filter(|f| f.exists()),
+    };
+    if let Some(file) = reward_file {
+        let reward = glidepath_learner::learned_reward::LearnedReward::load(&file).map_err(|source| PilotError::Load { path: file.clone(), source })?;
+        use glidepath_actor::pilot::labels::{Lateral, Vertical};
+        let level = ApproachAction { vertical: Vertical::Level, lateral: Lateral::Straight };
+        let descend = ApproachAction { vertical: Vertical::Descend, lateral: Lateral::Straight };
+        text += &format!("\n| expert label on the held-out flights | mean g(s, the label) | mean g(s, {}) | mean g(s, {}) |\n|---|---|---|---|\n", level.name(), descend.name());
+        let mut sums = [[0.0f64; 3]; N_ACTIONS];
+        let mut counts = [0usize; N_ACTIONS];
+        for states in &held_out_states {
+            for (t, label) in label_approach(states, mdp.grid.width[2]).into_iter().enumerate() {
+                let obs: Vec<f32> = states[t].iter().map(|&v| v as f32).collect();
+                let g = |a: usize| f64::from(reward.recovered_reward(&obs, &[a as f32])[0]);
+                let row = &mut sums[label.index()];
+                row[0] += g(label.index());
+                row[1] += g(level.index());
+                row[2] += g(descend.index());
+                counts[label.index()] += 1;
+            }
+        }
+        for (i, (sum, n)) in sums.iter().zip(counts).enumerate() {
+            if let (true, Some(act)) = (n > 0, ApproachAction::from_index(i)) {
+                let mean = |k: usize| sum[k] / n as f64;
+                text += &format!("| {} ({n} steps) | {:.3} | {:.3} | {:.3} |\n", act.name(), mean(0), mean(1), mean(2));
+            }
+        }
+        text += &format!("\n(g of {}.)\n", file.display());
+    }
+    // Fig. 6: the recorded approaches and the first rollouts of each controller in 3-D.
+    const SCENE_ROLLOUTS: usize = 20;
+    let scene_file = a.out.join("approaches.mcap");
+    let first = |r: &Rollouts| r.states.iter().take(SCENE_ROLLOUTS).cloned().collect::<Vec<_>>();
+    let (agent_shown, clone_shown) = (first(&agent), first(&clone));
+    let sets = [
+        TrajectorySet { name: "recorded approaches", rgb: [0.25, 0.5, 1.0], trajectories: &experts },
+        TrajectorySet { name: agent.name, rgb: [1.0, 0.55, 0.0], trajectories: &agent_shown },
+        TrajectorySet { name: clone.name, rgb: [0.3, 0.85, 0.3], trajectories: &clone_shown },
+    ];
+    let scene = std::fs::File::create(&scene_file).map_err(io(&scene_file))?;
+    write_scene(std::io::BufWriter::new(scene), &sets).map_err(|source| PilotError::Scene { path: scene_file.clone(), source })?;
+    text += &format!(
+        "\n3-D replay (Fig. 6): {} — the {} recorded approaches (blue), the first {SCENE_ROLLOUTS} rollouts of the policy (orange) and of behaviour cloning (green); open it in Foxglove (README)\n",
+        scene_file.display(), experts.len()
+    );
+    let bands_file = a.out.join("profiles.csv");
+    std::fs::write(&bands_file, &csv).map_err(io(&bands_file))?;
+    let report = a.out.join("pilot-eval.md");
+    std::fs::write(&report, &text).map_err(io(&report))?;
+    let mut files = vec![report];
+    files.extend(COMPARED.iter().map(|(_, label)| a.out.join(format!("{}.png", label.split(' ').next().unwrap_or("profile")))));
+    files.extend([bands_file, scene_file]);
+    Ok(Written { report: text, files })
+}
+
+/// Evaluation episodes are seeded far from any training seed.
+const EVAL_SEED: u64 = 1_000_000;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn import_args(out: &Path) -> ImportArgs {
+        ImportArgs {
+            adsb: PathBuf::from("/nonexistent/tracks.csv.gz"),
+            runways: PathBuf::from("/nonexistent/runways.csv"),
+            runway: vec!["26L".into()],
+            out: out.to_path_buf(),
+            qnh_hpa: None,
+            altitude_offset_ft: None,
+            seed: 0,
+        }
+    }
+
+    /// Bad inputs are named, and nothing is written for them.
+    #[test]
+    fn an_import_that_cannot_read_its_inputs_writes_nothing() {
+        let out = std::env::temp_dir().join(format!("pilot-import-{}", std::process::id()));
+        let both = ImportArgs { qnh_hpa: Some(1013.0), altitude_offset_ft: Some(50.0), ..import_args(&out) };
+        assert!(matches!(import(&both), Err(PilotError::BothAltitudeCorrections)));
+        let e = import(&import_args(&out)).expect_err("no such files");
+        assert!(matches!(e, PilotError::Dataset(_)), "{e:?}");
+        assert!(e.to_string().contains("/nonexistent/"), "{e}");
+        assert!(!out.exists(), "{} was created", out.display());
+    }
+
+    #[test]
+    fn an_evaluation_without_rollouts_is_refused_before_anything_is_read() {
+        let args = EvalArgs { checkpoint: PathBuf::from("/nonexistent"), config: None, runway: "26L".into(), rollouts: 0, out: PathBuf::from("/nonexistent/out"), stochastic: false };
+        assert!(matches!(eval(&args, &|| false), Err(PilotError::NoRollouts)));
+        let one = EvalArgs { rollouts: 1, ..args };
+        assert!(matches!(eval(&one, &|| false), Err(PilotError::Locate(_))), "a missing checkpoint is named by the locate step");
+    }
+}
