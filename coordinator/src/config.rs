@@ -308,8 +308,8 @@ pub enum AlgorithmSpec {
     Td3 {
         /// Hyper-parameters start from this preset: `paper_004` (RLlib's settings in
         /// paper 004, Appendix 1), `pendulum` (rl-baselines3-zoo) or `sb3` (SB3 defaults).
-        #[serde(default = "default_td3_preset")]
-        preset: String,
+        #[serde(default)]
+        preset: Td3Preset,
         /// Hyper-parameters changed from the preset, by `Td3Config` field name.
         #[serde(default)]
         set: toml::Table,
@@ -327,8 +327,8 @@ pub enum AlgorithmSpec {
     Ppo {
         /// Hyper-parameters start from this preset: `cartpole` (rl-baselines3-zoo's
         /// CartPole-v1) or `sb3` (SB3 defaults).
-        #[serde(default = "default_ppo_preset")]
-        preset: String,
+        #[serde(default)]
+        preset: PpoPreset,
         /// Hyper-parameters changed from the preset, by `PpoConfig` field name. `n_envs`
         /// is the environments one update trains on; left out, it is every local actor's
         /// environments (`actors.envs_per_actor` × actor processes).
@@ -356,8 +356,8 @@ pub enum AlgorithmSpec {
         /// Hyper-parameters start from this preset: `cartpole_no_velocity` (rl-zoo's
         /// CartPoleNoVel-v1), `paper_000` (Table 3, R-PPO column) or `sb3` (sb3-contrib's
         /// RecurrentPPO defaults).
-        #[serde(default = "default_recurrent_preset")]
-        preset: String,
+        #[serde(default)]
+        preset: RecurrentPpoPreset,
         /// Hyper-parameters changed from the preset: `lstm_hidden_size`, `bptt_len`, or
         /// any `PpoConfig` field name. `n_envs` is derived as for PPO.
         #[serde(default)]
@@ -373,6 +373,112 @@ pub enum AlgorithmSpec {
         #[serde(default, skip_serializing_if = "Option::is_none")]
         behaviour_cloning: Option<BehaviourCloningSpec>,
     },
+}
+
+/// `[algorithm] preset` of a TD3 job: where its hyper-parameters start.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Td3Preset {
+    #[default]
+    #[serde(rename = "paper_004")]
+    Paper004,
+    #[serde(rename = "pendulum")]
+    Pendulum,
+    #[serde(rename = "sb3")]
+    Sb3,
+}
+
+impl Td3Preset {
+    pub fn config(self) -> Td3Config {
+        match self {
+            Td3Preset::Paper004 => Td3Config::paper_004(),
+            Td3Preset::Pendulum => Td3Config::pendulum(),
+            Td3Preset::Sb3 => Td3Config::default(),
+        }
+    }
+}
+
+/// `[algorithm] preset` of a PPO job.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PpoPreset {
+    #[default]
+    Cartpole,
+    Sb3,
+}
+
+impl PpoPreset {
+    pub fn config(self) -> PpoConfig {
+        match self {
+            PpoPreset::Cartpole => PpoConfig::cartpole(),
+            PpoPreset::Sb3 => PpoConfig::default(),
+        }
+    }
+}
+
+/// `[algorithm] preset` of a recurrent-PPO job.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum RecurrentPpoPreset {
+    #[default]
+    #[serde(rename = "cartpole_no_velocity")]
+    CartpoleNoVelocity,
+    #[serde(rename = "paper_000")]
+    Paper000,
+    #[serde(rename = "sb3")]
+    Sb3,
+}
+
+impl RecurrentPpoPreset {
+    pub fn config(self) -> RecurrentPpoConfig {
+        match self {
+            RecurrentPpoPreset::CartpoleNoVelocity => RecurrentPpoConfig::cartpole_no_velocity(),
+            RecurrentPpoPreset::Paper000 => RecurrentPpoConfig::paper_000(),
+            RecurrentPpoPreset::Sb3 => RecurrentPpoConfig::default(),
+        }
+    }
+}
+
+/// `[algorithm.imitation] adversary`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AdversaryName {
+    Gail,
+    Airl,
+    AirlStateOnly,
+}
+
+impl AdversaryName {
+    pub fn adversary(self) -> Adversary {
+        match self {
+            AdversaryName::Gail => Adversary::Gail,
+            AdversaryName::Airl => Adversary::Airl { state_only: false },
+            AdversaryName::AirlStateOnly => Adversary::Airl { state_only: true },
+        }
+    }
+}
+
+/// `[algorithm.imitation] preset`: where the discriminator's settings start.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum ImitationPreset {
+    #[default]
+    #[serde(rename = "cartpole")]
+    Cartpole,
+    #[serde(rename = "paper_000")]
+    Paper000,
+    #[serde(rename = "paper_001")]
+    Paper001,
+    #[serde(rename = "pendulum")]
+    Pendulum,
+}
+
+impl ImitationPreset {
+    pub fn config(self, adversary: Adversary) -> AdversarialConfig {
+        match self {
+            ImitationPreset::Cartpole => AdversarialConfig::cartpole(adversary),
+            ImitationPreset::Paper000 => AdversarialConfig { adversary, ..AdversarialConfig::paper_000_airl() },
+            ImitationPreset::Paper001 => AdversarialConfig::paper_001(adversary),
+            ImitationPreset::Pendulum => AdversarialConfig::pendulum(adversary),
+        }
+    }
 }
 
 /// `[algorithm.behaviour_cloning]`: the policy starts as a clone of the experts.
@@ -416,20 +522,16 @@ pub struct LearnedRewardSpec {
     pub policy_entropy: bool,
 }
 
-fn default_recurrent_preset() -> String {
-    "cartpole_no_velocity".into()
-}
-
 /// `[algorithm.imitation]` of a PPO job.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ImitationSpec {
     /// `gail`, `airl` or `airl_state_only` (AIRL with g(s), the disentangled reward).
-    pub adversary: String,
+    pub adversary: AdversaryName,
     /// Discriminator settings start from this preset: `cartpole`, `paper_000` (Table 3),
     /// `paper_001` (Table 2) or `pendulum`. The generator is `[algorithm]`'s PPO.
-    #[serde(default = "default_imitation_preset")]
-    pub preset: String,
+    #[serde(default)]
+    pub preset: ImitationPreset,
     /// Discriminator settings changed from the preset, by `AdversarialConfig` field name.
     #[serde(default)]
     pub set: toml::Table,
@@ -438,20 +540,8 @@ pub struct ImitationSpec {
     pub demonstrations: PathBuf,
 }
 
-fn default_imitation_preset() -> String {
-    "cartpole".into()
-}
-
-fn default_ppo_preset() -> String {
-    "cartpole".into()
-}
-
 fn default_max_queued() -> usize {
     64
-}
-
-fn default_td3_preset() -> String {
-    "paper_004".into()
 }
 
 fn default_publish_every() -> u64 {
@@ -482,7 +572,7 @@ impl AlgorithmSpec {
         match self {
             AlgorithmSpec::Td3 { .. } => "td3",
             AlgorithmSpec::Ppo { imitation: None, .. } => "ppo",
-            AlgorithmSpec::Ppo { imitation: Some(i), .. } if i.adversary == "gail" => "gail",
+            AlgorithmSpec::Ppo { imitation: Some(i), .. } if i.adversary == AdversaryName::Gail => "gail",
             AlgorithmSpec::Ppo { imitation: Some(_), .. } => "airl",
             AlgorithmSpec::RecurrentPpo { .. } => "recurrent_ppo",
         }
@@ -493,13 +583,7 @@ impl AlgorithmSpec {
         let AlgorithmSpec::Td3 { preset, set, .. } = self else {
             return Err(invalid("algorithm.kind", format!("is `{}`, not td3", self.name())));
         };
-        let base = match preset.as_str() {
-            "paper_004" => Td3Config::paper_004(),
-            "pendulum" => Td3Config::pendulum(),
-            "sb3" => Td3Config::default(),
-            other => return Err(invalid("algorithm.preset", format!("is `{other}`; known: paper_004, pendulum, sb3"))),
-        };
-        let config: Td3Config = with_overrides(&base, set, "algorithm.set", "TD3")?;
+        let config: Td3Config = with_overrides(&preset.config(), set, "algorithm.set", "TD3")?;
         config.validate().map_err(|e| invalid(&format!("algorithm.set.{}", e.key), e.reason))?;
         Ok(config)
     }
@@ -632,11 +716,7 @@ impl RunConfig {
         let AlgorithmSpec::Ppo { preset, set, .. } = &self.algorithm else {
             return Err(invalid("algorithm.kind", format!("is `{}`, not ppo", self.algorithm.name())));
         };
-        let mut base = match preset.as_str() {
-            "cartpole" => PpoConfig::cartpole(),
-            "sb3" => PpoConfig::default(),
-            other => return Err(invalid("algorithm.preset", format!("is `{other}`; known: cartpole, sb3"))),
-        };
+        let mut base = preset.config();
         base.n_envs = self.actors.envs_per_actor * self.actors.processes().max(1);
         let config: PpoConfig = with_overrides(&base, set, "algorithm.set", "PPO")?;
         config.validate().map_err(|e| invalid(&format!("algorithm.set.{}", e.key), e.reason))?;
@@ -649,12 +729,7 @@ impl RunConfig {
         let AlgorithmSpec::RecurrentPpo { preset, set, .. } = &self.algorithm else {
             return Err(invalid("algorithm.kind", format!("is `{}`, not recurrent_ppo", self.algorithm.name())));
         };
-        let mut base = match preset.as_str() {
-            "cartpole_no_velocity" => RecurrentPpoConfig::cartpole_no_velocity(),
-            "paper_000" => RecurrentPpoConfig::paper_000(),
-            "sb3" => RecurrentPpoConfig::default(),
-            other => return Err(invalid("algorithm.preset", format!("is `{other}`; known: cartpole_no_velocity, paper_000, sb3"))),
-        };
+        let mut base = preset.config();
         base.ppo.n_envs = self.actors.envs_per_actor * self.actors.processes().max(1);
         let (mut lstm, mut ppo) = (toml::Table::new(), toml::Table::new());
         for (k, v) in set {
@@ -695,19 +770,7 @@ impl RunConfig {
     /// the demonstrations file; `None` for jobs without `[algorithm.imitation]`.
     pub fn imitation(&self) -> Result<Option<(AdversarialConfig, &Path)>, RunConfigError> {
         let AlgorithmSpec::Ppo { imitation: Some(spec), .. } = &self.algorithm else { return Ok(None) };
-        let adversary = match spec.adversary.as_str() {
-            "gail" => Adversary::Gail,
-            "airl" => Adversary::Airl { state_only: false },
-            "airl_state_only" => Adversary::Airl { state_only: true },
-            other => return Err(invalid("algorithm.imitation.adversary", format!("is `{other}`; known: gail, airl, airl_state_only"))),
-        };
-        let mut base = match spec.preset.as_str() {
-            "cartpole" => AdversarialConfig::cartpole(adversary),
-            "paper_000" => AdversarialConfig { adversary, ..AdversarialConfig::paper_000_airl() },
-            "paper_001" => AdversarialConfig::paper_001(adversary),
-            "pendulum" => AdversarialConfig::pendulum(adversary),
-            other => return Err(invalid("algorithm.imitation.preset", format!("is `{other}`; known: cartpole, paper_000, paper_001, pendulum"))),
-        };
+        let mut base = spec.preset.config(spec.adversary.adversary());
         if spec.set.contains_key("generator") || spec.set.contains_key("adversary") {
             return Err(invalid("algorithm.imitation.set", "sets the discriminator only: the generator is [algorithm]'s PPO, the adversary `adversary`"));
         }
@@ -949,7 +1012,9 @@ mod tests {
         let set = text.replace("normalize_obs = true", "normalize_obs = true\ntarget_kl = 0.02");
         assert_eq!(RunConfig::parse(&set, "t").expect("parses").ppo().expect("ppo").target_kl, Some(0.02));
         let bad = text.replace("preset = \"sb3\"", "preset = \"atari\"");
-        assert!(RunConfig::parse(&bad, "t").expect_err("preset").to_string().contains("algorithm.preset"));
+        // Presets are names the parser knows: an unknown one is refused with the list.
+        let e = RunConfig::parse(&bad, "t").expect_err("preset").to_string();
+        assert!(e.contains("unknown variant `atari`, expected `cartpole` or `sb3`"), "{e}");
         let bad = text.replace("[algorithm.set]", "max_queued = 0\n\n[algorithm.set]");
         assert!(RunConfig::parse(&bad, "t").expect_err("queue").to_string().contains("algorithm.max_queued"));
     }
@@ -968,7 +1033,7 @@ mod tests {
             (text.replace("lstm_hidden_size = 32", "lstm_hiden_size = 32"), "algorithm.set.lstm_hiden_size"),
             (text.replace("lstm_hidden_size = 32", "lstm_hidden_size = 0"), "algorithm.set.lstm_hidden_size"),
             (text.replace("n_steps = 512", "n_steps = 0"), "algorithm.set.n_steps"),
-            (text.replace("preset = \"paper_000\"", "preset = \"atari\""), "algorithm.preset"),
+            (text.replace("preset = \"paper_000\"", "preset = \"atari\""), "unknown variant `atari`, expected one of `cartpole_no_velocity`, `paper_000`, `sb3`"),
         ] {
             let e = RunConfig::parse(&bad, "t").expect_err(key).to_string();
             assert!(e.contains(key), "{key}: {e}");
@@ -992,8 +1057,8 @@ mod tests {
             (text.replace("disc_batch_size = 128", "disc_batch_sise = 128"), "algorithm.imitation.set.disc_batch_sise"),
             (text.replace("disc_batch_size = 128", "disc_batch_size = 0"), "algorithm.imitation.set.disc_batch_size"),
             (text.replace("disc_batch_size = 128", "generator = {}"), "algorithm.imitation.set"),
-            (text.replace("adversary = \"airl\"", "adversary = \"gan\""), "algorithm.imitation.adversary"),
-            (text.replace("preset = \"paper_000\"", "preset = \"atari\""), "algorithm.imitation.preset"),
+            (text.replace("adversary = \"airl\"", "adversary = \"gan\""), "unknown variant `gan`, expected one of `gail`, `airl`, `airl_state_only`"),
+            (text.replace("preset = \"paper_000\"", "preset = \"atari\""), "unknown variant `atari`, expected one of `cartpole`, `paper_000`, `paper_001`, `pendulum`"),
         ] {
             let e = RunConfig::parse(&bad, "t").expect_err(key).to_string();
             assert!(e.contains(key), "{key}: {e}");
