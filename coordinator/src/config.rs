@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 
 use glidepath_actor::env::{CartPole, Env, EnvError, GlideConfig, GlideEnv, Pendulum, Space, Tunable};
 use glidepath_actor::pilot::env::{ApproachEnv, ApproachSettings};
-use glidepath_actor::pilot::mdp::MdpConfig;
+use glidepath_actor::pilot::mdp::{EmpiricalMdp, MdpConfig, MdpError};
 use glidepath_learner::adversarial::{AdversarialConfig, Adversary, AirlReward};
 use glidepath_learner::ppo::PpoConfig;
 use glidepath_learner::recurrent_ppo::RecurrentPpoConfig;
@@ -266,8 +266,42 @@ impl EnvSpec {
     }
 }
 
+/// What is done with a job's environments, whatever their type. [`EnvSpec::with_envs`]
+/// is the one place a run configuration becomes environments: the actor process, the
+/// evaluator and the spaces all go through it.
+pub trait WithEnvs {
+    type Output;
+    fn with<E: Tunable + 'static>(self, envs: Vec<E>) -> Self::Output;
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum EnvBuildError {
+    #[error(transparent)]
+    Env(#[from] EnvError),
+    #[error("env.dataset: the PILOT data set {path}")]
+    Mdp { path: PathBuf, source: MdpError },
+}
+
 impl EnvSpec {
-    /// The job's observation and action spaces, from one environment of its kind.
+    /// `n` environments of this kind, handed to `f`.
+    pub fn with_envs<F: WithEnvs>(&self, n: usize, f: F) -> Result<F::Output, EnvBuildError> {
+        Ok(match self {
+            EnvSpec::Glide { glide } => f.with((0..n).map(|_| GlideEnv::new(glide.clone())).collect::<Result<Vec<_>, _>>()?),
+            EnvSpec::Pendulum => f.with((0..n).map(|_| Pendulum::new()).collect()),
+            EnvSpec::CartPole => f.with((0..n).map(|_| CartPole::new()).collect()),
+            EnvSpec::CartPoleNoVelocity => f.with((0..n).map(|_| CartPole::velocity_masked()).collect()),
+            EnvSpec::Approach { dataset, mdp, settings, max_steps } => {
+                // `coordinator up` saved the MDP before anything started: this reads it
+                // (an actor on another host with a copy of the data set builds the same).
+                let (mdp, _) = EmpiricalMdp::load_or_build(dataset, mdp, &EnvSpec::mdp_file(dataset)).map_err(|source| EnvBuildError::Mdp { path: dataset.clone(), source })?;
+                let mdp = std::sync::Arc::new(mdp);
+                f.with((0..n).map(|_| ApproachEnv::new(mdp.clone(), settings.clone(), *max_steps)).collect::<Result<Vec<_>, _>>()?)
+            }
+        })
+    }
+
+    /// The job's observation and action spaces, from one environment of its kind (without
+    /// building a PILOT MDP: its spaces are fixed).
     pub fn spaces(&self) -> Result<(Space, Space), EnvError> {
         fn of(e: &impl Env) -> (Space, Space) {
             (e.observation_space().clone(), e.action_space().clone())

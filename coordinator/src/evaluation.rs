@@ -10,16 +10,14 @@
 //! compares every version on the same task.
 
 use std::path::PathBuf;
-use std::sync::{Arc, mpsc};
+use std::sync::mpsc;
 
-use glidepath_actor::env::{CartPole, EnvError, GlideEnv, Pendulum, Tunable};
-use glidepath_actor::pilot::env::ApproachEnv;
-use glidepath_actor::pilot::mdp::EmpiricalMdp;
+use glidepath_actor::env::{EnvError, Tunable};
 use glidepath_learner::Policy;
 use glidepath_learner::checkpoint::CheckpointError;
 use glidepath_learner::eval::{EvalError, Evaluation, evaluate_policy};
 
-use crate::config::{CheckpointScore, RunConfigError, EnvSpec, EvaluationConfig, RunConfig};
+use crate::config::{CheckpointScore, EnvBuildError, EvaluationConfig, RunConfig, RunConfigError, WithEnvs};
 
 #[derive(Debug, thiserror::Error)]
 pub enum EvaluationError {
@@ -31,8 +29,8 @@ pub enum EvaluationError {
     Env(#[from] EnvError),
     #[error("the evaluation environment: {0}")]
     Config(#[from] RunConfigError),
-    #[error("the evaluation environment: the PILOT data set {path}: {reason}")]
-    Mdp { path: PathBuf, reason: String },
+    #[error("the evaluation environment")]
+    Build(#[from] EnvBuildError),
     #[error("starting the evaluation thread: {0}")]
     Spawn(std::io::Error),
     #[error("the evaluation thread stopped")]
@@ -72,24 +70,18 @@ impl<E: Tunable> Evaluate for E {
 }
 
 fn final_phase_env(config: &RunConfig) -> Result<Box<dyn Evaluate>, EvaluationError> {
-    fn tuned<E: Tunable + 'static>(mut env: E, config: &RunConfig) -> Result<Box<dyn Evaluate>, EvaluationError> {
-        for phase in config.curriculum()?.map(|c| c.phases).unwrap_or_default() {
-            env.apply_settings(&phase.settings)?;
-        }
-        Ok(Box::new(env))
-    }
-    match &config.env {
-        EnvSpec::Glide { glide } => tuned(GlideEnv::new(glide.clone())?, config),
-        EnvSpec::Pendulum => tuned(Pendulum::new(), config),
-        EnvSpec::CartPole => tuned(CartPole::new(), config),
-        EnvSpec::CartPoleNoVelocity => tuned(CartPole::velocity_masked(), config),
-        EnvSpec::Approach { dataset, mdp, settings, max_steps } => {
-            // `coordinator up` saved the MDP before anything started: this reads it.
-            let (mdp, _) = EmpiricalMdp::load_or_build(dataset, mdp, &EnvSpec::mdp_file(dataset))
-                .map_err(|e| EvaluationError::Mdp { path: dataset.clone(), reason: e.to_string() })?;
-            tuned(ApproachEnv::new(Arc::new(mdp), settings.clone(), *max_steps)?, config)
+    struct FinalPhase<'a>(&'a RunConfig);
+    impl WithEnvs for FinalPhase<'_> {
+        type Output = Result<Box<dyn Evaluate>, EvaluationError>;
+        fn with<E: Tunable + 'static>(self, envs: Vec<E>) -> Self::Output {
+            let Some(mut env) = envs.into_iter().next() else { unreachable!("with_envs(1, ..) builds one environment") };
+            for phase in self.0.curriculum()?.map(|c| c.phases).unwrap_or_default() {
+                env.apply_settings(&phase.settings)?;
+            }
+            Ok(Box::new(env))
         }
     }
+    config.env.with_envs(1, FinalPhase(config))?
 }
 
 /// Evaluate the policy stored in `dir` as version `version`, `settings.episodes`
@@ -176,7 +168,8 @@ impl Evaluator {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use glidepath_actor::env::Env;
+    use glidepath_actor::env::{CartPole, Env, GlideEnv};
+    use crate::config::EnvSpec;
     use glidepath_learner::ppo::{Ppo, PpoConfig};
     use rand::SeedableRng;
 

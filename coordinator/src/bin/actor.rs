@@ -5,17 +5,15 @@
 //! steps and episodes in heartbeats, applies the curriculum settings the replies carry,
 //! and switches policy as soon as the checkpoint service announces a new version.
 
-use std::sync::{mpsc, Arc};
+use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use clap::Parser;
-use glidepath_actor::env::{CartPole, GlideEnv, Pendulum, Tunable, VecEnv};
-use glidepath_actor::pilot::env::ApproachEnv;
-use glidepath_actor::pilot::mdp::EmpiricalMdp;
+use glidepath_actor::env::{Tunable, VecEnv};
 use glidepath_coordinator::acting::{self, ActorLink, COORDINATOR_PATIENCE, Outbox};
 use glidepath_coordinator::checkpoints::CheckpointClient;
-use glidepath_coordinator::config::{AlgorithmSpec, EnvSpec, RunConfig};
+use glidepath_coordinator::config::{AlgorithmSpec, RunConfig, WithEnvs};
 use glidepath_learner::Policy;
 use glidepath_learner::acting::{OffPolicyActor, OnPolicyActor, ServiceActor};
 use glidepath_coordinator::auth::{ClientArgs, Credentials};
@@ -64,24 +62,8 @@ fn main() -> Result<()> {
     let seed = config.job.seed.wrapping_mul(1_000_003).wrapping_add(u64::from(registration.actor_index));
     eprintln!("actor {actor_id}: job {} actor #{} ({} × {})", registration.job_id, registration.actor_index, config.actors.envs_per_actor, config.env.name());
     let session = Session { runtime, coordinator, checkpoints_url: args.coordinator.clone(), credentials, actor_id, config: config.clone(), seed, curriculum: registration.curriculum };
-    match &config.env {
-        EnvSpec::Glide { glide } => {
-            let envs = (0..config.actors.envs_per_actor).map(|_| GlideEnv::new(glide.clone())).collect::<Result<Vec<_>, _>>()?;
-            session.run(envs)
-        }
-        EnvSpec::Pendulum => session.run((0..config.actors.envs_per_actor).map(|_| Pendulum::new()).collect()),
-        EnvSpec::CartPole => session.run((0..config.actors.envs_per_actor).map(|_| CartPole::new()).collect()),
-        EnvSpec::CartPoleNoVelocity => session.run((0..config.actors.envs_per_actor).map(|_| CartPole::velocity_masked()).collect()),
-        EnvSpec::Approach { dataset, mdp, settings, max_steps } => {
-            // `coordinator up` saved the MDP before starting actors; an actor on another
-            // host with a copy of the data set builds the same one.
-            let (mdp, _) = EmpiricalMdp::load_or_build(dataset, mdp, &EnvSpec::mdp_file(dataset))
-                .with_context(|| format!("env.dataset: the PILOT data set {}", dataset.display()))?;
-            let mdp = Arc::new(mdp);
-            let envs = (0..config.actors.envs_per_actor).map(|_| ApproachEnv::new(mdp.clone(), settings.clone(), *max_steps)).collect::<Result<Vec<_>, _>>()?;
-            session.run(envs)
-        }
-    }
+    // The session runs whatever environments the job's configuration builds.
+    config.env.with_envs(config.actors.envs_per_actor, session)?
 }
 
 async fn connect(url: &str, credentials: &Credentials) -> Result<Channel> {
@@ -137,9 +119,11 @@ async fn follow_policies(url: String, credentials: Credentials, mut after: u64, 
     }
 }
 
-impl Session {
+impl WithEnvs for Session {
+    type Output = Result<()>;
+
     /// The algorithm's actor over `envs`, acting with the first published policy.
-    fn run<E: Tunable + 'static>(self, envs: Vec<E>) -> Result<()> {
+    fn with<E: Tunable + 'static>(self, envs: Vec<E>) -> Result<()> {
         // The first policy: whatever the learner has published (it publishes one at start).
         let first = self.runtime.block_on(async {
             let mut client = CheckpointClient::connect(&self.checkpoints_url, self.credentials.clone()).await?;
@@ -167,7 +151,9 @@ impl Session {
         };
         self.drive(actor, policies)
     }
+}
 
+impl Session {
     /// The library's actor loop, heartbeats over gRPC.
     fn drive(mut self, mut actor: Box<dyn ServiceActor>, policies: mpsc::Receiver<Policy>) -> Result<()> {
         let sender = self.config.transport.sender(&self.config.job.transport_key()).context("opening the transport")?;
