@@ -81,17 +81,17 @@ fn recurrent_ppo_uses_memory_on_velocity_masked_cartpole() {
 
 #[test]
 fn gail_imitates_the_cartpole_expert_without_its_reward() {
-    let (mut ppo, mut env) = cartpole_ppo(0);
-    ppo.learn(&mut env, 100_000, 0, |_, _| {}).unwrap();
-    let expert = ppo.policy().unwrap();
-    let mut rng = ChaCha8Rng::seed_from_u64(0);
-    let mut state = expert.initial_state();
-    let (demos, returns) = demonstrations::record(&mut CartPole::new(), 10, 500, |o, _| expert.act(o, &mut state, false, true, &mut rng).unwrap()).unwrap();
+    // The expert is a linear rule on (x, ẋ, θ, θ̇) that balances for the whole 500 steps
+    // (the multi-seed gate in `verify` imitates a trained PPO expert instead).
+    let expert = |o: &[f32]| vec![if 0.05 * o[0] + 0.1 * o[1] + o[2] + 0.5 * o[3] > 0.0 { 1.0 } else { 0.0 }];
+    let (demos, returns) = demonstrations::record(&mut CartPole::new(), 10, 500, |o, _| expert(o)).unwrap();
     let expert_return = returns.iter().sum::<f64>() / 10.0;
+    assert_eq!(expert_return, 500.0, "the rule balances the pole");
     // The generator's environment reports reward 0 (WithoutReward); only evaluation sees the task's.
     // As in `verify`, the policy kept is the first evaluation meeting the threshold (SB3's
-    // stop-on-threshold), else the last.
-    let (run, trainer) = run_imitation(0, AdversarialConfig::cartpole(Adversary::Gail), &demos, CartPole::new, 200_000, 0.9 * expert_return).unwrap();
+    // stop-on-threshold), else the last. Half the gate's 200 k steps: seed 0 kept 497.8,
+    // met at its first evaluation (20 k steps), and ended at 500 (2026-12-22).
+    let (run, trainer) = run_imitation(0, AdversarialConfig::cartpole(Adversary::Gail), &demos, CartPole::new, 100_000, 0.9 * expert_return).unwrap();
     assert!(run.kept_return >= 0.9 * expert_return, "GAIL {:.1} < 90 % of the expert's {expert_return:.1}", run.kept_return);
     assert_eq!(run.final_return, policy_return(&mut CartPole::new(), &trainer.generator.policy().unwrap(), 10));
 }
