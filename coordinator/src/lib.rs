@@ -19,6 +19,7 @@
 //!   that drives every algorithm (publish, save, diagnostics, report); the learner process.
 //! - [`metrics`]: the job's scalars as CSV and TensorBoard event files.
 //! - [`pilot`]: PILOT's import (ADS-B → data set, MDP, demonstrations) and evaluation.
+//! - [`soak`]: the soak test's judgement: memory and throughput by window, the verdict.
 //! - [`supervisor`]: child processes in their own process groups, bound to the
 //!   coordinator's life, restarted with backoff.
 //!
@@ -36,5 +37,6 @@ pub mod job;
 pub mod learning;
 pub mod metrics;
 pub mod pilot;
+pub mod soak;
 pub mod store;
 pub mod supervisor;

@@ -4,11 +4,9 @@
 //! replay SIGKILLed once at three quarters — sampling the resident
 //! memory of every process of the job, the throughput and the transition accounting.
 //!
-//! Verdict (issue 6): it fails if any role's RSS grows more than 10 % from the first
-//! window after warm-up to the last, throughput falls more than 20 % from one window
-//! to the next, any transition is unaccounted, a process panicked, or the job did not
-//! stop cleanly. Writes RUN_DIR/soak.csv (one row per sample and process) and
-//! RUN_DIR/soak-report.md.
+//! Verdict (issue 6): `glidepath_coordinator::soak`'s limits on memory, throughput and
+//! accounting, and here: no process panicked and the job stopped cleanly. Writes
+//! RUN_DIR/soak.csv (one row per sample and process) and RUN_DIR/soak-report.md.
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -19,6 +17,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result, bail};
 use glidepath_coordinator::auth::Credentials;
 use glidepath_coordinator::config::RunConfig;
+use glidepath_coordinator::soak::{Sample, Windows, failures, memory_by_window, throughput_by_window, throughput_changes};
 use glidepath_proto::v1::coordinator_client::CoordinatorClient;
 use glidepath_proto::v1::{JobStatus, StatusRequest};
 use prost::Message;
@@ -37,17 +36,6 @@ pub struct SoakArgs {
     pub cpus: Vec<usize>,
 }
 
-/// The limits of issue 6.
-const MAX_RSS_GROWTH: f64 = 0.10;
-const MAX_THROUGHPUT_DROP: f64 = 0.20;
-
-/// One sample of one process.
-struct Sample {
-    t: f64,
-    role: String,
-    pid: i32,
-    rss_kib: u64,
-}
 
 /// The processes of the job: `up` and every descendant, by role.
 fn job_processes(up: u32) -> Vec<(i32, String)> {
@@ -230,10 +218,8 @@ fn report(a: &SoakArgs, config: &RunConfig, samples: &[Sample], throughput: &[(f
         let _ = writeln!(csv, "{:.1},{},{},{}", s.t, s.role, s.pid, s.rss_kib);
     }
     std::fs::write(a.run_dir.join("soak.csv"), csv)?;
-    let mut failures = Vec::new();
-    // Windows of equal length after warm-up.
-    let span = (a.duration_s - a.warmup_s) / a.windows as f64;
-    let window_of = |t: f64| (t >= a.warmup_s).then(|| (((t - a.warmup_s) / span) as usize).min(a.windows - 1));
+    let windows = Windows { warmup_s: a.warmup_s, duration_s: a.duration_s, count: a.windows };
+    let span = windows.span_s();
     let mut text = format!(
         "# Soak of {} ({:.0} s on cores {:?}, warm-up {:.0} s, {} windows of {:.0} s)\n\nCommand: `coordinator soak --duration-s {} --warmup-s {} --windows {} --kill-actor-every-s {}{}{} {}--run-dir {}`\n\n",
         config.job.name, a.duration_s, a.cpus, a.warmup_s, a.windows, span, a.duration_s, a.warmup_s, a.windows, a.kill_actor_every_s,
@@ -241,8 +227,6 @@ fn report(a: &SoakArgs, config: &RunConfig, samples: &[Sample], throughput: &[(f
         if a.kill_replay { " --kill-replay" } else { "" },
         a.config.as_ref().map_or(String::new(), |c| format!("--config {} ", c.display())), a.run_dir.display()
     );
-    // RSS: per role, the mean over a window of the summed RSS of that role's processes
-    // in each sample (actors: per actor process, since killed ones come back fresh).
     text += "## Resident memory (MiB) by window\n\n| role |";
     for w in 0..a.windows {
         let _ = write!(text, " w{w} |");
@@ -250,66 +234,21 @@ fn report(a: &SoakArgs, config: &RunConfig, samples: &[Sample], throughput: &[(f
     text += " growth first → last |\n|---|";
     text += &"---|".repeat(a.windows + 1);
     text += "\n";
-    let roles: std::collections::BTreeSet<&str> = samples.iter().map(|s| s.role.as_str()).collect();
-    for role in roles {
-        let mut per_window = vec![Vec::new(); a.windows];
-        let mut by_time: BTreeMap<u64, (u64, usize)> = BTreeMap::new();
-        for s in samples.iter().filter(|s| s.role == role) {
-            let e = by_time.entry((s.t * 10.0) as u64).or_default();
-            e.0 += s.rss_kib;
-            e.1 += 1;
+    let memory = memory_by_window(samples, &windows);
+    for m in &memory {
+        let _ = write!(text, "| {} |", m.role);
+        for mean in &m.mean_mib {
+            let _ = write!(text, " {} |", mean.map_or("—".into(), |m| format!("{m:.1}")));
         }
-        for (t10, (sum, n)) in by_time {
-            if let Some(w) = window_of(t10 as f64 / 10.0) {
-                let value = if role == "actor" { sum as f64 / n as f64 } else { sum as f64 };
-                per_window[w].push(value / 1024.0);
-            }
-        }
-        let means: Vec<Option<f64>> = per_window.iter().map(|v| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)).collect();
-        let _ = write!(text, "| {role} |");
-        for m in &means {
-            let _ = write!(text, " {} |", m.map_or("—".into(), |m| format!("{m:.1}")));
-        }
-        let (first, last) = (means.iter().flatten().next(), means.iter().flatten().last());
-        match (first, last) {
-            (Some(f), Some(l)) if *f > 0.0 => {
-                let growth = l / f - 1.0;
-                let _ = writeln!(text, " {:+.1} % |", 100.0 * growth);
-                if growth > MAX_RSS_GROWTH {
-                    failures.push(format!("{role} RSS grew {:.1} % (limit {:.0} %)", 100.0 * growth, 100.0 * MAX_RSS_GROWTH));
-                }
-            }
-            _ => text += " — |\n",
-        }
+        let _ = writeln!(text, " {} |", m.growth.map_or("—".into(), |g| format!("{:+.1} %", 100.0 * g)));
     }
-    // Throughput per window: steps between its first and last sample over that time.
     text += "\n## Throughput (environment steps/s) by window\n\n| window | steps/s | change from the previous |\n|---|---|---|\n";
-    let mut previous: Option<f64> = None;
-    for w in 0..a.windows {
-        let inside: Vec<&(f64, u64)> = throughput.iter().filter(|(t, _)| window_of(*t) == Some(w)).collect();
-        let rate = match (inside.first(), inside.last()) {
-            (Some(f), Some(l)) if l.0 > f.0 => Some((l.1.saturating_sub(f.1)) as f64 / (l.0 - f.0)),
-            _ => None,
-        };
-        let change = match (previous, rate) {
-            (Some(p), Some(r)) if p > 0.0 => {
-                let c = r / p - 1.0;
-                if -c > MAX_THROUGHPUT_DROP {
-                    failures.push(format!("throughput fell {:.1} % from window {} to {w} (limit {:.0} %)", -100.0 * c, w - 1, 100.0 * MAX_THROUGHPUT_DROP));
-                }
-                format!("{:+.1} %", 100.0 * c)
-            }
-            _ => "—".into(),
-        };
-        let _ = writeln!(text, "| w{w} | {} | {change} |", rate.map_or("—".into(), |r| format!("{r:.0}")));
-        if rate.is_some() {
-            previous = rate;
-        }
+    let rates = throughput_by_window(throughput, &windows);
+    for (w, (rate, change)) in rates.iter().zip(throughput_changes(&rates)).enumerate() {
+        let _ = writeln!(text, "| w{w} | {} | {} |", rate.map_or("—".into(), |r| format!("{r:.0}")), change.map_or("—".into(), |c| format!("{:+.1} %", 100.0 * c)));
     }
+    let mut failures = failures(&memory, &rates, &status.accounting.unwrap_or_default());
     let acc = status.accounting.unwrap_or_default();
-    if acc.in_flight() != 0 {
-        failures.push(format!("{} transitions unaccounted (produced {}, accounted {})", acc.in_flight(), acc.produced, acc.accounted()));
-    }
     let r = status.restarts.unwrap_or_default();
     let _ = write!(
         text,
