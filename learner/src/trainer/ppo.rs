@@ -240,7 +240,13 @@ impl<R: ReplayAccess> PpoTrainer<R> {
     }
 
     fn update(&mut self) -> Result<(), TrainError> {
-        let (parts, states): (Vec<Rollout>, Vec<Vec<f32>>) = std::mem::take(&mut self.pending).into_iter().unzip();
+        let mut pending = std::mem::take(&mut self.pending);
+        // The order the actors' rollouts arrived in is the transport's, not the job's:
+        // ordered by their observations instead, an update (its minibatches, the
+        // normaliser's statistics) is the same whichever actor was first, so a seed
+        // repeats itself.
+        pending.sort_by(|(a, _), (b, _)| a.env_obs.iter().zip(&b.env_obs).map(|(x, y)| x.total_cmp(y)).find(|o| o.is_ne()).unwrap_or(std::cmp::Ordering::Equal));
+        let (parts, states): (Vec<Rollout>, Vec<Vec<f32>>) = pending.into_iter().unzip();
         // Every pending rollout passed `from_batch` with this learner's `n_steps`, so they
         // always concatenate.
         let Some(mut rollout) = Rollout::concat(parts) else { return Ok(()) };
@@ -341,5 +347,45 @@ impl<R: ReplayAccess> Learner for PpoTrainer<R> {
                 None => Ok(()),
             },
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use glidepath_actor::env::{CartPole, Env, VecEnv};
+    use glidepath_proto::transport::{FrameSender, in_process};
+    use glidepath_proto::wire::{FrameStream, Limits};
+    use glidepath_replay::LocalReplay;
+
+    use super::*;
+    use crate::ppo::{Ppo, PpoConfig};
+
+    /// Two actors' rollouts give the same update whichever arrives first.
+    #[test]
+    fn an_update_does_not_depend_on_the_order_rollouts_arrive_in() {
+        let probe = CartPole::new();
+        let (obs, act) = (probe.observation_space(), probe.action_space());
+        let one = PpoConfig { n_envs: 1, n_steps: 16, batch_size: 8, n_epochs: 2, normalize_obs: true, ..PpoConfig::default() };
+        // Each actor's rollout from its own collector and environment, as in a job.
+        let rollouts: Vec<_> = [1, 2]
+            .iter()
+            .map(|&seed| {
+                let mut collector = Ppo::new(one.clone(), obs, act, 0).expect("ppo");
+                collector.collect(&mut VecEnv::new(vec![CartPole::new()]).expect("env"), seed).expect("collect").to_batch(0, false)
+            })
+            .collect();
+        let trained_hash = |order: [usize; 2]| {
+            let (mut tx, rx) = in_process::channel();
+            let replay = LocalReplay::new(ppo_replay_service(0, 16, 4, 1, Limits::default()).expect("replay"), Box::new(rx));
+            let ppo = Ppo::new(PpoConfig { n_envs: 2, ..one.clone() }, obs, act, 7).expect("ppo");
+            let mut trainer = PpoTrainer::new(OnPolicy::Ppo(ppo), replay, 0, 10_000);
+            for (k, i) in order.into_iter().enumerate() {
+                tx.send(&FrameStream::new(&format!("a/1/{k}")).transitions(rollouts[i].clone())).expect("send");
+            }
+            let tick = trainer.round(Duration::from_millis(50)).expect("round");
+            assert_eq!((tick.updates, tick.rejected.len()), (1, 0));
+            trainer.current_policy().expect("policy").meta.weights_sha256
+        };
+        assert_eq!(trained_hash([0, 1]), trained_hash([1, 0]));
     }
 }
