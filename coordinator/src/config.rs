@@ -529,7 +529,7 @@ pub struct BehaviourCloningSpec {
     #[serde(default)]
     pub from_cleared_states: bool,
     /// Weight of the same cloning loss kept beside PPO's in every update after it
-    /// (`RecurrentPpo::keep_behaviour_cloning`); 0: cloning before training only.
+    /// (`Ppo::keep_behaviour_cloning`); 0: cloning before training only.
     #[serde(default)]
     pub keep_coef: f32,
 }

@@ -18,7 +18,7 @@ use std::time::Instant;
 
 use glidepath_actor::env::{CartPole, Env, GlideConfig, GlideEnv, Pendulum};
 use glidepath_learner::ppo::{Ppo, PpoConfig};
-use glidepath_learner::rollout::Rollout;
+use glidepath_learner::rollout::{PolicyRollout, Rollout};
 use glidepath_learner::td3::{Td3, Td3Config};
 use glidepath_replay::{Priority, ReplayBuffer, Transition};
 use rand::{Rng, SeedableRng};
@@ -62,7 +62,7 @@ fn ppo_samples_per_s(batch: usize, steps: usize) -> f64 {
     let cfg = PpoConfig { n_envs: 1, n_steps: batch, batch_size: batch, n_epochs: 1, ..PpoConfig::cartpole() };
     let mut ppo = Ppo::new(cfg, probe.observation_space(), probe.action_space(), 0).expect("config");
     ppo.total_timesteps = u64::MAX;
-    let r = rollout(batch);
+    let r = PolicyRollout { rollout: rollout(batch), states: Vec::new() };
     ppo.update(&r).expect("warm-up");
     let t0 = Instant::now();
     for _ in 0..steps {

@@ -372,9 +372,9 @@ impl AdversarialTrainer {
 
     /// One round: collect, train the discriminator and relabel, update the generator.
     pub fn round<E: Env>(&mut self, env: &mut VecEnv<E>, seed: u64) -> Result<AdversarialStats, TrainError> {
-        let mut rollout = self.generator.collect(env, seed)?;
-        let d = self.discriminator.round(&self.generator, &mut rollout)?;
-        let generator = self.generator.update(&rollout)?;
+        let mut data = self.generator.collect(env, seed)?;
+        let d = self.discriminator.round(&self.generator, &mut data.rollout)?;
+        let generator = self.generator.update(&data)?;
         Ok(AdversarialStats {
             round: self.discriminator.rounds(),
             disc_loss: d.disc_loss,
@@ -436,8 +436,8 @@ mod tests {
         let mut envs = VecEnv::new(vec![CartPole::new(), CartPole::new()]).expect("envs");
         let mut original = Discriminator::new(config.clone(), &obs, &act, demos.clone(), 1).expect("discriminator");
         for _ in 0..2 {
-            let mut rollout = generator.collect(&mut envs, 3).expect("collect");
-            original.round(&generator, &mut rollout).expect("round");
+            let mut data = generator.collect(&mut envs, 3).expect("collect");
+            original.round(&generator, &mut data.rollout).expect("round");
         }
         let dir = std::env::temp_dir().join(format!("glidepath-disc-optim-{}", std::process::id()));
         original.model.save(&dir.join("reward.safetensors")).expect("save reward");
@@ -452,7 +452,7 @@ mod tests {
         let mut behind = restarted();
         behind.model.rounds = 1;
         assert_eq!(behind.load_optimizer_state(&dir.join("discriminator-state")).expect("readable"), Err(2), "another round's moments are not taken");
-        let next = generator.collect(&mut envs, 3).expect("collect");
+        let next = generator.collect(&mut envs, 3).expect("collect").rollout;
         let rated: Vec<Vec<f32>> = [&mut original, &mut restored, &mut afresh]
             .into_iter()
             .map(|d| {

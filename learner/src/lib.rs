@@ -4,10 +4,12 @@
 //! - [`nn`]: networks on burn's `flex` backend, action distributions, gradient clipping.
 //! - [`networks`]: the actor-critic, recurrent actor-critic, deterministic actor and critics.
 //! - [`normalize`]: running observation normalisation and reward scaling.
-//! - [`rollout`]: on-policy rollouts and GAE.
-//! - [`ppo`]: PPO.
+//! - [`rollout`]: on-policy rollouts, their collector and GAE.
+//! - [`policy_network`]: what PPO asks of an actor-critic, with or without memory.
+//! - [`ppo`]: PPO over either actor-critic (one collector, one update).
+//! - [`cloning`]: behaviour cloning of expert episodes, before and during PPO.
 //! - [`adversarial`]: GAIL and AIRL with a PPO generator.
-//! - [`recurrent_ppo`]: PPO with an LSTM policy.
+//! - [`recurrent_ppo`]: PPO with an LSTM policy (sb3-contrib's configuration).
 //! - [`td3`]: TD3 and DDPG.
 //! - [`acting`]: the actor side of TD3/DDPG and PPO for actor processes (batches for the transport).
 //! - [`trainer`]: the learner side of TD3/DDPG and PPO jobs: replay service in, policies out.
@@ -22,6 +24,7 @@
 pub mod acting;
 pub mod adversarial;
 pub mod checkpoint;
+pub mod cloning;
 pub mod demonstrations;
 pub mod error;
 pub mod eval;
@@ -30,6 +33,7 @@ pub mod networks;
 pub mod nn;
 pub mod normalize;
 pub mod plots;
+pub mod policy_network;
 pub mod ppo;
 pub mod recurrent_ppo;
 pub mod rollout;

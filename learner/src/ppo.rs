@@ -15,12 +15,14 @@ use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::checkpoint::{CheckpointError, NetworkSpec, Policy};
+use crate::checkpoint::{CheckpointError, Policy};
+use crate::cloning::KeptCloning;
 use crate::error::{ConfigError, TrainError, check};
 use crate::networks::{ActionHead, ActorCritic, ActorCriticConfig};
 use crate::nn::{Activation, Categorical, DiagGaussian, Tensor, clip_grad_norm, matrix, scalar, train_device, values, vector};
 use crate::normalize::{ObsNormalizer, RewardScaler};
-use crate::rollout::{ObsNorm, Rollout, RolloutCollector, explained_variance};
+use crate::policy_network::{PolicyNetwork, Sequence, StateParts, minibatches};
+use crate::rollout::{ObsNorm, PolicyRollout, RolloutCollector, explained_variance};
 use crate::schedule::Schedule;
 
 /// Hyper-parameters; `Default` is SB3's `PPO` defaults.
@@ -158,11 +160,10 @@ pub fn clipped_surrogate(log_prob: Tensor<1>, old_log_prob: Tensor<1>, advantage
     unclipped.max_pair(clipped)
 }
 
-/// One minibatch of PPO (plain or recurrent): the new policy's log-probabilities,
-/// entropies and values (`[rows]`, differentiable) and the rollout's targets. `mask`
-/// weights rows (0 for the padding of recurrent minibatches); `None` counts every row.
-/// `behaviour_cloning` is a weighted cloning loss on expert steps, added to PPO's.
-pub(crate) struct Minibatch {
+/// One minibatch of PPO: the new policy's log-probabilities, entropies and values
+/// (`[rows]`, differentiable) and the rollout's targets. `mask` weights rows (0 for the
+/// padding of minibatches of sequences). `behaviour_cloning` is a weighted cloning loss on expert steps, added to PPO's.
+struct Minibatch {
     pub log_prob: Tensor<1>,
     pub entropy: Tensor<1>,
     pub value: Tensor<1>,
@@ -170,19 +171,19 @@ pub(crate) struct Minibatch {
     pub old_value: Vec<f32>,
     pub returns: Vec<f32>,
     pub advantages: Vec<f32>,
-    pub mask: Option<Vec<f32>>,
+    pub mask: Vec<f32>,
     pub behaviour_cloning: Option<Tensor<1>>,
 }
 
 #[derive(PartialEq)]
-pub(crate) enum KlStop {
+enum KlStop {
     Continue,
     Stop,
 }
 
 /// Sums of the per-minibatch statistics of one update.
 #[derive(Default)]
-pub(crate) struct Accumulator {
+struct Accumulator {
     policy: f32,
     value: f32,
     entropy: f32,
@@ -206,10 +207,10 @@ impl Accumulator {
     }
 }
 
-/// The PPO objective on one minibatch and one optimiser step, shared by PPO and recurrent
-/// PPO: advantage normalisation, clipped surrogate, optional value clipping, entropy
-/// bonus, target-KL check (before the step, as SB3), NaN refusal, global-norm clipping.
-pub(crate) fn optimize_minibatch<M: Module>(
+/// The PPO objective on one minibatch and one optimiser step: advantage normalisation,
+/// clipped surrogate, optional value clipping, entropy bonus, target-KL check (before the
+/// step, as SB3), NaN refusal, global-norm clipping.
+fn optimize_minibatch<M: Module>(
     model: &mut M,
     optimizer: &mut ModuleOptimizer,
     mut mb: Minibatch,
@@ -220,8 +221,7 @@ pub(crate) fn optimize_minibatch<M: Module>(
     update: u64,
 ) -> Result<KlStop, TrainError> {
     let device = mb.log_prob.device();
-    let rows = mb.advantages.len();
-    let mask = mb.mask.take().unwrap_or_else(|| vec![1.0; rows]);
+    let mask = std::mem::take(&mut mb.mask);
     let total: f32 = mask.iter().sum();
     // Normalising a single sample would zero it; SB3 skips that case too.
     if c.normalize_advantage && total > 1.0 {
@@ -300,182 +300,67 @@ pub struct PpoStats {
     pub episode_return: Option<f64>,
 }
 
-pub struct Ppo {
+/// PPO over an actor-critic `N`: the feed-forward [`ActorCritic`] (this type's default)
+/// or the LSTM [`RecurrentActorCritic`](crate::networks::RecurrentActorCritic)
+/// ([`RecurrentPpo`](crate::recurrent_ppo::RecurrentPpo)). One collector, one update and
+/// one behaviour cloning ([`crate::cloning`]) serve both.
+pub struct Ppo<N: PolicyNetwork = ActorCritic> {
     pub config: PpoConfig,
+    /// Longest sequence gradients flow through a network with memory (0: whole
+    /// in-rollout episode segments); a network without memory trains step by step.
+    pub bptt_len: usize,
     observation_space: Space,
     action_space: Space,
-    pub net: ActorCriticConfig,
-    pub model: ActorCritic,
+    pub net: N::Spec,
+    pub model: N,
     optimizer: ModuleOptimizer,
     pub obs_norm: Option<ObsNormalizer>,
-    collector: RolloutCollector,
-    rng: ChaCha8Rng,
+    collector: RolloutCollector<N>,
+    pub(crate) kept_cloning: Option<KeptCloning>,
+    pub(crate) rng: ChaCha8Rng,
     pub timesteps: u64,
     pub updates: u64,
     /// Total steps training is scheduled for (drives the linear schedules).
     pub total_timesteps: u64,
 }
 
-impl Ppo {
-    pub fn new(config: PpoConfig, obs_space: &Space, act_space: &Space, seed: u64) -> Result<Self, TrainError> {
-        config.validate()?;
-        let head = ActionHead::for_space(act_space, "PPO")?.masking(config.mask_actions)?;
-        let obs_dim = match obs_space {
-            Space::Box { low, .. } => low.len(),
-            other => return Err(TrainError::UnsupportedSpace { which: "observation", space: other.to_string(), algorithm: "PPO" }),
-        };
+/// The length of a Box observation space; `algorithm` names who refuses another.
+pub(crate) fn box_obs_dim(obs_space: &Space, algorithm: &'static str) -> Result<usize, TrainError> {
+    match obs_space {
+        Space::Box { low, .. } => Ok(low.len()),
+        other => Err(TrainError::UnsupportedSpace { which: "observation", space: other.to_string(), algorithm }),
+    }
+}
+
+/// A configuration PPO is built from: the hyper-parameters and the network they shape
+/// ([`PpoConfig`] for the feed-forward actor-critic,
+/// [`RecurrentPpoConfig`](crate::recurrent_ppo::RecurrentPpoConfig) for the LSTM one).
+pub trait PpoSetup {
+    type Network: PolicyNetwork;
+    /// Validate, and split into PPO's hyper-parameters, the truncated-BPTT length and the
+    /// network's configuration for these spaces.
+    fn into_parts(self, obs_space: &Space, act_space: &Space) -> Result<(PpoConfig, usize, <Self::Network as PolicyNetwork>::Spec), TrainError>;
+}
+
+impl PpoSetup for PpoConfig {
+    type Network = ActorCritic;
+    fn into_parts(self, obs_space: &Space, act_space: &Space) -> Result<(PpoConfig, usize, ActorCriticConfig), TrainError> {
+        self.validate()?;
+        let head = ActionHead::for_space(act_space, "PPO")?.masking(self.mask_actions)?;
         let net = ActorCriticConfig {
-            obs_dim,
+            obs_dim: box_obs_dim(obs_space, "PPO")?,
             head,
-            pi: config.pi.clone(),
-            vf: config.vf.clone(),
-            activation: config.activation,
-            ortho_init: config.ortho_init,
-            log_std_init: config.log_std_init,
+            pi: self.pi.clone(),
+            vf: self.vf.clone(),
+            activation: self.activation,
+            ortho_init: self.ortho_init,
+            log_std_init: self.log_std_init,
         };
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let model = net.init(&train_device(), &mut rng);
-        let optimizer = AdamConfig::new().with_epsilon(config.adam_eps).init();
-        Ok(Self {
-            obs_norm: config.normalize_obs.then(|| ObsNormalizer::new(obs_dim)),
-            collector: RolloutCollector::new(config.n_steps, config.gamma, config.normalize_reward.then(|| RewardScaler::new(config.n_envs, config.gamma as f64))),
-            observation_space: obs_space.clone(),
-            action_space: act_space.clone(),
-            config,
-            net,
-            model,
-            optimizer,
-            rng,
-            timesteps: 0,
-            updates: 0,
-            total_timesteps: 1,
-        })
+        Ok((self, 0, net))
     }
+}
 
-    fn progress_remaining(&self) -> f64 {
-        1.0 - self.timesteps as f64 / self.total_timesteps.max(1) as f64
-    }
-
-    /// Run the current policy for `n_steps` in every environment (the actor's job).
-    /// `env` must have `n_envs` environments; it is reset with `seed` on the first call.
-    pub fn collect<E: Env>(&mut self, env: &mut VecEnv<E>, seed: u64) -> Result<Rollout, TrainError> {
-        let n = self.config.n_envs;
-        if env.num_envs() != n {
-            return Err(ConfigError::new("n_envs", format!("is {n} but the vectorised environment has {}", env.num_envs())).into());
-        }
-        let policy = self.model.valid();
-        let r = self.collector.collect(env, seed, &policy, &self.net.head, ObsNorm::training(&mut self.obs_norm), &mut self.rng, |_| {})?;
-        self.timesteps += (n * self.config.n_steps) as u64;
-        Ok(r)
-    }
-
-    /// One PPO update from a rollout (the learner's job).
-    pub fn update(&mut self, rollout: &Rollout) -> Result<PpoStats, TrainError> {
-        let c = self.config.clone();
-        let (advantages, returns) = rollout.advantages(c.gamma, c.gae_lambda);
-        let progress = self.progress_remaining();
-        let lr = c.lr_schedule.value(c.learning_rate, progress);
-        let clip = c.clip_range_schedule.value(c.clip_range as f64, progress) as f32;
-        let (obs_dim, act_dim, total) = (rollout.obs_dim, rollout.act_dim, rollout.len());
-        let device = train_device();
-        let mut indices: Vec<usize> = (0..total).collect();
-        let mut stats = PpoStats { update: self.updates + 1, learning_rate: lr, ..PpoStats::default() };
-        let mut acc = Accumulator::default();
-        'epochs: for epoch in 0..c.n_epochs {
-            indices.shuffle(&mut self.rng);
-            for batch in indices.chunks(c.batch_size) {
-                let b = batch.len();
-                let gather = |src: &[f32], width: usize| -> Vec<f32> { batch.iter().flat_map(|i| src[i * width..(i + 1) * width].iter().copied()).collect() };
-                let (out, value) = self.model.forward(matrix(&gather(&rollout.obs, obs_dim), b, obs_dim, &device));
-                let actions = gather(&rollout.actions, act_dim);
-                let log_std = self.model.log_std.as_ref().map(|p| p.val());
-                let masks = rollout.masks_of(batch.iter().copied(), &self.net.head)?;
-                let (log_prob, entropy) = self.net.head.log_prob_entropy(out, log_std, &actions, masks.as_deref());
-                let mb = Minibatch {
-                    log_prob,
-                    entropy,
-                    value,
-                    old_log_prob: gather(&rollout.log_probs, 1),
-                    old_value: gather(&rollout.values, 1),
-                    returns: gather(&returns, 1),
-                    advantages: gather(&advantages, 1),
-                    mask: None,
-                    behaviour_cloning: None,
-                };
-                if optimize_minibatch(&mut self.model, &mut self.optimizer, mb, &c, clip, lr, &mut acc, stats.update)? == KlStop::Stop {
-                    stats.epochs = epoch;
-                    break 'epochs;
-                }
-            }
-            stats.epochs = epoch + 1;
-        }
-        acc.write(&mut stats);
-        stats.explained_variance = explained_variance(&rollout.values, &returns);
-        stats.timesteps = self.timesteps;
-        stats.episode_return = rollout.mean_episode_return();
-        self.updates += 1;
-        Ok(stats)
-    }
-
-    /// Collect and update until `total_timesteps`, calling `on_update` after each update.
-    pub fn learn<E: Env>(&mut self, env: &mut VecEnv<E>, total_timesteps: u64, seed: u64, mut on_update: impl FnMut(&Self, &PpoStats)) -> Result<(), TrainError> {
-        self.total_timesteps = total_timesteps;
-        while self.timesteps < total_timesteps {
-            let rollout = self.collect(env, seed)?;
-            let stats = self.update(&rollout)?;
-            on_update(self, &stats);
-        }
-        Ok(())
-    }
-
-    /// Behaviour cloning of expert transitions before adversarial training (Glidepath's
-    /// option, `AdversarialConfig::generator_bc_epochs`): `epochs` passes of minibatch
-    /// maximum likelihood, −log π(a_expert | s), over raw observations and actions. The
-    /// observation statistics take in the experts' states first, as the policy will see
-    /// them; the Adam is its own, so PPO's moments start as they would without it. Returns
-    /// the last epoch's mean loss.
-    pub fn pretrain_behaviour_cloning(&mut self, obs: &[f32], actions: &[f32], epochs: usize) -> Result<f32, TrainError> {
-        let (d, a) = (self.net.obs_dim, self.net.head.action_dim());
-        let rows = obs.len() / d;
-        if rows == 0 || actions.len() != rows * a {
-            return Err(ConfigError::new("demonstrations", format!("{} observation and {} action values do not make transitions of {d} and {a}", obs.len(), actions.len())).into());
-        }
-        let mut o = obs.to_vec();
-        if let Some(norm) = &mut self.obs_norm {
-            norm.stats.update(obs);
-            norm.normalize(&mut o);
-        }
-        let device = train_device();
-        let mut adam = AdamConfig::new().with_epsilon(self.config.adam_eps).init();
-        let mut indices: Vec<usize> = (0..rows).collect();
-        let mut last = f32::NAN;
-        for _ in 0..epochs {
-            indices.shuffle(&mut self.rng);
-            let (mut sum, mut n) = (0.0, 0);
-            for batch in indices.chunks(self.config.batch_size) {
-                let gather = |src: &[f32], width: usize| -> Vec<f32> { batch.iter().flat_map(|i| src[i * width..(i + 1) * width].iter().copied()).collect() };
-                let (out, _) = self.model.forward(matrix(&gather(&o, d), batch.len(), d, &device));
-                let log_std = self.model.log_std.as_ref().map(|p| p.val());
-                // The experts' states carry no action masks: cloned under none, the policy
-                // learns to put the experts' action first among all, which keeps it first
-                // among any allowed subset.
-                let (log_prob, _) = self.net.head.log_prob_entropy(out, log_std, &gather(actions, a), None);
-                let loss = log_prob.mean().neg();
-                let value = scalar(loss.clone().detach());
-                if !value.is_finite() {
-                    return Err(TrainError::NonFinite { what: "behaviour-cloning loss", value, update: 0 });
-                }
-                let grads = GradientsParams::from_grads(loss.backward(), &self.model);
-                let (grads, _) = clip_grad_norm(&self.model, grads, self.config.max_grad_norm);
-                self.model = adam.step(self.config.learning_rate, self.model.clone(), grads);
-                sum += value;
-                n += 1;
-            }
-            last = sum / n as f32;
-        }
-        Ok(last)
-    }
-
+impl Ppo<ActorCritic> {
     /// log π(a|s) under the current policy for raw observations and actions as stored in
     /// rollouts (what AIRL's discriminator needs for expert transitions).
     pub fn log_probs(&self, obs: &[f32], actions: &[f32]) -> Vec<f32> {
@@ -496,12 +381,148 @@ impl Ppo {
             })
             .collect()
     }
+}
 
-    /// Continue from a published policy of this configuration: its actor-critic, its
+impl<N: PolicyNetwork> Ppo<N> {
+    /// PPO for these spaces, its network initialised from `seed`.
+    pub fn new(setup: impl PpoSetup<Network = N>, obs_space: &Space, act_space: &Space, seed: u64) -> Result<Self, TrainError> {
+        let (config, bptt_len, net) = setup.into_parts(obs_space, act_space)?;
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let model = N::init(&net, &train_device(), &mut rng);
+        Ok(Self {
+            optimizer: AdamConfig::new().with_epsilon(config.adam_eps).init(),
+            obs_norm: config.normalize_obs.then(|| ObsNormalizer::new(N::obs_dim(&net))),
+            collector: RolloutCollector::new(config.n_steps, config.gamma, config.normalize_reward.then(|| RewardScaler::new(config.n_envs, config.gamma as f64))),
+            observation_space: obs_space.clone(),
+            action_space: act_space.clone(),
+            config,
+            bptt_len,
+            net,
+            model,
+            kept_cloning: None,
+            rng,
+            timesteps: 0,
+            updates: 0,
+            total_timesteps: 1,
+        })
+    }
+
+    fn progress_remaining(&self) -> f64 {
+        1.0 - self.timesteps as f64 / self.total_timesteps.max(1) as f64
+    }
+
+    /// Run the current policy for `n_steps` in every environment (the actor's job),
+    /// carrying episodes and the network's state across calls. `env` must have `n_envs`
+    /// environments; it is reset with `seed` on the first call.
+    pub fn collect<E: Env>(&mut self, env: &mut VecEnv<E>, seed: u64) -> Result<PolicyRollout, TrainError> {
+        let n = self.config.n_envs;
+        if env.num_envs() != n {
+            return Err(ConfigError::new("n_envs", format!("is {n} but the vectorised environment has {}", env.num_envs())).into());
+        }
+        let policy = self.model.valid();
+        let data = self.collector.collect(env, seed, &policy, N::head(&self.net), ObsNorm::training(&mut self.obs_norm), &mut self.rng, |_| {})?;
+        self.timesteps += (n * self.config.n_steps) as u64;
+        Ok(data)
+    }
+
+    /// One PPO update from a rollout (the learner's job). The rollout is cut into
+    /// training sequences ([`PolicyNetwork::sequences`]: single steps without memory;
+    /// episode segments of at most `bptt_len` with it), each replayed from the state it
+    /// was collected from; minibatches of whole sequences are padded to the longest, the
+    /// padding masked out of every loss term and statistic.
+    pub fn update(&mut self, data: &PolicyRollout) -> Result<PpoStats, TrainError> {
+        let c = self.config.clone();
+        let r = &data.rollout;
+        let (advantages, returns) = r.advantages(c.gamma, c.gae_lambda);
+        let progress = self.progress_remaining();
+        let lr = c.lr_schedule.value(c.learning_rate, progress);
+        let clip = c.clip_range_schedule.value(c.clip_range as f64, progress) as f32;
+        let (n, obs_dim, act_dim, width) = (r.n_envs, r.obs_dim, r.act_dim, N::state_width(&self.net));
+        let head = N::head(&self.net).clone();
+        let device = train_device();
+        let mut seqs = N::sequences(&r.episode_starts, n, self.bptt_len);
+        let mut stats = PpoStats { update: self.updates + 1, learning_rate: lr, ..PpoStats::default() };
+        let mut acc = Accumulator::default();
+        // The experts' observations under this update's normalisation, as the policy sees them.
+        let expert_obs = self.kept_cloning.as_ref().map(|k| {
+            let mut o = k.experts.obs.clone();
+            if let Some(norm) = &self.obs_norm {
+                norm.normalize(&mut o);
+            }
+            o
+        });
+        'epochs: for epoch in 0..c.n_epochs {
+            seqs.shuffle(&mut self.rng);
+            let batches = minibatches(&seqs, |s| s.len, c.batch_size);
+            for batch in &batches {
+                let behaviour_cloning = match (&self.kept_cloning, &expert_obs) {
+                    (Some(k), Some(o)) => Some(k.loss(&self.model, &self.net, o, batch.iter().map(|s| s.len).sum(), &mut self.rng)),
+                    _ => None,
+                };
+                let s_count = batch.len();
+                let max_len = batch.iter().map(|s| s.len).max().unwrap_or(0);
+                let entry = |s: &Sequence, t: usize| (s.start + t) * n + s.env;
+                // Every sequence starts from the state it was collected from.
+                let parts: StateParts = data
+                    .states
+                    .iter()
+                    .map(|part| batch.iter().flat_map(|s| part[entry(s, 0) * width..(entry(s, 0) + 1) * width].iter().copied()).collect())
+                    .collect();
+                let state = self.model.state_from_parts(&parts, s_count);
+                // Time-major flattened inputs and targets; padded steps carry mask 0.
+                let (mut obs, mut starts) = (Vec::with_capacity(max_len * s_count * obs_dim), Vec::with_capacity(max_len * s_count));
+                let (mut mask, mut acts, mut old_lp, mut adv, mut ret, mut old_v) = (vec![], vec![], vec![], vec![], vec![], vec![]);
+                for t in 0..max_len {
+                    for s in batch {
+                        let i = entry(s, t.min(s.len - 1));
+                        obs.extend_from_slice(&r.obs[i * obs_dim..(i + 1) * obs_dim]);
+                        // Only a sequence's first step can be an episode start (sequences are
+                        // cut there); the stored state already precedes it.
+                        starts.push(if t == 0 { r.episode_starts[i] } else { 0.0 });
+                        mask.push(if t < s.len { 1.0 } else { 0.0 });
+                        acts.extend_from_slice(&r.actions[i * act_dim..(i + 1) * act_dim]);
+                        old_lp.push(r.log_probs[i]);
+                        adv.push(advantages[i]);
+                        ret.push(returns[i]);
+                        old_v.push(r.values[i]);
+                    }
+                }
+                let (out, value) = self.model.sequence(matrix(&obs, max_len * s_count, obs_dim, &device), max_len, state, &starts);
+                // Padded steps repeat a sequence's last step, its action mask too.
+                let rows = (0..max_len).flat_map(|t| batch.iter().map(move |s| entry(s, t.min(s.len - 1))));
+                let masks = r.masks_of(rows, &head)?;
+                let (log_prob, entropy) = head.log_prob_entropy(out, self.model.log_std(), &acts, masks.as_deref());
+                let mb = Minibatch { log_prob, entropy, value, old_log_prob: old_lp, old_value: old_v, returns: ret, advantages: adv, mask, behaviour_cloning };
+                if optimize_minibatch(&mut self.model, &mut self.optimizer, mb, &c, clip, lr, &mut acc, stats.update)? == KlStop::Stop {
+                    stats.epochs = epoch;
+                    break 'epochs;
+                }
+            }
+            stats.epochs = epoch + 1;
+        }
+        acc.write(&mut stats);
+        stats.explained_variance = explained_variance(&r.values, &returns);
+        stats.timesteps = self.timesteps;
+        stats.episode_return = r.mean_episode_return();
+        self.updates += 1;
+        Ok(stats)
+    }
+
+    /// Collect and update until `total_timesteps`, calling `on_update` after each update.
+    pub fn learn<E: Env>(&mut self, env: &mut VecEnv<E>, total_timesteps: u64, seed: u64, mut on_update: impl FnMut(&Self, &PpoStats)) -> Result<(), TrainError> {
+        self.total_timesteps = total_timesteps;
+        while self.timesteps < total_timesteps {
+            let data = self.collect(env, seed)?;
+            let stats = self.update(&data)?;
+            on_update(self, &stats);
+        }
+        Ok(())
+    }
+
+    /// Continue from a published policy of this configuration: its network, its
     /// observation statistics and its step count (the optimiser's moments start afresh).
     pub fn restore_policy(&mut self, policy: &Policy) -> Result<(), CheckpointError> {
-        let spec = NetworkSpec::ActorCritic(self.net.clone());
-        self.model = policy.weights_for(&self.observation_space, &self.action_space, &spec, self.model.clone())?;
+        self.model = policy.weights_for(&self.observation_space, &self.action_space, &N::network_spec(&self.net), self.model.clone())?;
         if self.obs_norm.is_some() {
             self.obs_norm = policy.meta.obs_normalizer.clone();
         }
@@ -526,8 +547,8 @@ impl Ppo {
 
     /// The current policy, as an actor would load it from a checkpoint.
     pub fn policy(&self) -> Result<Policy, CheckpointError> {
-        let meta = Policy::meta("ppo", &self.observation_space, &self.action_space, NetworkSpec::ActorCritic(self.net.clone()), self.obs_norm.clone(), self.timesteps, self.updates);
-        Policy::from_module(meta, self.model.valid())
+        let meta = Policy::meta(N::ALGORITHM, &self.observation_space, &self.action_space, N::network_spec(&self.net), self.obs_norm.clone(), self.timesteps, self.updates);
+        self.model.valid().into_policy(meta)
     }
 }
 
@@ -570,17 +591,18 @@ mod tests {
         let mut ppo = Ppo::new(config.clone(), obs, act, 5).expect("ppo");
         let mut env = VecEnv::new(vec![AlternatingMask::new(), AlternatingMask::new()]).expect("envs");
         // The environment refuses a masked action, so collecting at all shows none is drawn.
-        let rollout = ppo.collect(&mut env, 1).expect("only allowed actions are taken");
+        let data = ppo.collect(&mut env, 1).expect("only allowed actions are taken");
+        let rollout = &data.rollout;
         assert_eq!(rollout.action_masks.len(), rollout.len() * 4);
         for (i, a) in rollout.actions.iter().enumerate() {
             assert!(rollout.action_masks[i * 4 + *a as usize], "step {i} took masked action {a}");
         }
-        let stats = ppo.update(&rollout).expect("update");
+        let stats = ppo.update(&data).expect("update");
         assert!(stats.approx_kl.abs() < 1e-4 && stats.clip_fraction == 0.0, "kl {} clip {}", stats.approx_kl, stats.clip_fraction);
         // Two allowed actions of a uniform-ish policy: the entropy is about ln 2, not ln 4.
         assert!((stats.entropy - std::f32::consts::LN_2).abs() < 0.05, "entropy {}", stats.entropy);
         // Without the masks the update would see another distribution than the actors'.
-        let unmasked = Rollout { action_masks: Vec::new(), ..rollout.clone() };
+        let unmasked = PolicyRollout { rollout: crate::rollout::Rollout { action_masks: Vec::new(), ..rollout.clone() }, states: Vec::new() };
         assert!(matches!(ppo.update(&unmasked), Err(TrainError::Rollout { what: "action masks", .. })));
         // The published policy needs the masks and obeys them.
         let policy = ppo.policy().expect("policy");
@@ -611,6 +633,8 @@ mod tests {
         let (obs_space, act_space) = (probe.observation_space(), probe.action_space());
         let mut rng = ChaCha8Rng::seed_from_u64(4);
         let (mut obs, mut actions) = (Vec::new(), Vec::new());
+        // Independent states: each its own episode.
+        let dones = vec![true; 1000];
         for _ in 0..1000 {
             let angle: f32 = rand::Rng::random_range(&mut rng, -0.2..0.05);
             obs.extend([rand::Rng::random_range(&mut rng, -1.0..1.0) * 100.0, 0.0, angle, 0.0]);
@@ -630,12 +654,12 @@ mod tests {
             [hit[0] as f64 / n[0] as f64, hit[1] as f64 / n[1] as f64]
         };
         let mut cloned = Ppo::new(config.clone(), obs_space, act_space, 1).expect("ppo");
-        let loss = cloned.pretrain_behaviour_cloning(&obs, &actions, 20).expect("cloning");
+        let loss = cloned.pretrain_behaviour_cloning(&obs, &actions, &dones, 20, false).expect("cloning");
         assert!(loss < 0.2, "last epoch's loss {loss}");
         let [common, rare] = agreement(&cloned);
         assert!(common > 0.9 && rare > 0.9, "each action where the experts take it: left {common}, right {rare}");
         assert_eq!(cloned.updates, 0, "no PPO update was counted");
-        let bad = cloned.pretrain_behaviour_cloning(&obs, &actions[1..], 1).unwrap_err().to_string();
+        let bad = cloned.pretrain_behaviour_cloning(&obs, &actions[1..], &dones, 1, false).unwrap_err().to_string();
         assert!(bad.contains("demonstrations"), "{bad}");
     }
 

@@ -8,7 +8,8 @@ use glidepath_proto::wire::Rejection;
 use rand::Rng;
 
 use crate::error::{ConfigError, TrainError};
-use crate::networks::{ActionHead, ActorCritic};
+use crate::networks::ActionHead;
+use crate::policy_network::{PolicyNetwork, StateParts};
 use crate::nn::{matrix, values};
 use crate::normalize::{ObsNormalizer, RewardScaler};
 
@@ -299,20 +300,20 @@ impl<'a> ObsNorm<'a> {
     }
 }
 
-/// PPO's actor side: `n_steps` steps of every environment with an actor-critic, carrying
-/// episodes across rollouts. The same loop runs in one process ([`Ppo::collect`]) and in
-/// actor processes ([`OnPolicyActor`](crate::acting::OnPolicyActor)).
+/// PPO's actor side: `n_steps` steps of every environment with the policy's network,
+/// carrying episodes and the network's state across rollouts. The same loop runs in one
+/// process ([`Ppo::collect`]) and in actor processes ([`OnPolicyActor`](crate::acting::OnPolicyActor)).
 ///
 /// [`Ppo::collect`]: crate::ppo::Ppo::collect
-pub struct RolloutCollector {
+pub struct RolloutCollector<N: PolicyNetwork> {
     pub n_steps: usize,
     pub gamma: f32,
     /// Reward scaling lives with the environments (SB3's `VecNormalize` wraps them).
     reward_scaler: Option<RewardScaler>,
-    cursor: Option<EpisodeCursor>,
+    cursor: Option<(EpisodeCursor, N::State)>,
 }
 
-impl RolloutCollector {
+impl<N: PolicyNetwork> RolloutCollector<N> {
     pub fn new(n_steps: usize, gamma: f32, reward_scaler: Option<RewardScaler>) -> Self {
         Self { n_steps, gamma, reward_scaler, cursor: None }
     }
@@ -325,43 +326,93 @@ impl RolloutCollector {
         &mut self,
         env: &mut VecEnv<E>,
         seed: u64,
-        model: &ActorCritic,
+        model: &N,
         head: &ActionHead,
         mut norm: ObsNorm,
         rng: &mut impl Rng,
         mut on_step: impl FnMut(&VecStep<E::Info>),
-    ) -> Result<Rollout, TrainError> {
+    ) -> Result<PolicyRollout, TrainError> {
         let (n, obs_dim) = (env.num_envs(), env.obs_dim());
         let device = model.device();
-        let log_std: Vec<f32> = model.log_std.as_ref().map(|p| values(p.val())).unwrap_or_default();
-        let mut cursor = match self.cursor.take() {
+        let log_std: Vec<f32> = model.log_std().map(values).unwrap_or_default();
+        let (mut cursor, mut state) = match self.cursor.take() {
             Some(c) => c,
-            None => EpisodeCursor::new(env.reset(Some(seed))?, n),
+            None => (EpisodeCursor::new(env.reset(Some(seed))?, n), model.initial_state(n)),
         };
         let mut r = Rollout { n_envs: n, obs_dim, act_dim: head.action_dim(), ..Rollout::default() };
+        let mut states: StateParts = vec![Vec::new(); N::STATE_PARTS];
         for _ in 0..self.n_steps {
             let obs = norm.observe(&cursor.obs);
-            let (out, value) = model.forward(matrix(&obs, n, obs_dim, &device));
+            for (dst, src) in states.iter_mut().zip(N::state_parts(&state)) {
+                dst.extend(src);
+            }
+            let (out, value, next_state) = model.step(matrix(&obs, n, obs_dim, &device), state, &cursor.episode_starts);
             let (out, value) = (values(out), values(value));
             let masks = action_masks(env, head)?;
             let step = env.step(&sample_actions(&mut r, head, &out, &log_std, masks.as_deref(), rng))?;
             on_step(&step);
             let rewards = training_rewards(&mut self.reward_scaler, &step);
+            // Time-limit cuts bootstrap from V(final observation), under the state the
+            // episode reached.
             let mut bootstrap = vec![0.0; n];
             if let Some((mut last, cut)) = truncated_final_obs(&step, obs_dim) {
                 norm.apply(&mut last);
-                let v = values(model.forward(matrix(&last, n, obs_dim, &device)).1);
+                let v = values(model.step(matrix(&last, n, obs_dim, &device), next_state.clone(), &vec![0.0; n]).1);
                 for e in (0..n).filter(|e| cut[*e]) {
                     bootstrap[e] = self.gamma * v[e];
                 }
             }
             cursor.advance(&mut r, step, PolicyStep { obs, values: value, rewards, bootstrap });
+            state = next_state;
         }
         let mut last = cursor.obs.clone();
         norm.apply(&mut last);
-        r.last_values = values(model.forward(matrix(&last, n, obs_dim, &device)).1);
-        self.cursor = Some(cursor);
-        Ok(r)
+        r.last_values = values(model.step(matrix(&last, n, obs_dim, &device), state.clone(), &cursor.episode_starts).1);
+        self.cursor = Some((cursor, state));
+        Ok(PolicyRollout { rollout: r, states })
+    }
+}
+
+/// A rollout and the network state each step was taken from: per state part, one row
+/// per entry, time-major like the rollout (nothing for a network without memory).
+pub struct PolicyRollout {
+    pub rollout: Rollout,
+    pub states: StateParts,
+}
+
+impl PolicyRollout {
+    /// The states the rollout started from: each part's `n_envs` rows in turn (what an
+    /// actor sends with its rollout; empty without memory).
+    pub fn initial_states(&self) -> Vec<f32> {
+        let rows = |part: &Vec<f32>| self.rollout.n_envs * part.len() / self.rollout.len().max(1);
+        self.states.iter().flat_map(|k| k[..rows(k)].iter().copied()).collect()
+    }
+
+    /// Rebuild the per-step states of `rollout` from the states it started from, by
+    /// stepping `model` over its observations — exactly the states the actor had when the
+    /// model is the one that collected it (synchronous PPO), since the network is
+    /// deterministic given observations and episode starts.
+    pub fn replay<N: PolicyNetwork>(rollout: Rollout, initial_states: &[f32], model: &N, state_width: usize) -> Result<Self, TrainError> {
+        let (n, obs_dim) = (rollout.n_envs, rollout.obs_dim);
+        let expected = N::STATE_PARTS * n * state_width;
+        if initial_states.len() != expected {
+            return Err(TrainError::Rollout { what: "initial network state", found: initial_states.len(), expected });
+        }
+        if N::STATE_PARTS == 0 {
+            return Ok(Self { rollout, states: Vec::new() });
+        }
+        let parts: StateParts = initial_states.chunks(n * state_width).map(<[f32]>::to_vec).collect();
+        let mut state = model.state_from_parts(&parts, n);
+        let device = model.device();
+        let mut states: StateParts = vec![Vec::new(); N::STATE_PARTS];
+        for t in 0..rollout.n_steps() {
+            for (dst, src) in states.iter_mut().zip(N::state_parts(&state)) {
+                dst.extend(src);
+            }
+            let obs = &rollout.obs[t * n * obs_dim..(t + 1) * n * obs_dim];
+            state = model.step(matrix(obs, n, obs_dim, &device), state, &rollout.episode_starts[t * n..(t + 1) * n]).2;
+        }
+        Ok(Self { rollout, states })
     }
 }
 

@@ -1,8 +1,6 @@
 //! The actor side of PPO and recurrent PPO: whole rollouts of `n_steps` steps of every
 //! environment, collected by [`RolloutCollector`] — the loop
-//! [`Ppo::collect`](crate::ppo::Ppo::collect) runs in one process — or, for LSTM
-//! policies, by [`RecurrentRolloutCollector`] (the loop of
-//! [`RecurrentPpo::collect`](crate::recurrent_ppo::RecurrentPpo::collect)), with the latest
+//! [`Ppo::collect`](crate::ppo::Ppo::collect) runs in one process — with the latest
 //! published policy. A recurrent rollout carries the LSTM states it started from.
 //!
 //! Pacing (Sample Factory's bounded policy lag, seen from the actor): the replay service
@@ -26,14 +24,14 @@ use super::{ActorOutput, ServiceActor, apply_settings};
 use crate::checkpoint::{CheckpointError, Policy};
 use crate::error::TrainError;
 use crate::normalize::RewardScaler;
+use crate::networks::{ActorCritic, RecurrentActorCritic};
 use crate::ppo::PpoConfig;
-use crate::recurrent_ppo::RecurrentRolloutCollector;
 use crate::rollout::{ObsNorm, RolloutCollector};
 
 /// The collection loop for the policy's network, chosen by the first policy.
 enum Collector {
-    FeedForward(RolloutCollector),
-    Recurrent(RecurrentRolloutCollector),
+    FeedForward(RolloutCollector<ActorCritic>),
+    Recurrent(RolloutCollector<RecurrentActorCritic>),
 }
 
 pub struct OnPolicyActor<E: Tunable> {
@@ -71,7 +69,7 @@ impl<E: Tunable> OnPolicyActor<E> {
         check(&policy, &env, recurrent)?;
         let scaler = config.normalize_reward.then(|| RewardScaler::new(env.num_envs(), config.gamma as f64));
         let collector = if recurrent {
-            Collector::Recurrent(RecurrentRolloutCollector::new(config.n_steps, config.gamma, scaler))
+            Collector::Recurrent(RolloutCollector::new(config.n_steps, config.gamma, scaler))
         } else {
             Collector::FeedForward(RolloutCollector::new(config.n_steps, config.gamma, scaler))
         };
@@ -132,18 +130,18 @@ impl<E: Tunable> ServiceActor for OnPolicyActor<E> {
             }
         };
         const CHECKED: &str = "new and set_policy accept only policies of the collector's network kind";
-        let (rollout, initial_states) = match &mut self.collector {
+        let data = match &mut self.collector {
             Collector::FeedForward(c) => {
                 let Some((model, net)) = self.policy.actor_critic() else { unreachable!("{CHECKED}") };
-                (c.collect(&mut self.env, self.seed, model, &net.head, norm, &mut self.rng, on_step)?, Vec::new())
+                c.collect(&mut self.env, self.seed, model, &net.head, norm, &mut self.rng, on_step)?
             }
             Collector::Recurrent(c) => {
                 let Some((model, net)) = self.policy.recurrent_actor_critic() else { unreachable!("{CHECKED}") };
-                let data = c.collect(&mut self.env, self.seed, model, &net.head, norm, &mut self.rng, on_step)?;
-                let states = data.initial_states();
-                (data.rollout, states)
+                c.collect(&mut self.env, self.seed, model, &net.head, norm, &mut self.rng, on_step)?
             }
         };
+        let initial_states = data.initial_states();
+        let rollout = data.rollout;
         let version = self.policy_version();
         // The collector records episodes in the order they end, as `on_step` saw them.
         let episodes = rollout

@@ -1,9 +1,9 @@
 //! The learner side of a PPO or recurrent-PPO job: rollouts from the replay service's
 //! on-policy queue, the environments of several actors side by side ([`Rollout::concat`]),
-//! one update — [`Ppo::update`] or [`RecurrentPpo::update`], the code the in-process
-//! `learn` loops run — once they cover the configuration's `n_envs` environments, and a
-//! new policy after every update. A recurrent rollout's per-step LSTM states are rebuilt
-//! from the states it started from ([`RecurrentRollout::replay`]).
+//! one update — [`Ppo::update`], the code the in-process `learn` loop runs — once they
+//! cover the configuration's `n_envs` environments, and a new policy after every update.
+//! A recurrent rollout's per-step LSTM states are rebuilt from the states it started
+//! from ([`PolicyRollout::replay`]).
 //!
 //! A synchronous job would stall if fewer environments than an update needs are acting
 //! (an actor restarting, or fewer actors joined than planned): an update also starts
@@ -19,18 +19,19 @@
 
 use std::time::{Duration, Instant};
 
-use burn::module::Module;
 use glidepath_proto::wire::{Limits, Rejection};
 use glidepath_replay::{AccessError, ReplayAccess, ReplayService, Storage};
 
 use super::{Learner, SavePoint, StateFiles, TrainerError, TrainerStats, TrainerTick};
 use crate::adversarial::{Discriminator, DiscriminatorStats};
 use crate::checkpoint::Policy;
-use crate::error::{ConfigError, TrainError};
+use crate::error::TrainError;
 use crate::learned_reward::FrozenReward;
-use crate::ppo::{Ppo, PpoStats};
-use crate::recurrent_ppo::{RecurrentPpo, RecurrentRollout};
-use crate::rollout::Rollout;
+use crate::networks::ActionHead;
+use crate::policy_network::PolicyNetwork;
+use crate::ppo::{Ppo, PpoConfig, PpoStats};
+use crate::recurrent_ppo::RecurrentPpo;
+use crate::rollout::{PolicyRollout, Rollout};
 
 /// How long pending rollouts wait for more before an update starts without them.
 pub const ROLLOUT_PATIENCE: Duration = Duration::from_secs(2);
@@ -47,80 +48,115 @@ pub enum OnPolicy {
     Recurrent(RecurrentPpo),
 }
 
+/// `$body` with `$p` bound to whichever PPO `$on_policy` holds (the same generic code
+/// for both networks).
+macro_rules! with_ppo {
+    ($on_policy:expr, $p:ident => $body:expr) => {
+        match $on_policy {
+            OnPolicy::Ppo($p) => $body,
+            OnPolicy::Recurrent($p) => $body,
+        }
+    };
+}
+
 impl OnPolicy {
-    fn config(&self) -> &crate::ppo::PpoConfig {
-        match self {
-            OnPolicy::Ppo(p) => &p.config,
-            OnPolicy::Recurrent(r) => &r.config.ppo,
-        }
+    fn config(&self) -> &PpoConfig {
+        with_ppo!(self, p => &p.config)
     }
-    fn obs_dim_and_head(&self) -> (usize, crate::networks::ActionHead) {
-        match self {
-            OnPolicy::Ppo(p) => (p.net.obs_dim, p.net.head.clone()),
-            OnPolicy::Recurrent(r) => (r.net.obs_dim, r.net.head.clone()),
-        }
+
+    fn obs_dim_and_head(&self) -> (usize, ActionHead) {
+        with_ppo!(self, p => (obs_dim(p), policy_head(p)))
     }
-    /// Continue from a stored policy of this configuration (`restore_policy` of either
-    /// algorithm); returns the step count it carries.
+
+    /// How many state values a rollout of `n_envs` environments starts from.
+    fn state_values(&self, n_envs: usize) -> usize {
+        with_ppo!(self, p => state_values(p, n_envs))
+    }
+
+    /// Continue from a stored policy of this configuration; returns the step count it
+    /// carries.
     pub fn restore_policy(&mut self, policy: &Policy) -> Result<u64, crate::checkpoint::CheckpointError> {
-        match self {
-            OnPolicy::Ppo(p) => p.restore_policy(policy)?,
-            OnPolicy::Recurrent(r) => r.restore_policy(policy)?,
-        }
+        with_ppo!(self, p => p.restore_policy(policy))?;
         Ok(self.timesteps())
     }
 
     /// Environment steps trained from, those before a restart included.
     pub fn timesteps(&self) -> u64 {
-        match self {
-            OnPolicy::Ppo(p) => p.timesteps,
-            OnPolicy::Recurrent(r) => r.timesteps,
-        }
+        with_ppo!(self, p => p.timesteps)
     }
 
-    /// Behaviour cloning of expert episodes before training
-    /// ([`Ppo::pretrain_behaviour_cloning`], [`RecurrentPpo::pretrain_behaviour_cloning`]).
-    /// `from_cleared_states` concerns the LSTM policy alone (a feed-forward one has no
-    /// state to clear).
+    /// Behaviour cloning of expert episodes before training ([`Ppo::pretrain_behaviour_cloning`]).
     pub fn pretrain_behaviour_cloning(&mut self, obs: &[f32], actions: &[f32], dones: &[bool], epochs: usize, from_cleared_states: bool) -> Result<f32, TrainError> {
-        match self {
-            OnPolicy::Ppo(p) => p.pretrain_behaviour_cloning(obs, actions, epochs),
-            OnPolicy::Recurrent(r) => r.pretrain_behaviour_cloning(obs, actions, dones, epochs, from_cleared_states),
-        }
+        with_ppo!(self, p => p.pretrain_behaviour_cloning(obs, actions, dones, epochs, from_cleared_states))
     }
 
-    /// Keep a cloning loss of weight `coef` in every update ([`RecurrentPpo::keep_behaviour_cloning`];
-    /// recurrent PPO only).
+    /// Keep a cloning loss of weight `coef` in every update ([`Ppo::keep_behaviour_cloning`]).
     pub fn keep_behaviour_cloning(&mut self, obs: &[f32], actions: &[f32], dones: &[bool], coef: f32) -> Result<(), TrainError> {
-        match self {
-            OnPolicy::Ppo(_) => Err(ConfigError::new("behaviour_cloning.keep_coef", "is for recurrent PPO; a feed-forward PPO job clones before training only").into()),
-            OnPolicy::Recurrent(r) => r.keep_behaviour_cloning(obs, actions, dones, coef),
-        }
+        with_ppo!(self, p => p.keep_behaviour_cloning(obs, actions, dones, coef))
     }
 
     pub fn updates(&self) -> u64 {
-        match self {
-            OnPolicy::Ppo(p) => p.updates,
-            OnPolicy::Recurrent(r) => r.updates,
-        }
+        with_ppo!(self, p => p.updates)
+    }
+
+    fn set_total_timesteps(&mut self, total: u64) {
+        with_ppo!(self, p => p.total_timesteps = total)
+    }
+
+    fn policy(&self) -> Result<Policy, crate::checkpoint::CheckpointError> {
+        with_ppo!(self, p => p.policy())
     }
 
     /// Save the optimiser state beside the policy just published as `policy_version`.
     pub fn save_optimizer_state(&self, dir: &std::path::Path, policy_version: u64) -> Result<(), TrainError> {
-        match self {
-            OnPolicy::Ppo(p) => p.save_optimizer_state(dir, policy_version),
-            OnPolicy::Recurrent(r) => r.save_optimizer_state(dir, policy_version),
-        }
+        with_ppo!(self, p => p.save_optimizer_state(dir, policy_version))
     }
 
     /// After `restore_policy` of `policy_version`, its saved optimiser state; `Ok(Err(v))`
     /// when the state in `dir` is version `v`'s.
     pub fn load_optimizer_state(&mut self, dir: &std::path::Path, policy_version: u64) -> Result<Result<(), u64>, TrainError> {
-        match self {
-            OnPolicy::Ppo(p) => p.load_optimizer_state(dir, policy_version),
-            OnPolicy::Recurrent(r) => r.load_optimizer_state(dir, policy_version),
-        }
+        with_ppo!(self, p => p.load_optimizer_state(dir, policy_version))
     }
+}
+
+fn obs_dim<N: PolicyNetwork>(p: &Ppo<N>) -> usize {
+    N::obs_dim(&p.net)
+}
+
+fn policy_head<N: PolicyNetwork>(p: &Ppo<N>) -> ActionHead {
+    N::head(&p.net).clone()
+}
+
+fn state_values<N: PolicyNetwork>(p: &Ppo<N>, n_envs: usize) -> usize {
+    N::STATE_PARTS * n_envs * N::state_width(&p.net)
+}
+
+/// Take in a rollout the actors collected: its raw observations into the statistics, its
+/// steps into the count.
+fn absorb<N: PolicyNetwork>(p: &mut Ppo<N>, rollout: &Rollout) {
+    if let Some(norm) = &mut p.obs_norm {
+        norm.stats.update(&rollout.env_obs);
+    }
+    p.timesteps += rollout.len() as u64;
+}
+
+/// The update on `rollout`, whose parts started from `states` (each actor's state parts
+/// in turn). The model has not changed since the actors collected with it (synchronous
+/// PPO), so the states rebuilt from those are the ones they acted from.
+fn update_on<N: PolicyNetwork>(p: &mut Ppo<N>, rollout: Rollout, states: &[Vec<f32>]) -> Result<PpoStats, TrainError> {
+    let parts = N::STATE_PARTS;
+    // Side by side as `Rollout::concat` puts the environments: each state part, every
+    // actor's rows of it in turn.
+    let initial: Vec<f32> = (0..parts)
+        .flat_map(|k| {
+            states.iter().flat_map(move |s| {
+                let m = s.len() / parts;
+                s[k * m..(k + 1) * m].iter().copied()
+            })
+        })
+        .collect();
+    let data = PolicyRollout::replay(rollout, &initial, &p.model.valid(), N::state_width(&p.net))?;
+    p.update(&data)
 }
 
 pub struct PpoTrainer<R: ReplayAccess> {
@@ -148,10 +184,7 @@ impl<R: ReplayAccess> PpoTrainer<R> {
     /// `first_version` is the version of the policy the actors start with; the linear
     /// schedules run over `total_timesteps` environment steps (the job's budget).
     pub fn new(mut algorithm: OnPolicy, replay: R, first_version: u64, total_timesteps: u64) -> Self {
-        match &mut algorithm {
-            OnPolicy::Ppo(p) => p.total_timesteps = total_timesteps,
-            OnPolicy::Recurrent(r) => r.total_timesteps = total_timesteps,
-        }
+        algorithm.set_total_timesteps(total_timesteps);
         Self { algorithm, discriminator: None, fresh: None, frozen_reward: None, replay, version: first_version, pending: Vec::new(), last_arrival: Instant::now(), trained: 0, incarnation: 0 }
     }
 
@@ -169,10 +202,7 @@ impl<R: ReplayAccess> PpoTrainer<R> {
 
     /// The policy to hand to actors now, tagged with the current version.
     pub fn current_policy(&self) -> Result<Policy, TrainError> {
-        let mut p = match &self.algorithm {
-            OnPolicy::Ppo(ppo) => ppo.policy()?,
-            OnPolicy::Recurrent(r) => r.policy()?,
-        };
+        let mut p = self.algorithm.policy()?;
         p.meta.policy_version = self.version;
         Ok(p)
     }
@@ -214,14 +244,10 @@ impl<R: ReplayAccess> PpoTrainer<R> {
             };
             let Some(mut batch) = next else { break };
             let states = std::mem::take(&mut batch.recurrent_state);
-            let expected_states = |n_envs: usize| match &self.algorithm {
-                OnPolicy::Ppo(_) => 0,
-                OnPolicy::Recurrent(r) => 4 * n_envs * r.net.lstm_hidden,
-            };
             match Rollout::from_batch(batch, obs_dim, &head, n_steps) {
-                Ok(r) if states.len() != expected_states(r.n_envs) => tick.rejected.push(Rejection::Invalid {
+                Ok(r) if states.len() != self.algorithm.state_values(r.n_envs) => tick.rejected.push(Rejection::Invalid {
                     field: "recurrent_state",
-                    problem: format!("has {} values; this learner needs {} for {} environments", states.len(), expected_states(r.n_envs), r.n_envs),
+                    problem: format!("has {} values; this learner needs {} for {} environments", states.len(), self.algorithm.state_values(r.n_envs), r.n_envs),
                 }),
                 Ok(r) => {
                     self.pending.push((r, states));
@@ -254,33 +280,20 @@ impl<R: ReplayAccess> PpoTrainer<R> {
         if let Some(reward) = &self.frozen_reward {
             rollout.rewards = reward.rewards(&rollout);
         }
-        match &mut self.algorithm {
+        self.fresh = Some(match &mut self.algorithm {
             OnPolicy::Ppo(ppo) => {
-                if let Some(norm) = &mut ppo.obs_norm {
-                    norm.stats.update(&rollout.env_obs);
-                }
-                ppo.timesteps += len;
+                absorb(ppo, &rollout);
                 let round = match &mut self.discriminator {
                     Some(d) => Some(d.round(ppo, &mut rollout)?),
                     None => None,
                 };
-                self.fresh = Some((ppo.update(&rollout)?, round));
+                (update_on(ppo, rollout, &states)?, round)
             }
             OnPolicy::Recurrent(rppo) => {
-                if let Some(norm) = &mut rppo.obs_norm {
-                    norm.stats.update(&rollout.env_obs);
-                }
-                rppo.timesteps += len;
-                // The model has not changed since the actors collected with it (synchronous
-                // PPO), so the rebuilt states are the ones they acted from.
-                // Side by side as `Rollout::concat` puts the environments: for each of the
-                // four states, every part's rows in turn.
-                let per_state: Vec<usize> = states.iter().map(|s| s.len() / 4).collect();
-                let initial: Vec<f32> = (0..4).flat_map(|k| states.iter().zip(&per_state).flat_map(move |(s, m)| s[k * m..(k + 1) * m].iter().copied())).collect();
-                let data = RecurrentRollout::replay(rollout, &initial, &rppo.model.valid())?;
-                self.fresh = Some((rppo.update(&data)?, None));
+                absorb(rppo, &rollout);
+                (update_on(rppo, rollout, &states)?, None)
             }
-        }
+        });
         self.trained += len;
         self.version += 1;
         Ok(())
@@ -371,7 +384,7 @@ mod tests {
             .iter()
             .map(|&seed| {
                 let mut collector = Ppo::new(one.clone(), obs, act, 0).expect("ppo");
-                collector.collect(&mut VecEnv::new(vec![CartPole::new()]).expect("env"), seed).expect("collect").to_batch(0, false)
+                collector.collect(&mut VecEnv::new(vec![CartPole::new()]).expect("env"), seed).expect("collect").rollout.to_batch(0, false)
             })
             .collect();
         let trained_hash = |order: [usize; 2]| {
