@@ -4,7 +4,7 @@
 
 use std::path::PathBuf;
 
-use glidepath_actor::env::{CartPole, Env, EnvError, Pendulum, Space, Step, VecEnv};
+use glidepath_actor::env::{CartPole, Env, EnvError, Pendulum, Space, Step, Tunable, VecEnv};
 use glidepath_learner::adversarial::{AdversarialConfig, Adversary};
 use glidepath_learner::checkpoint::{CheckpointError, METADATA_FILE, WEIGHTS_FILE};
 use glidepath_learner::demonstrations;
@@ -33,8 +33,8 @@ fn cartpole_ppo(seed: u64) -> (Ppo, VecEnv<CartPole>) {
 #[test]
 fn ppo_solves_cartpole_within_100k_steps() {
     // rl-zoo3 reports 500 at 100 k steps for these hyper-parameters; the gate is 475.
-    let (mut ppo, mut env) = cartpole_ppo(0);
-    ppo.learn(&mut env, 100_000, 0, |_, _| {}).unwrap();
+    let (ppo, env) = cartpole_ppo(0);
+    let ppo = ppo.learn(env, 100_000, 0, |_, _| {}).unwrap();
     let policy = ppo.policy().unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(0);
     let mut state = policy.initial_state();
@@ -223,22 +223,34 @@ impl Env for PoisonedCartPole {
     }
 }
 
+impl Tunable for PoisonedCartPole {
+    const SETTINGS: &'static [&'static str] = &[];
+    fn apply_settings(&mut self, settings: &std::collections::BTreeMap<String, f64>) -> Result<(), EnvError> {
+        self.inner.apply_settings(settings)
+    }
+    fn outcome(_: &()) -> Option<(&'static str, bool)> {
+        None
+    }
+}
+
 #[test]
 fn nan_stops_training_and_keeps_the_last_good_policy() {
     let cfg = PpoConfig::cartpole();
-    let mut env = VecEnv::new((0..cfg.n_envs).map(|_| PoisonedCartPole { inner: CartPole::new(), steps: 0, after: 64 }).collect()).unwrap();
+    let env = VecEnv::new((0..cfg.n_envs).map(|_| PoisonedCartPole { inner: CartPole::new(), steps: 0, after: 64 }).collect()).unwrap();
     let probe = CartPole::new();
-    let mut ppo = Ppo::new(cfg, probe.observation_space(), probe.action_space(), 0).unwrap();
+    let ppo = Ppo::new(cfg, probe.observation_space(), probe.action_space(), 0).unwrap();
     let dir = scratch("nan");
     let mut saved = 0;
-    let err = ppo
-        .learn(&mut env, 10_000, 0, |p, _| {
-            p.policy().unwrap().save(&dir).unwrap();
-            saved += 1;
-        })
-        .unwrap_err();
-    assert!(matches!(err, TrainError::NonFinite { .. }), "{err}");
-    assert!(err.to_string().contains("non-finite"), "{err}");
+    let Err(err) = ppo.learn(env, 10_000, 0, |p, _| {
+        p.policy().unwrap().save(&dir).unwrap();
+        saved += 1;
+    }) else {
+        panic!("training went on past NaN rewards")
+    };
+    // The replay service refuses the rollout that carries them, naming the field, as it
+    // would an actor process's.
+    assert!(matches!(err, TrainError::Refused(_)), "{err}");
+    assert!(err.to_string().contains("`rewards` holds a non-finite value"), "{err}");
     assert!(saved >= 1, "updates before the poisoned rollout succeed");
     let good = Policy::load(&dir).unwrap();
     assert_eq!(good.meta.policy_version, saved);

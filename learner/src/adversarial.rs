@@ -22,19 +22,20 @@
 
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::activation::softplus;
-use glidepath_actor::env::{Env, Space, VecEnv};
+use glidepath_actor::env::{Space, Tunable, VecEnv};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::demonstrations::Demonstrations;
 use crate::error::{ConfigError, TrainError, check};
-use crate::networks::ActionHead;
+use crate::networks::{ActionHead, ActorCritic};
 use crate::learned_reward::{LearnedReward, Transitions};
 use crate::nn::{Activation, scalar, train_device, values};
 use crate::ppo::{Ppo, PpoConfig, PpoStats};
 use crate::rollout::Rollout;
 use crate::schedule::Schedule;
+use crate::trainer::{OnPolicy, OnPolicyNetwork, learn_serially};
 
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case", tag = "type", deny_unknown_fields)]
@@ -370,35 +371,34 @@ impl AdversarialTrainer {
         Ok(Self { discriminator: Discriminator::new(config, obs_space, act_space, expert, seed)?, generator })
     }
 
-    /// One round: collect, train the discriminator and relabel, update the generator.
-    pub fn round<E: Env>(&mut self, env: &mut VecEnv<E>, seed: u64) -> Result<AdversarialStats, TrainError> {
-        let mut data = self.generator.collect(env, seed)?;
-        let d = self.discriminator.round(&self.generator, &mut data.rollout)?;
-        let generator = self.generator.update(&data)?;
-        Ok(AdversarialStats {
-            round: self.discriminator.rounds(),
-            disc_loss: d.disc_loss,
-            expert_accuracy: d.expert_accuracy,
-            generator_accuracy: d.generator_accuracy,
-            mean_learned_reward: d.mean_learned_reward,
-            generator,
-        })
-    }
-
-    pub fn learn<E: Env>(&mut self, env: &mut VecEnv<E>, total_timesteps: u64, seed: u64, mut on_round: impl FnMut(&Self, &AdversarialStats)) -> Result<(), TrainError> {
-        self.generator.total_timesteps = total_timesteps;
-        while self.generator.timesteps < total_timesteps {
-            let stats = self.round(env, seed)?;
-            on_round(self, &stats);
-        }
-        Ok(())
+    /// Train in this process until `total_timesteps` environment steps: the generator's
+    /// actor, the replay service and the PPO trainer with this discriminator in lockstep
+    /// ([`learn_serially`]), the loop an imitation job runs across processes. Each round
+    /// collects a rollout, trains the discriminator on it and relabels its rewards
+    /// ([`Discriminator::round`]), then updates the generator; `on_round` sees the
+    /// generator after it.
+    pub fn learn<E: Tunable>(self, env: VecEnv<E>, total_timesteps: u64, seed: u64, mut on_round: impl FnMut(&Ppo, &AdversarialStats)) -> Result<Self, TrainError> {
+        const KEPT: &str = "the trainer keeps the generator and the discriminator it was given";
+        let trainer = learn_serially(OnPolicy::Ppo(self.generator), Some(self.discriminator), env, total_timesteps, seed, |t, generator, round| {
+            let d = round.copied().unwrap_or_default();
+            let stats = AdversarialStats {
+                round: t.discriminator.as_ref().map_or(0, Discriminator::rounds),
+                disc_loss: d.disc_loss,
+                expert_accuracy: d.expert_accuracy,
+                generator_accuracy: d.generator_accuracy,
+                mean_learned_reward: d.mean_learned_reward,
+                generator: generator.clone(),
+            };
+            on_round(ActorCritic::get(&t.algorithm).expect(KEPT), &stats);
+        })?;
+        Ok(Self { generator: ActorCritic::take(trainer.algorithm).expect(KEPT), discriminator: trainer.discriminator.expect(KEPT) })
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use glidepath_actor::env::CartPole;
+    use glidepath_actor::env::{CartPole, Env};
 
     #[test]
     fn a_restored_discriminator_continues_from_the_saved_reward_and_refuses_other_settings() {

@@ -4,12 +4,13 @@
 //! advantage normalisation, minibatch epochs, target-KL early stop, global-norm gradient
 //! clipping, linear schedules; categorical and Gaussian actions.
 //!
-//! The actor side ([`Ppo::collect`]) and the learner side ([`Ppo::update`]) are separate
-//! steps so that the service can run them in different processes.
+//! The actor side ([`Ppo::collect`], one rollout) and the learner side ([`Ppo::update`])
+//! are separate steps so that the service can run them in different processes;
+//! [`Ppo::learn`] runs them as the service does, through the serial runner.
 
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
-use glidepath_actor::env::{Env, Space, VecEnv};
+use glidepath_actor::env::{Env, Space, Tunable, VecEnv};
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
@@ -24,6 +25,7 @@ use crate::normalize::{ObsNormalizer, RewardScaler};
 use crate::policy_network::{PolicyNetwork, Sequence, StateParts, minibatches};
 use crate::rollout::{ObsNorm, PolicyRollout, RolloutCollector, explained_variance};
 use crate::schedule::Schedule;
+use crate::trainer::{OnPolicyNetwork, learn_serially};
 
 /// Hyper-parameters; `Default` is SB3's `PPO` defaults.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -324,6 +326,19 @@ pub struct Ppo<N: PolicyNetwork = ActorCritic> {
     pub total_timesteps: u64,
 }
 
+impl<N: OnPolicyNetwork> Ppo<N> {
+    /// Collect and update in this process until `total_timesteps` environment steps (a
+    /// restored policy's included): the service's actor, replay service and trainer in
+    /// lockstep ([`learn_serially`]), so in-process and distributed PPO are one loop.
+    /// `env` must have `n_envs` environments; it is reset with `seed`. `on_update` sees
+    /// the learner after each update.
+    pub fn learn<E: Tunable>(self, env: VecEnv<E>, total_timesteps: u64, seed: u64, mut on_update: impl FnMut(&Self, &PpoStats)) -> Result<Self, TrainError> {
+        const KEPT: &str = "the trainer keeps the network it was given";
+        let trainer = learn_serially(N::wrap(self), None, env, total_timesteps, seed, |t, stats, _| on_update(N::get(&t.algorithm).expect(KEPT), stats))?;
+        Ok(N::take(trainer.algorithm).expect(KEPT))
+    }
+}
+
 /// The length of a Box observation space; `algorithm` names who refuses another.
 pub(crate) fn box_obs_dim(obs_space: &Space, algorithm: &'static str) -> Result<usize, TrainError> {
     match obs_space {
@@ -506,17 +521,6 @@ impl<N: PolicyNetwork> Ppo<N> {
         stats.episode_return = r.mean_episode_return();
         self.updates += 1;
         Ok(stats)
-    }
-
-    /// Collect and update until `total_timesteps`, calling `on_update` after each update.
-    pub fn learn<E: Env>(&mut self, env: &mut VecEnv<E>, total_timesteps: u64, seed: u64, mut on_update: impl FnMut(&Self, &PpoStats)) -> Result<(), TrainError> {
-        self.total_timesteps = total_timesteps;
-        while self.timesteps < total_timesteps {
-            let data = self.collect(env, seed)?;
-            let stats = self.update(&data)?;
-            on_update(self, &stats);
-        }
-        Ok(())
     }
 
     /// Continue from a published policy of this configuration: its network, its

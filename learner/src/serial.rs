@@ -3,7 +3,10 @@
 //! every update that is now due, and the actor acts with each new policy at once. It is
 //! the service's loop with the process boundaries taken out (frames are still encoded,
 //! validated and stored by the replay service), so each algorithm has one implementation
-//! whichever way it runs: [`Td3::learn`](crate::td3::Td3::learn) is this runner.
+//! whichever way it runs: [`Td3::learn`](crate::td3::Td3::learn),
+//! [`Ppo::learn`](crate::ppo::Ppo::learn) and
+//! [`AdversarialTrainer::learn`](crate::adversarial::AdversarialTrainer::learn) are this
+//! runner.
 
 use std::time::Duration;
 
@@ -19,14 +22,15 @@ use crate::trainer::{Learner, TrainerError};
 pub const SERIAL_ACTOR: &str = "serial/0";
 
 /// Act and train until the actor has taken `total_steps` environment steps (summed over
-/// its environments); `on_episodes` sees the episodes that ended at each step, after the
-/// updates that step made due. The learner's replay must receive what `sender` sends.
+/// its environments); after every act and the updates it made due, `on_act` sees the
+/// learner and the episodes that ended in it. The learner's replay must receive what
+/// `sender` sends.
 pub fn run<L: Learner>(
     actor: &mut dyn ServiceActor,
     learner: &mut L,
     sender: &mut dyn FrameSender,
     total_steps: u64,
-    mut on_episodes: impl FnMut(&L, &[EpisodeSummary]),
+    mut on_act: impl FnMut(&L, &[EpisodeSummary]),
 ) -> Result<(), TrainError> {
     let mut stream = FrameStream::new(SERIAL_ACTOR);
     actor.set_pace(None);
@@ -36,9 +40,7 @@ pub fn run<L: Learner>(
             sender.send(&stream.transitions(batch))?;
         }
         train_due(actor, learner, sender, &mut stream)?;
-        if !out.episodes.is_empty() {
-            on_episodes(learner, &out.episodes);
-        }
+        on_act(learner, &out.episodes);
     }
     if let Some(batch) = actor.flush() {
         sender.send(&stream.transitions(batch))?;

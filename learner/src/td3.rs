@@ -426,6 +426,9 @@ impl Td3 {
         let mut actor = OffPolicyActor::new(env, self.policy()?, &self.config, seed, n)?;
         let mut trainer = Td3Trainer::new(self, replay, 1, 0)?;
         serial::run(&mut actor, &mut trainer, &mut sender, total_timesteps, |t, episodes| {
+            if episodes.is_empty() {
+                return;
+            }
             let returns: Vec<f64> = episodes.iter().map(|e| e.episode_return).collect();
             on_episodes(&t.td3, &returns);
         })?;

@@ -17,7 +17,7 @@
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use glidepath_actor::env::{CartPole, Env, Pendulum, VecEnv, WithoutReward};
+use glidepath_actor::env::{CartPole, Env, Pendulum, Tunable, VecEnv, WithoutReward};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
@@ -194,11 +194,11 @@ fn vec_env<E: Env>(n: usize, make: impl Fn() -> E) -> VecEnv<E> {
 pub fn run_ppo(seed: u64, masked: bool, budget: u64, threshold: f64) -> Result<(SeedRun, Policy), TrainError> {
     let make = move || if masked { CartPole::velocity_masked() } else { CartPole::new() };
     let cfg = PpoConfig::cartpole();
-    let mut env = vec_env(cfg.n_envs, make);
+    let env = vec_env(cfg.n_envs, make);
     let probe = make();
-    let mut algo = Ppo::new(cfg, probe.observation_space(), probe.action_space(), seed)?;
+    let algo = Ppo::new(cfg, probe.observation_space(), probe.action_space(), seed)?;
     let mut tracker = Tracker::new(threshold, 10_000);
-    algo.learn(&mut env, budget, seed, |a, _| tracker.maybe_eval(a.timesteps, || policy_return(&mut make(), &a.policy().expect("policy"), EVAL_EPISODES)))?;
+    let algo = algo.learn(env, budget, seed, |a, _| tracker.maybe_eval(a.timesteps, || policy_return(&mut make(), &a.policy().expect("policy"), EVAL_EPISODES)))?;
     let policy = algo.policy().expect("policy");
     let r = policy_return(&mut make(), &policy, EVAL_EPISODES);
     Ok((tracker.finish(seed, algo.timesteps, r), policy))
@@ -206,11 +206,11 @@ pub fn run_ppo(seed: u64, masked: bool, budget: u64, threshold: f64) -> Result<(
 
 pub fn run_recurrent_ppo(seed: u64, budget: u64, threshold: f64) -> Result<SeedRun, TrainError> {
     let cfg = RecurrentPpoConfig::cartpole_no_velocity();
-    let mut env = vec_env(cfg.ppo.n_envs, CartPole::velocity_masked);
+    let env = vec_env(cfg.ppo.n_envs, CartPole::velocity_masked);
     let probe = CartPole::velocity_masked();
-    let mut algo = RecurrentPpo::new(cfg, probe.observation_space(), probe.action_space(), seed)?;
+    let algo = RecurrentPpo::new(cfg, probe.observation_space(), probe.action_space(), seed)?;
     let mut tracker = Tracker::new(threshold, 10_000);
-    algo.learn(&mut env, budget, seed, |a, _| tracker.maybe_eval(a.timesteps, || policy_return(&mut CartPole::velocity_masked(), &a.policy().expect("policy"), EVAL_EPISODES)))?;
+    let algo = algo.learn(env, budget, seed, |a, _| tracker.maybe_eval(a.timesteps, || policy_return(&mut CartPole::velocity_masked(), &a.policy().expect("policy"), EVAL_EPISODES)))?;
     let r = policy_return(&mut CartPole::velocity_masked(), &algo.policy().expect("policy"), EVAL_EPISODES);
     Ok(tracker.finish(seed, algo.timesteps, r))
 }
@@ -227,7 +227,7 @@ pub fn run_td3(seed: u64, config: Td3Config, budget: u64, threshold: f64) -> Res
 }
 
 /// GAIL or AIRL on a reward-free copy of the task; the evaluation uses the true reward.
-pub fn run_imitation<E: Env<Options = ()> + 'static>(
+pub fn run_imitation<E: Tunable<Options = ()> + 'static>(
     seed: u64,
     config: AdversarialConfig,
     demos: &Demonstrations,
@@ -235,11 +235,11 @@ pub fn run_imitation<E: Env<Options = ()> + 'static>(
     budget: u64,
     threshold: f64,
 ) -> Result<(SeedRun, AdversarialTrainer), TrainError> {
-    let mut env = vec_env(config.generator.n_envs, || WithoutReward(make()));
+    let env = vec_env(config.generator.n_envs, || WithoutReward(make()));
     let probe = make();
-    let mut algo = AdversarialTrainer::new(config, probe.observation_space(), probe.action_space(), demos.clone(), seed)?;
+    let algo = AdversarialTrainer::new(config, probe.observation_space(), probe.action_space(), demos.clone(), seed)?;
     let mut tracker = Tracker::new(threshold, 20_000);
-    algo.learn(&mut env, budget, seed, |a, _| tracker.maybe_eval(a.generator.timesteps, || policy_return(&mut make(), &a.generator.policy().expect("policy"), EVAL_EPISODES)))?;
+    let algo = algo.learn(env, budget, seed, |g, _| tracker.maybe_eval(g.timesteps, || policy_return(&mut make(), &g.policy().expect("policy"), EVAL_EPISODES)))?;
     let r = policy_return(&mut make(), &algo.generator.policy().expect("policy"), EVAL_EPISODES);
     Ok((tracker.finish(seed, algo.generator.timesteps, r), algo))
 }

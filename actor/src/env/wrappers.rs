@@ -1,6 +1,8 @@
 //! Environment wrappers.
 
-use super::{Env, EnvError, Space, Step};
+use std::collections::BTreeMap;
+
+use super::{Env, EnvError, Space, Step, Tunable};
 
 /// Hides the task's reward (always 0): imitation learners train on this, so that reaching
 /// the expert's return proves they never read the true reward.
@@ -26,5 +28,16 @@ impl<E: Env> Env for WithoutReward<E> {
     }
     fn action_mask(&self) -> Option<Vec<bool>> {
         self.0.action_mask()
+    }
+}
+
+/// The wrapped task's settings and outcomes: hiding the reward changes neither.
+impl<E: Tunable> Tunable for WithoutReward<E> {
+    const SETTINGS: &'static [&'static str] = E::SETTINGS;
+    fn apply_settings(&mut self, settings: &BTreeMap<String, f64>) -> Result<(), EnvError> {
+        self.0.apply_settings(settings)
+    }
+    fn outcome(info: &E::Info) -> Option<(&'static str, bool)> {
+        E::outcome(info)
     }
 }

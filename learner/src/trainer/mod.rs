@@ -18,7 +18,7 @@ use glidepath_proto::v1::EpisodeSummary;
 use glidepath_proto::wire::Rejection;
 use glidepath_replay::AccessError;
 
-pub use ppo::{OnPolicy, PpoTrainer, ppo_replay_service};
+pub use ppo::{OnPolicy, OnPolicyNetwork, PpoTrainer, learn_serially, ppo_replay_service};
 pub use td3::{Td3Trainer, td3_replay_service};
 
 use crate::checkpoint::Policy;

@@ -19,19 +19,23 @@
 
 use std::time::{Duration, Instant};
 
+use glidepath_actor::env::{Tunable, VecEnv};
+use glidepath_proto::transport::in_process;
 use glidepath_proto::wire::{Limits, Rejection};
-use glidepath_replay::{AccessError, ReplayAccess, ReplayService, Storage};
+use glidepath_replay::{AccessError, LocalReplay, ReplayAccess, ReplayService, Storage};
 
 use super::{Learner, SavePoint, StateFiles, TrainerError, TrainerStats, TrainerTick};
 use crate::adversarial::{Discriminator, DiscriminatorStats};
 use crate::checkpoint::Policy;
-use crate::error::TrainError;
+use crate::acting::OnPolicyActor;
+use crate::error::{ConfigError, TrainError};
 use crate::learned_reward::FrozenReward;
-use crate::networks::ActionHead;
+use crate::networks::{ActionHead, ActorCritic, RecurrentActorCritic};
 use crate::policy_network::PolicyNetwork;
 use crate::ppo::{Ppo, PpoConfig, PpoStats};
 use crate::recurrent_ppo::RecurrentPpo;
 use crate::rollout::{PolicyRollout, Rollout};
+use crate::serial;
 
 /// How long pending rollouts wait for more before an update starts without them.
 pub const ROLLOUT_PATIENCE: Duration = Duration::from_secs(2);
@@ -119,6 +123,85 @@ impl OnPolicy {
     }
 }
 
+/// The networks a [`PpoTrainer`] runs: how a PPO of each sits in [`OnPolicy`].
+pub trait OnPolicyNetwork: PolicyNetwork {
+    fn wrap(ppo: Ppo<Self>) -> OnPolicy;
+    fn get(on_policy: &OnPolicy) -> Option<&Ppo<Self>>;
+    fn take(on_policy: OnPolicy) -> Option<Ppo<Self>>;
+}
+
+impl OnPolicyNetwork for ActorCritic {
+    fn wrap(ppo: Ppo) -> OnPolicy {
+        OnPolicy::Ppo(ppo)
+    }
+    fn get(on_policy: &OnPolicy) -> Option<&Ppo> {
+        match on_policy {
+            OnPolicy::Ppo(p) => Some(p),
+            OnPolicy::Recurrent(_) => None,
+        }
+    }
+    fn take(on_policy: OnPolicy) -> Option<Ppo> {
+        match on_policy {
+            OnPolicy::Ppo(p) => Some(p),
+            OnPolicy::Recurrent(_) => None,
+        }
+    }
+}
+
+impl OnPolicyNetwork for RecurrentActorCritic {
+    fn wrap(ppo: RecurrentPpo) -> OnPolicy {
+        OnPolicy::Recurrent(ppo)
+    }
+    fn get(on_policy: &OnPolicy) -> Option<&RecurrentPpo> {
+        match on_policy {
+            OnPolicy::Recurrent(p) => Some(p),
+            OnPolicy::Ppo(_) => None,
+        }
+    }
+    fn take(on_policy: OnPolicy) -> Option<RecurrentPpo> {
+        match on_policy {
+            OnPolicy::Recurrent(p) => Some(p),
+            OnPolicy::Ppo(_) => None,
+        }
+    }
+}
+
+/// An on-policy job in this process: an [`OnPolicyActor`] on `env`, the replay service
+/// and a trainer of `algorithm` (with `discriminator`: GAIL / AIRL) in lockstep through
+/// the serial runner — synchronous PPO, every rollout from the policy being updated —
+/// until `total_timesteps` environment steps have been trained from (a restored
+/// policy's included). `on_update` sees the trainer after each update, with that
+/// update's figures.
+pub fn learn_serially<E: Tunable>(
+    algorithm: OnPolicy,
+    discriminator: Option<Discriminator>,
+    env: VecEnv<E>,
+    total_timesteps: u64,
+    seed: u64,
+    mut on_update: impl FnMut(&PpoTrainer<LocalReplay>, &PpoStats, Option<&DiscriminatorStats>),
+) -> Result<PpoTrainer<LocalReplay>, TrainError> {
+    let config = algorithm.config().clone();
+    if env.num_envs() != config.n_envs {
+        return Err(ConfigError::new("n_envs", format!("is {} but the vectorised environment has {}", config.n_envs, env.num_envs())).into());
+    }
+    let (obs_dim, head) = algorithm.obs_dim_and_head();
+    let (mut sender, receiver) = in_process::channel();
+    // Room for one rollout ahead: the actor sends one, the learner takes it at once.
+    let service = ppo_replay_service(0, 2, obs_dim, head.action_dim(), Limits::default())?;
+    let remaining = total_timesteps.saturating_sub(algorithm.timesteps());
+    let mut trainer = PpoTrainer::new(algorithm, LocalReplay::new(service, Box::new(receiver)), 0, total_timesteps);
+    trainer.discriminator = discriminator;
+    let mut actor = OnPolicyActor::new(env, trainer.current_policy()?, &config, seed, 0)?;
+    let mut seen = trainer.algorithm.updates();
+    serial::run(&mut actor, &mut trainer, &mut sender, remaining, |t, _| {
+        if let Some((stats, round)) = t.latest_update().filter(|_| t.algorithm.updates() != seen) {
+            seen = t.algorithm.updates();
+            on_update(t, stats, round.as_ref());
+        }
+    })?;
+    Ok(trainer)
+}
+
 fn obs_dim<N: PolicyNetwork>(p: &Ppo<N>) -> usize {
     N::obs_dim(&p.net)
 }
@@ -164,9 +247,10 @@ pub struct PpoTrainer<R: ReplayAccess> {
     /// GAIL / AIRL (feed-forward PPO only): the discriminator whose reward replaces the
     /// environment's.
     pub discriminator: Option<Discriminator>,
-    /// What the updates since the diagnostics were last taken did: the latest update's
-    /// figures and its discriminator round's.
-    fresh: Option<(PpoStats, Option<DiscriminatorStats>)>,
+    /// What the latest update did: its figures and its discriminator round's.
+    latest: Option<(PpoStats, Option<DiscriminatorStats>)>,
+    /// Whether an update came since the diagnostics were last taken.
+    fresh: bool,
     /// A learned reward, frozen, in place of the environment's.
     pub frozen_reward: Option<FrozenReward>,
     pub replay: R,
@@ -185,7 +269,7 @@ impl<R: ReplayAccess> PpoTrainer<R> {
     /// schedules run over `total_timesteps` environment steps (the job's budget).
     pub fn new(mut algorithm: OnPolicy, replay: R, first_version: u64, total_timesteps: u64) -> Self {
         algorithm.set_total_timesteps(total_timesteps);
-        Self { algorithm, discriminator: None, fresh: None, frozen_reward: None, replay, version: first_version, pending: Vec::new(), last_arrival: Instant::now(), trained: 0, incarnation: 0 }
+        Self { algorithm, discriminator: None, latest: None, fresh: false, frozen_reward: None, replay, version: first_version, pending: Vec::new(), last_arrival: Instant::now(), trained: 0, incarnation: 0 }
     }
 
     /// Train on the discriminator's reward instead of the environment's (GAIL / AIRL).
@@ -198,6 +282,12 @@ impl<R: ReplayAccess> PpoTrainer<R> {
     pub fn with_frozen_reward(mut self, reward: FrozenReward) -> Self {
         self.frozen_reward = Some(reward);
         self
+    }
+
+    /// What the latest update did: its figures and, in GAIL / AIRL jobs, its
+    /// discriminator round's.
+    pub fn latest_update(&self) -> Option<&(PpoStats, Option<DiscriminatorStats>)> {
+        self.latest.as_ref()
     }
 
     /// The policy to hand to actors now, tagged with the current version.
@@ -280,7 +370,8 @@ impl<R: ReplayAccess> PpoTrainer<R> {
         if let Some(reward) = &self.frozen_reward {
             rollout.rewards = reward.rewards(&rollout);
         }
-        self.fresh = Some(match &mut self.algorithm {
+        self.fresh = true;
+        self.latest = Some(match &mut self.algorithm {
             OnPolicy::Ppo(ppo) => {
                 absorb(ppo, &rollout);
                 let round = match &mut self.discriminator {
@@ -334,7 +425,10 @@ impl<R: ReplayAccess> Learner for PpoTrainer<R> {
     }
 
     fn take_diagnostics(&mut self) -> Option<Vec<f64>> {
-        let (s, round) = self.fresh.take()?;
+        if !std::mem::take(&mut self.fresh) {
+            return None;
+        }
+        let (s, round) = self.latest.clone()?;
         let mut v = vec![
             f64::from(s.approx_kl), f64::from(s.clip_fraction), -f64::from(s.entropy), s.explained_variance, f64::from(s.policy_loss),
             f64::from(s.value_loss), s.learning_rate, s.update as f64, f64::from(s.behaviour_cloning_loss), f64::from(s.grad_norm), s.epochs as f64,
