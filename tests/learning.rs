@@ -66,10 +66,11 @@ fn recurrent_ppo_uses_memory_on_velocity_masked_cartpole() {
     // can recover them. The published gate (≥ 450 within 100 k, mean of 3 seeds) runs in
     // `glidepath-learner verify`; this quick check is the ablation on one seed: broken
     // state carrying, resets or sequence replay would bring recurrent PPO down to the
-    // memoryless level. At sb3-contrib's 50 k-step budget seed 0 kept 500 against the
-    // memoryless 43.7 (2026-12-22).
-    let recurrent = run_recurrent_ppo(0, 50_000, 450.0).unwrap();
-    let (memoryless, _) = run_ppo(0, true, 50_000, 450.0).unwrap();
+    // memoryless level. 30 k steps keep the test command short; the figures at this
+    // budget are in BENCHMARKS.md "The test command's duration".
+    let recurrent = run_recurrent_ppo(0, 30_000, 450.0).unwrap();
+    let (memoryless, _) = run_ppo(0, true, 30_000, 450.0).unwrap();
+    println!("recurrent kept {:.1}, memoryless final {:.1}", recurrent.kept_return, memoryless.final_return);
     assert!(memoryless.final_return < 100.0, "plain PPO on masked CartPole: {:.1}", memoryless.final_return);
     assert!(
         recurrent.kept_return >= 200.0 && recurrent.kept_return >= 4.0 * memoryless.final_return,
