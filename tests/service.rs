@@ -1,7 +1,7 @@
 //! The training service in one process: actor threads run the actor process's loop
 //! (`acting::drive`, heartbeats answered by a step budget) and stream frames over a real
-//! transport; the trainer ingests them
-//! into the replay service, trains, and publishes policies that the actors switch to.
+//! transport; the trainer, run by the learner process's loop (`learning::drive`), ingests
+//! them into the replay service, trains, and publishes policies that the actors switch to.
 //! TD3 (Pendulum, at the replay ratio, one- and three-step returns), PPO and GAIL / AIRL (CartPole, synchronous
 //! rollouts; the discriminator's expert demonstrations held by the replay service) run
 //! over zenoh and iceoryx2, with the replay service in the trainer's process and behind
@@ -18,12 +18,13 @@ use glidepath_learner::acting::{OffPolicyActor, OnPolicyActor, ServiceActor};
 use glidepath_learner::ppo::{Ppo, PpoConfig};
 use glidepath_learner::recurrent_ppo::{RecurrentPpo, RecurrentPpoConfig};
 use glidepath_learner::td3::{Td3, Td3Config};
-use glidepath_learner::trainer::{Learner, OnPolicy, PpoTrainer, Td3Trainer, TrainerTick, ppo_replay_service, td3_replay_service};
+use glidepath_learner::trainer::{Learner, OnPolicy, PpoTrainer, StateFiles, Td3Trainer, TrainerStats, ppo_replay_service, td3_replay_service};
 use glidepath_learner::{Policy, demonstrations};
 use glidepath_proto::transport::iceoryx2::Iceoryx2Config;
 use glidepath_proto::transport::zenoh::ZenohConfig;
 use glidepath_proto::transport::TransportConfig;
 use glidepath_coordinator::acting::{self, ActorLink, Outbox};
+use glidepath_coordinator::learning::{self, DriveOptions, LearnerLink, LearningError, Stopped};
 use glidepath_proto::v1::{Heartbeat, HeartbeatReply};
 use glidepath_proto::wire::Limits;
 use glidepath_replay::{LocalReplay, Ledger, RemoteReplay, ReplayAccess, ReplayServer, ReplayService};
@@ -83,21 +84,50 @@ fn run_actor(t: TransportConfig, job: String, actor_id: &str, mut actor: Box<dyn
     ActorReport { steps: stopped.steps, versions_used: link.versions, returns: link.returns }
 }
 
-/// Feed `trainer` until every actor thread has finished, handing each published policy to
-/// every actor.
-fn train_until_done<A>(mut run_for: impl FnMut() -> TrainerTick, actors: &[std::thread::JoinHandle<A>], to_actors: &[mpsc::Sender<Policy>], what: &str) {
-    let deadline = Instant::now() + Duration::from_secs(240);
-    while !actors.iter().all(|a| a.is_finished()) && Instant::now() < deadline {
-        let tick = run_for();
-        assert!(tick.rejected.is_empty(), "{what}: frames refused: {:?}", tick.rejected);
-        for p in tick.published {
-            // Each actor gets its own copy, through the bundle the checkpoint service serves.
-            let bundle = p.to_bundle().expect("bundle");
-            for tx in to_actors {
-                let _ = tx.send(Policy::from_bundle(&bundle).expect("bundle loads"));
-            }
+/// What the learner process's loop talks to, for a job whose actors are threads: every
+/// policy it publishes goes to every actor, through the bundle the checkpoint service
+/// serves (the version they started with excepted), and the "coordinator" says stop once
+/// every actor thread has finished, or after 240 s.
+struct ToActorThreads<'a, A> {
+    actors: &'a [std::thread::JoinHandle<A>],
+    to_actors: &'a [mpsc::Sender<Policy>],
+    sent: u64,
+    deadline: Instant,
+}
+
+impl<A> LearnerLink for ToActorThreads<'_, A> {
+    fn publish(&mut self, policy: &Policy) -> Result<(), LearningError> {
+        if policy.meta.policy_version == self.sent {
+            return Ok(());
         }
+        self.sent = policy.meta.policy_version;
+        let bundle = policy.to_bundle().expect("bundle");
+        for tx in self.to_actors {
+            let _ = tx.send(Policy::from_bundle(&bundle).expect("bundle loads"));
+        }
+        Ok(())
     }
+    fn report(&mut self, _: &TrainerStats) -> Result<bool, LearningError> {
+        Ok(self.actors.iter().all(|a| a.is_finished()) || Instant::now() >= self.deadline)
+    }
+    fn terminated(&self) -> bool {
+        false
+    }
+}
+
+/// Run `learner` with the learner process's own loop (`learning::drive`) until every
+/// actor thread has finished; the actors started with version `first`. No frame may be
+/// refused.
+fn train_until_done<A>(learner: &mut dyn Learner, first: u64, actors: &[std::thread::JoinHandle<A>], to_actors: &[mpsc::Sender<Policy>], what: &str) {
+    let dir = std::env::temp_dir().join(job("learner-state"));
+    let files = StateFiles::in_run_dir(&dir);
+    let mut link = ToActorThreads { actors, to_actors, sent: first, deadline: Instant::now() + Duration::from_secs(240) };
+    let options = DriveOptions { files: &files, state_every: Duration::from_secs(3600), diagnostics: None, diagnostics_every: Duration::from_secs(1) };
+    let mut log = Vec::new();
+    let stopped = learning::drive(learner, &mut link, options, &mut |line| log.push(line)).unwrap_or_else(|e| panic!("{what}: the learner's loop: {e}"));
+    assert_eq!(stopped, Stopped::ByCoordinator, "{what}");
+    assert!(!log.iter().any(|line| line.contains("refused")), "{what}: frames refused: {log:?}");
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// Where the replay service runs, and how the test reads its ledger at the end.
@@ -169,7 +199,7 @@ fn td3_job_trains_and_actors_follow_new_policies<R: ReplayUnderTest>(t: Transpor
         std::thread::spawn(move || run_actor(t, job, "test/0/0", Box::new(actor), rx, 2_000))
     };
     let actors = [actor];
-    train_until_done(|| trainer.run_for(Duration::from_millis(50)).expect("trainer"), &actors, &[tx], t.name());
+    train_until_done(&mut trainer, 0, &actors, &[tx], t.name());
     let [actor] = actors;
     let report = actor.join().expect("actor thread");
     // Whatever is still in flight arrives.
@@ -288,7 +318,7 @@ fn ppo_job_learns_and_actors_follow_new_policies<R: ReplayUnderTest>(t: Transpor
         actors.push(std::thread::spawn(move || run_actor(t, job, &format!("test/0/{i}"), Box::new(actor), rx, steps_per_actor)));
     }
     let what = format!("{kind:?} over {}", t.name());
-    train_until_done(|| trainer.run_for(Duration::from_millis(50)).expect("trainer"), &actors, &to_actors, &what);
+    train_until_done(&mut trainer, 1, &actors, &to_actors, &what);
     let reports: Vec<ActorReport> = actors.into_iter().map(|a| a.join().expect("actor thread")).collect();
     let produced: u64 = reports.iter().map(|r| r.steps).sum();
     let drain = Instant::now();
