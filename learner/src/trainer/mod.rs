@@ -71,7 +71,6 @@ impl TrainerTick {
 /// How long a round waits for frames when it has nothing to train on.
 const ROUND_WAIT: Duration = Duration::from_millis(20);
 
-
 /// When a learner saves what a restarted one continues from.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum SavePoint {
@@ -109,11 +108,13 @@ pub trait Learner {
     /// runner calls it with no wait until it trains nothing.
     fn round(&mut self, wait: Duration) -> Result<TrainerTick, TrainerError>;
 
-    /// Receive from the replay and train for about `budget` of wall time.
+    /// Receive from the replay and train for at most about `budget` of wall time, and no
+    /// longer than until a policy is published: on-policy actors wait for it, so holding
+    /// it back for the rest of the budget would idle them.
     fn run_for(&mut self, budget: Duration) -> Result<TrainerTick, TrainerError> {
         let start = Instant::now();
         let mut tick = TrainerTick::default();
-        while start.elapsed() < budget {
+        while start.elapsed() < budget && tick.published.is_empty() {
             tick.absorb(self.round(ROUND_WAIT)?);
         }
         Ok(tick)
@@ -134,4 +135,55 @@ pub trait Learner {
 
     /// Save what a restarted learner continues from, as `at` calls for.
     fn save_state(&self, files: &StateFiles, at: SavePoint) -> Result<(), TrainError>;
+}
+
+#[cfg(test)]
+mod tests {
+    use glidepath_actor::env::{CartPole, Env};
+
+    use super::*;
+    use crate::ppo::{Ppo, PpoConfig};
+
+    /// Publishes a policy on its third round, and counts its rounds.
+    struct PublishesOnThirdRound {
+        policy: Policy,
+        rounds: u64,
+    }
+
+    impl Learner for PublishesOnThirdRound {
+        fn round(&mut self, _: Duration) -> Result<TrainerTick, TrainerError> {
+            self.rounds += 1;
+            let mut tick = TrainerTick::default();
+            if self.rounds == 3 {
+                tick.published.push(self.current_policy()?);
+            }
+            Ok(tick)
+        }
+        fn current_policy(&self) -> Result<Policy, TrainError> {
+            Ok(Policy::from_bundle(&self.policy.to_bundle()?)?)
+        }
+        fn stats(&self) -> TrainerStats {
+            TrainerStats::default()
+        }
+        fn diagnostic_names(&self) -> &'static [&'static str] {
+            &[]
+        }
+        fn take_diagnostics(&mut self) -> Option<Vec<f64>> {
+            None
+        }
+        fn save_state(&self, _: &StateFiles, _: SavePoint) -> Result<(), TrainError> {
+            Ok(())
+        }
+    }
+
+    /// A tick ends with the round that published: the actors get the policy at once, not
+    /// at the end of the budget.
+    #[test]
+    fn a_tick_returns_as_soon_as_a_policy_is_published() {
+        let probe = CartPole::new();
+        let ppo = Ppo::new(PpoConfig::default(), probe.observation_space(), probe.action_space(), 0).expect("ppo");
+        let mut learner = PublishesOnThirdRound { policy: ppo.policy().expect("policy"), rounds: 0 };
+        let tick = learner.run_for(Duration::from_secs(3600)).expect("tick");
+        assert_eq!((tick.published.len(), learner.rounds), (1, 3));
+    }
 }
