@@ -3,18 +3,21 @@
 //! half second (steps, episodes, whether it waits for a policy) and follow what the
 //! replies say — curriculum settings, the job's pace, stop — then a last beat with the
 //! final counts. The actor process (`actor`) links it to the coordinator over gRPC; a
-//! test may link it to a `CoordinatorService` in the same process.
+//! test may link it to a `CoordinatorService` in the same process. [`BuildActor`] makes
+//! the job's actor from its run configuration, for the actor process and the serial job.
 
 use std::collections::BTreeMap;
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
-use glidepath_actor::env::EnvError;
-use glidepath_learner::acting::ServiceActor;
+use glidepath_actor::env::{EnvError, Tunable, VecEnv};
+use glidepath_learner::acting::{OffPolicyActor, OnPolicyActor, ServiceActor};
 use glidepath_learner::{Policy, TrainError};
 use glidepath_proto::transport::{FrameSender, TransportError};
 use glidepath_proto::v1::{CurriculumSettings, EpisodeSummary, Heartbeat, HeartbeatReply, TransitionBatch};
 use glidepath_proto::wire::FrameStream;
+
+use crate::config::{AlgorithmSpec, RunConfig, RunConfigError, WithEnvs};
 
 /// How often an actor beats.
 pub const HEARTBEAT_EVERY: Duration = Duration::from_millis(500);
@@ -25,6 +28,10 @@ pub const COORDINATOR_PATIENCE: Duration = Duration::from_secs(30);
 pub enum ActingError {
     #[error(transparent)]
     Train(#[from] TrainError),
+    #[error(transparent)]
+    Config(#[from] RunConfigError),
+    #[error("the environments")]
+    Env(#[from] EnvError),
     #[error("applying curriculum phase {phase} ({name})")]
     Curriculum { phase: u32, name: String, source: EnvError },
     #[error("sending to the replay service")]
@@ -33,6 +40,37 @@ pub enum ActingError {
     CoordinatorGone { status: tonic::Status },
     #[error("final heartbeat")]
     LastBeat(#[source] tonic::Status),
+}
+
+/// The job's actor over the environments it is given, acting with `first`: the
+/// algorithm's, configured as the run configuration says.
+pub struct BuildActor<'a> {
+    pub config: &'a RunConfig,
+    pub first: Policy,
+    /// [`actor_seed`] of the actor's index.
+    pub seed: u64,
+}
+
+impl WithEnvs for BuildActor<'_> {
+    type Output = Result<Box<dyn ServiceActor>, ActingError>;
+
+    fn with<E: Tunable + 'static>(self, envs: Vec<E>) -> Self::Output {
+        let BuildActor { config, first, seed } = self;
+        let env = VecEnv::new(envs)?;
+        Ok(match &config.algorithm {
+            AlgorithmSpec::Td3 { .. } => {
+                let paced = config.steps_per_version()?;
+                Box::new(OffPolicyActor::new(env, first, &config.algorithm.td3()?, seed, config.actors.batch_len)?.pace(paced))
+            }
+            AlgorithmSpec::Ppo { max_policy_lag, .. } => Box::new(OnPolicyActor::new(env, first, &config.ppo()?, seed, *max_policy_lag)?),
+            AlgorithmSpec::RecurrentPpo { .. } => Box::new(OnPolicyActor::new(env, first, &config.on_policy_ppo()?, seed, 0)?),
+        })
+    }
+}
+
+/// The seed of the job's actor `index` (the coordinator numbers them as they register).
+pub fn actor_seed(config: &RunConfig, index: u32) -> u64 {
+    config.job.seed.wrapping_mul(1_000_003).wrapping_add(u64::from(index))
 }
 
 /// Where heartbeats go.

@@ -25,7 +25,7 @@ pub const SERIAL_ACTOR: &str = "serial/0";
 /// its environments); after every act and the updates it made due, `on_act` sees the
 /// learner and the episodes that ended in it. The learner's replay must receive what
 /// `sender` sends.
-pub fn run<L: Learner>(
+pub fn run<L: Learner + ?Sized>(
     actor: &mut dyn ServiceActor,
     learner: &mut L,
     sender: &mut dyn FrameSender,
@@ -50,7 +50,7 @@ pub fn run<L: Learner>(
 }
 
 /// Every update the frames received so far allow; the actor switches to the newest policy.
-fn train_due<L: Learner>(actor: &mut dyn ServiceActor, learner: &mut L, sender: &mut dyn FrameSender, stream: &mut FrameStream) -> Result<(), TrainError> {
+fn train_due<L: Learner + ?Sized>(actor: &mut dyn ServiceActor, learner: &mut L, sender: &mut dyn FrameSender, stream: &mut FrameStream) -> Result<(), TrainError> {
     loop {
         let tick = learner.round(Duration::ZERO).map_err(|e| match e {
             TrainerError::Train(e) => e,

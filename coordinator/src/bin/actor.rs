@@ -10,12 +10,12 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use clap::Parser;
-use glidepath_actor::env::{Tunable, VecEnv};
-use glidepath_coordinator::acting::{self, ActorLink, COORDINATOR_PATIENCE, Outbox};
+use glidepath_actor::env::Tunable;
+use glidepath_coordinator::acting::{self, ActorLink, BuildActor, COORDINATOR_PATIENCE, Outbox};
 use glidepath_coordinator::checkpoints::CheckpointClient;
-use glidepath_coordinator::config::{AlgorithmSpec, RunConfig, WithEnvs};
+use glidepath_coordinator::config::{RunConfig, WithEnvs};
 use glidepath_learner::Policy;
-use glidepath_learner::acting::{OffPolicyActor, OnPolicyActor, ServiceActor};
+use glidepath_learner::acting::ServiceActor;
 use glidepath_coordinator::auth::{ClientArgs, Credentials};
 use glidepath_proto::v1::coordinator_client::CoordinatorClient;
 use tonic::service::interceptor::InterceptedService;
@@ -59,7 +59,7 @@ fn main() -> Result<()> {
         let TransportConfig::Zenoh(z) = &mut config.transport else { bail!("--zenoh-config: job {} sends over {}, not zenoh", registration.job_id, config.transport.name()) };
         z.config_file = Some(file.clone());
     }
-    let seed = config.job.seed.wrapping_mul(1_000_003).wrapping_add(u64::from(registration.actor_index));
+    let seed = acting::actor_seed(&config, registration.actor_index);
     eprintln!("actor {actor_id}: job {} actor #{} ({} × {})", registration.job_id, registration.actor_index, config.actors.envs_per_actor, config.env.name());
     let session = Session { runtime, coordinator, checkpoints_url: args.coordinator.clone(), credentials, actor_id, config: config.clone(), seed, curriculum: registration.curriculum };
     // The session runs whatever environments the job's configuration builds.
@@ -140,15 +140,7 @@ impl WithEnvs for Session {
         })?;
         let (tx, policies) = mpsc::channel();
         self.runtime.spawn(follow_policies(self.checkpoints_url.clone(), self.credentials.clone(), first.meta.policy_version, tx));
-        let env = VecEnv::new(envs)?;
-        let actor: Box<dyn ServiceActor> = match &self.config.algorithm {
-            AlgorithmSpec::Td3 { .. } => {
-                let paced = self.config.steps_per_version()?;
-                Box::new(OffPolicyActor::new(env, first, &self.config.algorithm.td3()?, self.seed, self.config.actors.batch_len)?.pace(paced))
-            }
-            AlgorithmSpec::Ppo { max_policy_lag, .. } => Box::new(OnPolicyActor::new(env, first, &self.config.ppo()?, self.seed, *max_policy_lag)?),
-            AlgorithmSpec::RecurrentPpo { .. } => Box::new(OnPolicyActor::new(env, first, &self.config.on_policy_ppo()?, self.seed, 0)?),
-        };
+        let actor = BuildActor { config: &self.config, first, seed: self.seed }.with(envs)?;
         self.drive(actor, policies)
     }
 }

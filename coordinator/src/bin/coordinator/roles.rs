@@ -1,6 +1,7 @@
 //! The learner and replay processes `coordinator up` starts (`coordinator learner`,
 //! `coordinator replay`). Both read the job's run configuration from the run directory;
-//! the learner's assembly and loop are the library's (`glidepath_coordinator::learning`).
+//! the learner's assembly and loop are the library's (`glidepath_coordinator::learning`),
+//! and so is the replay service's (`glidepath_coordinator::replaying`).
 
 use std::path::Path;
 use std::sync::Arc;
@@ -8,12 +9,11 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
-use glidepath_actor::env::Space;
 use glidepath_coordinator::auth::Tls;
-use glidepath_coordinator::config::{AlgorithmSpec, RunConfig};
-use glidepath_learner::trainer::{ppo_replay_service, td3_replay_service};
-use glidepath_proto::wire::{Limits, RefusalLog};
-use glidepath_replay::{ActionCheck, Demonstrations, ReplayServer};
+use glidepath_coordinator::config::RunConfig;
+use glidepath_coordinator::replaying;
+use glidepath_proto::wire::RefusalLog;
+use glidepath_replay::ReplayServer;
 
 /// Refusals of one cause are logged at most this often (the first at once).
 const REFUSAL_LOG_EVERY: Duration = Duration::from_secs(60);
@@ -31,30 +31,10 @@ pub fn client_tls(config: &RunConfig) -> Result<Option<tonic::transport::ClientT
 /// parent-death signal).
 pub fn replay(run_dir: &Path) -> Result<()> {
     let config = run_config(run_dir)?;
-    let (obs, act_space) = config.env.spaces()?;
-    let (obs, act) = (obs.flat_dim(), act_space.flat_dim());
-    // What this job's actors send: TD3/DDPG the normalised box, PPO a discrete index or
-    // an unclipped Gaussian sample.
-    let check = match (&config.algorithm, &act_space) {
-        (AlgorithmSpec::Td3 { .. }, _) => ActionCheck::UnitBox,
-        (_, Space::Discrete { n }) => ActionCheck::Discrete(*n),
-        (_, Space::Box { .. }) => ActionCheck::Finite,
-    };
-    let service = match &config.algorithm {
-        AlgorithmSpec::Td3 { .. } => td3_replay_service(&config.algorithm.td3()?, obs, act, Limits::default())?,
-        AlgorithmSpec::Ppo { max_policy_lag, max_queued, .. } => ppo_replay_service(*max_policy_lag, *max_queued, obs, act, Limits::default())?,
-        // Synchronous: rollouts of an older policy than the learner's are stale.
-        AlgorithmSpec::RecurrentPpo { max_queued, .. } => ppo_replay_service(0, *max_queued, obs, act, Limits::default())?,
+    let (service, demonstrations) = replaying::service(&config)?;
+    if let Some((transitions, episodes)) = demonstrations {
+        eprintln!("replay: {transitions} expert transitions ({episodes} episodes)");
     }
-    .with_action_check(check);
-    let service = match config.imitation()? {
-        Some((_, path)) => {
-            let demos = Demonstrations::load(path).with_context(|| format!("loading the expert demonstrations {}", path.display()))?;
-            eprintln!("replay: {} expert transitions ({} episodes) from {}", demos.len(), demos.episodes(), path.display());
-            service.with_demonstrations(demos)?
-        }
-        None => service,
-    };
     let server = ReplayServer::new(service);
     let receiver = config.transport.receiver(&config.job.transport_key()).context("opening the transport")?;
     let stop = Arc::new(AtomicBool::new(false));
