@@ -337,10 +337,11 @@ fn ppo_job_runs_to_its_budget(transport: &str, recurrent: bool) {
     let store = CheckpointStore::open(&dir.join("checkpoints"), 5).expect("store");
     let latest = store.load(store.latest().expect("a checkpoint").version).expect("loads");
     assert_eq!(latest.meta.algorithm, if recurrent { "recurrent_ppo" } else { "ppo" });
-    // The learner's diagnostics, a row for each report that followed an update: SB3's
-    // PPO figures, entropy_loss being −entropy (positive for two actions in play).
+    // The learner's diagnostics, a row for each report that followed an update (at most
+    // one a second, so a job of a few seconds has a few): SB3's PPO figures,
+    // entropy_loss being −entropy (positive for two actions in play).
     let updates = train_column(&dir, "train/n_updates");
-    assert!(updates.len() >= 5 && updates.windows(2).all(|w| w[0] < w[1]), "{transport}: {updates:?}");
+    assert!(updates.len() >= 2 && updates.windows(2).all(|w| w[0] < w[1]), "{transport}: {updates:?}");
     for name in ["train/approx_kl", "train/clip_fraction", "train/explained_variance", "train/policy_gradient_loss", "train/value_loss", "train/learning_rate"] {
         assert!(train_column(&dir, name).iter().all(|v| v.is_finite()), "{transport}: {name}");
     }
@@ -412,7 +413,7 @@ fn gail_up_loads_demonstrations_in_the_replay_and_trains_on_them() {
     assert!(log("learner.log").contains("gail discriminator on 5000 expert transitions"), "{}", log("learner.log"));
     // The discriminator's round beside PPO's figures, under `imitation`'s names.
     let (names, rows) = train_csv(&dir);
-    assert!(names.ends_with(&["disc/disc_loss", "disc/disc_acc_expert", "disc/disc_acc_gen", "disc/mean_learned_reward"].map(String::from)) && rows.len() >= 5, "{names:?}");
+    assert!(names.ends_with(&["disc/disc_loss", "disc/disc_acc_expert", "disc/disc_acc_gen", "disc/mean_learned_reward"].map(String::from)) && rows.len() >= 2, "{names:?}");
     assert!(train_column(&dir, "disc/disc_loss").iter().all(|v| v.is_finite() && *v > 0.0));
     for name in ["disc/disc_acc_expert", "disc/disc_acc_gen"] {
         assert!(train_column(&dir, name).iter().all(|v| (0.0..=1.0).contains(v)), "{name}");
