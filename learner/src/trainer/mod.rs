@@ -108,16 +108,24 @@ pub trait Learner {
     /// runner calls it with no wait until it trains nothing.
     fn round(&mut self, wait: Duration) -> Result<TrainerTick, TrainerError>;
 
-    /// Receive from the replay and train for at most about `budget` of wall time, and no
-    /// longer than until a policy is published: on-policy actors wait for it, so holding
-    /// it back for the rest of the budget would idle them.
+    /// Receive from the replay and train for about `budget` of wall time. A learner whose
+    /// actors wait for each policy ([`Self::actors_wait_for_policies`]) ends the tick
+    /// with the round that published one, so they get it at once; the others publish at
+    /// most once a tick (the newest), which keeps versions from outrunning the store's
+    /// scoring of them.
     fn run_for(&mut self, budget: Duration) -> Result<TrainerTick, TrainerError> {
         let start = Instant::now();
         let mut tick = TrainerTick::default();
-        while start.elapsed() < budget && tick.published.is_empty() {
+        while start.elapsed() < budget && !(self.actors_wait_for_policies() && !tick.published.is_empty()) {
             tick.absorb(self.round(ROUND_WAIT)?);
         }
         Ok(tick)
+    }
+
+    /// Whether the actors stop until the next policy arrives (synchronous on-policy
+    /// rollouts) rather than act on with the one they hold (off-policy).
+    fn actors_wait_for_policies(&self) -> bool {
+        false
     }
 
     /// The policy to hand to actors now, tagged with the current version.
@@ -148,6 +156,7 @@ mod tests {
     struct PublishesOnThirdRound {
         policy: Policy,
         rounds: u64,
+        actors_wait: bool,
     }
 
     impl Learner for PublishesOnThirdRound {
@@ -174,16 +183,22 @@ mod tests {
         fn save_state(&self, _: &StateFiles, _: SavePoint) -> Result<(), TrainError> {
             Ok(())
         }
+        fn actors_wait_for_policies(&self) -> bool {
+            self.actors_wait
+        }
     }
 
-    /// A tick ends with the round that published: the actors get the policy at once, not
-    /// at the end of the budget.
+    /// Where the actors wait for each policy, a tick ends with the round that published
+    /// it, not at the end of the budget; otherwise it runs its budget.
     #[test]
-    fn a_tick_returns_as_soon_as_a_policy_is_published() {
+    fn a_tick_ends_at_a_publication_only_where_actors_wait_for_it() {
         let probe = CartPole::new();
         let ppo = Ppo::new(PpoConfig::default(), probe.observation_space(), probe.action_space(), 0).expect("ppo");
-        let mut learner = PublishesOnThirdRound { policy: ppo.policy().expect("policy"), rounds: 0 };
-        let tick = learner.run_for(Duration::from_secs(3600)).expect("tick");
-        assert_eq!((tick.published.len(), learner.rounds), (1, 3));
+        let mut waiting = PublishesOnThirdRound { policy: ppo.policy().expect("policy"), rounds: 0, actors_wait: true };
+        let tick = waiting.run_for(Duration::from_secs(3600)).expect("tick");
+        assert_eq!((tick.published.len(), waiting.rounds), (1, 3));
+        let mut acting_on = PublishesOnThirdRound { policy: ppo.policy().expect("policy"), rounds: 0, actors_wait: false };
+        let tick = acting_on.run_for(Duration::from_millis(200)).expect("tick");
+        assert!(tick.published.len() == 1 && acting_on.rounds > 3, "{} rounds", acting_on.rounds);
     }
 }

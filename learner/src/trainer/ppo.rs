@@ -455,6 +455,12 @@ impl<R: ReplayAccess> Learner for PpoTrainer<R> {
             },
         }
     }
+
+    /// An actor collects at most `max_policy_lag` rollouts ahead of the learner, then
+    /// waits for the next policy.
+    fn actors_wait_for_policies(&self) -> bool {
+        true
+    }
 }
 
 #[cfg(test)]
