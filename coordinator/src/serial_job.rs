@@ -45,7 +45,7 @@ pub enum SerialJobError {
 pub fn run(
     config: &RunConfig,
     run_dir: &Path,
-    on_act: impl FnMut(&dyn Learner, &[EpisodeSummary]),
+    mut on_act: impl FnMut(&dyn Learner, &[EpisodeSummary]),
     log: &mut dyn FnMut(String),
 ) -> Result<Box<dyn Learner>, SerialJobError> {
     if config.curriculum.is_some() {
@@ -63,7 +63,6 @@ pub fn run(
     // learner's `n_envs` (actors × environments per actor) is what one rollout holds.
     let n_envs = config.actors.envs_per_actor * config.actors.processes().max(1);
     let mut actor = config.env.with_envs(n_envs, BuildActor { config, first, seed: acting::actor_seed(config, 0) })??;
-    let mut on_act = on_act;
     serial::run(actor.as_mut(), learner.as_mut(), &mut sender, config.job.total_steps, |l, episodes| on_act(l, episodes))?;
     Ok(learner)
 }
