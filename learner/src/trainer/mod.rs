@@ -116,7 +116,8 @@ pub trait Learner {
     fn run_for(&mut self, budget: Duration) -> Result<TrainerTick, TrainerError> {
         let start = Instant::now();
         let mut tick = TrainerTick::default();
-        while start.elapsed() < budget && !(self.actors_wait_for_policies() && !tick.published.is_empty()) {
+        let end_at_publication = self.actors_wait_for_policies();
+        while start.elapsed() < budget && !(end_at_publication && !tick.published.is_empty()) {
             tick.absorb(self.round(ROUND_WAIT)?);
         }
         Ok(tick)

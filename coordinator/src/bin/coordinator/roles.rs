@@ -32,8 +32,8 @@ pub fn client_tls(config: &RunConfig) -> Result<Option<tonic::transport::ClientT
 pub fn replay(run_dir: &Path) -> Result<()> {
     let config = run_config(run_dir)?;
     let (service, demonstrations) = replaying::service(&config)?;
-    if let Some((transitions, episodes)) = demonstrations {
-        eprintln!("replay: {transitions} expert transitions ({episodes} episodes)");
+    if let (Some((transitions, episodes)), Some((_, path))) = (demonstrations, config.imitation()?) {
+        eprintln!("replay: {transitions} expert transitions ({episodes} episodes) from {}", path.display());
     }
     let server = ReplayServer::new(service);
     let receiver = config.transport.receiver(&config.job.transport_key()).context("opening the transport")?;
