@@ -198,6 +198,12 @@ pub fn build_learner<R: ReplayAccess + 'static>(
     Ok(Box::new(trainer))
 }
 
+/// [`build_learner`] for a job that starts afresh in one process, with no checkpoint
+/// store to continue from ([`crate::serial_job`], [`crate::threaded_job`]).
+pub fn build_fresh_learner<R: ReplayAccess + 'static>(config: &RunConfig, files: &StateFiles, replay: R, log: &mut dyn FnMut(String)) -> Result<Box<dyn Learner>, LearningError> {
+    let mut no_store = |v| Err(LearningError::Process(format!("a job in one process stores no versions (asked for {v})")));
+    build_learner(config, files, None, &mut no_store, replay, log)
+}
 /// Where the learner's policies and progress go.
 pub trait LearnerLink {
     fn publish(&mut self, policy: &Policy) -> Result<(), LearningError>;
@@ -367,7 +373,10 @@ mod tests {
 
     use glidepath_actor::env::{CartPole, Env};
     use glidepath_learner::ppo::{Ppo, PpoConfig};
-    use glidepath_learner::trainer::TrainerTick;
+    use glidepath_learner::trainer::{TrainerTick, ppo_replay_service};
+    use glidepath_proto::transport::in_process;
+    use glidepath_proto::wire::Limits;
+    use glidepath_replay::LocalReplay;
 
     use super::*;
 
@@ -381,6 +390,7 @@ mod tests {
         policy: Policy,
         ticks: u64,
         saves: Rc<RefCell<Vec<SavePoint>>>,
+        replay: LocalReplay,
     }
 
     impl Learner for Counting {
@@ -414,6 +424,9 @@ mod tests {
             self.saves.borrow_mut().push(at);
             Ok(())
         }
+        fn replay(&mut self) -> &mut dyn ReplayAccess {
+            &mut self.replay
+        }
     }
 
     /// Stops the job after `stop_after` reports, or raises the termination flag then.
@@ -445,7 +458,10 @@ mod tests {
         let env = CartPole::new();
         let mut policy = Ppo::new(PpoConfig::default(), env.observation_space(), env.action_space(), 0).expect("ppo").policy().expect("policy");
         policy.meta.policy_version = 7;
-        Counting { policy, ticks: 0, saves: saves.clone() }
+        // A replay nothing is sent to.
+        let service = ppo_replay_service(0, 1, 4, 1, Limits::default()).expect("replay service");
+        let replay = LocalReplay::new(service, Box::new(in_process::channel().1));
+        Counting { policy, ticks: 0, saves: saves.clone(), replay }
     }
 
     #[test]

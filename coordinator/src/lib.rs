@@ -18,9 +18,12 @@
 //! - [`learning`]: the job's learner built from its run configuration and the one loop
 //!   that drives every algorithm (publish, save, diagnostics, report); the learner process.
 //! - [`metrics`]: the job's scalars as CSV and TensorBoard event files.
-//! - [`replaying`]: the job's replay service built from its run configuration.
+//! - [`replaying`]: the job's replay service built from its run configuration, and its
+//!   gRPC service.
 //! - [`serial_job`]: a run configuration's whole job in one thread (replay, learner and
 //!   one actor in the serial runner's lockstep), for tests and debugging.
+//! - [`threaded_job`]: the same job with its processes' parts on threads (actors over
+//!   the job's transport, the replay with the learner or behind gRPC): the service tests.
 //! - [`pilot`]: PILOT's import (ADS-B → data set, MDP, demonstrations) and evaluation.
 //! - [`soak`]: the soak test's judgement: memory and throughput by window, the verdict.
 //! - [`supervisor`]: child processes in their own process groups, bound to the
@@ -43,5 +46,6 @@ pub mod pilot;
 pub mod replaying;
 pub mod serial_job;
 pub mod soak;
+pub mod threaded_job;
 pub mod store;
 pub mod supervisor;

@@ -1,7 +1,7 @@
 //! The job's replay service built from its run configuration: the buffer or rollout queue
 //! its algorithm needs, the check of what its actors may send, and the expert
-//! demonstrations of a GAIL/AIRL job. The replay process serves it over gRPC; the serial
-//! job ([`crate::serial_job`]) keeps it in its own process.
+//! demonstrations of a GAIL/AIRL job; and its gRPC service ([`serve`]). The replay process
+//! and [`crate::threaded_job`] serve it; [`crate::serial_job`] keeps it with the learner.
 
 use std::path::PathBuf;
 
@@ -9,7 +9,7 @@ use glidepath_actor::env::{EnvError, Space};
 use glidepath_learner::TrainError;
 use glidepath_learner::trainer::{ppo_replay_service, td3_replay_service};
 use glidepath_proto::wire::Limits;
-use glidepath_replay::{ActionCheck, DemoError, Demonstrations, ReplayError, ReplayService};
+use glidepath_replay::{ActionCheck, DemoError, Demonstrations, ReplayError, ReplayServer, ReplayService};
 
 use crate::config::{AlgorithmSpec, RunConfig, RunConfigError};
 
@@ -54,4 +54,10 @@ pub fn service(config: &RunConfig) -> Result<(ReplayService, Option<(usize, usiz
         }
         None => (service, None),
     })
+}
+
+/// Serve `server`'s gRPC service (`glidepath.v1.Replay`) on `listener` until `shutdown`
+/// resolves, replies sent without waiting out the learner's delayed acknowledgements.
+pub async fn serve(server: &ReplayServer, listener: tokio::net::TcpListener, shutdown: impl std::future::Future<Output = ()> + Send) -> Result<(), tonic::transport::Error> {
+    tonic::transport::Server::builder().add_service(server.grpc()).serve_with_incoming_shutdown(crate::checkpoints::no_delay(listener), shutdown).await
 }

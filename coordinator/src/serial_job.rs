@@ -54,10 +54,7 @@ pub fn run(
     let (service, _) = replaying::service(config)?;
     let (mut sender, receiver) = in_process::channel();
     let replay = LocalReplay::new(service, Box::new(receiver));
-    let files = StateFiles::in_run_dir(run_dir);
-    // A fresh job: there is no stored version to continue from.
-    let mut no_store = |v| Err(LearningError::Process(format!("a serial job stores no versions (asked for {v})")));
-    let mut learner = learning::build_learner(config, &files, None, &mut no_store, replay, log)?;
+    let mut learner = learning::build_fresh_learner(config, &StateFiles::in_run_dir(run_dir), replay, log)?;
     let first = learner.current_policy()?;
     // One actor steps the environments of all the job's actors, so an on-policy
     // learner's `n_envs` (actors × environments per actor) is what one rollout holds.

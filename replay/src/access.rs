@@ -6,7 +6,7 @@
 use std::time::Duration;
 
 use glidepath_proto::transport::{FrameReceiver, TransportError};
-use glidepath_proto::v1::{EpisodeSummary, TransitionBatch};
+use glidepath_proto::v1::{EpisodeSummary, ReplayState, TransitionBatch};
 use glidepath_proto::wire::Rejection;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -72,6 +72,8 @@ pub trait ReplayAccess: Send {
     fn demonstrations(&mut self) -> Result<Option<Demonstrations>, AccessError>;
     /// The latest progress seen (updated by `pump` and `sample`).
     fn progress(&self) -> ReplayProgress;
+    /// Where the service stands now, its ledger included: what the State call answers.
+    fn state(&mut self) -> Result<ReplayState, AccessError>;
 }
 
 /// The replay service inside the learner's process, fed by the transport receiver.
@@ -122,5 +124,9 @@ impl ReplayAccess for LocalReplay {
 
     fn progress(&self) -> ReplayProgress {
         ReplayProgress { received: self.service.ledger().received, stored: self.service.len(), incarnation: 0 }
+    }
+
+    fn state(&mut self) -> Result<ReplayState, AccessError> {
+        Ok(self.service.state(0))
     }
 }

@@ -65,18 +65,7 @@ impl ReplayServer {
     }
 
     fn state_of(&self, service: &ReplayService) -> ReplayState {
-        let ledger = service.ledger();
-        ReplayState {
-            received: ledger.received,
-            stored: service.len() as u64,
-            accounting: Some(ledger.to_proto()),
-            missing_frames: ledger.missing_frames,
-            rejected_frames: ledger.rejected_frames.iter().map(|(k, v)| ((*k).to_owned(), *v)).collect(),
-            received_by_actor: service.received_by_actor().into_iter().collect(),
-            incarnation: self.incarnation,
-            first_position_by_actor: service.first_position_by_actor().into_iter().collect(),
-            skipped_by_actor: service.skipped_by_actor().into_iter().collect(),
-        }
+        service.state(self.incarnation)
     }
 
     /// The gRPC service for a `tonic` server.
@@ -313,5 +302,17 @@ impl ReplayAccess for RemoteReplay {
 
     fn progress(&self) -> ReplayProgress {
         self.progress
+    }
+
+    fn state(&mut self) -> Result<ReplayState, AccessError> {
+        let mut client = self.client.clone();
+        match self.runtime.block_on(client.state(ReplayStateRequest {})) {
+            Ok(state) => {
+                let state = state.into_inner();
+                self.note(Some(&state));
+                Ok(state)
+            }
+            Err(s) => Err(self.failed(s)),
+        }
     }
 }

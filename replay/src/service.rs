@@ -13,7 +13,7 @@
 
 use std::collections::{BTreeMap, HashMap, VecDeque};
 
-use glidepath_proto::v1::{Accounting, TransitionBatch, frame::Body};
+use glidepath_proto::v1::{Accounting, ReplayState, TransitionBatch, frame::Body};
 use glidepath_proto::wire::{self, Limits, Rejection};
 use prost::Message;
 use rand::Rng;
@@ -218,6 +218,23 @@ impl ReplayService {
 
     pub fn policy_version(&self) -> u64 {
         self.policy_version
+    }
+
+    /// Where the service stands, in the State call's wire form; `incarnation`: the
+    /// replay process's (0 in the learner's own process).
+    pub fn state(&self, incarnation: u64) -> ReplayState {
+        let ledger = &self.ledger;
+        ReplayState {
+            received: ledger.received,
+            stored: self.len() as u64,
+            accounting: Some(ledger.to_proto()),
+            missing_frames: ledger.missing_frames,
+            rejected_frames: ledger.rejected_frames.iter().map(|(k, v)| ((*k).to_owned(), *v)).collect(),
+            received_by_actor: self.received_by_actor().into_iter().collect(),
+            incarnation,
+            first_position_by_actor: self.first_position_by_actor().into_iter().collect(),
+            skipped_by_actor: self.skipped_by_actor().into_iter().collect(),
+        }
     }
 
     /// Take one frame from the transport. Never panics on any input; refused frames are

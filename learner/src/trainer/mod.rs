@@ -16,7 +16,7 @@ use std::time::{Duration, Instant};
 
 use glidepath_proto::v1::EpisodeSummary;
 use glidepath_proto::wire::Rejection;
-use glidepath_replay::AccessError;
+use glidepath_replay::{AccessError, ReplayAccess};
 
 pub use ppo::{OnPolicy, OnPolicyNetwork, PpoTrainer, learn_serially, ppo_replay_service};
 pub use td3::{Td3Trainer, td3_replay_service};
@@ -144,11 +144,18 @@ pub trait Learner {
 
     /// Save what a restarted learner continues from, as `at` calls for.
     fn save_state(&self, files: &StateFiles, at: SavePoint) -> Result<(), TrainError>;
+
+    /// The replay service it trains from (SB3's `model.replay_buffer`): to inspect what
+    /// the job sent and kept.
+    fn replay(&mut self) -> &mut dyn ReplayAccess;
 }
 
 #[cfg(test)]
 mod tests {
     use glidepath_actor::env::{CartPole, Env};
+    use glidepath_proto::transport::in_process;
+    use glidepath_proto::wire::Limits;
+    use glidepath_replay::LocalReplay;
 
     use super::*;
     use crate::ppo::{Ppo, PpoConfig};
@@ -158,6 +165,7 @@ mod tests {
         policy: Policy,
         rounds: u64,
         actors_wait: bool,
+        replay: LocalReplay,
     }
 
     impl Learner for PublishesOnThirdRound {
@@ -187,6 +195,15 @@ mod tests {
         fn actors_wait_for_policies(&self) -> bool {
             self.actors_wait
         }
+        fn replay(&mut self) -> &mut dyn ReplayAccess {
+            &mut self.replay
+        }
+    }
+
+    /// A replay nothing is sent to.
+    fn idle_replay() -> LocalReplay {
+        let service = ppo_replay_service(0, 1, 4, 1, Limits::default()).expect("replay service");
+        LocalReplay::new(service, Box::new(in_process::channel().1))
     }
 
     /// Where the actors wait for each policy, a tick ends with the round that published
@@ -195,10 +212,10 @@ mod tests {
     fn a_tick_ends_at_a_publication_only_where_actors_wait_for_it() {
         let probe = CartPole::new();
         let ppo = Ppo::new(PpoConfig::default(), probe.observation_space(), probe.action_space(), 0).expect("ppo");
-        let mut waiting = PublishesOnThirdRound { policy: ppo.policy().expect("policy"), rounds: 0, actors_wait: true };
+        let mut waiting = PublishesOnThirdRound { policy: ppo.policy().expect("policy"), rounds: 0, actors_wait: true, replay: idle_replay() };
         let tick = waiting.run_for(Duration::from_secs(3600)).expect("tick");
         assert_eq!((tick.published.len(), waiting.rounds), (1, 3));
-        let mut acting_on = PublishesOnThirdRound { policy: ppo.policy().expect("policy"), rounds: 0, actors_wait: false };
+        let mut acting_on = PublishesOnThirdRound { policy: ppo.policy().expect("policy"), rounds: 0, actors_wait: false, replay: idle_replay() };
         let tick = acting_on.run_for(Duration::from_millis(200)).expect("tick");
         assert!(tick.published.len() == 1 && acting_on.rounds > 3, "{} rounds", acting_on.rounds);
     }

@@ -461,6 +461,10 @@ impl<R: ReplayAccess> Learner for PpoTrainer<R> {
     fn actors_wait_for_policies(&self) -> bool {
         true
     }
+
+    fn replay(&mut self) -> &mut dyn ReplayAccess {
+        &mut self.replay
+    }
 }
 
 #[cfg(test)]

@@ -257,4 +257,8 @@ impl<R: ReplayAccess> Learner for Td3Trainer<R> {
             SavePoint::Periodic | SavePoint::Stop => self.td3.save_training_state(&files.learner_state),
         }
     }
+
+    fn replay(&mut self) -> &mut dyn ReplayAccess {
+        &mut self.replay
+    }
 }

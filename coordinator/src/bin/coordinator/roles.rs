@@ -49,13 +49,12 @@ pub fn replay(run_dir: &Path) -> Result<()> {
     eprintln!("replay: serving on {addr}, receiving over {} (incarnation {:016x})", config.transport.name(), server.incarnation());
     runtime.block_on(async {
         let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())?;
-        tonic::transport::Server::builder()
-            .add_service(server.grpc())
-            .serve_with_shutdown(addr, async move {
-                term.recv().await;
-            })
-            .await
-            .with_context(|| format!("serving the replay service on {addr}"))
+        let listener = tokio::net::TcpListener::bind(addr).await.with_context(|| format!("binding {addr} for the replay service"))?;
+        replaying::serve(&server, listener, async move {
+            term.recv().await;
+        })
+        .await
+        .with_context(|| format!("serving the replay service on {addr}"))
     })?;
     stop.store(true, Ordering::Relaxed);
     pump.join().map_err(|_| anyhow::anyhow!("the replay pump panicked"))??;
