@@ -195,7 +195,8 @@ kind = "{env}"
 /// With an adversary, the replay service holds expert demonstrations, the learner fetches
 /// them through its replay and trains on the discriminator's reward; the actors still
 /// report the true returns. The recurrent job sees no velocities and must remember them
-/// in its LSTM (memoryless PPO stays near 41 there, BENCHMARKS.md).
+/// in its LSTM: broken state carrying, resets or sequence replay would leave it at the
+/// memoryless level (under 100, tests/learning.rs; near 41 in the verification table).
 fn ppo_job_learns_and_actors_follow_new_policies(t: Transport, replay: ReplayPlacement, kind: OnPolicyJob) {
     // The discriminator's reward moves under the generator: imitation gets more steps.
     let total_steps: u64 = if matches!(kind, OnPolicyJob::Imitation(_)) { 65_536 } else { 32_768 };
