@@ -297,3 +297,42 @@ impl Drop for ServedReplay {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A CartPole PPO job of 2 actors over iceoryx2 (the default transport), named for
+    /// this test run so that no other job's frames reach it.
+    fn cartpole(tag: &str, extra: &str) -> RunConfig {
+        let text = format!(
+            "[job]\nname = \"threaded-{tag}-{}\"\nseed = 0\ntotal_steps = 32768\n\n[actors]\ncount = 2\nenvs_per_actor = 4\n\n[env]\nkind = \"cartpole\"\n\n[algorithm]\nkind = \"ppo\"\npreset = \"cartpole\"\n{extra}",
+            std::process::id()
+        );
+        RunConfig::parse(&text, "the test's").expect("config")
+    }
+
+    fn options(patience: Duration) -> ThreadedJobOptions {
+        ThreadedJobOptions { replay: ReplayPlacement::WithLearner, patience }
+    }
+
+    #[test]
+    fn a_job_with_a_curriculum_is_refused_not_trained_without_it() {
+        let config = cartpole("curriculum", "\n[curriculum]\nwindow = 4\n\n[[curriculum.phases]]\nname = \"only\"\nsettings = {}\n");
+        let e = run(&config, &std::env::temp_dir().join("glidepath-threaded-curriculum"), options(Duration::from_secs(60)), &mut |_| {}).err().expect("refused");
+        assert!(matches!(e, ThreadedJobError::Curriculum) && e.to_string().contains("coordinator up"), "{e}");
+    }
+
+    /// A job out of time stops its actors and the learner and says how far it got,
+    /// rather than hanging or passing for finished.
+    #[test]
+    fn a_job_out_of_time_stops_and_says_so() {
+        let dir = std::env::temp_dir().join(format!("glidepath-threaded-late-{}", std::process::id()));
+        let e = run(&cartpole("late", ""), &dir, options(Duration::from_millis(200)), &mut |_| {}).err().expect("out of time");
+        match e {
+            ThreadedJobError::OutOfTime { stepped, total_steps, .. } => assert!(stepped < total_steps, "{stepped} of {total_steps}"),
+            other => panic!("{other}"),
+        }
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
