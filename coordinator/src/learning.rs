@@ -204,6 +204,7 @@ pub fn build_fresh_learner<R: ReplayAccess + 'static>(config: &RunConfig, files:
     let mut no_store = |v| Err(LearningError::Process(format!("a job in one process stores no versions (asked for {v})")));
     build_learner(config, files, None, &mut no_store, replay, log)
 }
+
 /// Where the learner's policies and progress go.
 pub trait LearnerLink {
     fn publish(&mut self, policy: &Policy) -> Result<(), LearningError>;
