@@ -5,7 +5,7 @@ use std::fmt::Write as _;
 use std::path::PathBuf;
 
 use glidepath_actor::pilot::adsb::{read_state_vectors, RowRejection};
-use glidepath_actor::pilot::approach::{cut_approaches, split_by_flight, AltitudeCorrection, DropReason, ImportConfig, ImportError, SampleRule};
+use glidepath_actor::pilot::approach::{cut_approaches, k_fold_split, split_by_flight, AltitudeCorrection, DropReason, ImportConfig, ImportError, SampleRule};
 use glidepath_actor::pilot::features::approach_states;
 use glidepath_actor::pilot::runway::{Runway, RunwayPosition};
 
@@ -183,6 +183,22 @@ fn flights_split_three_ways_without_sharing_a_flight() {
     assert_eq!(all.len(), 10);
     assert_eq!(split_by_flight(&approaches, 0.7, 0.15, 0).unwrap(), s, "seeded");
     assert_ne!(split_by_flight(&approaches, 0.7, 0.15, 1).unwrap(), s);
+    // Cross-validation: over four folds every flight is held out exactly once, never
+    // trained on in its own fold.
+    let mut held_out = Vec::new();
+    for fold in 0..4 {
+        let f = k_fold_split(&approaches, 4, fold, 0.15, 0).unwrap();
+        assert!((2..=3).contains(&f.test.len()) && f.validation.len() == 2 && !f.train.is_empty(), "{f:?}");
+        assert!(f.test.iter().all(|n| !f.train.contains(n) && !f.validation.contains(n)));
+        held_out.extend(f.test);
+    }
+    held_out.sort();
+    let mut names: Vec<String> = approaches.iter().map(|a| a.flight.clone()).collect();
+    names.sort();
+    assert_eq!(held_out, names);
+    let e = k_fold_split(&approaches, 11, 0, 0.15, 0).unwrap_err();
+    assert!(e.to_string().contains("10 flights cannot be split into 11 folds"), "{e}");
+    assert!(k_fold_split(&approaches, 4, 4, 0.15, 0).is_err(), "the fold must be one of the folds");
 }
 
 /// Rows along straight legs between runway-frame waypoints (distance to go NM, cross NM,
@@ -280,6 +296,17 @@ fn pooled_runways_split_each_runways_flights_on_their_own() {
     }
     let mdp = EmpiricalMdp::build(train, MdpConfig::default()).unwrap();
     assert_eq!(mdp.starts.len(), 5);
+    // Alone, a runway too small to split is refused by name, and so is a split into more
+    // folds than any runway has flights.
+    let e = PilotDataset::import(&adsb, &runways, &["09".to_owned()], ImportConfig::default(), SplitConfig::default()).unwrap_err();
+    assert!(e.to_string().contains("2 approaches to TEST 09 cannot be split") && e.to_string().contains("at least 3"), "{e}");
+    let folds = SplitConfig { folds: 6, ..SplitConfig::default() };
+    let e = PilotDataset::import(&adsb, &runways, &names, ImportConfig::default(), folds).unwrap_err();
+    assert!(e.to_string().contains("5 approaches to TEST 27 cannot be split into 6 folds"), "{e}");
+    let folds = SplitConfig { folds: 5, fold: 4, ..SplitConfig::default() };
+    let (cv, _, _) = PilotDataset::import(&adsb, &runways, &names, ImportConfig::default(), folds).unwrap();
+    let held_out = |r: &str| cv.set_on(&cv.split.test, r).count();
+    assert_eq!((held_out("TEST 27"), held_out("TEST 09")), (1, 0), "leave one flight out; 09 trains only");
     // A runway named that nobody flew to, or one not defined, is refused by name.
     let e = PilotDataset::import(&adsb, &runways, &["27".to_owned(), "09".to_owned(), "TEST 99".to_owned()], ImportConfig::default(), SplitConfig::default()).unwrap_err();
     assert!(e.to_string().contains("TEST 99") && e.to_string().contains("TEST 27, TEST 09"), "{e}");

@@ -859,6 +859,25 @@ impl RunConfig {
         }
     }
 
+    /// A PILOT job's settings, and every curriculum phase's as an actor would hold them,
+    /// against the data set's MDP: a phase whose starts no recorded state satisfies (say,
+    /// `near_start_nm` closer than the success distance) is refused before the job starts,
+    /// not when the curriculum reaches it.
+    pub fn check_approach_settings(&self, mdp: std::sync::Arc<EmpiricalMdp>) -> Result<(), RunConfigError> {
+        let EnvSpec::Approach { settings, max_steps, .. } = &self.env else { return Ok(()) };
+        let mut env = ApproachEnv::new(mdp, settings.clone(), *max_steps).map_err(|e| invalid("env.settings", e.to_string()))?;
+        if let Some(c) = self.curriculum()? {
+            let mut accumulated = settings.clone();
+            for (i, p) in c.phases.iter().enumerate() {
+                let named = |e: glidepath_actor::env::EnvError| invalid(&format!("curriculum.phases[{i}] (\"{}\")", p.name), e.to_string());
+                env.set_settings(settings.with_named(&p.settings).map_err(named)?).map_err(named)?;
+                accumulated = accumulated.with_named(&p.settings).map_err(named)?;
+                env.set_settings(accumulated.clone()).map_err(named)?;
+            }
+        }
+        Ok(())
+    }
+
     pub fn validate(&self) -> Result<(), RunConfigError> {
         let j = &self.job;
         if j.name.is_empty() || !j.name.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_') {
@@ -1126,6 +1145,34 @@ mod tests {
         assert!(RunConfig::parse(&bad, "t").expect_err("limit").to_string().contains("env.max_steps"));
         let bad = text.replace("kind = \"approach\"", "kind = \"approach\"\nsettings = { near_start_ratio = 2.0 }");
         assert!(RunConfig::parse(&bad, "t").expect_err("ratio").to_string().contains("near_start_ratio"));
+    }
+
+    /// A curriculum phase no recorded start satisfies is refused with the configuration,
+    /// naming the phase, before a job starts (not when the curriculum reaches it).
+    #[test]
+    fn a_pilot_phase_no_start_state_satisfies_is_refused_against_the_data() {
+        use glidepath_actor::pilot::approach::{Approach, ApproachFix};
+        // Two straight-in approaches from 10 and 9 NM on a 3° path, one fix a second.
+        let approach = |name: &str, from: f64| {
+            let fixes = (0..(from / (140.0 / 3600.0)) as usize - 20)
+                .map(|k| {
+                    let d = from - 140.0 * k as f64 / 3600.0;
+                    ApproachFix { time_s: k as f64, lat_deg: 0.0, lon_deg: 0.0, along_nm: d, cross_nm: 0.0, height_ft: d * 318.4, groundspeed_kt: 140.0, track_deg: 90.0, vertical_rate_fpm: -742.0 }
+                })
+                .collect();
+            Approach { flight: name.into(), callsign: None, runway: "T".into(), fixes }
+        };
+        let aps = [approach("a", 10.0), approach("b", 9.0)];
+        let mdp = std::sync::Arc::new(EmpiricalMdp::build(aps.iter().map(|a| (a, 90.0)), MdpConfig::default()).expect("mdp"));
+        let text = include_str!("../../deploy/pilot-airl.toml");
+        let phases = |near: f64| format!("{text}\n[curriculum]\n[[curriculum.phases]]\nname = \"near\"\nsettings = {{ near_start_ratio = 1.0, near_start_nm = {near} }}\nadvance = {{ success_rate_at_least = 0.7 }}\n[[curriculum.phases]]\nname = \"far\"\nsettings = {{ near_start_ratio = 0.0 }}\n");
+        let fits = RunConfig::parse(&phases(5.0), "t").expect("parses");
+        fits.check_approach_settings(mdp.clone()).expect("starts within 5 NM exist");
+        // Valid on its own (0 < 0.5 ≤ 15), but every recorded state lies farther out
+        // than the success distance... or nearer than it: none in between.
+        let empty = RunConfig::parse(&phases(mdp.success_nm * 0.5), "t").expect("parses: the settings alone are valid");
+        let e = empty.check_approach_settings(mdp).expect_err("no start").to_string();
+        assert!(e.contains("curriculum.phases[0] (\"near\")") && e.contains("near_start_nm") && e.contains("no expert state"), "{e}");
     }
 
     #[test]

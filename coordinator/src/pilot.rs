@@ -33,6 +33,8 @@ use crate::glide_eval::GlideEvalError;
 pub enum PilotError {
     #[error("give --qnh-hpa or --altitude-offset-ft, not both")]
     BothAltitudeCorrections,
+    #[error("the shipped data/adsb/{file} is not in any of these places:\n{looked}\n(it is part of the Glidepath repository; give its path, or another file, with --adsb / --runways)")]
+    ShippedDataMissing { file: String, looked: String },
     #[error("--rollouts must be at least 1")]
     NoRollouts,
     #[error("coordinator pilot eval flies PILOT policies; this run's environment is {0}")]
@@ -69,6 +71,29 @@ pub enum PilotError {
     Config(#[from] RunConfigError),
 }
 
+/// The shipped ADS-B day and ILS table, `data/adsb/` of the repository.
+pub const SHIPPED_ADSB: &str = "paris_2021-10-07_lfpg.csv.gz";
+pub const SHIPPED_RUNWAYS: &str = "lfpg_ils_navdat2013.csv";
+
+/// A file of the repository's `data/adsb/`, found from wherever the command runs: under
+/// the working directory, beside an ancestor of the binary (`target/release/coordinator`
+/// of a checkout), or in the checkout this binary was built from.
+pub fn shipped_data(file: &str) -> Result<PathBuf, PilotError> {
+    let relative = Path::new("data/adsb").join(file);
+    let mut looked = vec![relative.clone()];
+    if let Ok(exe) = std::env::current_exe() {
+        looked.extend(exe.ancestors().skip(1).map(|dir| dir.join(&relative)));
+    }
+    looked.push(Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(&relative));
+    match looked.iter().find(|p| p.is_file()) {
+        Some(found) => Ok(found.clone()),
+        None => Err(PilotError::ShippedDataMissing {
+            file: file.to_owned(),
+            looked: looked.iter().map(|p| format!("  {}", p.display())).collect::<Vec<_>>().join("\n"),
+        }),
+    }
+}
+
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> PilotError + '_ {
     move |source| PilotError::Io { path: path.to_path_buf(), source }
 }
@@ -83,11 +108,14 @@ pub struct Written {
 /// `coordinator pilot import`'s arguments (and the import part of `pilot run`'s).
 #[derive(clap::Args)]
 pub struct ImportArgs {
-    #[arg(long, default_value = "data/adsb/paris_2021-10-07_lfpg.csv.gz")]
-    pub adsb: PathBuf,
-    /// Runway definitions: TOML `[[runway]]` tables or an ILS nav.dat CSV.
-    #[arg(long, default_value = "data/adsb/lfpg_ils_navdat2013.csv")]
-    pub runways: PathBuf,
+    /// OpenSky / `traffic` state vectors, CSV (gzip allowed). Default: the shipped LFPG
+    /// day, `data/adsb/paris_2021-10-07_lfpg.csv.gz` of the repository.
+    #[arg(long)]
+    pub adsb: Option<PathBuf>,
+    /// Runway definitions: TOML `[[runway]]` tables or an ILS nav.dat CSV. Default: the
+    /// shipped `data/adsb/lfpg_ils_navdat2013.csv`.
+    #[arg(long)]
+    pub runways: Option<PathBuf>,
     /// The runway to approach, e.g. `26L` or `LFPG 26L`; several (`--runway 26L
     /// --runway 08R`, or `26L,08R`) pool their approaches in the runway frame.
     #[arg(long, required = true, value_delimiter = ',')]
@@ -104,6 +132,12 @@ pub struct ImportArgs {
     /// training stages).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Cross-validation: hold out fold FOLD of this many (each runway's flights dealt
+    /// into the folds after the seeded shuffle) instead of the 70 / 15 / 15 split.
+    #[arg(long, default_value_t = 0)]
+    pub folds: usize,
+    #[arg(long, default_value_t = 0, requires = "folds")]
+    pub fold: usize,
 }
 
 /// `coordinator pilot import`: the data set, its MDP, the demonstrations and the report,
@@ -116,12 +150,20 @@ pub fn import(a: &ImportArgs) -> Result<Written, PilotError> {
         (None, None) => ImportConfig::default().altitude,
     };
     let config = ImportConfig { altitude, ..ImportConfig::default() };
-    let split = SplitConfig { seed: a.seed, ..SplitConfig::default() };
-    let (dataset, read, reports) = PilotDataset::import(&a.adsb, &a.runways, &a.runway, config, split)?;
+    let split = SplitConfig { seed: a.seed, folds: a.folds, fold: a.fold, ..SplitConfig::default() };
+    let adsb = match &a.adsb {
+        Some(path) => path.clone(),
+        None => shipped_data(SHIPPED_ADSB)?,
+    };
+    let runways = match &a.runways {
+        Some(path) => path.clone(),
+        None => shipped_data(SHIPPED_RUNWAYS)?,
+    };
+    let (dataset, read, reports) = PilotDataset::import(&adsb, &runways, &a.runway, config, split)?;
     std::fs::create_dir_all(&a.out).map_err(io(&a.out))?;
     let file = a.out.join("dataset.json");
     dataset.save(&file)?;
-    let mut text = format!("{}: {read}\n", a.adsb.display());
+    let mut text = format!("{}: {read}\n", adsb.display());
     for (runway, report) in dataset.runways.iter().zip(&reports) {
         let count = |set: &[String]| dataset.set_on(set, &runway.name).count();
         let (train, validation, test) = (count(&dataset.split.train), count(&dataset.split.validation), count(&dataset.split.test));
@@ -548,13 +590,15 @@ mod tests {
 
     fn import_args(out: &Path) -> ImportArgs {
         ImportArgs {
-            adsb: PathBuf::from("/nonexistent/tracks.csv.gz"),
-            runways: PathBuf::from("/nonexistent/runways.csv"),
+            adsb: Some(PathBuf::from("/nonexistent/tracks.csv.gz")),
+            runways: Some(PathBuf::from("/nonexistent/runways.csv")),
             runway: vec!["26L".into()],
             out: out.to_path_buf(),
             qnh_hpa: None,
             altitude_offset_ft: None,
             seed: 0,
+            folds: 0,
+            fold: 0,
         }
     }
 
@@ -568,6 +612,16 @@ mod tests {
         assert!(matches!(e, PilotError::Dataset(_)), "{e:?}");
         assert!(e.to_string().contains("/nonexistent/"), "{e}");
         assert!(!out.exists(), "{} was created", out.display());
+    }
+
+    /// The shipped data are found from any working directory; a file that is not there
+    /// is named with every place looked in.
+    #[test]
+    fn shipped_data_are_found_or_the_places_looked_in_are_named() {
+        assert!(shipped_data(SHIPPED_ADSB).expect("the shipped day").is_file());
+        assert!(shipped_data(SHIPPED_RUNWAYS).expect("the ILS table").ends_with("data/adsb/lfpg_ils_navdat2013.csv"));
+        let e = shipped_data("no-such-day.csv.gz").expect_err("not shipped").to_string();
+        assert!(e.contains("data/adsb/no-such-day.csv.gz") && e.contains("--adsb") && e.lines().count() >= 3, "{e}");
     }
 
     #[test]

@@ -603,14 +603,13 @@ preset = "paper_004"
 #[test]
 fn pilot_run_imports_trains_airl_then_rppo_on_the_frozen_reward_and_evaluates() {
     let data = run_dir("pilot");
-    // Read at run time: a test binary from a shared build cache may outlive the clone it
-    // was built in.
-    let root = Path::new(&std::env::var("CARGO_MANIFEST_DIR").expect("cargo test sets CARGO_MANIFEST_DIR")).join("..");
     let grpc = format!("127.0.0.1:{}", free_port());
     // Two rollouts of each stage's preset (2 actors × 4 environments × 2048 steps each): at
-    // least one update, the budget may stop the second.
+    // least one update, the budget may stop the second. Run from outside the repository:
+    // the shipped ADS-B day and ILS table are found without --adsb / --runways.
+    let elsewhere = std::env::temp_dir();
     let out = coordinator()
-        .current_dir(&root)
+        .current_dir(&elsewhere)
         .args(["pilot", "run", "--runway", "26L", "--airl-steps", "32768", "--rppo-steps", "32768", "--rollouts", "10", "--grpc", &grpc, "--replay-grpc", &format!("127.0.0.1:{}", free_port()), "--out"])
         .arg(&data)
         .output()
@@ -644,7 +643,7 @@ fn pilot_run_imports_trains_airl_then_rppo_on_the_frozen_reward_and_evaluates() 
     assert!(left.is_empty(), "processes left running: {left:?}");
 
     // A finished pipeline's directory is not run over; bad inputs are named before a job starts.
-    let out = coordinator().current_dir(&root).args(["pilot", "run", "--runway", "26L", "--out"]).arg(&data).output().expect("again");
+    let out = coordinator().current_dir(&elsewhere).args(["pilot", "run", "--runway", "26L", "--out"]).arg(&data).output().expect("again");
     assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("already holds"), "{}", show(&out));
     let stage = std::fs::read_to_string(data.join("rppo.toml")).expect("stage config");
     let broken = data.join("broken.toml");
@@ -659,6 +658,15 @@ fn pilot_run_imports_trains_airl_then_rppo_on_the_frozen_reward_and_evaluates() 
         assert!(!out.status.success() && err.contains(key) && err.contains(&to.display().to_string()), "{}", show(&out));
         assert!(!dir.exists(), "a run directory was created for {key}");
     }
+    // A curriculum phase whose starts lie inside the success distance (1.10 NM on 26L):
+    // valid on its own, refused against the data before the job starts.
+    let phase = "\n[curriculum]\n[[curriculum.phases]]\nname = \"inside\"\nsettings = { near_start_ratio = 1.0, near_start_nm = 0.5 }\n";
+    std::fs::write(&broken, format!("{stage}{phase}")).expect("write");
+    let dir = data.join("broken-run");
+    let out = coordinator().args(["up", "--config"]).arg(&broken).arg("--run-dir").arg(&dir).output().expect("up");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("curriculum.phases[0] (\"inside\")") && err.contains("no expert state"), "{}", show(&out));
+    assert!(!dir.exists(), "a run directory was created for a curriculum no start satisfies");
     let out = coordinator().args(["pilot", "eval", "--checkpoint"]).arg(data.join("rppo")).args(["--runway", "27R", "--out"]).arg(data.join("e")).output().expect("eval");
     assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("LFPG 26L"), "{}", show(&out));
     let _ = std::fs::remove_dir_all(&data);

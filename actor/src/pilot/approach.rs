@@ -512,22 +512,50 @@ pub struct FlightSplit {
 }
 
 pub fn split_by_flight(approaches: &[Approach], train: f64, validation: f64, seed: u64) -> Result<FlightSplit, ImportError> {
-    use rand::seq::SliceRandom;
-    use rand::SeedableRng;
     if !(train > 0.0 && validation >= 0.0 && train + validation < 1.0) {
         return Err(ImportError::Config(format!("split shares must satisfy train > 0, validation ≥ 0, train + validation < 1; got {train}, {validation}")));
     }
-    let mut names: Vec<String> = approaches.iter().map(|a| a.flight.clone()).collect();
-    names.sort();
-    names.dedup();
+    let mut names = shuffled_flights(approaches, seed);
     if names.len() < 3 {
         return Err(ImportError::Config(format!("{} flights cannot be split three ways", names.len())));
     }
-    names.shuffle(&mut rand_chacha::ChaCha8Rng::seed_from_u64(seed));
     let n = names.len();
     let n_test = ((n as f64 * (1.0 - train - validation)).round() as usize).max(1);
     let n_val = ((n as f64 * validation).round() as usize).min(n - n_test - 1);
     let test = names.split_off(n - n_test);
     let validation = names.split_off(n - n_test - n_val);
     Ok(FlightSplit { train: names, validation, test })
+}
+
+/// The flight names, sorted, then shuffled by `seed`: the order every split cuts.
+fn shuffled_flights(approaches: &[Approach], seed: u64) -> Vec<String> {
+    use rand::seq::SliceRandom;
+    use rand::SeedableRng;
+    let mut names: Vec<String> = approaches.iter().map(|a| a.flight.clone()).collect();
+    names.sort();
+    names.dedup();
+    names.shuffle(&mut rand_chacha::ChaCha8Rng::seed_from_u64(seed));
+    names
+}
+
+/// Fold `fold` of `folds` as the test set: the shuffled flights dealt round-robin into
+/// the folds (sizes differ by one at most), so over the folds every flight is held out
+/// exactly once; of the rest, the last `validation` share of all flights (rounded) is the
+/// validation set, and at least one flight is left to train on.
+pub fn k_fold_split(approaches: &[Approach], folds: usize, fold: usize, validation: f64, seed: u64) -> Result<FlightSplit, ImportError> {
+    if folds < 2 || fold >= folds {
+        return Err(ImportError::Config(format!("fold {fold} of {folds}: folds must be at least 2 and the fold below them")));
+    }
+    if !(0.0..1.0).contains(&validation) {
+        return Err(ImportError::Config(format!("the validation share must be in [0, 1), got {validation}")));
+    }
+    let names = shuffled_flights(approaches, seed);
+    if names.len() < folds.max(3) {
+        return Err(ImportError::Config(format!("{} flights cannot be split into {folds} folds", names.len())));
+    }
+    let (test, rest): (Vec<(usize, String)>, Vec<(usize, String)>) = names.into_iter().enumerate().partition(|(i, _)| i % folds == fold);
+    let mut rest: Vec<String> = rest.into_iter().map(|(_, n)| n).collect();
+    let n_val = ((validation * (rest.len() + test.len()) as f64).round() as usize).min(rest.len() - 1);
+    let validation = rest.split_off(rest.len() - n_val);
+    Ok(FlightSplit { train: rest, validation, test: test.into_iter().map(|(_, n)| n).collect() })
 }

@@ -3,8 +3,9 @@
 //!
 //! Several runways may be pooled (paper 000's state is runway-relative, and one day of
 //! ADS-B holds about 20 approaches per runway end): each runway's flights are split on
-//! their own, so every runway keeps held-out flights to be evaluated on; a runway with
-//! fewer than three flights gives them all to the training set.
+//! their own, so every runway keeps held-out flights to be evaluated on; pooled, a runway
+//! with too few flights to split gives them all to the training set, and alone it is
+//! refused.
 
 use std::path::Path;
 
@@ -12,7 +13,7 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use super::adsb::{read_state_vectors, AdsbError, ReadReport};
-use super::approach::{cut_approaches, split_by_flight, Approach, FlightSplit, ImportConfig, ImportError, ImportReport};
+use super::approach::{cut_approaches, k_fold_split, split_by_flight, Approach, FlightSplit, ImportConfig, ImportError, ImportReport};
 use super::runway::{find_runway, load_runways, Runway, RunwayError};
 
 /// Version of the data set file; a file of another version is refused.
@@ -28,20 +29,50 @@ pub enum DatasetError {
     Import(#[from] ImportError),
     #[error("{path}: {reason}")]
     File { path: String, reason: String },
+    #[error("{flights} approaches to {runway} cannot be split into {needed}: at least {minimum} flights are needed (import more days, or pool it with another runway, whose held-out flights are then the ones evaluated)")]
+    TooSmallToSplit { runway: String, flights: usize, needed: String, minimum: usize },
 }
 
-/// Train / validation / test shares of the flights (the rest is the test set).
+/// Train / validation / test shares of the flights (the rest is the test set), or with
+/// `folds` ≥ 2, fold `fold` of a k-fold partition as the test set (cross-validation:
+/// every flight is held out in exactly one fold) and `validation`'s share of all flights
+/// from the rest.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SplitConfig {
     pub train: f64,
     pub validation: f64,
     pub seed: u64,
+    #[serde(default)]
+    pub folds: usize,
+    #[serde(default)]
+    pub fold: usize,
 }
 
 impl Default for SplitConfig {
     fn default() -> Self {
-        Self { train: 0.7, validation: 0.15, seed: 0 }
+        Self { train: 0.7, validation: 0.15, seed: 0, folds: 0, fold: 0 }
+    }
+}
+
+impl SplitConfig {
+    /// The fewest flights a runway's split needs: one test and one training flight, and
+    /// one per fold.
+    pub fn minimum_flights(&self) -> usize {
+        if self.folds >= 2 { self.folds.max(3) } else { 3 }
+    }
+
+    fn describe(&self) -> String {
+        if self.folds >= 2 { format!("{} folds", self.folds) } else { "train / validation / test".into() }
+    }
+
+    /// The flights of `approaches` (one runway's) split as configured.
+    pub fn split(&self, approaches: &[Approach]) -> Result<FlightSplit, ImportError> {
+        if self.folds >= 2 {
+            k_fold_split(approaches, self.folds, self.fold, self.validation, self.seed)
+        } else {
+            split_by_flight(approaches, self.train, self.validation, self.seed)
+        }
     }
 }
 
@@ -77,16 +108,27 @@ impl PilotDataset {
         let mut split = FlightSplit { train: Vec::new(), validation: Vec::new(), test: Vec::new() };
         for runway in &chosen {
             let (cut, report) = cut_approaches(&vectors, runway, &import)?;
-            if cut.len() < 3 {
+            let minimum = split_config.minimum_flights();
+            if cut.len() < minimum {
+                // Pooled, a runway with few flights still teaches; alone, nothing would
+                // be left to evaluate on.
+                if chosen.len() == 1 {
+                    return Err(DatasetError::TooSmallToSplit { runway: runway.name.clone(), flights: cut.len(), needed: split_config.describe(), minimum });
+                }
                 split.train.extend(cut.iter().map(|a| a.flight.clone()));
             } else {
-                let s = split_by_flight(&cut, split_config.train, split_config.validation, split_config.seed)?;
+                let s = split_config.split(&cut)?;
                 split.train.extend(s.train);
                 split.validation.extend(s.validation);
                 split.test.extend(s.test);
             }
             approaches.extend(cut);
             reports.push(report);
+        }
+        if split.test.is_empty() {
+            let largest = chosen.iter().map(|r| (approaches.iter().filter(|a| a.runway == r.name).count(), &r.name)).max();
+            let (flights, runway) = largest.map_or((0, String::new()), |(n, r)| (n, r.clone()));
+            return Err(DatasetError::TooSmallToSplit { runway, flights, needed: split_config.describe(), minimum: split_config.minimum_flights() });
         }
         Ok((Self { version: DATASET_VERSION, runways: chosen, import, split_config, split, approaches }, read, reports))
     }

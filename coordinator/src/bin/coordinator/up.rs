@@ -98,6 +98,7 @@ fn prepare_environment(config: &RunConfig) -> Result<Option<Secret>> {
             "PILOT MDP ({:?}, {}): {} observed transitions, {} start states",
             source, EnvSpec::mdp_file(dataset).display(), built.steps.len(), built.starts.len()
         );
+        config.check_approach_settings(std::sync::Arc::new(built))?;
     }
     check_demonstrations(config)?;
     glidepath_coordinator::learning::frozen_reward(config)?;
