@@ -17,6 +17,7 @@ use glidepath_learner::plots::PlotError;
 use glidepath_replay::DemoError;
 use glidepath_actor::pilot::approach::{AltitudeCorrection, ImportConfig};
 use glidepath_actor::pilot::dataset::{PilotDataset, SplitConfig};
+use glidepath_actor::pilot::features::index::{GS, H, HE, V, VZ, XTE};
 use glidepath_actor::pilot::features::{approach_states, STATE_DIM, STATE_NAMES, STATE_UNITS};
 use glidepath_actor::pilot::labels::{label_approach, ApproachAction, N_ACTIONS};
 use glidepath_learner::demonstrations::Demonstrations;
@@ -294,7 +295,7 @@ pub struct EvalArgs {
 
 /// A controller's rollouts: the states flown and how each ended.
 struct Rollouts {
-    name: &'static str,
+    name: String,
     states: Vec<Vec<[f64; STATE_DIM]>>,
     ends: std::collections::BTreeMap<&'static str, usize>,
     /// How the rollouts from each start ended, in the order of the starts.
@@ -306,11 +307,135 @@ struct Rollouts {
     left_the_data: std::collections::BTreeMap<(u32, usize), usize>,
 }
 
+/// Who flies the evaluation's rollouts: the trained policy, the behaviour-cloning
+/// baseline, and two controllers that do not look at the state — the floor any learned
+/// controller must clear.
+enum Controller {
+    Policy(&'static str),
+    /// The action of the nearest expert state (a 1-nearest-neighbour classifier of the
+    /// expert labels).
+    NearestExpert,
+    /// One action everywhere: the experts' most frequent.
+    Constant(usize),
+    /// Uniformly random among the actions the MDP allows at the state.
+    UniformAllowed,
+}
+
+impl Controller {
+    fn name(&self) -> String {
+        match self {
+            Self::Policy(name) => (*name).to_owned(),
+            Self::NearestExpert => "behaviour cloning (nearest expert)".into(),
+            Self::Constant(a) => format!("constant {}", ApproachAction::from_index(*a).map_or("?".into(), |a| a.name())),
+            Self::UniformAllowed => "uniform random among the allowed actions".into(),
+        }
+    }
+}
+
+/// The experts' most frequent action in the MDP's training steps.
+fn most_frequent_action(mdp: &EmpiricalMdp) -> usize {
+    let mut counts = [0usize; N_ACTIONS];
+    for s in &mdp.steps {
+        counts[usize::from(s.action)] += 1;
+    }
+    (0..N_ACTIONS).max_by_key(|&i| (counts[i], std::cmp::Reverse(i))).unwrap_or(0)
+}
+
+/// A start moved off a recorded state: one feature shifted, the derived G/S and h_e
+/// recomputed.
+struct Perturbation {
+    name: &'static str,
+    dim: usize,
+    by: f64,
+}
+
+/// Issue 28's perturbed starts: 400 ft high and low, 15 kt fast and slow, 0.3 NM either
+/// side of the centreline.
+const PERTURBATIONS: [Perturbation; 6] = [
+    Perturbation { name: "400 ft high", dim: H, by: 400.0 },
+    Perturbation { name: "400 ft low", dim: H, by: -400.0 },
+    Perturbation { name: "15 kt fast", dim: V, by: 15.0 },
+    Perturbation { name: "15 kt slow", dim: V, by: -15.0 },
+    Perturbation { name: "0.3 NM cross-track +", dim: XTE, by: 0.3 },
+    Perturbation { name: "0.3 NM cross-track −", dim: XTE, by: -0.3 },
+];
+
+impl Perturbation {
+    fn apply(&self, s: &[f64; STATE_DIM]) -> [f64; STATE_DIM] {
+        let mut p = *s;
+        p[self.dim] += self.by;
+        (p[GS], p[HE]) = glidepath_actor::pilot::features::derived(p[H], p[V], p[VZ]);
+        p
+    }
+}
+
+/// `rollouts` episodes of controller `c` from `starts` in turn (each seeded), recorded.
+#[allow(clippy::too_many_arguments)]
+fn fly(
+    c: &Controller,
+    policy: &glidepath_learner::Policy,
+    env: &mut ApproachEnv,
+    starts: &[[f64; STATE_DIM]],
+    rollouts: usize,
+    deterministic: bool,
+    rng: &mut rand_chacha::ChaCha8Rng,
+    interrupted: &dyn Fn() -> bool,
+    runway: &str,
+) -> Result<Rollouts, PilotError> {
+    let mut r = Rollouts { name: c.name(), states: Vec::new(), ends: Default::default(), ends_by_start: vec![Default::default(); starts.len()], actions: [0; N_ACTIONS], left_the_data: Default::default() };
+    for i in 0..rollouts {
+        if interrupted() {
+            return Err(PilotError::Interrupted(runway.to_owned()));
+        }
+        let mut obs = env.reset_to(starts[i % starts.len()], EVAL_SEED + i as u64);
+        let mut states = vec![*env.state()];
+        let mut memory = policy.initial_state();
+        let mut first = true;
+        loop {
+            // A policy trained with action masks acts under the environment's; the
+            // behaviour-cloning baseline does not use them.
+            let mask = env.action_mask().unwrap_or_default();
+            let index = match c {
+                Controller::Policy(_) => {
+                    let a = policy.act_masked(&obs, Some(&mask), &mut memory, first, deterministic, rng)?[0];
+                    (a.max(0.0) as usize).min(N_ACTIONS - 1)
+                }
+                Controller::NearestExpert => usize::from(env.mdp().nearest_expert_action(&std::array::from_fn(|d| f64::from(obs[d])))),
+                Controller::Constant(a) => *a,
+                Controller::UniformAllowed => {
+                    let allowed: Vec<usize> = (0..N_ACTIONS).filter(|&k| mask.get(k).copied().unwrap_or(true)).collect();
+                    allowed[rng.random_range(0..allowed.len())]
+                }
+            };
+            first = false;
+            r.actions[index] += 1;
+            let from_nm = env.state()[0];
+            let s = env.step(&[index as f32])?;
+            states.push(*env.state());
+            if let Some((end, _)) = ApproachEnv::outcome(&s.info) {
+                if s.info.outcome == Some(ApproachOutcome::OutOfDistribution) {
+                    *r.left_the_data.entry((from_nm.max(0.0) as u32, index)).or_default() += 1;
+                }
+                *r.ends.entry(end).or_default() += 1;
+                *r.ends_by_start[i % starts.len()].entry(end).or_default() += 1;
+                break;
+            }
+            obs = s.obs;
+        }
+        r.states.push(states);
+    }
+    Ok(r)
+}
+
 /// `coordinator pilot eval`: paper 000 §7 on one runway's held-out flights — Monte-Carlo
-/// rollouts of the trained policy and of the behaviour-cloning baseline (the action of the
-/// nearest expert state, a 1-nearest-neighbour classifier of the expert labels) from the
-/// test flights' first states, compared with that runway's recorded approaches by distance
-/// to the threshold. `interrupted` is asked before each rollout (Ctrl-C in `pilot run`).
+/// rollouts of the trained policy, of the behaviour-cloning baseline (the action of the
+/// nearest expert state) and of two controllers that ignore the state (the experts' most
+/// frequent action everywhere; a uniformly random allowed action), from the test flights'
+/// first states and from those starts perturbed (±400 ft, ±15 kt, ±0.3 NM off the
+/// centreline), compared with that runway's recorded approaches by distance to the
+/// threshold, vertical and lateral; and whether the learned reward ranks the experts'
+/// action first where they took it. `interrupted` is asked before each rollout (Ctrl-C
+/// in `pilot run`).
 pub fn eval(a: &EvalArgs, interrupted: &dyn Fn() -> bool) -> Result<Written, PilotError> {
     use glidepath_actor::pilot::profile::{bands, coverage, distance_grid, ks_statistic, resample, COMPARED};
     use crate::config::EnvSpec;
@@ -366,44 +491,28 @@ pub fn eval(a: &EvalArgs, interrupted: &dyn Fn() -> bool) -> Result<Written, Pil
     let mdp = std::sync::Arc::new(mdp);
     let mut env = ApproachEnv::new(mdp.clone(), ApproachSettings { heading_tolerance_deg: tolerance, ..ApproachSettings::default() }, *max_steps)?;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
-    let nearest_expert = |s: &[f32]| f32::from(mdp.nearest_expert_action(&std::array::from_fn(|d| f64::from(s[d]))));
-    // A policy trained with action masks acts under the environment's (the behaviour-
-    // cloning baseline does not use them).
-    let mut fly = |name: &'static str, act: &mut dyn FnMut(&[f32], bool, &[bool]) -> Result<f32, PilotError>| -> Result<Rollouts, PilotError> {
-        let mut r = Rollouts { name, states: Vec::new(), ends: Default::default(), ends_by_start: vec![Default::default(); starts.len()], actions: [0; N_ACTIONS], left_the_data: Default::default() };
-        for i in 0..a.rollouts {
-            if interrupted() {
-                return Err(PilotError::Interrupted(a.runway.clone()));
-            }
-            let mut obs = env.reset_to(starts[i % starts.len()], EVAL_SEED + i as u64);
-            let mut states = vec![*env.state()];
-            let mut first = true;
-            loop {
-                let mask = env.action_mask().unwrap_or_default();
-                let action = act(&obs, first, &mask)?;
-                first = false;
-                let index = (action.max(0.0) as usize).min(N_ACTIONS - 1);
-                r.actions[index] += 1;
-                let from_nm = env.state()[0];
-                let s = env.step(&[action])?;
-                states.push(*env.state());
-                if let Some((end, _)) = ApproachEnv::outcome(&s.info) {
-                    if s.info.outcome == Some(ApproachOutcome::OutOfDistribution) {
-                        *r.left_the_data.entry((from_nm.max(0.0) as u32, index)).or_default() += 1;
-                    }
-                    *r.ends.entry(end).or_default() += 1;
-                    *r.ends_by_start[i % starts.len()].entry(end).or_default() += 1;
-                    break;
-                }
-                obs = s.obs;
-            }
-            r.states.push(states);
+    let most_frequent = most_frequent_action(&mdp);
+    let agent_name = if policy.meta.algorithm.contains("recurrent") { "R-PPO policy" } else { "PPO (AIRL generator) policy" };
+    let controllers = [
+        Controller::Policy(agent_name),
+        Controller::NearestExpert,
+        Controller::Constant(most_frequent),
+        Controller::UniformAllowed,
+    ];
+    let mut flown = Vec::new();
+    let mut perturbed = Vec::new();
+    let perturbed_starts: Vec<(&'static str, Vec<[f64; STATE_DIM]>)> = PERTURBATIONS.iter().map(|p| (p.name, starts.iter().map(|s| p.apply(s)).collect())).collect();
+    // Fewer rollouts from each perturbed start than from the recorded ones: six kinds.
+    let perturbed_rollouts = (a.rollouts / 5).max(starts.len());
+    for c in &controllers {
+        let mut fly = |from: &[[f64; STATE_DIM]], rollouts: usize| fly(c, &policy, &mut env, from, rollouts, !a.stochastic, &mut rng, interrupted, &a.runway);
+        flown.push(fly(&starts, a.rollouts)?);
+        let mut by_kind = Vec::new();
+        for (_, from) in &perturbed_starts {
+            by_kind.push(fly(from, perturbed_rollouts)?);
         }
-        Ok(r)
-    };
-    let mut state = policy.initial_state();
-    let agent = fly(if policy.meta.algorithm.contains("recurrent") { "R-PPO policy" } else { "PPO (AIRL generator) policy" }, &mut |obs, start, mask| Ok(policy.act_masked(obs, Some(mask), &mut state, start, !a.stochastic, &mut rng)?[0]))?;
-    let clone = fly("behaviour cloning (nearest expert)", &mut |obs, _, _| Ok(nearest_expert(obs)))?;
+        perturbed.push(by_kind);
+    }
     let experts: Vec<Vec<[f64; STATE_DIM]>> = data.approaches.iter().filter(|ap| ap.runway == runway.name).map(|ap| approach_states(ap, runway.course_deg)).collect();
     let held_out_states: Vec<Vec<[f64; STATE_DIM]>> = held_out.iter().map(|ap| approach_states(ap, runway.course_deg)).collect();
     let training_states: Vec<Vec<[f64; STATE_DIM]>> = data.with_courses(&data.split.train)?.into_iter().map(|(ap, course)| approach_states(ap, course)).collect();
@@ -431,6 +540,7 @@ pub fn eval(a: &EvalArgs, interrupted: &dyn Fn() -> bool) -> Result<Written, Pil
     text += &format!("| variable | controller | share of the grid inside the expert P10–P90 | mean abs. difference of means | KS at {near} / 3 / 5 / 10 NM |\n|---|---|---|---|---|\n");
     // Every band at every grid distance, for plots and checks of one's own.
     let mut csv = String::from("variable,distance_nm,who,mean,p10,p90,n\n");
+    let mut perturbed_inside = std::collections::BTreeMap::<(usize, usize, usize), f64>::new();
     for (dim, label) in COMPARED {
         let expert_r: Vec<Vec<Option<f64>>> = experts.iter().map(|s| resample(s, dim, &grid)).collect();
         let expert_b = bands(&expert_r, 3);
@@ -447,7 +557,13 @@ pub fn eval(a: &EvalArgs, interrupted: &dyn Fn() -> bool) -> Result<Written, Pil
             let (inside, mad, n) = coverage(&b, &expert_b);
             text += &format!("| {label} | {name} ({}) | {:.1} % of {n} distances | {mad:.1} | — |\n", flights.len(), 100.0 * inside);
         }
-        for r in [&agent, &clone] {
+        for (c, by_kind) in perturbed.iter().enumerate() {
+            for (k, r) in by_kind.iter().enumerate() {
+                let resampled: Vec<Vec<Option<f64>>> = r.states.iter().map(|s| resample(s, dim, &grid)).collect();
+                perturbed_inside.insert((c, k, dim), coverage(&bands(&resampled, 10), &expert_b).0);
+            }
+        }
+        for r in &flown {
             let resampled: Vec<Vec<Option<f64>>> = r.states.iter().map(|s| resample(s, dim, &grid)).collect();
             let b = bands(&resampled, 10);
             let (inside, mad, n) = coverage(&b, &expert_b);
@@ -460,10 +576,14 @@ pub fn eval(a: &EvalArgs, interrupted: &dyn Fn() -> bool) -> Result<Written, Pil
                     ks_statistic(&x, &y).map_or("—".into(), |k| format!("{k:.2}"))
                 })
                 .collect();
-            text += &format!("| {label} | {} | {:.1} % of {n} distances | {mad:.1} | {} |\n", r.name, 100.0 * inside, ks.join(" / "));
+            text += &if n == 0 {
+                format!("| {label} | {} | no grid distance reached by 10 rollouts | — | — |\n", r.name)
+            } else {
+                format!("| {label} | {} | {:.1} % of {n} distances | {mad:.1} | {} |\n", r.name, 100.0 * inside, ks.join(" / "))
+            };
             series.push((format!("{} mean", r.name), grid.iter().zip(&b).filter_map(|(g, b)| b.map(|b| (*g, b.mean))).collect()));
-            for (who, bs) in [(r.name, &b), ("experts", &expert_b)] {
-                if who == "experts" && r.name != agent.name {
+            for (who, bs) in [(r.name.as_str(), &b), ("experts", &expert_b)] {
+                if who == "experts" && r.name != flown[0].name {
                     continue;
                 }
                 for (g, band) in grid.iter().zip(bs.iter()) {
@@ -477,7 +597,7 @@ pub fn eval(a: &EvalArgs, interrupted: &dyn Fn() -> bool) -> Result<Written, Pil
         glidepath_learner::plots::curves(&file, &format!("{} by distance to the threshold, {}", label, runway.name), "distance to the threshold (NM)", label, &series, None)?;
     }
     text += "\n| controller | how rollouts ended | actions taken |\n|---|---|---|\n";
-    for r in [&agent, &clone] {
+    for r in &flown {
         let shares: Vec<String> = r.ends.iter().map(|(k, n)| format!("{k} {:.1} %", 100.0 * *n as f64 / a.rollouts as f64)).collect();
         let total = r.actions.iter().sum::<usize>().max(1) as f64;
         let actions: Vec<String> = (0..N_ACTIONS)
@@ -489,16 +609,39 @@ pub fn eval(a: &EvalArgs, interrupted: &dyn Fn() -> bool) -> Result<Written, Pil
     // Where rollouts left the data, and with which action: an empirical MDP has no
     // transition for an action no expert took near the agent's state.
     text += "\n| controller | out-of-distribution ends: the agent's distance (NM) and the action no observed transition within reach had |\n|---|---|\n";
-    for r in [&agent, &clone] {
+    for r in &flown {
         let mut places: Vec<(&(u32, usize), &usize)> = r.left_the_data.iter().collect();
         places.sort_by(|x, y| y.1.cmp(x.1).then(x.0.cmp(y.0)));
         let listed: Vec<String> = places.iter().take(6).filter_map(|((nm, i), n)| ApproachAction::from_index(*i).map(|act| format!("{} at {nm}–{} NM: {n}", act.name(), nm + 1))).collect();
         text += &format!("| {} | {} |\n", r.name, if listed.is_empty() { "none".to_owned() } else { listed.join("; ") });
     }
-    text += "\n| start (held-out flight) | policy's rollouts ended | behaviour cloning's |\n|---|---|---|\n";
+    let names: Vec<&str> = flown.iter().map(|r| r.name.as_str()).collect();
+    text += &format!("\n| start (held-out flight) | {} |\n|---|{}\n", names.join(" | "), "---|".repeat(names.len()));
     for (k, name) in start_names.iter().enumerate() {
-        let ended = |r: &Rollouts| r.ends_by_start[k].iter().map(|(e, n)| format!("{e} {n}")).collect::<Vec<_>>().join(", ");
-        text += &format!("| {name} | {} | {} |\n", ended(&agent), ended(&clone));
+        let ended: Vec<String> = flown.iter().map(|r| r.ends_by_start[k].iter().map(|(e, n)| format!("{e} {n}")).collect::<Vec<_>>().join(", ")).collect();
+        text += &format!("| {name} | {} |\n", ended.join(" | "));
+    }
+    // Starts moved off the recorded ones, each held-out start by each perturbation: a
+    // controller that does not act on its state reaches the band only if the MDP's
+    // dynamics bring it back.
+    text += &format!(
+        "\n| perturbed start ({perturbed_rollouts} rollouts each) | controller | success | altitude inside the band | vertical speed inside | cross-track inside |\n|---|---|---|---|---|---|\n"
+    );
+    let mut pooled = vec![[0.0f64; 4]; flown.len()];
+    for (k, (kind, _)) in perturbed_starts.iter().enumerate() {
+        for (c, by_kind) in perturbed.iter().enumerate() {
+            let r = &by_kind[k];
+            let success = r.ends.get("success").copied().unwrap_or(0) as f64 / perturbed_rollouts as f64;
+            let inside = |dim: usize| perturbed_inside.get(&(c, k, dim)).copied().unwrap_or(0.0);
+            let row = [success, inside(H), inside(VZ), inside(XTE)];
+            for (p, x) in pooled[c].iter_mut().zip(row) {
+                *p += x / perturbed_starts.len() as f64;
+            }
+            text += &format!("| {kind} | {} | {:.1} % | {:.1} % | {:.1} % | {:.1} % |\n", r.name, 100.0 * row[0], 100.0 * row[1], 100.0 * row[2], 100.0 * row[3]);
+        }
+    }
+    for (r, p) in flown.iter().zip(&pooled) {
+        text += &format!("| all {} kinds | {} | {:.1} % | {:.1} % | {:.1} % | {:.1} % |\n", perturbed_starts.len(), r.name, 100.0 * p[0], 100.0 * p[1], 100.0 * p[2], 100.0 * p[3]);
     }
     // Whether a controller acts as the experts did where they were: along each held-out
     // flight, its action from the expert's own state against the expert's label (a
@@ -533,25 +676,62 @@ pub fn eval(a: &EvalArgs, interrupted: &dyn Fn() -> bool) -> Result<Written, Pil
         use glidepath_actor::pilot::labels::{Lateral, Vertical};
         let level = ApproachAction { vertical: Vertical::Level, lateral: Lateral::Straight };
         let descend = ApproachAction { vertical: Vertical::Descend, lateral: Lateral::Straight };
-        text += &format!("\n| expert label on the held-out flights | mean g(s, the label) | mean g(s, {}) | mean g(s, {}) |\n|---|---|---|---|\n", level.name(), descend.name());
-        let mut sums = [[0.0f64; 3]; N_ACTIONS];
-        let mut counts = [0usize; N_ACTIONS];
+        // Whether g ranks the experts' action first where they took it, among the actions
+        // the MDP allows there, against a ranker that knows only how often each action is
+        // taken: it puts action a first with probability p(a) among the allowed ones, so
+        // on a label-a state it is right p(a) / Σ_allowed p of the time.
+        let mut freq = [0.0f64; N_ACTIONS];
+        for st in &mdp.steps {
+            freq[usize::from(st.action)] += 1.0 / mdp.steps.len().max(1) as f64;
+        }
+        text += &format!(
+            "\n| expert label on the held-out flights | mean g(s, the label) | mean g(s, {}) | mean g(s, {}) | g ranks the label first (allowed actions) | frequency-matched ranker | g ranks it first (all nine) |\n|---|---|---|---|---|---|---|\n",
+            level.name(), descend.name()
+        );
+        #[derive(Default, Clone, Copy)]
+        struct Row { n: usize, g_label: f64, g_level: f64, g_descend: f64, first_allowed: usize, first_all: usize, baseline: f64, margin: [(usize, f64); 2] }
+        let mut rows = [Row::default(); N_ACTIONS];
         for states in &held_out_states {
             for (t, label) in label_approach(states, mdp.grid.width[2]).into_iter().enumerate() {
                 let obs: Vec<f32> = states[t].iter().map(|&v| v as f32).collect();
-                let g = |a: usize| f64::from(reward.recovered_reward(&obs, &[a as f32])[0]);
-                let row = &mut sums[label.index()];
-                row[0] += g(label.index());
-                row[1] += g(level.index());
-                row[2] += g(descend.index());
-                counts[label.index()] += 1;
+                let repeated: Vec<f32> = (0..N_ACTIONS).flat_map(|_| obs.iter().copied()).collect();
+                let actions: Vec<f32> = (0..N_ACTIONS).map(|k| k as f32).collect();
+                let g: Vec<f64> = reward.recovered_reward(&repeated, &actions).into_iter().map(f64::from).collect();
+                let allowed = mdp.action_mask(&states[t]);
+                let best = |among: &dyn Fn(usize) -> bool| (0..N_ACTIONS).filter(|&k| among(k)).max_by(|x, y| g[*x].total_cmp(&g[*y]));
+                let row = &mut rows[label.index()];
+                row.n += 1;
+                row.g_label += g[label.index()];
+                row.g_level += g[level.index()];
+                row.g_descend += g[descend.index()];
+                row.first_allowed += usize::from(best(&|k| allowed[k]) == Some(label.index()));
+                row.first_all += usize::from(best(&|_| true) == Some(label.index()));
+                // g's margin of the label over the other of level / descend-straight, apart
+                // where the MDP allows the other (the generator can take it there, and be
+                // told apart) and where it does not (nothing pins g's value for it).
+                let other = if label.index() == level.index() { Some(descend.index()) } else if label.index() == descend.index() { Some(level.index()) } else { None };
+                if let Some(o) = other {
+                    let m = &mut row.margin[usize::from(!allowed[o])];
+                    *m = (m.0 + 1, m.1 + g[label.index()] - g[o]);
+                }
+                let mass: f64 = (0..N_ACTIONS).filter(|&k| allowed[k]).map(|k| freq[k]).sum();
+                row.baseline += if mass > 0.0 && allowed[label.index()] { freq[label.index()] / mass } else { 0.0 };
             }
         }
-        for (i, (sum, n)) in sums.iter().zip(counts).enumerate() {
-            if let (true, Some(act)) = (n > 0, ApproachAction::from_index(i)) {
-                let mean = |k: usize| sum[k] / n as f64;
-                text += &format!("| {} ({n} steps) | {:.3} | {:.3} | {:.3} |\n", act.name(), mean(0), mean(1), mean(2));
+        for (i, r) in rows.iter().enumerate() {
+            if let (true, Some(act)) = (r.n > 0, ApproachAction::from_index(i)) {
+                let (n, share) = (r.n as f64, |k: usize| 100.0 * k as f64 / r.n as f64);
+                text += &format!(
+                    "| {} ({} steps) | {:.3} | {:.3} | {:.3} | {:.1} % | {:.1} % | {:.1} % |\n",
+                    act.name(), r.n, r.g_label / n, r.g_level / n, r.g_descend / n, share(r.first_allowed), 100.0 * r.baseline / n, share(r.first_all)
+                );
             }
+        }
+        text += &format!("\n| expert label | where the MDP allows the other of {} / {}: steps, mean g(label) − g(other) | where it does not |\n|---|---|---|\n", level.name(), descend.name());
+        for i in [level.index(), descend.index()] {
+            let (r, name) = (&rows[i], ApproachAction::from_index(i).map_or(String::new(), |a| a.name()));
+            let margin = |(n, sum): (usize, f64)| if n == 0 { "0 steps".to_owned() } else { format!("{n} steps, {:.3}", sum / n as f64) };
+            text += &format!("| {name} | {} | {} |\n", margin(r.margin[0]), margin(r.margin[1]));
         }
         text += &format!("\n(g of {}.)\n", file.display());
     }
@@ -559,11 +739,11 @@ pub fn eval(a: &EvalArgs, interrupted: &dyn Fn() -> bool) -> Result<Written, Pil
     const SCENE_ROLLOUTS: usize = 20;
     let scene_file = a.out.join("approaches.mcap");
     let first = |r: &Rollouts| r.states.iter().take(SCENE_ROLLOUTS).cloned().collect::<Vec<_>>();
-    let (agent_shown, clone_shown) = (first(&agent), first(&clone));
+    let (agent_shown, clone_shown) = (first(&flown[0]), first(&flown[1]));
     let sets = [
         TrajectorySet { name: "recorded approaches", rgb: [0.25, 0.5, 1.0], trajectories: &experts },
-        TrajectorySet { name: agent.name, rgb: [1.0, 0.55, 0.0], trajectories: &agent_shown },
-        TrajectorySet { name: clone.name, rgb: [0.3, 0.85, 0.3], trajectories: &clone_shown },
+        TrajectorySet { name: &flown[0].name, rgb: [1.0, 0.55, 0.0], trajectories: &agent_shown },
+        TrajectorySet { name: &flown[1].name, rgb: [0.3, 0.85, 0.3], trajectories: &clone_shown },
     ];
     let scene = std::fs::File::create(&scene_file).map_err(io(&scene_file))?;
     write_scene(std::io::BufWriter::new(scene), &sets).map_err(|source| PilotError::Scene { path: scene_file.clone(), source })?;

@@ -636,7 +636,17 @@ fn pilot_run_imports_trains_airl_then_rppo_on_the_frozen_reward_and_evaluates() 
     assert!(data.join("eval-LFPG_26L").join("altitude.png").exists() && data.join("eval-LFPG_26L").join("vertical.png").exists());
     // How the policy's actions and the learned reward compare with the experts' labels,
     // and every band as numbers.
-    assert!(report.contains("| expert label on the held-out flights | steps | policy takes it |") && report.contains("| mean g(s, the label) |") && report.contains("| recorded held-out flights (") && report.contains("| recorded training flights (") && report.contains("| start (held-out flight) | policy's rollouts ended |") && report.contains("| out-of-distribution ends: the agent's distance (NM)"), "{report}");
+    assert!(report.contains("| expert label on the held-out flights | steps | policy takes it |") && report.contains("| mean g(s, the label) |") && report.contains("| recorded held-out flights (") && report.contains("| recorded training flights (") && report.contains("| start (held-out flight) | R-PPO policy | behaviour cloning (nearest expert) |") && report.contains("| out-of-distribution ends: the agent's distance (NM)"), "{report}");
+    // The floor beside them: the experts' most frequent action everywhere and a random
+    // allowed one, from the recorded and from perturbed starts; the lateral profile; and
+    // whether g ranks the experts' action first, against a frequency-matched ranker.
+    assert!(
+        report.contains("| constant descend-straight |") && report.contains("| uniform random among the allowed actions |")
+            && report.contains("| perturbed start (") && report.contains("| 400 ft low |") && report.contains("| 0.3 NM cross-track + |")
+            && report.contains("| cross-track (NM) | R-PPO policy |") && report.contains("| frequency-matched ranker |"),
+        "{report}"
+    );
+    assert!(data.join("eval-LFPG_26L").join("cross-track.png").exists());
     let bands = std::fs::read_to_string(data.join("eval-LFPG_26L").join("profiles.csv")).expect("profiles.csv");
     assert!(bands.starts_with("variable,distance_nm,who,mean,p10,p90,n\n") && bands.contains("H,14.75,experts,") && bands.contains("V_z,5,experts,"), "{bands}");
     let left = processes_of(&data, &grpc);

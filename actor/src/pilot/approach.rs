@@ -553,9 +553,11 @@ pub fn k_fold_split(approaches: &[Approach], folds: usize, fold: usize, validati
     if names.len() < folds.max(3) {
         return Err(ImportError::Config(format!("{} flights cannot be split into {folds} folds", names.len())));
     }
-    let (test, rest): (Vec<(usize, String)>, Vec<(usize, String)>) = names.into_iter().enumerate().partition(|(i, _)| i % folds == fold);
-    let mut rest: Vec<String> = rest.into_iter().map(|(_, n)| n).collect();
+    let (mut test, mut rest) = (Vec::new(), Vec::new());
+    for (i, name) in names.into_iter().enumerate() {
+        if i % folds == fold { test.push(name) } else { rest.push(name) }
+    }
     let n_val = ((validation * (rest.len() + test.len()) as f64).round() as usize).min(rest.len() - 1);
     let validation = rest.split_off(rest.len() - n_val);
-    Ok(FlightSplit { train: rest, validation, test: test.into_iter().map(|(_, n)| n).collect() })
+    Ok(FlightSplit { train: rest, validation, test })
 }

@@ -64,7 +64,7 @@ pub fn state_of(x: &ApproachFix, course_deg: f64, turn_rate_dps: f64) -> [f64; S
 }
 
 /// G/S (ft/NM) and h_e (ft) from height (ft), groundspeed (kt) and vertical rate (fpm).
-pub(super) fn derived(height_ft: f64, groundspeed_kt: f64, vertical_rate_fpm: f64) -> (f64, f64) {
+pub fn derived(height_ft: f64, groundspeed_kt: f64, vertical_rate_fpm: f64) -> (f64, f64) {
     let v_fps = groundspeed_kt * KT_TO_FPS;
     (-vertical_rate_fpm / (groundspeed_kt.max(MIN_GS_KT) / 60.0), height_ft + v_fps * v_fps / (2.0 * G_FPS2))
 }

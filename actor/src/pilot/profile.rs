@@ -3,12 +3,14 @@
 //! P10–P90 band at every grid distance, and the share of the grid where the agent's mean
 //! lies inside the experts' band.
 
-use super::features::index::{D, GS, H, V, VZ};
+use super::features::index::{D, GS, H, V, VZ, XTE};
 use super::features::STATE_DIM;
 use super::grid::quantile;
 
-/// The variables compared, by state index: H (ft), V (kt), V_z (fpm), G/S (ft/NM).
-pub const COMPARED: [(usize, &str); 4] = [(H, "altitude (ft)"), (V, "groundspeed (kt)"), (VZ, "vertical speed (fpm)"), (GS, "glide slope (ft/NM)")];
+/// The variables compared, by state index: H (ft), V (kt), V_z (fpm), G/S (ft/NM) and the
+/// lateral profile of Fig. 5e–f, XTE (NM).
+pub const COMPARED: [(usize, &str); 5] =
+    [(H, "altitude (ft)"), (V, "groundspeed (kt)"), (VZ, "vertical speed (fpm)"), (GS, "glide slope (ft/NM)"), (XTE, "cross-track (NM)")];
 
 /// Distances from `from_nm` down to 0 in steps of `step_nm`.
 pub fn distance_grid(from_nm: f64, step_nm: f64) -> Vec<f64> {

@@ -185,10 +185,13 @@ enum PilotCommand {
         #[arg(long, default_value = "127.0.0.1:50052")]
         replay_grpc: String,
     },
-    /// Paper 000 §7 on one runway's held-out flights: rollouts of a trained PILOT policy
-    /// and of the behaviour-cloning baseline, their altitude, speed, vertical-speed and
-    /// glide-slope profiles against the recorded approaches' P10–P90 bands, and how the
-    /// rollouts ended. Writes OUT/pilot-eval.md and one PNG per variable.
+    /// Paper 000 §7 on one runway's held-out flights: rollouts of a trained PILOT policy,
+    /// of the behaviour-cloning baseline and of two trivial controllers (most frequent
+    /// action; random allowed action), from the recorded and from perturbed starts; their
+    /// altitude, speed, vertical-speed, glide-slope and cross-track profiles against the
+    /// recorded approaches' P10–P90 bands, how the rollouts ended, and how the learned
+    /// reward ranks the experts' actions. Writes OUT/pilot-eval.md and one PNG per
+    /// variable.
     Eval {
         /// A checkpoint directory, or a run directory (its best-scored checkpoint, else
         /// its latest).
