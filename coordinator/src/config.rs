@@ -1227,15 +1227,15 @@ mod tests {
         // An AIRL job learns its reward: it cannot also train on a frozen one.
         let airl = include_str!("../../deploy/pilot-airl.toml").replace("[checkpoints]", "[algorithm.learned_reward]\nfile = \"r.safetensors\"\n\n[checkpoints]");
         assert!(RunConfig::parse(&airl, "t").expect_err("both").to_string().contains("algorithm.learned_reward"));
-        // Action masking: for the approach environment, which gives masks, and not under
-        // AIRL's discriminator (the demonstrations carry no masks).
+        // Action masking: for the approach environment, which gives masks (AIRL's
+        // discriminator then needs them in the demonstrations: checked when they load).
         let mask = |text: &str| text.replace("[algorithm.set]", "[algorithm.set]\nmask_actions = true");
         let unmasked = include_str!("../../deploy/pilot-rppo.toml").replace("mask_actions = true", "mask_actions = false");
         assert!(!RunConfig::parse(&unmasked, "t").expect("parses").recurrent_ppo().expect("recurrent PPO").ppo.mask_actions);
-        for refused in [mask(include_str!("../../deploy/glide-ppo.toml")), mask(include_str!("../../deploy/pilot-airl.toml"))] {
-            let e = RunConfig::parse(&refused, "t").expect_err("refused").to_string();
-            assert!(e.contains("mask_actions"), "{e}");
-        }
+        let e = RunConfig::parse(&mask(include_str!("../../deploy/glide-ppo.toml")), "t").expect_err("refused").to_string();
+        assert!(e.contains("mask_actions"), "{e}");
+        let airl = RunConfig::parse(&mask(include_str!("../../deploy/pilot-airl.toml")), "t").expect("a masked AIRL generator");
+        assert!(airl.imitation().expect("valid").expect("imitation").0.generator.mask_actions);
     }
 
     #[test]

@@ -183,10 +183,10 @@ pub fn import(a: &ImportArgs) -> Result<Written, PilotError> {
 }
 
 /// The training approaches as AIRL's expert demonstrations: the 9-D states, the labelled
-/// action index, and an end where the MDP's episodes end — the first step that reaches
+/// action index, the MDP's action mask at the state, and an end where the MDP's episodes end — the first step that reaches
 /// the success distance (an expert state beyond it is one no generator can visit).
 fn expert_demonstrations(d: &PilotDataset, mdp: &EmpiricalMdp) -> Result<Demonstrations, PilotError> {
-    let mut demos = Demonstrations::new(STATE_DIM, 1);
+    let mut demos = Demonstrations::with_masks(STATE_DIM, N_ACTIONS);
     let f32s = |s: &[f64; STATE_DIM]| s.map(|v| v as f32);
     for (approach, course) in d.with_courses(&d.split.train)? {
         let states = approach_states(approach, course);
@@ -196,7 +196,12 @@ fn expert_demonstrations(d: &PilotDataset, mdp: &EmpiricalMdp) -> Result<Demonst
                 break;
             }
             let end = states[t + 1][0] <= mdp.success_nm || t + 2 == states.len();
-            demos.push(&f32s(&states[t]), &[action.index() as f32], &f32s(&states[t + 1]), end, end);
+            // The MDP's mask at the expert's state, for a masked AIRL discriminator's
+            // π(a|s). The expert's own transition is observed there, so its action is
+            // allowed; or'd in for a state the MDP keeps no step of (past an envelope).
+            let mut mask = mdp.action_mask(&states[t]);
+            mask[action.index()] = true;
+            demos.push_masked(&f32s(&states[t]), &[action.index() as f32], &f32s(&states[t + 1]), end, end, &mask);
             if end {
                 break;
             }

@@ -190,11 +190,6 @@ impl AdversarialConfig {
         check::positive("disc_lr", self.disc_lr)?;
         check::at_least_one("disc_batch_size", self.disc_batch_size)?;
         check::at_least_one("disc_updates_per_round", self.disc_updates_per_round)?;
-        if self.generator.mask_actions && matches!(self.adversary, Adversary::Airl { .. }) {
-            // AIRL's discriminator divides by π(a|s) of expert steps too, which would have
-            // to be taken under the masks at the experts' states; demonstrations carry none.
-            return Err(ConfigError::new("generator.mask_actions", "AIRL needs π(a|s) of the experts' steps under their action masks, which demonstrations do not carry; mask the R-PPO stage, or use GAIL"));
-        }
         Ok(())
     }
 }
@@ -242,6 +237,15 @@ impl Discriminator {
             return Err(ConfigError::new(
                 "demonstrations",
                 format!("have observation/action sizes {}/{}, the environment {}/{}", expert.obs_dim, expert.act_dim, obs_dim, head.action_dim()),
+            )
+            .into());
+        }
+        if config.generator.mask_actions && matches!(config.adversary, Adversary::Airl { .. }) && expert.mask_dim != head.outputs() {
+            // AIRL's discriminator divides by π(a|s) of the expert steps too: under masks,
+            // the masks the environment had at the experts' states.
+            return Err(ConfigError::new(
+                "generator.mask_actions",
+                format!("AIRL with masked actions needs the action mask at every expert state; the demonstrations carry masks of {} actions, the policy has {}", expert.mask_dim, head.outputs()),
             )
             .into());
         }
@@ -319,6 +323,7 @@ impl Discriminator {
             let rows = |src: &[f32], w: usize, idx: &[usize]| -> Vec<f32> { idx.iter().flat_map(|i| src[i * w..(i + 1) * w].iter().copied()).collect() };
             let e_obs = rows(&self.expert.obs, d, &ei);
             let e_act = rows(&self.expert.actions, a, &ei);
+            let e_masks: Vec<bool> = if generator.config.mask_actions { ei.iter().flat_map(|i| self.expert.mask(*i).unwrap_or_default().iter().copied()).collect() } else { Vec::new() };
             let e_next = rows(&self.expert.next_obs, d, &ei);
             let g_obs = rows(&r.env_obs, d, &gi);
             let g_act = rows(&r.actions, a, &gi);
@@ -329,7 +334,7 @@ impl Discriminator {
                 actions: &e_act,
                 next_obs: &e_next,
                 terminated: ei.iter().map(|i| if self.expert.terminated[*i] { 1.0 } else { 0.0 }).collect(),
-                log_pi: if airl { generator.log_probs(&e_obs, &e_act) } else { vec![] },
+                log_pi: if airl { generator.log_probs(&e_obs, &e_act, (!e_masks.is_empty()).then_some(e_masks.as_slice())) } else { vec![] },
             };
             let generated = Transitions {
                 obs: &g_obs,

@@ -377,8 +377,10 @@ impl PpoSetup for PpoConfig {
 
 impl Ppo<ActorCritic> {
     /// log π(a|s) under the current policy for raw observations and actions as stored in
-    /// rollouts (what AIRL's discriminator needs for expert transitions).
-    pub fn log_probs(&self, obs: &[f32], actions: &[f32]) -> Vec<f32> {
+    /// rollouts (what AIRL's discriminator needs for expert transitions); with `masks`
+    /// (row-major, one flag per discrete action) under the masked distribution a masked
+    /// policy acts from.
+    pub fn log_probs(&self, obs: &[f32], actions: &[f32], masks: Option<&[bool]>) -> Vec<f32> {
         let policy = self.model.valid();
         let (d, a) = (self.net.obs_dim, self.net.head.action_dim());
         let rows = obs.len() / d;
@@ -391,7 +393,13 @@ impl Ppo<ActorCritic> {
         let log_std: Vec<f32> = policy.log_std.as_ref().map(|p| values(p.val())).unwrap_or_default();
         (0..rows)
             .map(|i| match &self.net.head {
-                ActionHead::Categorical { .. } => Categorical::log_prob_of(&out[i * k..(i + 1) * k], actions[i] as usize),
+                ActionHead::Categorical { .. } => {
+                    let logits = &out[i * k..(i + 1) * k];
+                    match masks {
+                        Some(m) => Categorical::log_prob_of(&Categorical::mask_row(logits, &m[i * k..(i + 1) * k]), actions[i] as usize),
+                        None => Categorical::log_prob_of(logits, actions[i] as usize),
+                    }
+                }
                 ActionHead::Gaussian { .. } => DiagGaussian::log_prob_of(&out[i * k..(i + 1) * k], &log_std, &actions[i * a..(i + 1) * a]),
             })
             .collect()

@@ -5,8 +5,10 @@
 //!
 //! File layout: one JSON message per transition on `/demonstration/transition` (schema
 //! `glidepath.Transition`), log time = index in nanoseconds, and a metadata record
-//! `glidepath.demonstrations` with the observation and action sizes. Loading checks
-//! every message against those sizes and refuses non-finite values, so a file from
+//! `glidepath.demonstrations` with the observation and action sizes (and `mask_dim`
+//! where each transition carries the action mask the environment had at its state, as
+//! a masked AIRL discriminator needs). Loading checks every message against those sizes
+//! and refuses non-finite values and an action its own mask excludes, so a file from
 //! outside cannot put a malformed transition into training.
 
 use std::collections::BTreeMap;
@@ -47,6 +49,8 @@ struct TransitionMessage {
     next_obs: Vec<f32>,
     done: bool,
     terminated: bool,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    mask: Option<Vec<bool>>,
 }
 
 /// Demonstrations, row-major: transition `i` is `obs[i*obs_dim..]`, `actions[i*act_dim..]`…
@@ -61,11 +65,26 @@ pub struct Demonstrations {
     pub dones: Vec<bool>,
     /// The episode ended in a terminal state (no value beyond it).
     pub terminated: Vec<bool>,
+    /// Actions per mask (the discrete action count), 0 when the transitions carry none.
+    pub mask_dim: usize,
+    /// Which actions the environment allowed at each transition's state, row-major.
+    pub masks: Vec<bool>,
 }
 
 impl Demonstrations {
     pub fn new(obs_dim: usize, act_dim: usize) -> Self {
-        Self { obs_dim, act_dim, obs: vec![], actions: vec![], next_obs: vec![], dones: vec![], terminated: vec![] }
+        Self { obs_dim, act_dim, obs: vec![], actions: vec![], next_obs: vec![], dones: vec![], terminated: vec![], mask_dim: 0, masks: vec![] }
+    }
+
+    /// Demonstrations whose every transition carries the action mask of its state
+    /// ([`Self::push_masked`]), over `n_actions` discrete actions.
+    pub fn with_masks(obs_dim: usize, n_actions: usize) -> Self {
+        Self { mask_dim: n_actions, ..Self::new(obs_dim, 1) }
+    }
+
+    /// The action mask at transition `i`'s state, if the transitions carry masks.
+    pub fn mask(&self, i: usize) -> Option<&[bool]> {
+        (self.mask_dim > 0).then(|| &self.masks[i * self.mask_dim..(i + 1) * self.mask_dim])
     }
 
     pub fn len(&self) -> usize {
@@ -88,6 +107,14 @@ impl Demonstrations {
         self.terminated.push(terminated);
     }
 
+    /// A transition with the action mask of its state (demonstrations made by
+    /// [`Self::with_masks`]).
+    pub fn push_masked(&mut self, obs: &[f32], action: &[f32], next_obs: &[f32], done: bool, terminated: bool, mask: &[bool]) {
+        debug_assert_eq!(mask.len(), self.mask_dim);
+        self.push(obs, action, next_obs, done, terminated);
+        self.masks.extend_from_slice(mask);
+    }
+
     /// Encode as an MCAP file in memory.
     pub fn to_mcap(&self) -> Result<Vec<u8>, DemoError> {
         let mut out = Cursor::new(Vec::new());
@@ -97,15 +124,17 @@ impl Demonstrations {
             let schema = json!({
                 "title": "glidepath.Transition", "type": "object",
                 "properties": {"obs": vec_schema, "action": vec_schema, "next_obs": vec_schema,
-                               "done": {"type": "boolean"}, "terminated": {"type": "boolean"}}
+                               "done": {"type": "boolean"}, "terminated": {"type": "boolean"},
+                               "mask": {"type": "array", "items": {"type": "boolean"}}}
             })
             .to_string();
             let s = w.add_schema("glidepath.Transition", "jsonschema", schema.as_bytes())?;
             let channel = w.add_channel(s, TRANSITION_TOPIC, "json", &BTreeMap::new())?;
-            w.write_metadata(&mcap::records::Metadata {
-                name: METADATA_NAME.into(),
-                metadata: BTreeMap::from([("obs_dim".to_string(), self.obs_dim.to_string()), ("act_dim".to_string(), self.act_dim.to_string())]),
-            })?;
+            let mut metadata = BTreeMap::from([("obs_dim".to_string(), self.obs_dim.to_string()), ("act_dim".to_string(), self.act_dim.to_string())]);
+            if self.mask_dim > 0 {
+                metadata.insert("mask_dim".to_string(), self.mask_dim.to_string());
+            }
+            w.write_metadata(&mcap::records::Metadata { name: METADATA_NAME.into(), metadata })?;
             let (o, a) = (self.obs_dim, self.act_dim);
             for i in 0..self.len() {
                 let msg = TransitionMessage {
@@ -114,6 +143,7 @@ impl Demonstrations {
                     next_obs: self.next_obs[i * o..(i + 1) * o].to_vec(),
                     done: self.dones[i],
                     terminated: self.terminated[i],
+                    mask: self.mask(i).map(<[bool]>::to_vec),
                 };
                 let data = serde_json::to_vec(&msg).expect("plain numbers always encode");
                 let header = mcap::records::MessageHeader { channel_id: channel, sequence: i as u32, log_time: i as u64, publish_time: i as u64 };
@@ -136,14 +166,21 @@ impl Demonstrations {
                     let field = |name: &'static str| {
                         meta.metadata.get(name).and_then(|v| v.parse::<usize>().ok()).filter(|v| *v > 0).ok_or(DemoError::BadMetadata { field: name })
                     };
-                    dims = Some((field("obs_dim")?, field("act_dim")?));
+                    let masks = match meta.metadata.get("mask_dim") {
+                        None => 0,
+                        Some(_) => field("mask_dim")?,
+                    };
+                    dims = Some((field("obs_dim")?, field("act_dim")?, masks));
                 }
                 _ => {}
             }
             Ok::<(), DemoError>(())
         })?;
-        let (obs_dim, act_dim) = dims.ok_or(DemoError::NoMetadata)?;
-        let mut demos = Self::new(obs_dim, act_dim);
+        let (obs_dim, act_dim, mask_dim) = dims.ok_or(DemoError::NoMetadata)?;
+        if mask_dim > 0 && act_dim != 1 {
+            return Err(DemoError::BadMetadata { field: "mask_dim" });
+        }
+        let mut demos = Self { mask_dim, ..Self::new(obs_dim, act_dim) };
         for (index, (_, data)) in messages.iter().filter(|(c, _)| Some(*c) == channel).enumerate() {
             let bad = |reason: String| DemoError::BadTransition { index, reason };
             let m: TransitionMessage = serde_json::from_slice(data).map_err(|e| bad(e.to_string()))?;
@@ -158,7 +195,20 @@ impl Demonstrations {
             if m.terminated && !m.done {
                 return Err(bad("`terminated` is set but `done` is not".into()));
             }
-            demos.push(&m.obs, &m.action, &m.next_obs, m.done, m.terminated);
+            match (&m.mask, mask_dim) {
+                (None, 0) => demos.push(&m.obs, &m.action, &m.next_obs, m.done, m.terminated),
+                (Some(mask), n) if mask.len() == n => {
+                    // A discrete action index its own mask allows: π(a|s) under the mask
+                    // is then never 0.
+                    let a = m.action[0];
+                    if !(a >= 0.0 && a.fract() == 0.0 && (a as usize) < n && mask[a as usize]) {
+                        return Err(bad(format!("action {a} is not one its mask allows ({} actions)", n)));
+                    }
+                    demos.push_masked(&m.obs, &m.action, &m.next_obs, m.done, m.terminated, mask);
+                }
+                (Some(mask), n) => return Err(bad(format!("`mask` has {} values, the file declares {n}", mask.len()))),
+                (None, n) => return Err(bad(format!("no `mask`; the file declares masks of {n} actions"))),
+            }
         }
         if demos.is_empty() {
             return Err(DemoError::Empty);
@@ -203,13 +253,36 @@ mod tests {
         let d = sample();
         assert_eq!(Demonstrations::from_mcap(&d.to_mcap().unwrap()).unwrap(), d);
         assert_eq!(d.episodes(), 1);
+        assert_eq!(d.mask(0), None);
+    }
+
+    fn masked() -> Demonstrations {
+        let mut d = Demonstrations::with_masks(2, 3);
+        d.push_masked(&[0.0, 1.0], &[1.0], &[0.5, 1.5], false, false, &[false, true, true]);
+        d.push_masked(&[0.5, 1.5], &[2.0], &[0.7, 1.2], true, true, &[false, false, true]);
+        d
+    }
+
+    #[test]
+    fn masks_round_trip_and_a_mask_that_excludes_its_own_action_is_refused() {
+        let d = masked();
+        let back = Demonstrations::from_mcap(&d.to_mcap().unwrap()).unwrap();
+        assert_eq!(back, d);
+        assert_eq!(back.mask(1), Some(&[false, false, true][..]));
+        let mut bad = masked();
+        bad.masks[5] = false;
+        let e = Demonstrations::from_mcap(&bad.to_mcap().unwrap()).unwrap_err().to_string();
+        assert!(e.contains("transition 1") && e.contains("action 2 is not one its mask allows"), "{e}");
+        // A masked file read as one without masks, or the reverse, is refused too.
+        let unmasked_meta = String::from_utf8_lossy(&d.to_mcap().unwrap()).contains("mask_dim");
+        assert!(unmasked_meta, "the metadata declares the masks");
     }
 
     proptest! {
         // Arbitrary corruption of a valid file is an error or a valid decode, never a panic.
         #[test]
-        fn corrupted_files_never_panic(flips in proptest::collection::vec((0usize..4096, any::<u8>()), 1..8), cut in 0usize..4096) {
-            let mut bytes = sample().to_mcap().unwrap();
+        fn corrupted_files_never_panic(flips in proptest::collection::vec((0usize..4096, any::<u8>()), 1..8), cut in 0usize..4096, with_masks: bool) {
+            let mut bytes = if with_masks { masked() } else { sample() }.to_mcap().unwrap();
             for (at, v) in flips {
                 let i = at % bytes.len();
                 bytes[i] = v;
@@ -218,6 +291,12 @@ mod tests {
             if let Ok(d) = Demonstrations::from_mcap(&bytes) {
                 prop_assert!(d.obs.iter().chain(&d.actions).chain(&d.next_obs).all(|v| v.is_finite()));
                 prop_assert_eq!(d.obs.len(), d.len() * d.obs_dim);
+                prop_assert_eq!(d.masks.len(), d.len() * d.mask_dim);
+                for i in 0..d.len() {
+                    if let Some(m) = d.mask(i) {
+                        prop_assert!(m[d.actions[i] as usize]);
+                    }
+                }
             }
         }
 

@@ -110,8 +110,12 @@ fn prepare_environment(config: &RunConfig) -> Result<Option<Secret>> {
 fn check_demonstrations(config: &RunConfig) -> Result<()> {
     let imitation = config.imitation()?.map(|(_, path)| ("algorithm.imitation.demonstrations", path));
     let cloning = config.behaviour_cloning().map(|b| ("algorithm.behaviour_cloning.demonstrations", b.demonstrations.as_path()));
+    let masked_airl = config.imitation()?.is_some_and(|(c, _)| c.generator.mask_actions && matches!(c.adversary, glidepath_learner::adversarial::Adversary::Airl { .. }));
     for (key, path) in imitation.into_iter().chain(cloning) {
         let demos = Demonstrations::load(path).with_context(|| format!("{key}: cannot use {}", path.display()))?;
+        if masked_airl && key == "algorithm.imitation.demonstrations" && demos.mask_dim == 0 {
+            bail!("{key}: {} carries no action masks, which AIRL with algorithm.set.mask_actions needs at every expert state (`coordinator pilot import` writes them)", path.display());
+        }
         let (obs, act) = config.env.spaces()?;
         if (demos.obs_dim, demos.act_dim) != (obs.flat_dim(), act.flat_dim()) {
             bail!(
