@@ -405,6 +405,29 @@ mod tests {
     use super::*;
     use glidepath_actor::env::{CartPole, Env};
 
+    /// A masked AIRL generator needs the mask of every expert state, and the experts'
+    /// log π is taken under it: an action the only one its mask allows has log π = 0.
+    #[test]
+    fn masked_airl_needs_the_experts_masks_and_takes_their_log_pi_under_them() {
+        let mut env = CartPole::new();
+        let (obs, act) = (env.observation_space().clone(), env.action_space().clone());
+        let (demos, _) = crate::demonstrations::record(&mut env, 2, 0, |_, _| vec![0.0]).expect("demonstrations");
+        let mut config = AdversarialConfig { hidden: vec![8], disc_batch_size: 8, ..AdversarialConfig::cartpole(Adversary::Airl { state_only: false }) };
+        config.generator.mask_actions = true;
+        let e = Discriminator::new(config.clone(), &obs, &act, demos.clone(), 1).err().expect("no masks").to_string();
+        assert!(e.contains("generator.mask_actions") && e.contains("masks of 0 actions"), "{e}");
+        let mut masked = Demonstrations::with_masks(4, 2);
+        for i in 0..demos.len() {
+            masked.push_masked(&demos.obs[i * 4..(i + 1) * 4], &demos.actions[i..i + 1], &demos.next_obs[i * 4..(i + 1) * 4], demos.dones[i], demos.terminated[i], &[true, false]);
+        }
+        Discriminator::new(config.clone(), &obs, &act, masked.clone(), 1).expect("masked demonstrations");
+        let generator = Ppo::new(config.generator.clone(), &obs, &act, 1).expect("generator");
+        let unmasked = generator.log_probs(&masked.obs, &masked.actions, None);
+        let under_masks = generator.log_probs(&masked.obs, &masked.actions, Some(&masked.masks));
+        assert!(unmasked.iter().all(|l| *l < -1e-3), "two actions, neither certain: {unmasked:?}");
+        assert!(under_masks.iter().all(|l| l.abs() < 1e-6), "{under_masks:?}");
+    }
+
     #[test]
     fn a_restored_discriminator_continues_from_the_saved_reward_and_refuses_other_settings() {
         let mut env = CartPole::new();
