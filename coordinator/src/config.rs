@@ -36,6 +36,19 @@ fn invalid(key: &str, reason: impl Into<String>) -> RunConfigError {
     RunConfigError::Invalid { key: key.to_owned(), reason: reason.into() }
 }
 
+/// Every curriculum phase's settings applied both ways an actor may hold them — over the
+/// environment's own (an actor that joins in that phase) and over what the phases before
+/// left (one that went through them) — each through `apply`, whose error names the phase.
+fn check_phase_settings<S: Clone>(base: &S, c: &Curriculum, mut apply: impl FnMut(&S, &BTreeMap<String, f64>) -> Result<S, EnvError>) -> Result<(), RunConfigError> {
+    let mut accumulated = base.clone();
+    for (i, p) in c.phases.iter().enumerate() {
+        let named = |e: EnvError| invalid(&format!("curriculum.phases[{i}] (\"{}\")", p.name), e.to_string());
+        apply(base, &p.settings).map_err(named)?;
+        accumulated = apply(&accumulated, &p.settings).map_err(named)?;
+    }
+    Ok(())
+}
+
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RunConfig {
@@ -843,39 +856,28 @@ impl RunConfig {
     /// went through the phases before holds what they left (a setting a phase leaves out
     /// keeps its value): both are checked.
     fn validate_phase_settings(&self, c: &Curriculum) -> Result<(), RunConfigError> {
-        fn check<S: Clone>(base: &S, c: &Curriculum, apply: impl Fn(&S, &BTreeMap<String, f64>) -> Result<S, glidepath_actor::env::EnvError>) -> Result<(), RunConfigError> {
-            let mut accumulated = base.clone();
-            for (i, p) in c.phases.iter().enumerate() {
-                let named = |e: glidepath_actor::env::EnvError| invalid(&format!("curriculum.phases[{i}] (\"{}\")", p.name), e.to_string());
-                apply(base, &p.settings).map_err(named)?;
-                accumulated = apply(&accumulated, &p.settings).map_err(named)?;
-            }
-            Ok(())
-        }
         match &self.env {
-            EnvSpec::Glide { glide } => check(&glide.settings, c, |s, named| s.with_named(named)),
-            EnvSpec::Approach { settings, .. } => check(settings, c, |s, named| s.with_named(named)),
+            EnvSpec::Glide { glide } => check_phase_settings(&glide.settings, c, |s, named| s.with_named(named)),
+            EnvSpec::Approach { settings, .. } => check_phase_settings(settings, c, |s, named| s.with_named(named)),
             _ => Ok(()),
         }
     }
 
-    /// A PILOT job's settings, and every curriculum phase's as an actor would hold them,
-    /// against the data set's MDP: a phase whose starts no recorded state satisfies (say,
+    /// A PILOT job's settings, and every curriculum phase's as an actor would hold them
+    /// ([`check_phase_settings`]), against the data set's MDP: a phase whose starts no recorded state satisfies (say,
     /// `near_start_nm` closer than the success distance) is refused before the job starts,
     /// not when the curriculum reaches it.
     pub fn check_approach_settings(&self, mdp: std::sync::Arc<EmpiricalMdp>) -> Result<(), RunConfigError> {
         let EnvSpec::Approach { settings, max_steps, .. } = &self.env else { return Ok(()) };
         let mut env = ApproachEnv::new(mdp, settings.clone(), *max_steps).map_err(|e| invalid("env.settings", e.to_string()))?;
-        if let Some(c) = self.curriculum()? {
-            let mut accumulated = settings.clone();
-            for (i, p) in c.phases.iter().enumerate() {
-                let named = |e: glidepath_actor::env::EnvError| invalid(&format!("curriculum.phases[{i}] (\"{}\")", p.name), e.to_string());
-                env.set_settings(settings.with_named(&p.settings).map_err(named)?).map_err(named)?;
-                accumulated = accumulated.with_named(&p.settings).map_err(named)?;
-                env.set_settings(accumulated.clone()).map_err(named)?;
-            }
+        match self.curriculum()? {
+            Some(c) => check_phase_settings(settings, &c, |s, named| {
+                let phase = s.with_named(named)?;
+                env.set_settings(phase.clone())?;
+                Ok(phase)
+            }),
+            None => Ok(()),
         }
-        Ok(())
     }
 
     pub fn validate(&self) -> Result<(), RunConfigError> {

@@ -222,10 +222,7 @@ fn grid_summary(mdp: EmpiricalMdp) -> Result<String, PilotError> {
             STATE_NAMES[i], grid.lower[i], grid.upper[i], STATE_UNITS[i], grid.freedman_diaconis[i], grid.width[i], grid.bins[i]
         );
     }
-    let mut counts = [0usize; N_ACTIONS];
-    for s in &mdp.steps {
-        counts[usize::from(s.action)] += 1;
-    }
+    let counts = action_counts(&mdp);
     let total = mdp.steps.len();
     out += &format!("expert action labels ({total} steps):");
     for (i, n) in counts.iter().enumerate() {
@@ -337,12 +334,18 @@ impl Controller {
     }
 }
 
-/// The experts' most frequent action in the MDP's training steps.
-fn most_frequent_action(mdp: &EmpiricalMdp) -> usize {
+/// How often the experts took each action in the MDP's training steps.
+fn action_counts(mdp: &EmpiricalMdp) -> [usize; N_ACTIONS] {
     let mut counts = [0usize; N_ACTIONS];
     for s in &mdp.steps {
         counts[usize::from(s.action)] += 1;
     }
+    counts
+}
+
+/// The experts' most frequent action in the MDP's training steps.
+fn most_frequent_action(mdp: &EmpiricalMdp) -> usize {
+    let counts = action_counts(mdp);
     (0..N_ACTIONS).max_by_key(|&i| (counts[i], std::cmp::Reverse(i))).unwrap_or(0)
 }
 
@@ -353,6 +356,9 @@ struct Perturbation {
     dim: usize,
     by: f64,
 }
+
+/// The profiles compared from the perturbed starts: altitude, vertical speed, cross-track.
+const PERTURBED_COMPARED: [usize; 3] = [H, VZ, XTE];
 
 /// Issue 28's perturbed starts: 400 ft high and low, 15 kt fast and slow, 0.3 NM either
 /// side of the centreline.
@@ -562,7 +568,7 @@ pub fn eval(a: &EvalArgs, interrupted: &dyn Fn() -> bool) -> Result<Written, Pil
             let (inside, mad, n) = coverage(&b, &expert_b);
             text += &format!("| {label} | {name} ({}) | {:.1} % of {n} distances | {mad:.1} | — |\n", flights.len(), 100.0 * inside);
         }
-        for (c, by_kind) in perturbed.iter().enumerate() {
+        for (c, by_kind) in perturbed.iter().enumerate().filter(|_| PERTURBED_COMPARED.contains(&dim)) {
             for (k, r) in by_kind.iter().enumerate() {
                 let resampled: Vec<Vec<Option<f64>>> = r.states.iter().map(|s| resample(s, dim, &grid)).collect();
                 perturbed_inside.insert((c, k, dim), coverage(&bands(&resampled, 10), &expert_b).0);
@@ -638,7 +644,8 @@ pub fn eval(a: &EvalArgs, interrupted: &dyn Fn() -> bool) -> Result<Written, Pil
             let r = &by_kind[k];
             let success = r.ends.get("success").copied().unwrap_or(0) as f64 / perturbed_rollouts as f64;
             let inside = |dim: usize| perturbed_inside.get(&(c, k, dim)).copied().unwrap_or(0.0);
-            let row = [success, inside(H), inside(VZ), inside(XTE)];
+            let [h, vz, xte] = PERTURBED_COMPARED.map(inside);
+            let row = [success, h, vz, xte];
             for (p, x) in pooled[c].iter_mut().zip(row) {
                 *p += x / perturbed_starts.len() as f64;
             }
@@ -685,10 +692,7 @@ pub fn eval(a: &EvalArgs, interrupted: &dyn Fn() -> bool) -> Result<Written, Pil
         // the MDP allows there, against a ranker that knows only how often each action is
         // taken: it puts action a first with probability p(a) among the allowed ones, so
         // on a label-a state it is right p(a) / Σ_allowed p of the time.
-        let mut freq = [0.0f64; N_ACTIONS];
-        for st in &mdp.steps {
-            freq[usize::from(st.action)] += 1.0 / mdp.steps.len().max(1) as f64;
-        }
+        let freq = action_counts(&mdp).map(|n| n as f64 / mdp.steps.len().max(1) as f64);
         text += &format!(
             "\n| expert label on the held-out flights | mean g(s, the label) | mean g(s, {}) | mean g(s, {}) | g ranks the label first (allowed actions) | frequency-matched ranker | g ranks it first (all nine) |\n|---|---|---|---|---|---|---|\n",
             level.name(), descend.name()

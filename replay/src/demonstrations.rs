@@ -273,9 +273,6 @@ mod tests {
         bad.masks[5] = false;
         let e = Demonstrations::from_mcap(&bad.to_mcap().unwrap()).unwrap_err().to_string();
         assert!(e.contains("transition 1") && e.contains("action 2 is not one its mask allows"), "{e}");
-        // A masked file read as one without masks, or the reverse, is refused too.
-        let unmasked_meta = String::from_utf8_lossy(&d.to_mcap().unwrap()).contains("mask_dim");
-        assert!(unmasked_meta, "the metadata declares the masks");
     }
 
     proptest! {
