@@ -33,7 +33,7 @@ pub struct Table1 {
 }
 
 impl Table1 {
-    fn validate(&self, field: &str) -> Result<(), AircraftError> {
+    pub(crate) fn validate(&self, field: &str) -> Result<(), AircraftError> {
         if self.x.len() < 2 || self.x.len() != self.y.len() {
             return Err(invalid(field, format!("needs x and y of equal length ≥ 2, got {} and {}", self.x.len(), self.y.len())));
         }
@@ -64,7 +64,7 @@ impl Table1 {
 
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
-struct MassFile {
+pub(crate) struct MassFile {
     weight_lbf: f64,
     ixx_slug_ft2: f64,
     iyy_slug_ft2: f64,
@@ -80,6 +80,51 @@ struct GeometryFile {
     wingspan_ft: f64,
     chord_ft: f64,
     aero_reference_point_in: [f64; 3],
+}
+
+/// Mass properties in SI: mass, body-axis inertia tensor and its inverse.
+pub(crate) struct SiMass {
+    pub mass_kg: f64,
+    pub inertia: Matrix3<f64>,
+    pub inertia_inv: Matrix3<f64>,
+}
+
+pub(crate) fn positive(field: &str, v: f64) -> Result<f64, AircraftError> {
+    if v.is_finite() && v > 0.0 { Ok(v) } else { Err(invalid(field, format!("must be a positive number, got {v}"))) }
+}
+
+pub(crate) fn finite(field: &str, v: f64) -> Result<f64, AircraftError> {
+    if v.is_finite() { Ok(v) } else { Err(invalid(field, format!("must be finite, got {v}"))) }
+}
+
+impl MassFile {
+    pub(crate) fn si(&self) -> Result<SiMass, AircraftError> {
+        let weight = positive("mass.weight_lbf", self.weight_lbf)?;
+        let ixx = positive("mass.ixx_slug_ft2", self.ixx_slug_ft2)? * SLUG_FT2_TO_KG_M2;
+        let iyy = positive("mass.iyy_slug_ft2", self.iyy_slug_ft2)? * SLUG_FT2_TO_KG_M2;
+        let izz = positive("mass.izz_slug_ft2", self.izz_slug_ft2)? * SLUG_FT2_TO_KG_M2;
+        let ixz = finite("mass.ixz_slug_ft2", self.ixz_slug_ft2)? * SLUG_FT2_TO_KG_M2;
+        // Body axes: x forward, y right, z down. Products of inertia enter with a minus sign.
+        let inertia = Matrix3::new(ixx, 0.0, -ixz, 0.0, iyy, 0.0, -ixz, 0.0, izz);
+        let inertia_inv = inertia
+            .try_inverse()
+            .filter(|_| ixx * izz > ixz * ixz)
+            .ok_or_else(|| invalid("mass.ixz_slug_ft2", "inertia tensor is not positive definite"))?;
+        for v in self.cg_in {
+            finite("mass.cg_in", v)?;
+        }
+        Ok(SiMass { mass_kg: weight * LBF_TO_N / G0, inertia, inertia_inv })
+    }
+
+    /// A point given in the structural frame (x aft, y right, z up; inches) relative to the
+    /// centre of gravity, in body axes (x forward, y right, z down; metres).
+    pub(crate) fn from_cg_m(&self, field: &str, point_in: [f64; 3]) -> Result<Vector3<f64>, AircraftError> {
+        for v in point_in {
+            finite(field, v)?;
+        }
+        let d = Vector3::from(point_in) - Vector3::from(self.cg_in);
+        Ok(Vector3::new(-d.x, d.y, -d.z) * IN_TO_M)
+    }
 }
 
 #[derive(Clone, Debug, Deserialize)]
@@ -184,12 +229,6 @@ impl Aircraft {
 
     pub fn from_toml_str(text: &str) -> Result<Self, AircraftError> {
         let f: AircraftFile = toml::from_str(text)?;
-        let positive = |field: &str, v: f64| {
-            if v.is_finite() && v > 0.0 { Ok(v) } else { Err(invalid(field, format!("must be a positive number, got {v}"))) }
-        };
-        let finite = |field: &str, v: f64| {
-            if v.is_finite() { Ok(v) } else { Err(invalid(field, format!("must be finite, got {v}"))) }
-        };
         let range = |field: &str, r: [f64; 2]| {
             if r.iter().all(|v| v.is_finite()) && r[0] < 0.0 && r[1] > 0.0 {
                 Ok((r[0].to_radians(), r[1].to_radians()))
@@ -197,24 +236,8 @@ impl Aircraft {
                 Err(invalid(field, format!("must be [negative, positive] degrees, got {r:?}")))
             }
         };
-        let weight = positive("mass.weight_lbf", f.mass.weight_lbf)?;
-        let ixx = positive("mass.ixx_slug_ft2", f.mass.ixx_slug_ft2)? * SLUG_FT2_TO_KG_M2;
-        let iyy = positive("mass.iyy_slug_ft2", f.mass.iyy_slug_ft2)? * SLUG_FT2_TO_KG_M2;
-        let izz = positive("mass.izz_slug_ft2", f.mass.izz_slug_ft2)? * SLUG_FT2_TO_KG_M2;
-        let ixz = finite("mass.ixz_slug_ft2", f.mass.ixz_slug_ft2)? * SLUG_FT2_TO_KG_M2;
-        // Body axes: x forward, y right, z down. Products of inertia enter with a minus sign.
-        let inertia = Matrix3::new(ixx, 0.0, -ixz, 0.0, iyy, 0.0, -ixz, 0.0, izz);
-        let inertia_inv = inertia
-            .try_inverse()
-            .filter(|_| ixx * izz > ixz * ixz)
-            .ok_or_else(|| invalid("mass.ixz_slug_ft2", "inertia tensor is not positive definite"))?;
-        for (i, v) in f.mass.cg_in.iter().chain(&f.geometry.aero_reference_point_in).enumerate() {
-            let field = if i < 3 { "mass.cg_in" } else { "geometry.aero_reference_point_in" };
-            finite(field, *v)?;
-        }
-        // Structural frame (x aft, y right, z up) → body frame (x forward, y right, z down).
-        let d = Vector3::from(f.geometry.aero_reference_point_in) - Vector3::from(f.mass.cg_in);
-        let arp_from_cg_m = Vector3::new(-d.x, d.y, -d.z) * IN_TO_M;
+        let SiMass { mass_kg, inertia, inertia_inv } = f.mass.si()?;
+        let arp_from_cg_m = f.mass.from_cg_m("geometry.aero_reference_point_in", f.geometry.aero_reference_point_in)?;
         let a = &f.aero;
         let scalars = [
             ("cd0", a.cd0), ("cd_elevator", a.cd_elevator), ("cd_beta", a.cd_beta), ("cy_rudder", a.cy_rudder),
@@ -245,7 +268,7 @@ impl Aircraft {
         }
         Ok(Self {
             name: f.name,
-            mass_kg: weight * LBF_TO_N / G0,
+            mass_kg,
             inertia,
             inertia_inv,
             wing_area_m2: positive("geometry.wing_area_ft2", f.geometry.wing_area_ft2)? * FT_TO_M * FT_TO_M,

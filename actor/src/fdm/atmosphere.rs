@@ -60,6 +60,26 @@ impl Atmosphere {
     }
 }
 
+impl Atmosphere {
+    /// The altitude at which the standard (ΔT = 0) atmosphere has the density this one has at
+    /// `altitude_m`, m:
+    /// what engine thrust tables are read by. On a standard day it is the altitude itself.
+    pub fn density_altitude_m(&self, altitude_m: f64) -> f64 {
+        if self.delta_t_k == 0.0 {
+            return altitude_m.clamp(-1000.0, H_MAX);
+        }
+        let density = self.at(altitude_m).density_kg_m3;
+        let standard = Atmosphere::default();
+        // Density falls monotonically with altitude: bisect to well under a metre.
+        let (mut lo, mut hi) = (-1000.0, H_MAX);
+        for _ in 0..40 {
+            let mid = 0.5 * (lo + hi);
+            if standard.at(mid).density_kg_m3 > density { lo = mid } else { hi = mid }
+        }
+        0.5 * (lo + hi)
+    }
+}
+
 /// Sea-level speed of sound, m/s.
 pub fn a0() -> f64 {
     (GAMMA * R_AIR * T0).sqrt()
@@ -107,6 +127,15 @@ mod tests {
             assert!((s.density_kg_m3 - rho).abs() / rho < 2e-4, "rho at {z}: {}", s.density_kg_m3);
         }
         assert!((atm.at(0.0).speed_of_sound_mps - 340.294).abs() < 0.01);
+    }
+
+    #[test]
+    fn density_altitude_is_the_altitude_on_a_standard_day_and_higher_on_a_hot_one() {
+        assert_eq!(Atmosphere::default().density_altitude_m(9144.0), 9144.0);
+        let hot = Atmosphere { delta_t_k: 15.0 };
+        let da = hot.density_altitude_m(3000.0);
+        assert!((Atmosphere::default().at(da).density_kg_m3 - hot.at(3000.0).density_kg_m3).abs() < 1e-6);
+        assert!(da > 3400.0 && da < 3700.0, "ISA+15 at 3 km flies like about 3.5 km: {da}");
     }
 
     #[test]

@@ -1,10 +1,12 @@
 //! Flight-dynamics core: 6-DoF rigid body, ISA atmosphere, wind and turbulence, aircraft
-//! data, trim and the inner-loop autopilot.
+//! data, trim and the inner-loop autopilot; the F-16 of paper 003 (`f16`) on the same core.
 
 pub mod aero;
 pub mod aircraft;
 pub mod atmosphere;
 pub mod autopilot;
+pub mod coefficients;
+pub mod f16;
 pub mod geo;
 pub mod rigid_body;
 pub mod sim;

@@ -162,30 +162,44 @@ impl Simulation {
     }
 
     pub fn flight_state(&self) -> FlightState {
-        let s = &self.state;
-        let (roll, pitch, yaw) = s.attitude.euler_angles();
-        let height = -s.pos_ned.z;
-        let air_state = self.config.atmosphere.at(self.config.origin.alt_m + height);
-        let air = AirData::from_air_velocity(&self.air_velocity_body(), air_state.density_kg_m3);
-        let vel_ned = s.vel_ned();
-        let gs = vel_ned.x.hypot(vel_ned.y);
-        FlightState {
-            time_s: self.time_s,
-            pos_ned: s.pos_ned,
-            geodetic: self.origin.to_geodetic(s.pos_ned.x, s.pos_ned.y, s.pos_ned.z),
-            height_m: height,
-            roll_rad: roll,
-            pitch_rad: pitch,
-            heading_rad: wrap_2pi(yaw),
-            omega_body: s.omega_body,
-            air,
-            cas_mps: atmosphere::tas_to_cas(air.airspeed_mps, &air_state),
-            vel_ned,
-            ground_speed_mps: gs,
-            track_rad: if gs > 1e-6 { wrap_2pi(vel_ned.y.atan2(vel_ned.x)) } else { wrap_2pi(yaw) },
-            climb_rate_mps: -vel_ned.z,
-            wind_ned: self.steady_wind_ned + s.attitude * self.gust_body,
-        }
+        let wind_ned = self.steady_wind_ned + self.state.attitude * self.gust_body;
+        describe(&self.state, self.time_s, &self.origin, self.config.origin.alt_m, &self.config.atmosphere, &self.air_velocity_body(), wind_ned)
+    }
+}
+
+/// The observable flight state of body state `s` flying with air-relative body velocity
+/// `v_air_body` in total wind `wind_ned`, over the NED origin `origin` at `origin_alt_m`.
+pub(crate) fn describe(
+    s: &RigidBodyState,
+    time_s: f64,
+    origin: &NedOrigin,
+    origin_alt_m: f64,
+    atmosphere: &Atmosphere,
+    v_air_body: &Vector3<f64>,
+    wind_ned: Vector3<f64>,
+) -> FlightState {
+    let (roll, pitch, yaw) = s.attitude.euler_angles();
+    let height = -s.pos_ned.z;
+    let air_state = atmosphere.at(origin_alt_m + height);
+    let air = AirData::from_air_velocity(v_air_body, air_state.density_kg_m3);
+    let vel_ned = s.vel_ned();
+    let gs = vel_ned.x.hypot(vel_ned.y);
+    FlightState {
+        time_s,
+        pos_ned: s.pos_ned,
+        geodetic: origin.to_geodetic(s.pos_ned.x, s.pos_ned.y, s.pos_ned.z),
+        height_m: height,
+        roll_rad: roll,
+        pitch_rad: pitch,
+        heading_rad: wrap_2pi(yaw),
+        omega_body: s.omega_body,
+        air,
+        cas_mps: atmosphere::tas_to_cas(air.airspeed_mps, &air_state),
+        vel_ned,
+        ground_speed_mps: gs,
+        track_rad: if gs > 1e-6 { wrap_2pi(vel_ned.y.atan2(vel_ned.x)) } else { wrap_2pi(yaw) },
+        climb_rate_mps: -vel_ned.z,
+        wind_ned,
     }
 }
 
