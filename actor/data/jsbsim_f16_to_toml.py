@@ -51,7 +51,7 @@ def numbers(text):
 
 
 def fmt(values):
-    return "[" + ", ".join(f"{v:g}" for v in values) + "]"
+    return "[" + ", ".join(f"{v!r}" for v in values) + "]"
 
 
 def table(el, where):
@@ -107,7 +107,7 @@ def aero_terms(root):
                      f'source = "[J] aero/coefficient/{fname}: {f.find("description").text.strip()}"']
             lines.append("factors = [" + ", ".join(f'"{v}"' for v in factors) + "]")
             if values:
-                lines.append(f"scale = {values[0]:g}")
+                lines.append(f"scale = {values[0]!r}")
             if tables:
                 lines.append(toml_table(table(tables[0], where)))
             out.append("\n".join(lines))
@@ -178,32 +178,32 @@ def fcs(root):
 # Pitch: the stick commands a blend of pitch rate and load factor.
 pitch_command_limits = {fmt(lim)}          # [fcs/elevator-cmd-limiter] clipto: 9 g up, 4 g down
 pitch_alpha_schedule = {{ x = {el_x}, y = {el_y} }}   # [fcs/elevator-scheduler] over alpha (rad)
-alpha_limiter_gain = {g("fcs/alpha-limiter-norm"):g}               # [fcs/alpha-limiter-norm] per rad of alpha
-pitch_rate_gain = {g("fcs/pitch-rate-norm"):g}                   # [fcs/pitch-rate-norm] per rad/s of q
-load_factor_gain = {g("fcs/g-load-norm"):g}                  # [fcs/g-load-norm] per g of corrected pilot load
-pitch_pid = [{kp_p:g}, {ki_p:g}, {kd_p:g}]                  # [fcs/g-load-pid] kp, ki, kd
+alpha_limiter_gain = {g("fcs/alpha-limiter-norm")!r}               # [fcs/alpha-limiter-norm] per rad of alpha
+pitch_rate_gain = {g("fcs/pitch-rate-norm")!r}                   # [fcs/pitch-rate-norm] per rad/s of q
+load_factor_gain = {g("fcs/g-load-norm")!r}                  # [fcs/g-load-norm] per g of corrected pilot load
+pitch_pid = [{kp_p!r}, {ki_p!r}, {kd_p!r}]                  # [fcs/g-load-pid] kp, ki, kd
 elevator_rate = {rate("fcs/elevator-position-normalized")!r}           # [fcs/elevator-position-normalized] normalised travel per s
-elevator_max_rad = {rng("fcs/elevator-position"):g}                # [fcs/elevator-position] range
+elevator_max_rad = {rng("fcs/elevator-position")!r}                # [fcs/elevator-position] range
 # Roll: the stick commands roll rate.
-roll_rate_gain = {g("fcs/roll-rate-norm"):g}               # [fcs/roll-rate-norm] per rad/s of p
-roll_pid = [{kp_r:g}, {ki_r:g}, {kd_r:g}]                 # [fcs/roll-rate-pid] kp, ki, kd
-aileron_max_rad = {rng("fcs/aileron-control"):g}               # [fcs/aileron-control] range
+roll_rate_gain = {g("fcs/roll-rate-norm")!r}               # [fcs/roll-rate-norm] per rad/s of p
+roll_pid = [{kp_r!r}, {ki_r!r}, {kd_r!r}]                 # [fcs/roll-rate-pid] kp, ki, kd
+aileron_max_rad = {rng("fcs/aileron-control")!r}               # [fcs/aileron-control] range
 aileron_rate = {rate("fcs/aileron-position")!r}            # [fcs/aileron-position] normalised travel per s
 aileron_mach_schedule = {{ x = {ail_x}, y = {ail_y} }}   # [fcs/aileron-speed-compensated]
-flaperon_gain = {g("fcs/flaperon-mix-rad"):g}                 # [fcs/flaperon-mix-rad] rad per normalised flaperon sum
+flaperon_gain = {g("fcs/flaperon-mix-rad")!r}                 # [fcs/flaperon-mix-rad] rad per normalised flaperon sum
 # Yaw: the pedals command yaw rate and lateral load.
 yaw_rate_schedule = {{ x = {yaw_x}, y = {yaw_y} }}   # [fcs/yaw-rate-norm] gain over ground speed (ft/s)
-lateral_load_gain = {g("fcs/yaw-load-norm"):g}             # [fcs/yaw-load-norm] per g of pilot lateral load
-yaw_pid = [{kp_y:g}, {ki_y:g}, {kd_y:g}]             # [fcs/yaw-load-pid] kp, ki, kd
+lateral_load_gain = {g("fcs/yaw-load-norm")!r}             # [fcs/yaw-load-norm] per g of pilot lateral load
+yaw_pid = [{kp_y!r}, {ki_y!r}, {kd_y!r}]             # [fcs/yaw-load-pid] kp, ki, kd
 rudder_rate = {rate("fcs/rudder-position")!r}                # [fcs/rudder-position] normalised travel per s
-rudder_max_rad = {rng("fcs/rudder-control"):g}               # [fcs/rudder-control] range
+rudder_max_rad = {rng("fcs/rudder-control")!r}               # [fcs/rudder-control] range
 # Flaps and leading-edge flaps, scheduled (the switches' first true test wins).
 trailing_edge_flap_rad = {fmt(tef)}   # [fcs/tef-pos-rad] below 250 kt CAS; above Mach 0.9
-trailing_edge_flap_norm_gain = {g("fcs/tef-pos-norm"):g}      # [fcs/tef-pos-norm]
+trailing_edge_flap_norm_gain = {g("fcs/tef-pos-norm")!r}      # [fcs/tef-pos-norm]
 trailing_edge_flap_rate = {tef_rate(root)!r}     # [fcs/tef-control] per s from 0 to 1 (3 s); from -1 to 0 it takes 0 s
 leading_edge_flap_rad = {fmt(lef[1:])}   # [fcs/lef-pos-rad] gear up and alpha > 0.2618; alpha > 0.0873; Mach > 0.9
-speedbrake_rate_deg = {traverse_time(component(root, "kinematic", "fcs/speedbrake-control")):g}   # [fcs/speedbrake-control] degrees per s, to 60 deg
-throttle_gain = {g("fcs/throttle1"):g}                # [fcs/throttle1] throttle position per throttle command
+speedbrake_rate_deg = {traverse_time(component(root, "kinematic", "fcs/speedbrake-control"))!r}   # [fcs/speedbrake-control] degrees per s, to 60 deg
+throttle_gain = {g("fcs/throttle1")!r}                # [fcs/throttle1] throttle position per throttle command
 """
 
 
@@ -239,11 +239,11 @@ def engine():
 # (mil − idle)·N2norm², N2 spooling at 90/(bypass + 3) %/s scaled by N2 and density,
 # three times faster down; throttle position above 1 blends in the afterburner (augmethod 2).
 [engine]
-mil_thrust_lbf = {v("milthrust"):g}        # [E] <milthrust>
-max_thrust_lbf = {v("maxthrust"):g}        # [E] <maxthrust>
-bypass_ratio = {v("bypassratio"):g}           # [E] <bypassratio>
-idle_n2 = {v("idlen2"):g}               # [E] <idlen2>
-max_n2 = {v("maxn2"):g}               # [E] <maxn2>
+mil_thrust_lbf = {v("milthrust")!r}        # [E] <milthrust>
+max_thrust_lbf = {v("maxthrust")!r}        # [E] <maxthrust>
+bypass_ratio = {v("bypassratio")!r}           # [E] <bypassratio>
+idle_n2 = {v("idlen2")!r}               # [E] <idlen2>
+max_n2 = {v("maxn2")!r}               # [E] <maxn2>
 # [J] <thruster file="direct"> location, structural frame, inches.
 thruster_in = [0.0, 0.0, 0.0]
 # [E] thrust tables over (Mach, density altitude): fractions of <milthrust> / <maxthrust>.
@@ -296,13 +296,13 @@ def main():
 name = "General Dynamics F-16A Block 32 (JSBSim f16)"
 {mass()}
 [geometry]
-wing_area_ft2 = {float(metrics.find("wingarea").text):g}      # [J] <wingarea>
-wingspan_ft = {float(metrics.find("wingspan").text):g}        # [J] <wingspan>
-chord_ft = {float(metrics.find("chord").text):g}         # [J] <chord>
+wing_area_ft2 = {float(metrics.find("wingarea").text)!r}      # [J] <wingarea>
+wingspan_ft = {float(metrics.find("wingspan").text)!r}        # [J] <wingspan>
+chord_ft = {float(metrics.find("chord").text)!r}         # [J] <chord>
 # [J] <location name="AERORP">, structural frame, inches.
-aero_reference_point_in = [{float(arp.find("x").text):g}, {float(arp.find("y").text):g}, {float(arp.find("z").text):g}]
+aero_reference_point_in = [{float(arp.find("x").text)!r}, {float(arp.find("y").text)!r}, {float(arp.find("z").text)!r}]
 # [J] <location name="EYEPOINT">: where the pilot (and the FCS's load-factor sensing) sits.
-eyepoint_in = [{float(eye.find("x").text):g}, {float(eye.find("y").text):g}, {float(eye.find("z").text):g}]
+eyepoint_in = [{float(eye.find("x").text)!r}, {float(eye.find("y").text)!r}, {float(eye.find("z").text)!r}]
 {fcs(root)}{engine()}
 # [J] <aerodynamics>: each coefficient is the product of its factors, its scale and its
 # table (linear interpolation, held constant past the ends, as JSBSim's tables are); drag,

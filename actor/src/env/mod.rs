@@ -1,8 +1,10 @@
 //! The environment interface (in the spirit of Gymnasium), its spaces, the glide guidance
-//! environments of paper 004, Gymnasium's classic-control reference tasks, and the
+//! environments of paper 004, paper 003's F-16 heading-and-altitude task, Gymnasium's
+//! classic-control reference tasks, and the
 //! vectorised runner, and what the training service needs of an environment ([`Tunable`]).
 
 pub mod classic;
+pub mod f16;
 pub mod glide;
 pub mod space;
 pub mod tunable;

@@ -151,6 +151,8 @@ pub struct Surfaces {
     pub speedbrake: f64,
     /// 0 idle, 1 military power, 2 full afterburner.
     pub throttle: f64,
+    /// Trailing-edge flap actuator, normalised (1: 20° down).
+    pub trailing_edge_flap: f64,
 }
 
 /// JSBSim's PID with its anti-wind-up trigger: the integrator only integrates while the
@@ -285,6 +287,7 @@ impl FlightControlSystem {
             flaperon,
             speedbrake: self.speedbrake_deg.to_radians(),
             throttle: d.throttle_gain * cmd.throttle,
+            trailing_edge_flap: self.trailing_edge_flap_norm,
         }
     }
 }
@@ -389,6 +392,6 @@ mod tests {
         }
         // Flaps fully down below 250 kt: the left flaperon clips at −1, the right reads +1.
         assert!(s.flaperon.abs() < 1e-12, "symmetric flaps add no flaperon difference: {}", s.flaperon);
-        assert!((fcs.trailing_edge_flap_norm - 0.349 * 2.864_789).abs() < 1e-9, "{}", fcs.trailing_edge_flap_norm);
+        assert!((s.trailing_edge_flap - 0.349 * 2.864_789).abs() < 1e-12, "{}", s.trailing_edge_flap);
     }
 }
