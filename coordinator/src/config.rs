@@ -1161,11 +1161,12 @@ mod tests {
         let EnvSpec::Approach { mdp, settings, .. } = &c.env else { panic!("{:?}", c.env) };
         assert_eq!((mdp.fallback_radius, mdp.neighbours, settings.max_start_nm, settings.heading_tolerance_deg), (10.0, 5, 15.0, 10.0));
         assert_eq!(c.env.name(), "approach");
-        // Empirical dynamics unless asked; the kinematic model by name, anything else refused.
-        assert!(matches!(c.env, EnvSpec::Approach { dynamics: ApproachDynamics::Empirical, .. }));
-        let kinematic = RunConfig::parse(&text.replace("kind = \"approach\"", "kind = \"approach\"\ndynamics = \"kinematic\""), "t").expect("kinematic");
-        assert!(matches!(kinematic.env, EnvSpec::Approach { dynamics: ApproachDynamics::Kinematic, .. }));
-        let bad = text.replace("kind = \"approach\"", "kind = \"approach\"\ndynamics = \"jsbsim\"");
+        // The shipped generator flies the kinematic model; without the key, the empirical
+        // MDP; anything else is refused.
+        assert!(matches!(c.env, EnvSpec::Approach { dynamics: ApproachDynamics::Kinematic, .. }));
+        let empirical = RunConfig::parse(&text.replace("dynamics = \"kinematic\"", ""), "t").expect("empirical");
+        assert!(matches!(empirical.env, EnvSpec::Approach { dynamics: ApproachDynamics::Empirical, .. }));
+        let bad = text.replace("dynamics = \"kinematic\"", "dynamics = \"jsbsim\"");
         assert!(RunConfig::parse(&bad, "t").expect_err("dynamics").to_string().contains("unknown variant `jsbsim`"));
         let bad = text.replace("kind = \"approach\"", "kind = \"approach\"\nmax_steps = 0");
         assert!(RunConfig::parse(&bad, "t").expect_err("limit").to_string().contains("env.max_steps"));
@@ -1229,15 +1230,12 @@ mod tests {
         std::fs::write(dir.join("run.toml"), text).expect("write");
         let loaded = RunConfig::load(&dir.join("run.toml")).expect("loads");
         assert_eq!(loaded.learned_reward().map(|s| s.file.clone()), Some(std::path::absolute(dir.join("../runs/pilot-airl/reward.safetensors")).expect("absolute")));
-        // The preset starts from a clone of the experts, from cleared states too.
-        let shipped = c.behaviour_cloning().expect("the preset clones the experts");
-        assert_eq!((shipped.epochs, shipped.from_cleared_states), (100, true));
+        // The preset learns from the reward alone: no cloning.
+        assert!(c.behaviour_cloning().is_none(), "issue 28's transfer test: no behaviour cloning");
         let EnvSpec::Approach { mdp, .. } = &c.env else { panic!("{:?}", c.env) };
         assert_eq!(mdp.start_flights, glidepath_actor::pilot::mdp::StartFlights::TrainAndValidation);
-        // Its demonstrations are beside the file too.
-        let start = text.find("[algorithm.behaviour_cloning]").expect("section");
-        let end = start + text[start..].find("\n\n").expect("section end");
-        let cloned = text.replace(&text[start..end], "[algorithm.behaviour_cloning]\ndemonstrations = \"experts.mcap\"\nepochs = 7");
+        // Cloning, when asked for, reads its demonstrations beside the file too.
+        let cloned = text.replace("[algorithm.learned_reward]", "[algorithm.behaviour_cloning]\ndemonstrations = \"experts.mcap\"\nepochs = 7\n\n[algorithm.learned_reward]");
         std::fs::write(dir.join("run.toml"), &cloned).expect("write");
         let bc = RunConfig::load(&dir.join("run.toml")).expect("loads").behaviour_cloning().cloned().expect("behaviour cloning");
         assert_eq!((bc.demonstrations, bc.epochs, bc.from_cleared_states), (std::path::absolute(dir.join("experts.mcap")).expect("absolute"), 7, false));
