@@ -597,7 +597,7 @@ preset = "paper_004"
 }
 
 /// PILOT through the processes: `pilot import` on the shipped LFPG day, then an AIRL job
-/// whose actors fly the empirical MDP (saved beside the data set by `up` before anything
+/// whose actors fly the kinematic model over the empirical MDP (saved beside the data set by `up` before anything
 /// starts) and whose learner trains the discriminator on the imported demonstrations. A
 /// data set that cannot be read is refused before a run directory exists.
 #[test]
@@ -632,7 +632,10 @@ fn pilot_run_imports_trains_airl_then_rppo_on_the_frozen_reward_and_evaluates() 
     let rppo = log("rppo", "learner.log");
     assert!(rppo.contains("frozen learned reward") && rppo.contains("reward.safetensors"), "{rppo}");
     assert!(!rppo.contains("discriminator on"), "the R-PPO stage trains no discriminator: {rppo}");
-    assert!(rppo.contains("policy pretrained by behaviour cloning, 100 epochs"), "the R-PPO preset starts from a clone of the experts: {rppo}");
+    assert!(!rppo.contains("behaviour cloning"), "the R-PPO preset learns from the frozen reward alone: {rppo}");
+    // The AIRL stage's generator flew the kinematic model, as its preset says.
+    let airl_config = std::fs::read_to_string(data.join("airl.toml")).expect("the AIRL stage's configuration");
+    assert!(airl_config.contains("dynamics = \"kinematic\""), "{airl_config}");
     let report = std::fs::read_to_string(data.join("pilot-report.md")).expect("report");
     assert!(report.contains("R-PPO policy") && report.contains("behaviour cloning") && report.contains("10 rollouts per controller"), "{report}");
     assert!(data.join("eval-LFPG_26L").join("altitude.png").exists() && data.join("eval-LFPG_26L").join("vertical.png").exists());
