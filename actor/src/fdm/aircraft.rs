@@ -82,6 +82,11 @@ struct GeometryFile {
     aero_reference_point_in: [f64; 3],
 }
 
+/// An aircraft file's text, or an error naming the file.
+pub(crate) fn read_aircraft_file(path: &Path) -> Result<String, AircraftError> {
+    std::fs::read_to_string(path).map_err(|source| AircraftError::Io { path: path.display().to_string(), source })
+}
+
 /// Mass properties in SI: mass, body-axis inertia tensor and its inverse.
 pub(crate) struct SiMass {
     pub mass_kg: f64,
@@ -221,10 +226,7 @@ impl Aircraft {
     }
 
     pub fn from_file(path: impl AsRef<Path>) -> Result<Self, AircraftError> {
-        let path = path.as_ref();
-        let text = std::fs::read_to_string(path)
-            .map_err(|source| AircraftError::Io { path: path.display().to_string(), source })?;
-        Self::from_toml_str(&text)
+        Self::from_toml_str(&read_aircraft_file(path.as_ref())?)
     }
 
     pub fn from_toml_str(text: &str) -> Result<Self, AircraftError> {

@@ -64,34 +64,53 @@ pub fn trim_glide(ac: &Aircraft, atm: &Atmosphere, altitude_m: f64, cas_mps: f64
         let qdot = (ac.inertia_inv * loads.moment).y;
         Vector3::new(acc.x, acc.z, qdot)
     };
-    let mut x = Vector3::new(0.08, 0.0, -0.1);
-    for _ in 0..100 {
-        let r = residual(&x);
-        if r.norm() < 1e-10 {
-            let trim = GlideTrim { alpha_rad: x[0], elevator_rad: x[1], gamma_rad: x[2], tas_mps: tas };
-            let (lo, hi) = ac.limits.elevator;
-            if !(lo..=hi).contains(&trim.elevator_rad) {
-                return Err(err("trim elevator is beyond its travel"));
-            }
-            return Ok(trim);
-        }
-        let mut jac = Matrix3::zeros();
-        for j in 0..3 {
-            let mut xp = x;
-            xp[j] += 1e-6;
-            jac.set_column(j, &((residual(&xp) - r) / 1e-6));
-        }
-        let dx = jac.lu().solve(&(-r)).ok_or_else(|| err("singular trim Jacobian"))?;
-        // The coefficient tables are piecewise linear, so a full Newton step can hop back
-        // and forth over a breakpoint: halve the step until the residual shrinks.
-        let mut step = 1.0;
-        while step > 1e-4 && residual(&(x + dx * step)).norm() >= r.norm() {
-            step *= 0.5;
-        }
-        x += dx * step;
-        if !x.iter().all(|v| v.is_finite()) {
-            break;
-        }
+    let newton = Newton3 { tolerance: 1e-10, iterations: 100, fd_step: 1e-6, min_step: 1e-4 };
+    let x = newton.solve(Vector3::new(0.08, 0.0, -0.1), residual).map_err(err)?;
+    let trim = GlideTrim { alpha_rad: x[0], elevator_rad: x[1], gamma_rad: x[2], tas_mps: tas };
+    let (lo, hi) = ac.limits.elevator;
+    if !(lo..=hi).contains(&trim.elevator_rad) {
+        return Err(err("trim elevator is beyond its travel"));
     }
-    Err(err("Newton iteration did not converge"))
+    Ok(trim)
+}
+
+/// Damped Newton's method on a residual of three unknowns, the Jacobian by forward
+/// differences on the real force model, so a trim matches what the simulator flies.
+pub(crate) struct Newton3 {
+    /// Converged when the residual's norm falls below this.
+    pub tolerance: f64,
+    pub iterations: usize,
+    /// Forward-difference step of the Jacobian.
+    pub fd_step: f64,
+    /// Smallest fraction of a Newton step tried before taking it anyway.
+    pub min_step: f64,
+}
+
+impl Newton3 {
+    pub(crate) fn solve(&self, mut x: Vector3<f64>, residual: impl Fn(&Vector3<f64>) -> Vector3<f64>) -> Result<Vector3<f64>, &'static str> {
+        for _ in 0..self.iterations {
+            let r = residual(&x);
+            if r.norm() < self.tolerance {
+                return Ok(x);
+            }
+            let mut jac = Matrix3::zeros();
+            for j in 0..3 {
+                let mut xp = x;
+                xp[j] += self.fd_step;
+                jac.set_column(j, &((residual(&xp) - r) / self.fd_step));
+            }
+            let dx = jac.lu().solve(&(-r)).ok_or("singular trim Jacobian")?;
+            // The coefficient tables are piecewise linear, so a full Newton step can hop
+            // back and forth over a breakpoint: halve the step until the residual shrinks.
+            let mut step = 1.0;
+            while step > self.min_step && residual(&(x + dx * step)).norm() >= r.norm() {
+                step *= 0.5;
+            }
+            x += dx * step;
+            if !x.iter().all(|v| v.is_finite()) {
+                break;
+            }
+        }
+        Err("Newton iteration did not converge")
+    }
 }

@@ -18,7 +18,7 @@ use std::path::Path;
 use nalgebra::{Matrix3, Vector3};
 use serde::Deserialize;
 
-use super::aircraft::{positive, AircraftError, MassFile, SiMass, Table1};
+use super::aircraft::{positive, read_aircraft_file, AircraftError, MassFile, SiMass, Table1};
 use super::coefficients::{CoefficientModel, Term};
 use super::units::FT_TO_M;
 
@@ -92,9 +92,7 @@ impl F16 {
     }
 
     pub fn from_file(path: impl AsRef<Path>) -> Result<Self, AircraftError> {
-        let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|source| AircraftError::Io { path: path.display().to_string(), source })?;
-        Self::from_toml_str(&text)
+        Self::from_toml_str(&read_aircraft_file(path.as_ref())?)
     }
 
     pub fn from_toml_str(text: &str) -> Result<Self, AircraftError> {

@@ -4,7 +4,7 @@
 
 use std::sync::Arc;
 
-use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+use nalgebra::{UnitQuaternion, Vector3};
 
 use super::engine::Engine;
 use super::fcs::{FlightControlSystem, PilotCommands, Surfaces};
@@ -13,6 +13,7 @@ use super::F16;
 use crate::fdm::atmosphere::Atmosphere;
 use crate::fdm::rigid_body::RigidBodyState;
 use crate::fdm::sim::{state_in_wind, SimConfig};
+use crate::fdm::trim::Newton3;
 use crate::fdm::units::G0;
 use crate::fdm::wind::WindConfig;
 
@@ -46,8 +47,8 @@ fn trim_surfaces(ac: &F16, alpha: f64, elevator: f64, throttle: f64) -> Surfaces
 }
 
 /// Solve for (α, δe, throttle position) such that the body accelerations and the pitch
-/// acceleration vanish in level flight at `altitude_m` and `tas_mps`. Newton's method with a
-/// finite-difference Jacobian on the simulator's own loads.
+/// acceleration vanish in level flight at `altitude_m` and `tas_mps` ([`Newton3`] on the
+/// simulator's own loads).
 pub fn trim_level(ac: &F16, atm: &Atmosphere, altitude_m: f64, tas_mps: f64) -> Result<F16Trim, F16TrimError> {
     let err = |reason| F16TrimError { tas_mps, altitude_m, reason };
     if !(tas_mps.is_finite() && tas_mps > 30.0) {
@@ -69,47 +70,26 @@ pub fn trim_level(ac: &F16, atm: &Atmosphere, altitude_m: f64, tas_mps: f64) -> 
         let acc = l.force / ac.mass_kg + g_body;
         Vector3::new(acc.x, acc.z, (ac.inertia_inv * l.moment).y)
     };
-    let mut x = Vector3::new(0.05, 0.0, 0.5);
-    for _ in 0..200 {
-        let r = residual(&x);
-        if r.norm() < 1e-9 {
-            let (alpha, elevator, throttle) = (x[0], x[1], x[2]);
-            if elevator.abs() > ac.fcs.elevator_max_rad {
-                return Err(err("trim elevator is beyond its travel"));
-            }
-            if !(0.0..=2.0).contains(&throttle) {
-                return Err(err("trim needs more thrust than full afterburner (or less than idle)"));
-            }
-            let pitch_trim = pitch_trim_for(ac, alpha, elevator).ok_or_else(|| err("the FCS cannot hold the trim elevator with the stick"))?;
-            let commands = PilotCommands { throttle: throttle / ac.fcs.throttle_gain, pitch_trim, ..PilotCommands::default() };
-            return Ok(F16Trim {
-                altitude_m,
-                tas_mps,
-                alpha_rad: alpha,
-                elevator_rad: elevator,
-                throttle_position: throttle,
-                thrust_n: ac.engine.steady_thrust(throttle, mach, density_altitude),
-                commands,
-            });
-        }
-        let mut jac = Matrix3::zeros();
-        for j in 0..3 {
-            let mut xp = x;
-            xp[j] += 1e-7;
-            jac.set_column(j, &((residual(&xp) - r) / 1e-7));
-        }
-        let dx = jac.lu().solve(&(-r)).ok_or_else(|| err("singular trim Jacobian"))?;
-        // Piecewise-linear tables: halve the step until the residual shrinks.
-        let mut step = 1.0;
-        while step > 1e-5 && residual(&(x + dx * step)).norm() >= r.norm() {
-            step *= 0.5;
-        }
-        x += dx * step;
-        if !x.iter().all(|v| v.is_finite()) {
-            break;
-        }
+    let newton = Newton3 { tolerance: 1e-9, iterations: 200, fd_step: 1e-7, min_step: 1e-5 };
+    let x = newton.solve(Vector3::new(0.05, 0.0, 0.5), residual).map_err(err)?;
+    let (alpha, elevator, throttle) = (x[0], x[1], x[2]);
+    if elevator.abs() > ac.fcs.elevator_max_rad {
+        return Err(err("trim elevator is beyond its travel"));
     }
-    Err(err("Newton iteration did not converge"))
+    if !(0.0..=2.0).contains(&throttle) {
+        return Err(err("trim needs more thrust than full afterburner (or less than idle)"));
+    }
+    let pitch_trim = pitch_trim_for(ac, alpha, elevator).ok_or_else(|| err("the FCS cannot hold the trim elevator with the stick"))?;
+    let commands = PilotCommands { throttle: throttle / ac.fcs.throttle_gain, pitch_trim, ..PilotCommands::default() };
+    Ok(F16Trim {
+        altitude_m,
+        tas_mps,
+        alpha_rad: alpha,
+        elevator_rad: elevator,
+        throttle_position: throttle,
+        thrust_n: ac.engine.steady_thrust(throttle, mach, density_altitude),
+        commands,
+    })
 }
 
 /// The pitch-trim command under which the FCS, in steady level flight at `alpha` (no pitch
