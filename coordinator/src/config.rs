@@ -6,6 +6,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+use glidepath_actor::env::f16::{HeadingAltitudeConfig, HeadingAltitudeEnv};
 use glidepath_actor::env::{CartPole, Env, EnvError, GlideConfig, GlideEnv, Pendulum, Space, Tunable};
 use glidepath_actor::pilot::env::{ApproachDynamics, ApproachEnv, ApproachSettings};
 use glidepath_actor::pilot::kinematic::KinematicModel;
@@ -250,6 +251,12 @@ pub enum EnvSpec {
     /// reference task of recurrent-PPO jobs.
     #[serde(rename = "cartpole_no_velocity")]
     CartPoleNoVelocity,
+    /// Paper 003 §4.1: the F-16 from 30,000 ft to heading 0° and 27,000 ft in 30 s.
+    #[serde(rename = "f16_heading_altitude")]
+    F16HeadingAltitude {
+        #[serde(default)]
+        task: HeadingAltitudeConfig,
+    },
     /// PILOT (paper 000): the empirical approach MDP of an imported data set,
     /// reward-free (AIRL supplies the reward).
     Approach {
@@ -308,6 +315,7 @@ impl EnvSpec {
             EnvSpec::Pendulum => f.with((0..n).map(|_| Pendulum::new()).collect()),
             EnvSpec::CartPole => f.with((0..n).map(|_| CartPole::new()).collect()),
             EnvSpec::CartPoleNoVelocity => f.with((0..n).map(|_| CartPole::velocity_masked()).collect()),
+            EnvSpec::F16HeadingAltitude { task } => f.with((0..n).map(|_| HeadingAltitudeEnv::new(task.clone())).collect::<Result<Vec<_>, _>>()?),
             EnvSpec::Approach { dataset, mdp, settings, max_steps, dynamics } => {
                 // `coordinator up` saved the MDP before anything started: this reads it
                 // (an actor on another host with a copy of the data set builds the same).
@@ -342,6 +350,7 @@ impl EnvSpec {
             EnvSpec::Pendulum => of(&Pendulum::new()),
             EnvSpec::CartPole => of(&CartPole::new()),
             EnvSpec::CartPoleNoVelocity => of(&CartPole::velocity_masked()),
+            EnvSpec::F16HeadingAltitude { task } => of(&HeadingAltitudeEnv::new(task.clone())?),
             EnvSpec::Approach { .. } => ApproachEnv::spaces(),
         })
     }
@@ -352,6 +361,7 @@ impl EnvSpec {
             EnvSpec::Pendulum => "pendulum",
             EnvSpec::CartPole => "cartpole",
             EnvSpec::CartPoleNoVelocity => "cartpole_no_velocity",
+            EnvSpec::F16HeadingAltitude { .. } => "f16_heading_altitude",
             EnvSpec::Approach { .. } => "approach",
         }
     }
@@ -361,6 +371,7 @@ impl EnvSpec {
             EnvSpec::Glide { .. } => GlideEnv::SETTINGS,
             EnvSpec::Pendulum => Pendulum::SETTINGS,
             EnvSpec::CartPole | EnvSpec::CartPoleNoVelocity => CartPole::SETTINGS,
+            EnvSpec::F16HeadingAltitude { .. } => HeadingAltitudeEnv::SETTINGS,
             EnvSpec::Approach { .. } => ApproachEnv::SETTINGS,
         }
     }
@@ -1260,6 +1271,23 @@ mod tests {
         assert!(e.contains("mask_actions"), "{e}");
         let airl = RunConfig::parse(&mask(include_str!("../../deploy/pilot-airl.toml")), "t").expect("a masked AIRL generator");
         assert!(airl.imitation().expect("valid").expect("imitation").0.generator.mask_actions);
+    }
+
+    #[test]
+    fn the_f16_task_takes_paper_003s_defaults_and_names_bad_keys() {
+        let base = "[job]\nname = \"f16\"\nseed = 0\ntotal_steps = 1000\n\n[env]\nkind = \"f16_heading_altitude\"\n\n[algorithm]\nkind = \"td3\"\n";
+        let c = RunConfig::parse(base, "t").expect("parses");
+        assert_eq!(c.env, EnvSpec::F16HeadingAltitude { task: HeadingAltitudeConfig::default() });
+        assert!(c.env.setting_names().is_empty());
+        let text = base.replace("kind = \"f16_heading_altitude\"\n", "kind = \"f16_heading_altitude\"\ntask = { reward = \"logarithmic\", max_steps = 50 }\n");
+        let c = RunConfig::parse(&text, "t").expect("a task table");
+        let EnvSpec::F16HeadingAltitude { task } = &c.env else { panic!("{:?}", c.env) };
+        assert_eq!((task.reward, task.max_steps), (glidepath_actor::env::f16::RewardForm::Logarithmic, 50));
+        let typo = base.replace("kind = \"f16_heading_altitude\"\n", "kind = \"f16_heading_altitude\"\ntask = { max_step = 50 }\n");
+        assert!(RunConfig::parse(&typo, "t").expect_err("typo").to_string().contains("max_step"));
+        let bad = base.replace("kind = \"f16_heading_altitude\"\n", "kind = \"f16_heading_altitude\"\ntask = { sample_time_s = 0.013 }\n");
+        let e = RunConfig::parse(&bad, "t").map(|c| c.env.spaces().map(|_| ())).expect("parses");
+        assert!(e.expect_err("refused").to_string().contains("sample_time_s"));
     }
 
     #[test]

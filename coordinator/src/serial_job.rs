@@ -151,6 +151,53 @@ critic_hidden = [16]
         let _ = std::fs::remove_dir_all(&dir);
     }
 
+    /// Paper 003's F-16 task through a job: DDPG (TD3 with one critic, no delay, no
+    /// smoothing) for four episodes of 150 decisions, every episode judged at tT.
+    #[test]
+    fn a_ddpg_job_flies_the_f16_heading_and_altitude_task() {
+        let text = r#"
+[job]
+name = "serial-f16"
+seed = 0
+total_steps = 600
+
+[actors]
+count = 1
+envs_per_actor = 1
+batch_len = 16
+
+[env]
+kind = "f16_heading_altitude"
+
+[algorithm]
+kind = "td3"
+preset = "sb3"
+
+[algorithm.set]
+learning_starts = 300
+policy_delay = 1
+twin_q = false
+smooth_target_policy = false
+actor_hidden = [16]
+critic_hidden = [16]
+normalize_obs = true
+"#;
+        let config = RunConfig::parse(text, "the test's").expect("config");
+        let (obs, act) = config.env.spaces().expect("spaces");
+        assert_eq!((obs.flat_dim(), act.flat_dim(), config.env.name()), (13, 4, "f16_heading_altitude"));
+        let dir = run_dir("f16");
+        let mut episodes = Vec::new();
+        let learner = run(&config, &dir, |_, ended| episodes.extend_from_slice(ended), &mut |_| {}).expect("serial job");
+        assert!(learner.stats().gradient_steps >= 250, "{:?}", learner.stats());
+        assert_eq!(episodes.len(), 4, "600 decisions are four episodes of 150");
+        for e in &episodes {
+            assert_eq!(e.length, 150);
+            assert!(e.outcome == "within_altitude" || e.outcome == "missed_altitude", "{e:?}");
+            assert!(e.episode_return < 0.0 && e.episode_return.is_finite(), "{e:?}");
+        }
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
     #[test]
     fn a_job_with_a_curriculum_is_refused_not_trained_without_it() {
         let text = format!("{CARTPOLE_PPO}\n[curriculum]\nwindow = 4\n\n[[curriculum.phases]]\nname = \"only\"\nsettings = {{}}\n");

@@ -170,6 +170,9 @@ pub struct F16Info {
     pub heading_error_rad: f64,
     /// Each error's penalty this step, in [`ERRORS`]' order.
     pub penalties: [f64; 6],
+    /// At tT: whether the altitude ended within `miss_altitude_ft` of the target (§4.1's
+    /// line between an attained and an unattained control target).
+    pub within_altitude: Option<bool>,
 }
 
 pub struct HeadingAltitudeEnv {
@@ -309,7 +312,8 @@ impl Env for HeadingAltitudeEnv {
         if let Some(i) = obs.iter().position(|v| !v.is_finite()) {
             return Err(EnvError::NonFinite(format!("observation {i}")));
         }
-        let info = F16Info { altitude_ft: sim.flight_state().height_m * M_TO_FT, heading_error_rad: errors[5], penalties };
+        let within_altitude = terminated.then(|| errors[0].abs() <= self.config.miss_altitude_ft);
+        let info = F16Info { altitude_ft: sim.flight_state().height_m * M_TO_FT, heading_error_rad: errors[5], penalties, within_altitude };
         if !terminated {
             self.sim = Some(sim);
         }

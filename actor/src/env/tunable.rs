@@ -5,6 +5,7 @@
 use std::collections::BTreeMap;
 
 use super::classic::{CartPole, NoInfo, Pendulum};
+use super::f16::{F16Info, HeadingAltitudeEnv};
 use super::glide::{GlideEnv, GlideInfo, GlideSettings, Interval, Outcome};
 use super::{Env, EnvError};
 
@@ -71,6 +72,19 @@ impl GlideSettings {
         }
         s.validate()?;
         Ok(s)
+    }
+}
+
+/// Paper 003 steps no curriculum; an episode ends attained or not at tT.
+impl Tunable for HeadingAltitudeEnv {
+    const SETTINGS: &'static [&'static str] = &[];
+
+    fn apply_settings(&mut self, settings: &BTreeMap<String, f64>) -> Result<(), EnvError> {
+        check_setting_names(settings.keys(), Self::SETTINGS)
+    }
+
+    fn outcome(info: &F16Info) -> Option<(&'static str, bool)> {
+        info.within_altitude.map(|within| if within { ("within_altitude", true) } else { ("missed_altitude", false) })
     }
 }
 
