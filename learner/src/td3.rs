@@ -23,7 +23,7 @@ use crate::normalize::ObsNormalizer;
 use crate::error::{ConfigError, TrainError, check};
 use crate::networks::{Critic, CriticConfig, DeterministicActor, DeterministicActorConfig};
 use crate::nn::params::polyak;
-use crate::nn::{Activation, Tensor, infer_device, matrix, scalar, train_device, values, vector};
+use crate::nn::{Activation, Tensor, clip_grad_norm, infer_device, matrix, scalar, train_device, values, vector};
 use crate::serial;
 use crate::trainer::{Td3Trainer, td3_replay_service};
 
@@ -45,6 +45,7 @@ pub enum Exploration {
 #[derive(Clone, Debug)]
 pub struct Explorer {
     exploration: Exploration,
+    decay: f32,
     /// Steps (summed over environments) of uniformly random actions before the actor acts.
     random_steps: u64,
     act_dim: usize,
@@ -54,26 +55,28 @@ pub struct Explorer {
 
 impl Explorer {
     pub fn new(config: &Td3Config, n_envs: usize, act_dim: usize) -> Self {
-        Self { exploration: config.exploration, random_steps: config.learning_starts as u64, act_dim, ou_state: vec![0.0; n_envs * act_dim], steps: 0 }
+        Self { exploration: config.exploration, decay: config.exploration_decay, random_steps: config.learning_starts as u64, act_dim, ou_state: vec![0.0; n_envs * act_dim], steps: 0 }
     }
 
     /// Normalised actions for one step of every environment: uniform in [−1, 1] for the
     /// first `learning_starts` steps, then `policy()` (the actor's actions) plus noise.
     pub fn actions(&mut self, rng: &mut impl Rng, policy: impl FnOnce() -> Vec<f32>) -> Vec<f32> {
         let n = self.ou_state.len() / self.act_dim.max(1);
-        let random = self.steps < self.random_steps;
+        let before = self.steps;
         self.steps += n as u64;
-        if random {
+        if before < self.random_steps {
             return (0..n * self.act_dim).map(|_| rng.random_range(-1.0..=1.0)).collect();
         }
+        let decisions = (before - self.random_steps) / n.max(1) as u64;
+        let shrink = if self.decay > 0.0 { (1.0 - self.decay).powf(decisions as f32) } else { 1.0 };
         let mut a = policy();
         for (i, v) in a.iter_mut().enumerate() {
             let e: f32 = StandardNormal.sample(rng);
             let noise = match self.exploration {
-                Exploration::Gaussian { std } => std * e,
+                Exploration::Gaussian { std } => std * shrink * e,
                 Exploration::OrnsteinUhlenbeck { theta, sigma, scale } => {
                     let x = &mut self.ou_state[i];
-                    *x += theta * -*x + sigma * e;
+                    *x += theta * -*x + sigma * shrink * e;
                     scale * *x * 2.0
                 }
             };
@@ -129,6 +132,14 @@ pub struct Td3Config {
     pub target_noise: f32,
     pub target_noise_clip: f32,
     pub exploration: Exploration,
+    /// Multiplicative decay of the exploration noise per decision after the warm-up:
+    /// its standard deviation (the OU process's σ) is scaled by (1 − decay)^k at the k-th
+    /// (MATLAB's `StandardDeviationDecayRate`, paper 003 Table 2); 0 keeps it constant.
+    /// Each actor counts its own decisions.
+    pub exploration_decay: f32,
+    /// Clip each network's gradient to this global norm before its step (MATLAB's
+    /// `GradientThreshold`, paper 003 Table 2); `None` does not clip (SB3).
+    pub max_grad_norm: Option<f32>,
     pub actor_hidden: Vec<usize>,
     pub critic_hidden: Vec<usize>,
     pub activation: Activation,
@@ -167,6 +178,8 @@ impl Default for Td3Config {
             target_noise: 0.2,
             target_noise_clip: 0.5,
             exploration: Exploration::Gaussian { std: 0.1 },
+            exploration_decay: 0.0,
+            max_grad_norm: None,
             actor_hidden: vec![400, 300],
             critic_hidden: vec![400, 300],
             activation: Activation::Relu,
@@ -237,6 +250,12 @@ impl Td3Config {
         check::non_negative("target_noise", self.target_noise as f64)?;
         check::non_negative("target_noise_clip", self.target_noise_clip as f64)?;
         check::non_negative("l2_reg", self.l2_reg as f64)?;
+        if !(0.0..1.0).contains(&self.exploration_decay) {
+            return Err(ConfigError::new("exploration_decay", format!("must lie in [0, 1), got {}", self.exploration_decay)));
+        }
+        if let Some(m) = self.max_grad_norm {
+            check::positive("max_grad_norm", m as f64)?;
+        }
         check::unit("final_beta", self.final_beta)?;
         check::widths("actor_hidden", &self.actor_hidden)?;
         check::widths("critic_hidden", &self.critic_hidden)?;
@@ -381,7 +400,10 @@ impl Td3 {
         if !critic_value.is_finite() {
             return Err(TrainError::NonFinite { what: "critic loss", value: critic_value, update: step });
         }
-        let grads = GradientsParams::from_grads(critic_loss.backward(), &self.critic);
+        let mut grads = GradientsParams::from_grads(critic_loss.backward(), &self.critic);
+        if let Some(max) = c.max_grad_norm {
+            grads = clip_grad_norm(&self.critic, grads, max).0;
+        }
         self.critic = self.critic_optim.step(c.critic_lr, self.critic.clone(), grads);
         let td = values(td);
         let y = values(y.detach());
@@ -400,7 +422,10 @@ impl Td3 {
                 return Err(TrainError::NonFinite { what: "actor loss", value: v, update: step });
             }
             // Only the actor's parameters are stepped; the critic's gradients are dropped.
-            let grads = GradientsParams::from_grads(actor_loss.backward(), &self.actor);
+            let mut grads = GradientsParams::from_grads(actor_loss.backward(), &self.actor);
+            if let Some(max) = c.max_grad_norm {
+                grads = clip_grad_norm(&self.actor, grads, max).0;
+            }
             self.actor = self.actor_optim.step(c.actor_lr, self.actor.clone(), grads);
             self.actor_target = polyak(self.actor_target.clone(), &self.actor.valid(), c.tau);
             self.critic_target = polyak(self.critic_target.clone(), &self.critic.valid(), c.tau);
@@ -487,6 +512,49 @@ mod tests {
 
     /// Observations far from zero (as the glide task's heights in feet) are normalised by
     /// the statistics of the batches trained on, and the published policy acts the same.
+    /// Paper 003 Table 2's noise decay: after the warm-up the k-th decision's noise is
+    /// (1 − decay)^k of the first's.
+    #[test]
+    fn exploration_noise_decays_per_decision_after_the_warm_up() {
+        let config = Td3Config { learning_starts: 1000, exploration: Exploration::Gaussian { std: 0.1 }, exploration_decay: 0.1, ..Td3Config::default() };
+        let mut explorer = Explorer::new(&config, 1000, 1);
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        let warm = explorer.actions(&mut rng, || unreachable!("the warm-up acts at random"));
+        assert!(warm.iter().any(|v| v.abs() > 0.5));
+        let spread = |e: &mut Explorer, rng: &mut ChaCha8Rng| e.actions(rng, || vec![0.0; 1000]).iter().map(|v| v.abs()).sum::<f32>() / 1000.0;
+        let first = spread(&mut explorer, &mut rng);
+        for _ in 0..4 {
+            spread(&mut explorer, &mut rng);
+        }
+        let sixth = spread(&mut explorer, &mut rng);
+        assert!((first - 0.1 * 0.798).abs() < 0.01, "{first}");
+        assert!((sixth / first - 0.9f32.powi(5)).abs() < 0.06, "{sixth} / {first}");
+        let bad = Td3Config { exploration_decay: 1.0, ..Td3Config::default() };
+        assert!(bad.validate().unwrap_err().to_string().contains("exploration_decay"));
+    }
+
+    /// Paper 003 Table 2's gradient threshold is applied to each network's step: clipped
+    /// to a vanishing norm, Adam's ε leaves the critic where it was, while the same
+    /// steps unclipped reduce its loss.
+    #[test]
+    fn max_grad_norm_clips_each_networks_gradient() {
+        let p = Pendulum::new();
+        let batch = Batch { indices: (0..4).collect(), obs: (0..12).map(|i| i as f32 * 0.1).collect(), actions: vec![0.5, -0.5, 0.2, 0.0], rewards: vec![-1.0, -2.0, -0.5, -3.0], next_obs: (0..12).map(|i| i as f32 * 0.1).collect(), terminated: vec![1.0; 4], discounts: vec![0.98; 4], weights: vec![1.0; 4] };
+        let loss_drop = |max_grad_norm: Option<f32>| {
+            let config = Td3Config { actor_hidden: vec![8], critic_hidden: vec![8], batch_size: 4, max_grad_norm, ..Td3Config::pendulum() };
+            let mut td3 = Td3::new(config, p.observation_space(), p.action_space(), 0).expect("td3");
+            let first = td3.train_on(&batch).expect("step").0.critic_loss;
+            let last = (0..30).map(|_| td3.train_on(&batch).expect("step").0.critic_loss).last().unwrap();
+            first - last
+        };
+        let free = loss_drop(None);
+        let clipped = loss_drop(Some(1e-9));
+        assert!(free > 0.5, "unclipped, the critic fits the batch: {free}");
+        assert!(clipped.abs() < 0.05 * free, "clipped to 1e-9 it barely moves: {clipped} vs {free}");
+        let bad = Td3Config { max_grad_norm: Some(0.0), ..Td3Config::default() };
+        assert!(bad.validate().unwrap_err().to_string().contains("max_grad_norm"));
+    }
+
     #[test]
     fn normalize_obs_learns_the_batch_statistics_and_travels_with_the_policy() {
         let p = Pendulum::new();
