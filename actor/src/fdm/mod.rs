@@ -1,6 +1,7 @@
 //! Flight-dynamics core: 6-DoF rigid body, ISA atmosphere, wind and turbulence, aircraft
 //! data, trim and the inner-loop autopilot; the F-16 of paper 003 (`f16`) and the CALC
-//! transport of paper 001 (`transport`) on the same core.
+//! transport of paper 001 (`transport`) on the same core; paper 002's velocity-commanded
+//! multirotor (`multirotor`) and the ship it lands on (`sea`).
 
 pub mod aero;
 pub mod aircraft;
@@ -9,7 +10,9 @@ pub mod autopilot;
 pub mod coefficients;
 pub mod f16;
 pub mod geo;
+pub mod multirotor;
 pub mod rigid_body;
+pub mod sea;
 pub mod sim;
 pub mod transport;
 pub mod trim;
