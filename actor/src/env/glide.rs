@@ -76,7 +76,7 @@ impl Interval {
     pub const fn new(min: f64, max: f64) -> Self {
         Self { min, max }
     }
-    fn validate(&self, field: &str) -> Result<(), EnvError> {
+    pub(crate) fn validate(&self, field: &str) -> Result<(), EnvError> {
         let bad = |reason: String| Err(EnvError::InvalidSetting { field: field.into(), reason });
         if !self.min.is_finite() || !self.max.is_finite() {
             return bad(format!("bounds must be finite, got [{}, {}]", self.min, self.max));
@@ -86,7 +86,7 @@ impl Interval {
         }
         Ok(())
     }
-    fn sample(&self, rng: &mut impl Rng) -> f64 {
+    pub(crate) fn sample(&self, rng: &mut impl Rng) -> f64 {
         if self.max > self.min { rng.random_range(self.min..=self.max) } else { self.min }
     }
 }

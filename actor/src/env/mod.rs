@@ -1,5 +1,6 @@
 //! The environment interface (in the spirit of Gymnasium), its spaces, the glide guidance
-//! environments of paper 004, paper 003's F-16 heading-and-altitude task, Gymnasium's
+//! environments of paper 004, paper 003's F-16 heading-and-altitude task, paper 001's
+//! transport pitch task, paper 002's ship-deck landing, Gymnasium's
 //! classic-control reference tasks, and the
 //! vectorised runner, and what the training service needs of an environment ([`Tunable`]).
 
@@ -7,6 +8,7 @@ pub mod classic;
 pub mod f16;
 pub mod glide;
 pub mod pitch;
+pub mod ship_deck;
 pub mod space;
 pub mod tunable;
 pub mod vector;
