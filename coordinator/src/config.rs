@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 
 use glidepath_actor::env::f16::{HeadingAltitudeConfig, HeadingAltitudeEnv};
 use glidepath_actor::env::pitch::{PitchConfig, PitchEnv};
+use glidepath_actor::env::ship_deck::{ShipDeckConfig, ShipDeckEnv};
 use glidepath_actor::env::{CartPole, Env, EnvError, GlideConfig, GlideEnv, Pendulum, Space, Tunable};
 use glidepath_actor::pilot::env::{ApproachDynamics, ApproachEnv, ApproachSettings};
 use glidepath_actor::pilot::kinematic::KinematicModel;
@@ -91,11 +92,16 @@ pub struct EvaluationConfig {
     /// The first start's seed. Away from `coordinator eval`'s starts (1,000,000 on): the
     /// starts that pick the best version are not the ones that report it.
     pub seed: u64,
+    /// Environment settings (name → value) applied over the curriculum's final ones: the
+    /// held-out conditions (SB3's separate `eval_env`), e.g. a moving deck in a sea state
+    /// the job trained without.
+    #[serde(skip_serializing_if = "BTreeMap::is_empty")]
+    pub settings: BTreeMap<String, f64>,
 }
 
 impl Default for EvaluationConfig {
     fn default() -> Self {
-        Self { every_steps: 100_000, episodes: 50, seed: 2_000_000 }
+        Self { every_steps: 100_000, episodes: 50, seed: 2_000_000, settings: BTreeMap::new() }
     }
 }
 
@@ -276,6 +282,13 @@ pub enum EnvSpec {
         #[serde(default)]
         task: PitchConfig,
     },
+    /// Paper 002: land a multirotor on a ship's deck (Table 1's actions or the
+    /// continuous variant; §4.2.5's reward).
+    #[serde(rename = "ship_deck")]
+    ShipDeck {
+        #[serde(default)]
+        task: ShipDeckConfig,
+    },
     /// PILOT (paper 000): the empirical approach MDP of an imported data set,
     /// reward-free (AIRL supplies the reward).
     Approach {
@@ -336,6 +349,7 @@ impl EnvSpec {
             EnvSpec::CartPoleNoVelocity => f.with((0..n).map(|_| CartPole::velocity_masked()).collect()),
             EnvSpec::F16HeadingAltitude { task } => f.with((0..n).map(|_| HeadingAltitudeEnv::new(task.clone())).collect::<Result<Vec<_>, _>>()?),
             EnvSpec::TransportPitch { task } => f.with((0..n).map(|_| PitchEnv::new(task.clone())).collect::<Result<Vec<_>, _>>()?),
+            EnvSpec::ShipDeck { task } => f.with((0..n).map(|_| ShipDeckEnv::new(task.clone())).collect::<Result<Vec<_>, _>>()?),
             EnvSpec::Approach { dataset, mdp, settings, max_steps, dynamics } => {
                 // `coordinator up` saved the MDP before anything started: this reads it
                 // (an actor on another host with a copy of the data set builds the same).
@@ -372,6 +386,7 @@ impl EnvSpec {
             EnvSpec::CartPoleNoVelocity => of(&CartPole::velocity_masked()),
             EnvSpec::F16HeadingAltitude { task } => of(&HeadingAltitudeEnv::new(task.clone())?),
             EnvSpec::TransportPitch { task } => of(&PitchEnv::new(task.clone())?),
+            EnvSpec::ShipDeck { task } => of(&ShipDeckEnv::new(task.clone())?),
             EnvSpec::Approach { .. } => ApproachEnv::spaces(),
         })
     }
@@ -384,6 +399,7 @@ impl EnvSpec {
             EnvSpec::CartPoleNoVelocity => "cartpole_no_velocity",
             EnvSpec::F16HeadingAltitude { .. } => "f16_heading_altitude",
             EnvSpec::TransportPitch { .. } => "transport_pitch",
+            EnvSpec::ShipDeck { .. } => "ship_deck",
             EnvSpec::Approach { .. } => "approach",
         }
     }
@@ -418,6 +434,7 @@ impl EnvSpec {
             EnvSpec::CartPole | EnvSpec::CartPoleNoVelocity => CartPole::SETTINGS,
             EnvSpec::F16HeadingAltitude { .. } => HeadingAltitudeEnv::SETTINGS,
             EnvSpec::TransportPitch { .. } => PitchEnv::SETTINGS,
+            EnvSpec::ShipDeck { .. } => ShipDeckEnv::SETTINGS,
             EnvSpec::Approach { .. } => ApproachEnv::SETTINGS,
         }
     }
@@ -937,6 +954,38 @@ impl RunConfig {
         match &self.env {
             EnvSpec::Glide { glide } => check_phase_settings(&glide.settings, c, |s, named| s.with_named(named)),
             EnvSpec::Approach { settings, .. } => check_phase_settings(settings, c, |s, named| s.with_named(named)),
+            EnvSpec::ShipDeck { task } => check_phase_settings(&task.settings, c, |s, named| s.with_named(named, &task.ship)),
+            _ => Ok(()),
+        }
+    }
+
+    /// `[evaluation] settings`: names the environment knows, and values valid over the
+    /// final phase's (where the environment checks its settings without being built).
+    fn validate_evaluation_settings(&self, e: &EvaluationConfig) -> Result<(), RunConfigError> {
+        if e.settings.is_empty() {
+            return Ok(());
+        }
+        let known = self.env.setting_names();
+        if let Some(k) = e.settings.keys().find(|k| !known.contains(&k.as_str())) {
+            return Err(invalid(&format!("evaluation.settings.{k}"), format!("is not a setting of the {} environment (known: {})", self.env.name(), known.join(", "))));
+        }
+        let phases = self.curriculum()?.map(|c| c.phases).unwrap_or_default();
+        let named = |r: Result<(), EnvError>| r.map_err(|err| invalid("evaluation.settings", err.to_string()));
+        match &self.env {
+            EnvSpec::ShipDeck { task } => named((|| {
+                let mut s = task.settings.clone();
+                for p in &phases {
+                    s = s.with_named(&p.settings, &task.ship)?;
+                }
+                s.with_named(&e.settings, &task.ship).map(|_| ())
+            })()),
+            EnvSpec::Glide { glide } => named((|| {
+                let mut s = glide.settings.clone();
+                for p in &phases {
+                    s = s.with_named(&p.settings)?;
+                }
+                s.with_named(&e.settings).map(|_| ())
+            })()),
             _ => Ok(()),
         }
     }
@@ -1000,6 +1049,7 @@ impl RunConfig {
             if e.episodes == 0 {
                 return Err(invalid("evaluation.episodes", "must be at least 1 episode"));
             }
+            self.validate_evaluation_settings(e)?;
         }
         if self.checkpoints.keep_last == 0 {
             return Err(invalid("checkpoints.keep_last", "must be at least 1"));
@@ -1076,7 +1126,7 @@ mod tests {
         assert!(matches!(glide.reward, glidepath_actor::env::GlideReward::Landing { .. }));
         assert_eq!(glide.success, glidepath_actor::env::GlideSuccess::LinedUp);
         assert_eq!(c.checkpoints.score, CheckpointScore::SuccessRate);
-        assert_eq!(c.evaluation, Some(EvaluationConfig { every_steps: 200_000, episodes: 50, seed: 2_000_000 }));
+        assert_eq!(c.evaluation, Some(EvaluationConfig { every_steps: 200_000, episodes: 50, seed: 2_000_000, settings: BTreeMap::new() }));
         assert!(c.grpc.coordinator.starts_with("127.0.0.1:"));
         // It survives a round trip (the coordinator hands it to actors as TOML).
         assert_eq!(RunConfig::parse(&c.to_toml().expect("toml"), "round trip").expect("parses"), c);

@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 pub enum CurriculumError {
     #[error("curriculum.{field}: {reason}")]
     Invalid { field: String, reason: String },
-    #[error("unknown curriculum preset `{0}` (known: paper_004, paper_004_wind, paper_000)")]
+    #[error("unknown curriculum preset `{0}` (known: paper_004, paper_004_wind, glide_wind, paper_000, paper_002)")]
     UnknownPreset(String),
 }
 
@@ -25,6 +25,10 @@ pub enum Advance {
     MeanReturnAbove(f64),
     /// Share of successful episodes over the window at or above this.
     SuccessRateAtLeast(f64),
+    /// The window's successful episodes, at least half of it, took fewer steps than this
+    /// on average (paper 002's MaxSteps schedule: the horizon shortens as landings come
+    /// faster).
+    SuccessfulLengthBelow(f64),
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -66,6 +70,7 @@ impl Curriculum {
             "paper_004" => Ok(Self::paper_004(false)),
             "paper_004_wind" => Ok(Self::paper_004(true)),
             "paper_000" => Ok(Self::paper_000()),
+            "paper_002" => Ok(Self::paper_002()),
             "glide_wind" => Ok(Self::glide_wind()),
             other => Err(CurriculumError::UnknownPreset(other.to_owned())),
         }
@@ -115,6 +120,28 @@ impl Curriculum {
         }
     }
 
+    /// Paper 002 §4.2.5: MaxSteps from 4,500 down to 700 "as the agent began to
+    /// consistently complete episodes in fewer steps". The paper gives neither the steps
+    /// between nor the rule: here each phase is left when the window's landings (at least
+    /// half of it) average under 60 % of the next phase's limit, so the shorter horizon
+    /// still holds them.
+    pub fn paper_002() -> Self {
+        const MAX_STEPS: [f64; 6] = [4500.0, 3000.0, 2000.0, 1400.0, 1000.0, 700.0];
+        Self {
+            phases: MAX_STEPS
+                .iter()
+                .enumerate()
+                .map(|(i, &m)| Phase {
+                    name: format!("MaxSteps {m}"),
+                    settings: settings(&[("max_steps", m)]),
+                    advance: MAX_STEPS.get(i + 1).map(|next| Advance::SuccessfulLengthBelow(0.6 * next)),
+                    anneal_steps: 0,
+                })
+                .collect(),
+            window: default_window(),
+        }
+    }
+
     /// Paper 000 §6.2: start within 5 NM with a 20° heading tolerance, extended to 15 NM
     /// and tightened to 15° then 10°, the share of near starts annealed linearly (Eq. 9).
     /// The paper gives neither the advance criteria nor r₀, r₁: the success rates (0.7)
@@ -156,7 +183,7 @@ impl Curriculum {
                 }
             }
             let threshold = match p.advance {
-                Some(Advance::MeanReturnAbove(t) | Advance::SuccessRateAtLeast(t)) => t,
+                Some(Advance::MeanReturnAbove(t) | Advance::SuccessRateAtLeast(t) | Advance::SuccessfulLengthBelow(t)) => t,
                 None => 0.0,
             };
             if !threshold.is_finite() {
@@ -182,9 +209,9 @@ pub struct PhaseChange {
 pub struct CurriculumState {
     pub phase: u32,
     pub history: Vec<PhaseChange>,
-    /// (return, success) of the current phase's latest episodes.
+    /// (return, success, length) of the current phase's latest episodes.
     #[serde(skip)]
-    window: VecDeque<(f64, bool)>,
+    window: VecDeque<(f64, bool, u32)>,
 }
 
 impl Default for CurriculumState {
@@ -209,7 +236,7 @@ impl CurriculumState {
         if episode.curriculum_phase != self.phase {
             return None;
         }
-        self.window.push_back((episode.episode_return, episode.success));
+        self.window.push_back((episode.episode_return, episode.success, episode.length));
         while self.window.len() > curriculum.window {
             self.window.pop_front();
         }
@@ -220,6 +247,10 @@ impl CurriculumState {
             && match phase.advance {
                 Some(Advance::MeanReturnAbove(t)) => self.window.iter().map(|w| w.0).sum::<f64>() / n > t,
                 Some(Advance::SuccessRateAtLeast(t)) => self.window.iter().filter(|w| w.1).count() as f64 / n >= t,
+                Some(Advance::SuccessfulLengthBelow(t)) => {
+                    let lengths: Vec<f64> = self.window.iter().filter(|w| w.1).map(|w| f64::from(w.2)).collect();
+                    2 * lengths.len() >= self.window.len() && lengths.iter().sum::<f64>() < t * lengths.len() as f64
+                }
                 None => false,
             };
         if !done || self.phase as usize + 1 >= curriculum.phases.len() {
@@ -255,6 +286,27 @@ mod tests {
 
     fn episode(phase: u32, ret: f64, success: bool) -> EpisodeSummary {
         EpisodeSummary { curriculum_phase: phase, episode_return: ret, success, ..EpisodeSummary::default() }
+    }
+
+    #[test]
+    fn paper_002_shortens_the_horizon_as_landings_come_faster() {
+        let c = Curriculum::paper_002();
+        assert_eq!(c.phases.first().unwrap().settings["max_steps"], 4500.0);
+        assert_eq!(c.phases.last().unwrap().settings["max_steps"], 700.0);
+        let mut s = CurriculumState::default();
+        let ep = |success: bool, length: u32| EpisodeSummary { curriculum_phase: 0, success, length, ..EpisodeSummary::default() };
+        // Fast crashes are no reason to shorten it: fewer than half landed.
+        for i in 0..200 {
+            assert_eq!(s.observe(&c, &ep(i % 3 == 0, 300), 1), None);
+        }
+        // Landings slower than 60 % of 3000 steps neither.
+        for _ in 0..200 {
+            assert_eq!(s.observe(&c, &ep(true, 1900), 2), None);
+        }
+        let advanced = (0..100).filter_map(|_| s.observe(&c, &ep(true, 1500), 3)).next();
+        assert_eq!(advanced, Some(1));
+        assert_eq!(s.settings(&c, 3).settings["max_steps"], 3000.0);
+        c.validate(&["max_steps"]).unwrap();
     }
 
     #[test]

@@ -1,7 +1,8 @@
 //! Checkpoints scored on evaluation episodes of their own, as Stable-Baselines3's
 //! `EvalCallback` does: every `[evaluation] every_steps` environment steps the latest
 //! stored policy flies `episodes` deterministic episodes from fixed starts, at the
-//! curriculum's final settings, on a thread beside the job — training goes on meanwhile.
+//! curriculum's final settings and the evaluation's own, on a thread beside the job —
+//! training goes on meanwhile.
 //! The score ranks the versions in the checkpoint store (the best is kept) and the
 //! results are the job's evaluation curve.
 //!
@@ -58,7 +59,8 @@ impl EvaluationResult {
 }
 
 /// The job's environment as the evaluation flies it: every curriculum phase's settings
-/// applied in order, as an actor holds them in the final phase.
+/// applied in order, as an actor holds them in the final phase, then `[evaluation]
+/// settings`.
 trait Evaluate {
     fn evaluate(&mut self, policy: &Policy, episodes: usize, seed: u64) -> Result<Evaluation, EvalError>;
 }
@@ -77,6 +79,9 @@ fn final_phase_env(config: &RunConfig) -> Result<Box<dyn Evaluate>, EvaluationEr
             let Some(mut env) = envs.into_iter().next() else { unreachable!("with_envs(1, ..) builds one environment") };
             for phase in self.0.curriculum()?.map(|c| c.phases).unwrap_or_default() {
                 env.apply_settings(&phase.settings)?;
+            }
+            if let Some(e) = &self.0.evaluation {
+                env.apply_settings(&e.settings)?;
             }
             Ok(Box::new(env))
         }

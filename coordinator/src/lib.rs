@@ -47,6 +47,7 @@ pub mod metrics;
 pub mod pilot;
 pub mod pitch_demos;
 pub mod pitch_eval;
+pub mod ship_deck_eval;
 pub mod replaying;
 pub mod serial_job;
 pub mod soak;

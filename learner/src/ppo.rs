@@ -167,6 +167,11 @@ impl PpoConfig {
             check::positive("target_kl", v as f64)?;
         }
         check::positive("learning_rate", self.learning_rate)?;
+        for (key, schedule) in [("lr_schedule", self.lr_schedule), ("clip_range_schedule", self.clip_range_schedule)] {
+            if let Schedule::LinearTo(last) = schedule {
+                check::non_negative(key, last)?;
+            }
+        }
         check::widths("pi", &self.pi)?;
         check::widths("vf", &self.vf)?;
         check::positive("adam_eps", self.adam_eps as f64)?;

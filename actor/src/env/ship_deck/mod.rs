@@ -226,6 +226,12 @@ pub struct ShipDeckConfig {
     pub max_touchdown_descent_mps: f64,
     pub success_reward: f64,
     pub failure_penalty: f64,
+    /// Potential-based shaping (Ng, Harada & Russell 1999) of the distance to the pad's
+    /// centre, added to §4.2.5's reward: per_m·(d − d′) each step (γ = 1, so it sums to
+    /// per_m·(d₀ − d_end) and leaves the best policy where it was). 0: the paper's reward
+    /// alone, whose distance term (at most 1/M a step) and ±10 at the end leave a
+    /// 160-m approach unrewarded until it lands.
+    pub shaping_per_m: f64,
     /// Wave components in a sea's realisation.
     pub wave_components: usize,
     pub camera: CameraConfig,
@@ -248,6 +254,7 @@ impl Default for ShipDeckConfig {
             max_touchdown_descent_mps: 0.5,
             success_reward: 10.0,
             failure_penalty: 10.0,
+            shaping_per_m: 0.0,
             wave_components: 24,
             camera: CameraConfig::default(),
             multirotor: MultirotorParams::default(),
@@ -271,7 +278,7 @@ impl ShipDeckConfig {
                 return Err(setting(field, format!("must be a positive number, got {v}")));
             }
         }
-        for (field, v) in [("success_reward", self.success_reward), ("failure_penalty", self.failure_penalty)] {
+        for (field, v) in [("success_reward", self.success_reward), ("failure_penalty", self.failure_penalty), ("shaping_per_m", self.shaping_per_m)] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(setting(field, format!("must be a number ≥ 0, got {v}")));
             }
@@ -706,6 +713,7 @@ impl Env for ShipDeckEnv {
         let held = self.episode.as_ref().ok_or(EnvError::NeedsReset)?.command;
         let command = self.command_after(held, action)?;
         let mut e = self.episode.take().ok_or(EnvError::NeedsReset)?;
+        let distance_before = self.sense(&e).distance;
         e.command = command;
         let substeps = (self.config.decision_interval_s * self.config.physics_hz).round().max(1.0) as usize;
         let dt = 1.0 / self.config.physics_hz;
@@ -729,7 +737,7 @@ impl Env for ShipDeckEnv {
         }
         let sensed = self.sense(&e);
         let m = f64::from(e.max_steps);
-        let mut reward = -1.0 / m - sensed.distance / (self.config.max_distance_m * m);
+        let mut reward = -1.0 / m - sensed.distance / (self.config.max_distance_m * m) + self.config.shaping_per_m * (distance_before - sensed.distance);
         if sensed.marker_visible {
             reward += 1.0 / m;
         }

@@ -123,6 +123,26 @@ fn the_reward_is_the_sum_of_section_4_2_5_s_terms() {
 }
 
 #[test]
+fn potential_shaping_pays_the_distance_closed() {
+    let plain = ShipDeckConfig { actions: ShipDeckActions::Continuous, ..calm() };
+    let shaped = ShipDeckConfig { shaping_per_m: 0.05, ..plain.clone() };
+    let run = |c: ShipDeckConfig| {
+        let mut e = env(c);
+        e.reset(Some(4), Some(&start(60.0, 0.0, 10.0))).unwrap();
+        let d0 = e.sense(e.episode.as_ref().unwrap()).distance;
+        let (mut ret, mut d) = (0.0, d0);
+        for _ in 0..50 {
+            let s = e.step(&[-0.6, 0.0, 0.0, 0.0]).unwrap();
+            ret += s.reward;
+            d = s.info.distance_m;
+        }
+        (ret, d0 - d)
+    };
+    let ((a, _), (b, closed)) = (run(plain), run(shaped));
+    assert!(closed > 5.0 && (b - a - 0.05 * closed).abs() < 1e-9, "{a} {b} {closed}");
+}
+
+#[test]
 fn the_step_limit_is_a_failure_and_the_curriculum_sets_it() {
     let mut e = env(calm());
     let mut named = BTreeMap::new();
