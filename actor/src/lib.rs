@@ -13,5 +13,6 @@ pub mod demo;
 pub mod guidance;
 pub mod pilot;
 pub mod f16_record;
+pub mod foxglove;
 pub mod record;
 pub mod resimulation;

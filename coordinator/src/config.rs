@@ -1406,6 +1406,35 @@ mod tests {
         assert!(e.expect_err("refused").to_string().contains("sensor_noise.rates_var"));
     }
 
+    /// deploy/ship-deck-ppo.toml is paper 002's §4.3 PPO on the stationary deck, with the
+    /// MaxSteps schedule and a moving-deck evaluation; bad settings are named.
+    #[test]
+    fn the_shipped_ship_deck_job_is_paper_002s_ppo_and_its_bad_settings_are_named() {
+        let text = include_str!("../../deploy/ship-deck-ppo.toml");
+        let c = RunConfig::parse(text, "deploy/ship-deck-ppo.toml").expect("parses");
+        let p = c.ppo().expect("ppo");
+        assert_eq!((p.n_envs * p.n_steps, p.batch_size, p.n_epochs, p.gamma, p.gae_lambda, p.clip_range, p.ent_coef, p.learning_rate), (8192, 64, 10, 0.99, 0.95, 0.2, 0.01, 3e-4));
+        assert_eq!(p.lr_schedule, glidepath_learner::schedule::Schedule::LinearTo(1e-6));
+        let EnvSpec::ShipDeck { task } = &c.env else { panic!("{:?}", c.env) };
+        assert_eq!((task.settings.vessel_speed_mps, task.settings.sea_state_max), (0.0, 0), "trained on a stationary deck");
+        let phases = c.curriculum().expect("valid").expect("a curriculum").phases;
+        assert_eq!(phases.iter().map(|p| p.settings["max_steps"]).collect::<Vec<_>>(), vec![4500.0, 3000.0, 2000.0, 1400.0, 1000.0, 700.0]);
+        let e = c.evaluation.as_ref().expect("evaluation");
+        assert_eq!((e.every_steps, e.settings["vessel_speed_mps"], e.settings["sea_state_max"]), (25_000, 2.5, 5.0));
+        assert_eq!(c.env.spaces().expect("spaces").1, Space::Discrete { n: 9 });
+        let refused = |from: &str, to: &str| RunConfig::parse(&text.replace(from, to), "t").expect_err("refused").to_string();
+        let e = refused("sea_state_max = 5", "sea_state_max = 8");
+        assert!(e.contains("evaluation.settings") && e.contains("sea_state_max") && e.contains("outside the model's range"), "{e}");
+        let e = refused("vessel_speed_mps = 2.5", "vessel_speed_mps = 25.0");
+        assert!(e.contains("vessel_speed_mps") && e.contains("beyond the vessel's limits"), "{e}");
+        let e = refused("settings = { vessel_speed_mps", "settings = { deck_speed = 1.0, vessel_speed_mps");
+        assert!(e.contains("evaluation.settings.deck_speed"), "{e}");
+        let e = refused("shaping_per_m = 0.05", "shaping_per_m = 0.05\nsea_state = 4");
+        assert!(e.contains("sea_state"), "an unknown task key: {e}");
+        let e = refused("preset = \"paper_002\"", "phases = [{ name = \"rough\", settings = { sea_state_max = 9 } }]");
+        assert!(e.contains("curriculum.phases[0]") && e.contains("sea_state_max"), "{e}");
+    }
+
     /// deploy/f16-heading-altitude.toml is paper 003: Table 2's DDPG, Table 4's budget and
     /// stop, Table 3's penalties with the altitude in hundreds of feet.
     #[test]

@@ -3,13 +3,15 @@
 //! run's final curriculum phase with its `[evaluation] settings` (the moving deck), at
 //! each sea state of those settings in turn — and report landings, the other endings, and
 //! the touchdowns' position error and relative descent rate; every episode is a row of
-//! `touchdowns.csv`.
+//! `touchdowns.csv`, and the first `--record` of each at sea state 4 play in
+//! `landings.mcap` (Foxglove's 3D panel: deck, marker, the UAV's track).
 
 use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::PathBuf;
 
 use glidepath_actor::env::ship_deck::guidance::DeckGuidance;
+use glidepath_actor::env::ship_deck::scene::SceneWriter;
 use glidepath_actor::env::ship_deck::{ShipDeckActions, ShipDeckConfig, ShipDeckEnv, ShipDeckOutcome, ShipDeckSettings};
 use glidepath_actor::env::{Env, EnvError};
 use glidepath_learner::Policy;
@@ -39,6 +41,8 @@ pub enum ShipDeckEvalError {
     Act(#[source] CheckpointError),
     #[error("writing {path}")]
     Io { path: PathBuf, source: std::io::Error },
+    #[error("writing the scene: {0}")]
+    Scene(String),
 }
 
 /// One flown episode.
@@ -53,19 +57,33 @@ pub struct Landing {
     pub relative_descent_mps: Option<f64>,
 }
 
+/// Where flown episodes are drawn: the scene, the label, and how many episodes.
+pub struct Recording<'a> {
+    pub scene: &'a mut SceneWriter<std::io::BufWriter<std::fs::File>>,
+    pub label: &'a str,
+    pub episodes: usize,
+}
+
 /// Fly `episodes` episodes from the starts `seed + k` with `act` (observation, first step
-/// of the episode, the environment) → action.
-pub fn fly(env: &mut ShipDeckEnv, episodes: usize, seed: u64, act: &mut dyn FnMut(&[f32], bool, &ShipDeckEnv) -> Result<Vec<f32>, ShipDeckEvalError>) -> Result<Vec<Landing>, ShipDeckEvalError> {
+/// of the episode, the environment) → action, the first ones drawn in `recording`.
+pub fn fly(env: &mut ShipDeckEnv, episodes: usize, seed: u64, mut recording: Option<Recording>, act: &mut dyn FnMut(&[f32], bool, &ShipDeckEnv) -> Result<Vec<f32>, ShipDeckEvalError>) -> Result<Vec<Landing>, ShipDeckEvalError> {
     let mut out = Vec::with_capacity(episodes);
     for k in 0..episodes {
         let seed = seed + k as u64;
         let mut obs = env.reset(Some(seed), None)?;
         let (mut first, mut steps) = (true, 0);
+        let mut drawn = recording.as_mut().filter(|r| k < r.episodes);
+        if let Some(r) = drawn.as_mut() {
+            r.scene.next_episode();
+        }
         loop {
             let action = act(&obs, first, env)?;
             first = false;
             let s = env.step(&action)?;
             steps += 1;
+            if let Some(r) = drawn.as_mut() {
+                r.scene.step(env, &s.info, &format!("{} seed {seed}", r.label)).map_err(|e| ShipDeckEvalError::Scene(e.to_string()))?;
+            }
             if let Some(outcome) = s.info.outcome {
                 out.push(Landing { seed, outcome, steps, position_error_m: s.info.touchdown.map(|t| t.position_error_m), relative_descent_mps: s.info.touchdown.map(|t| t.relative_descent_mps) });
                 break;
@@ -118,6 +136,12 @@ pub fn eval(args: &EvalArgs) -> Result<ShipDeckEvaluation, ShipDeckEvalError> {
     // draws the same numbers whatever the action space).
     let mut baseline_env = ShipDeckEnv::new(ShipDeckConfig { actions: ShipDeckActions::Continuous, ..task })?;
     let guidance = DeckGuidance::default();
+    std::fs::create_dir_all(&args.out).map_err(|source| ShipDeckEvalError::Io { path: args.out.clone(), source })?;
+    let scene_path = args.out.join("landings.mcap");
+    let file = std::fs::File::create(&scene_path).map_err(|source| ShipDeckEvalError::Io { path: scene_path.clone(), source })?;
+    let mut scene = SceneWriter::new(std::io::BufWriter::new(file)).map_err(|e| ShipDeckEvalError::Scene(e.to_string()))?;
+    // The aim's sea state (or the first) is the one drawn.
+    let drawn_state = if (settings.sea_state_min..=settings.sea_state_max).contains(&4) { 4 } else { settings.sea_state_min };
     let mut by_sea_state = Vec::new();
     for sea_state in settings.sea_state_min..=settings.sea_state_max {
         let only = BTreeMap::from([("sea_state_min".to_string(), f64::from(sea_state)), ("sea_state_max".to_string(), f64::from(sea_state))]);
@@ -126,14 +150,15 @@ pub fn eval(args: &EvalArgs) -> Result<ShipDeckEvaluation, ShipDeckEvalError> {
         baseline_env.set_settings(s)?;
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
         let mut state = policy.initial_state();
-        let flown = fly(&mut env, args.episodes, EVAL_SEED, &mut |obs, first, _| policy.act(obs, &mut state, first, true, &mut rng).map_err(ShipDeckEvalError::Act))?;
-        let baseline = fly(&mut baseline_env, args.episodes, EVAL_SEED, &mut |_, _, e| Ok(guidance.action(e, &Default::default()).unwrap_or_else(|| vec![0.0; 4])))?;
+        let record = if sea_state == drawn_state { args.record } else { 0 };
+        let flown = fly(&mut env, args.episodes, EVAL_SEED, Some(Recording { scene: &mut scene, label: "policy", episodes: record }), &mut |obs, first, _| policy.act(obs, &mut state, first, true, &mut rng).map_err(ShipDeckEvalError::Act))?;
+        let baseline = fly(&mut baseline_env, args.episodes, EVAL_SEED, Some(Recording { scene: &mut scene, label: "baseline", episodes: record }), &mut |_, _, e| Ok(guidance.action(e, &Default::default()).unwrap_or_else(|| vec![0.0; 4])))?;
         by_sea_state.push(SeaStateResult { sea_state, policy: flown, baseline });
     }
-    std::fs::create_dir_all(&args.out).map_err(|source| ShipDeckEvalError::Io { path: args.out.clone(), source })?;
+    scene.finish().map_err(|e| ShipDeckEvalError::Scene(e.to_string()))?;
     let path = args.out.join("touchdowns.csv");
     write_csv(&path, &by_sea_state).map_err(|source| ShipDeckEvalError::Io { path: path.clone(), source })?;
-    Ok(ShipDeckEvaluation { checkpoint, policy_version: policy.meta.policy_version, training_step: policy.meta.training_step, settings, by_sea_state, written: vec![path] })
+    Ok(ShipDeckEvaluation { checkpoint, policy_version: policy.meta.policy_version, training_step: policy.meta.training_step, settings, by_sea_state, written: vec![path, scene_path] })
 }
 
 fn write_csv(path: &std::path::Path, results: &[SeaStateResult]) -> std::io::Result<()> {
@@ -219,7 +244,7 @@ mod tests {
         let task = ShipDeckConfig { actions: ShipDeckActions::Continuous, settings: ShipDeckSettings { max_steps: 1000, ..Default::default() }, ..Default::default() };
         let mut env = ShipDeckEnv::new(task).unwrap();
         let g = DeckGuidance::default();
-        let landings = fly(&mut env, 3, 5, &mut |_, _, e| Ok(g.action(e, &Default::default()).unwrap())).unwrap();
+        let landings = fly(&mut env, 3, 5, None, &mut |_, _, e| Ok(g.action(e, &Default::default()).unwrap())).unwrap();
         assert_eq!(landed_pct(&landings), 100.0);
         assert!(landings.iter().all(|l| l.position_error_m.unwrap() < 0.5 && l.relative_descent_mps.unwrap() < 0.5));
         let e = ShipDeckEvaluation { checkpoint: "x".into(), policy_version: 1, training_step: 2, settings: ShipDeckSettings::default(), by_sea_state: vec![SeaStateResult { sea_state: 4, policy: landings.clone(), baseline: landings }], written: vec![] };

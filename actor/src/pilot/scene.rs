@@ -17,6 +17,7 @@ use std::io::{Seek, Write};
 use serde_json::{Value, json};
 
 use super::features::STATE_DIM;
+use crate::foxglove::{self, color, IDENTITY};
 use crate::record::RecordError;
 
 pub const TRACKS_TOPIC: &str = "/pilot/tracks";
@@ -40,34 +41,14 @@ pub fn position(s: &[f64; STATE_DIM]) -> Value {
     json!({"x": -s[0] * METRES_PER_NM, "y": s[1] * METRES_PER_NM, "z": s[2] * METRES_PER_FT * VERTICAL_EXAGGERATION})
 }
 
-fn time(ns: u64) -> Value {
-    json!({"sec": ns / 1_000_000_000, "nsec": ns % 1_000_000_000})
-}
-
-fn color(rgb: [f64; 3], a: f64) -> Value {
-    json!({"r": rgb[0], "g": rgb[1], "b": rgb[2], "a": a})
-}
-
-const IDENTITY: fn() -> Value = || json!({"position": {"x": 0.0, "y": 0.0, "z": 0.0}, "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}});
-
-/// An entity with only the primitives given (every other list empty, as the schema has them).
 fn entity(id: &str, ns: u64, primitives: &[(&str, Value)]) -> Value {
-    let mut e = json!({
-        "timestamp": time(ns), "frame_id": FRAME, "id": id, "lifetime": time(0), "frame_locked": false, "metadata": [],
-        "arrows": [], "cubes": [], "spheres": [], "cylinders": [], "lines": [], "triangles": [], "texts": [], "models": []
-    });
-    for (kind, v) in primitives {
-        e[*kind] = v.clone();
-    }
-    e
+    foxglove::entity(FRAME, id, ns, primitives)
 }
 
 /// Write the scene of `sets` to `out`.
 pub fn write_scene<W: Write + Seek>(out: W, sets: &[TrajectorySet]) -> Result<(), RecordError> {
     let mut writer = mcap::Writer::new(out)?;
-    // Foxglove recognises the schemas by name; the JSON schema itself only documents.
-    let schema = json!({"title": "foxglove.SceneUpdate", "type": "object", "properties": {"deletions": {"type": "array"}, "entities": {"type": "array"}}}).to_string();
-    let s = writer.add_schema("foxglove.SceneUpdate", "jsonschema", schema.as_bytes())?;
+    let s = writer.add_schema("foxglove.SceneUpdate", "jsonschema", &foxglove::scene_update_schema())?;
     let none = BTreeMap::new();
     let tracks = writer.add_channel(s, TRACKS_TOPIC, "json", &none)?;
     let aircraft = writer.add_channel(s, AIRCRAFT_TOPIC, "json", &none)?;

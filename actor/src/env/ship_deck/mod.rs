@@ -20,6 +20,7 @@
 //!   running out of steps (that last one reported as truncation).
 
 pub mod guidance;
+pub mod scene;
 
 use std::collections::BTreeMap;
 
