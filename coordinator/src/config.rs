@@ -1418,7 +1418,9 @@ mod tests {
         let EnvSpec::ShipDeck { task } = &c.env else { panic!("{:?}", c.env) };
         assert_eq!((task.settings.vessel_speed_mps, task.settings.sea_state_max), (0.0, 0), "trained on a stationary deck");
         let phases = c.curriculum().expect("valid").expect("a curriculum").phases;
-        assert_eq!(phases.iter().map(|p| p.settings["max_steps"]).collect::<Vec<_>>(), vec![4500.0, 3000.0, 2000.0, 1400.0, 1000.0, 700.0]);
+        assert_eq!(phases.iter().map(|p| p.settings["max_steps"]).collect::<Vec<_>>(), vec![4500.0, 3000.0, 2000.0, 1400.0, 1000.0, 700.0, 700.0]);
+        assert_eq!(phases[..5], crate::curriculum::Curriculum::paper_002().phases[..5], "the preset's MaxSteps schedule");
+        assert_eq!(phases[6].settings["vessel_speed_mps"], 2.5);
         let e = c.evaluation.as_ref().expect("evaluation");
         assert_eq!((e.every_steps, e.settings["vessel_speed_mps"], e.settings["sea_state_max"]), (25_000, 2.5, 5.0));
         assert_eq!(c.env.spaces().expect("spaces").1, Space::Discrete { n: 9 });
@@ -1431,8 +1433,8 @@ mod tests {
         assert!(e.contains("evaluation.settings.deck_speed"), "{e}");
         let e = refused("shaping_per_m = 0.05", "shaping_per_m = 0.05\nsea_state = 4");
         assert!(e.contains("sea_state"), "an unknown task key: {e}");
-        let e = refused("preset = \"paper_002\"", "phases = [{ name = \"rough\", settings = { sea_state_max = 9 } }]");
-        assert!(e.contains("curriculum.phases[0]") && e.contains("sea_state_max"), "{e}");
+        let e = refused("settings = { max_steps = 3000 }", "settings = { max_steps = 3000, sea_state_max = 9 }");
+        assert!(e.contains("curriculum.phases[1]") && e.contains("sea_state_max"), "{e}");
     }
 
     /// deploy/f16-heading-altitude.toml is paper 003: Table 2's DDPG, Table 4's budget and

@@ -10,7 +10,8 @@
 //!   velocity, so it rides the heave) until the horizontal error is inside
 //!   `capture_radius_m`, then sinks at `descent_mps` relative to the deck — below the
 //!   landing limit however the deck heaves, because the deck's own vertical velocity is
-//!   fed forward.
+//!   fed forward, taken `lead_s` ahead (the vehicle's velocity loop lags its command by
+//!   about that much).
 //!
 //! It reads the true state (it is the baseline, not a policy); it flies the continuous
 //! variant's command through the same vehicle, and `action` maps the command to either
@@ -32,11 +33,13 @@ pub struct DeckGuidance {
     pub descent_mps: f64,
     /// 1/s on the yaw error.
     pub yaw_gain: f64,
+    /// How far ahead the deck's vertical velocity is fed forward, s.
+    pub lead_s: f64,
 }
 
 impl Default for DeckGuidance {
     fn default() -> Self {
-        Self { approach_gain: 0.6, hover_height_m: 3.0, capture_radius_m: 0.5, descent_mps: 0.3, yaw_gain: 1.0 }
+        Self { approach_gain: 0.6, hover_height_m: 3.0, capture_radius_m: 0.5, descent_mps: 0.2, yaw_gain: 1.0, lead_s: 0.4 }
     }
 }
 
@@ -61,14 +64,15 @@ impl DeckGuidance {
             v.y *= MAX_SPEED_MPS / h;
         }
         let height_above_deck = to_pad.z;
+        let deck_up = -ship.pose(t + self.lead_s).point_velocity(pad_local).z;
         let up = if distance_h > 4.0 {
             // Clear the superstructure (and its heave) on the way in.
             let target = p.superstructure_height_m + 2.0;
             (0.8 * (target - height_above_deck)).clamp(-2.0, 2.0)
         } else if distance_h > self.capture_radius_m && height_above_deck > 0.5 {
-            -pad_v.z + (0.8 * (self.hover_height_m - height_above_deck)).clamp(-1.0, 1.0)
+            deck_up + (0.8 * (self.hover_height_m - height_above_deck)).clamp(-1.0, 1.0)
         } else {
-            -pad_v.z - self.descent_mps
+            deck_up - self.descent_mps
         };
         let yaw_error = if distance_h > 3.0 { wrap_pi(to_pad.y.atan2(to_pad.x) - s.yaw_rad) } else { 0.0 };
         let r_max = MAX_YAW_RATE_DEG_S.to_radians();

@@ -233,8 +233,8 @@ fn the_baseline_lands_on_a_calm_deck_and_on_a_moving_one() {
     assert_eq!(landed, 6, "calm, stationary deck");
     let sea = ShipDeckSettings { sea_state_min: 4, sea_state_max: 4, vessel_speed_mps: 2.5, turbulence_w20_mps: 8.0, wind_speed_mps: 4.0, ..Default::default() };
     let mut e = env(ShipDeckConfig { actions: ShipDeckActions::Continuous, settings: sea, ..calm() });
-    let outcomes: Vec<_> = (0..6).map(|seed| fly_baseline(&mut e, seed, None).info.outcome).collect();
-    assert!(outcomes.iter().filter(|o| **o == Some(ShipDeckOutcome::Landed)).count() >= 5, "{outcomes:?}");
+    let outcomes: Vec<_> = (0..20).map(|seed| fly_baseline(&mut e, seed, None).info.outcome).collect();
+    assert!(outcomes.iter().filter(|o| **o == Some(ShipDeckOutcome::Landed)).count() >= 19, "{outcomes:?}");
     // The same law through Table 1's steps.
     let mut e = env(calm());
     let landed = (0..4).filter(|&seed| fly_baseline(&mut e, seed, None).info.outcome == Some(ShipDeckOutcome::Landed)).count();
