@@ -1049,7 +1049,6 @@ impl RunConfig {
             if e.episodes == 0 {
                 return Err(invalid("evaluation.episodes", "must be at least 1 episode"));
             }
-            self.validate_evaluation_settings(e)?;
         }
         if self.checkpoints.keep_last == 0 {
             return Err(invalid("checkpoints.keep_last", "must be at least 1"));
@@ -1109,6 +1108,10 @@ impl RunConfig {
         if let Some(c) = self.curriculum()? {
             c.validate(self.env.setting_names())?;
             self.validate_phase_settings(&c)?;
+        }
+        // After the phases: the evaluation's settings apply over theirs.
+        if let Some(e) = &self.evaluation {
+            self.validate_evaluation_settings(e)?;
         }
         Ok(())
     }
@@ -1406,6 +1409,12 @@ mod tests {
         assert!(e.expect_err("refused").to_string().contains("sensor_noise.rates_var"));
     }
 
+    fn e_settings_with_max_steps(c: &RunConfig) -> BTreeMap<String, f64> {
+        let mut s = c.evaluation.as_ref().expect("evaluation").settings.clone();
+        s.insert("max_steps".into(), 700.0);
+        s
+    }
+
     /// deploy/ship-deck-ppo.toml is paper 002's §4.3 PPO on the stationary deck, with the
     /// MaxSteps schedule and a moving-deck evaluation; bad settings are named.
     #[test]
@@ -1418,14 +1427,14 @@ mod tests {
         let EnvSpec::ShipDeck { task } = &c.env else { panic!("{:?}", c.env) };
         assert_eq!((task.settings.vessel_speed_mps, task.settings.sea_state_max), (0.0, 0), "trained on a stationary deck");
         let phases = c.curriculum().expect("valid").expect("a curriculum").phases;
-        assert_eq!(phases.iter().map(|p| p.settings["max_steps"]).collect::<Vec<_>>(), vec![4500.0, 3000.0, 2000.0, 1400.0, 1000.0, 700.0, 700.0]);
+        assert_eq!(phases.iter().map(|p| p.settings["max_steps"]).collect::<Vec<_>>(), vec![4500.0, 3000.0, 2000.0, 1400.0, 1000.0, 700.0, 700.0, 700.0, 700.0]);
         assert_eq!(phases[..5], crate::curriculum::Curriculum::paper_002().phases[..5], "the preset's MaxSteps schedule");
-        assert_eq!(phases[6].settings["vessel_speed_mps"], 2.5);
+        assert_eq!(phases[8].settings, e_settings_with_max_steps(&c), "the last phase flies the evaluation's conditions");
         let e = c.evaluation.as_ref().expect("evaluation");
         assert_eq!((e.every_steps, e.settings["vessel_speed_mps"], e.settings["sea_state_max"]), (25_000, 2.5, 5.0));
         assert_eq!(c.env.spaces().expect("spaces").1, Space::Discrete { n: 9 });
         let refused = |from: &str, to: &str| RunConfig::parse(&text.replace(from, to), "t").expect_err("refused").to_string();
-        let e = refused("sea_state_max = 5", "sea_state_max = 8");
+        let e = refused("settings = { vessel_speed_mps = 2.5, sea_state_min = 3, sea_state_max = 5", "settings = { vessel_speed_mps = 2.5, sea_state_min = 3, sea_state_max = 8");
         assert!(e.contains("evaluation.settings") && e.contains("sea_state_max") && e.contains("outside the model's range"), "{e}");
         let e = refused("vessel_speed_mps = 2.5", "vessel_speed_mps = 25.0");
         assert!(e.contains("vessel_speed_mps") && e.contains("beyond the vessel's limits"), "{e}");

@@ -300,6 +300,7 @@ mod tests {
             assert_eq!(s.observe(&c, &ep(i % 3 == 0, 300), 1), None);
         }
         // Landings slower than 60 % of 3000 steps neither.
+        let mut s = CurriculumState::default();
         for _ in 0..200 {
             assert_eq!(s.observe(&c, &ep(true, 1900), 2), None);
         }

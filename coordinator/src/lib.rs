@@ -37,6 +37,7 @@ pub mod auth;
 pub mod checkpoints;
 pub mod config;
 pub mod curriculum;
+pub mod delay_relay;
 pub mod evaluation;
 pub mod f16_eval;
 pub mod glide_eval;

@@ -95,6 +95,21 @@ enum Command {
         #[arg(long, value_delimiter = ',', default_values_t = [0usize, 1])]
         cpus: Vec<usize>,
     },
+    /// Relay TCP connections from --listen to --to, holding every byte for --delay-ms
+    /// with a Gaussian --jitter-ms, in order: the latency `tc netem delay` adds, for
+    /// kernels without netem. Runs until Ctrl-C or SIGTERM.
+    Relay {
+        #[arg(long)]
+        listen: std::net::SocketAddr,
+        #[arg(long)]
+        to: std::net::SocketAddr,
+        #[arg(long, default_value_t = 60.0)]
+        delay_ms: f64,
+        #[arg(long, default_value_t = 10.0)]
+        jitter_ms: f64,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
     /// Fly a glide policy and the Dubins baseline on the same episodes (paper 004's
     /// metrics table, mean ± std over seeds), an F-16 policy and the PID baseline on
     /// paper 003's scenarios (MCAP recordings and PNG plots), or a transport-pitch policy
@@ -289,6 +304,16 @@ fn main() -> Result<()> {
             if !passed {
                 anyhow::bail!("the soak failed: {}", run_dir.join("soak-report.md").display());
             }
+            Ok(())
+        }
+        Command::Relay { listen, to, delay_ms, jitter_ms, seed } => {
+            interrupt::listen();
+            let relay = glidepath_coordinator::delay_relay::DelayRelay::spawn(glidepath_coordinator::delay_relay::RelayConfig { listen, forward: to, delay_ms, jitter_ms, seed })?;
+            eprintln!("relaying {} → {to}, {delay_ms} ms ± {jitter_ms} ms each way", relay.local_addr());
+            while !interrupt::interrupted() {
+                std::thread::sleep(std::time::Duration::from_millis(100));
+            }
+            eprintln!("relayed {} bytes", relay.relayed_bytes());
             Ok(())
         }
         Command::Status { coordinator, run_dir, client } => status(&coordinator, run_dir, client.credentials(&coordinator)?),
