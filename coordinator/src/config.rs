@@ -1425,11 +1425,15 @@ mod tests {
         assert_eq!((p.n_envs * p.n_steps, p.batch_size, p.n_epochs, p.gamma, p.gae_lambda, p.clip_range, p.ent_coef, p.learning_rate), (8192, 64, 10, 0.99, 0.95, 0.2, 0.01, 3e-4));
         assert_eq!(p.lr_schedule, glidepath_learner::schedule::Schedule::LinearTo(1e-6));
         let EnvSpec::ShipDeck { task } = &c.env else { panic!("{:?}", c.env) };
-        assert_eq!((task.settings.vessel_speed_mps, task.settings.sea_state_max), (0.0, 0), "trained on a stationary deck");
+        assert_eq!((task.settings.vessel_speed_mps, task.settings.sea_state_max), (0.0, 0), "a calm sea until the curriculum says otherwise");
         let phases = c.curriculum().expect("valid").expect("a curriculum").phases;
-        assert_eq!(phases.iter().map(|p| p.settings["max_steps"]).collect::<Vec<_>>(), vec![4500.0, 3000.0, 2000.0, 1400.0, 1000.0, 700.0, 700.0, 700.0, 700.0]);
-        assert_eq!(phases[..5], crate::curriculum::Curriculum::paper_002().phases[..5], "the preset's MaxSteps schedule");
-        assert_eq!(phases[8].settings, e_settings_with_max_steps(&c), "the last phase flies the evaluation's conditions");
+        assert_eq!(phases.iter().map(|p| p.settings["max_steps"]).collect::<Vec<_>>(), vec![4500.0, 3000.0, 2000.0, 1400.0, 1000.0, 700.0, 700.0, 700.0, 700.0, 700.0, 700.0]);
+        let preset = crate::curriculum::Curriculum::paper_002().phases;
+        for (p, q) in phases[..5].iter().zip(&preset) {
+            assert_eq!((p.settings["max_steps"], &p.advance), (q.settings["max_steps"], &q.advance), "the preset's MaxSteps schedule");
+            assert_eq!(p.settings["vessel_speed_mps"], 1.0);
+        }
+        assert_eq!(phases[10].settings, e_settings_with_max_steps(&c), "the last phase flies the evaluation's conditions");
         let e = c.evaluation.as_ref().expect("evaluation");
         assert_eq!((e.every_steps, e.settings["vessel_speed_mps"], e.settings["sea_state_max"]), (25_000, 2.5, 5.0));
         assert_eq!(c.env.spaces().expect("spaces").1, Space::Discrete { n: 9 });
@@ -1442,7 +1446,7 @@ mod tests {
         assert!(e.contains("evaluation.settings.deck_speed"), "{e}");
         let e = refused("shaping_per_m = 0.05", "shaping_per_m = 0.05\nsea_state = 4");
         assert!(e.contains("sea_state"), "an unknown task key: {e}");
-        let e = refused("settings = { max_steps = 3000 }", "settings = { max_steps = 3000, sea_state_max = 9 }");
+        let e = refused("settings = { max_steps = 3000, vessel_speed_mps = 1.0 }", "settings = { max_steps = 3000, sea_state_max = 9 }");
         assert!(e.contains("curriculum.phases[1]") && e.contains("sea_state_max"), "{e}");
     }
 
