@@ -374,9 +374,11 @@ impl Ship {
     /// ship's encounter phases hold at midships, so the surface is sampled along the
     /// wave's direction from the ship's position at `t`.
     pub fn sea_surface(&self, north_m: f64, east_m: f64, t: f64) -> f64 {
-        let pose = self.pose(t);
+        // Midships' horizontal place (the pose's, without the motions it does not need).
+        let (hs, hc) = self.heading_rad.sin_cos();
+        let (x0, y0) = (self.origin_ne.0 + self.speed_mps * t * hc, self.origin_ne.1 + self.speed_mps * t * hs);
         let (s, c) = self.waves.direction_rad.sin_cos();
-        let dx = (north_m - pose.position_ned.x) * c + (east_m - pose.position_ned.y) * s;
+        let dx = (north_m - x0) * c + (east_m - y0) * s;
         self.waves.components.iter().zip(&self.responses).map(|(w, r)| w.amplitude_m * (r.encounter_rad_s * t + w.phase_rad - w.k * dx).cos()).sum()
     }
 }

@@ -382,6 +382,8 @@ struct Episode {
     steps: u32,
     command: VelocityCommand,
     max_steps: u32,
+    /// The distance to the pad after the last step (the shaping's d).
+    distance_m: f64,
 }
 
 /// Geometry of one instant, what observation, reward and ending need.
@@ -703,8 +705,9 @@ impl Env for ShipDeckEnv {
         let uav = Multirotor::new(self.config.multirotor.clone(), MultirotorState::flying(position, velocity, yaw), &wind, self.config.physics_hz).map_err(|e| setting(&format!("multirotor.{}", e.field), e.reason))?;
         let (ys, yc) = yaw.sin_cos();
         let command = VelocityCommand { forward_mps: yc * velocity.x + ys * velocity.y, right_mps: -ys * velocity.x + yc * velocity.y, up_mps: 0.0, yaw_rate_rad_s: 0.0 };
-        let episode = Episode { uav, ship, time_s: 0.0, steps: 0, command, max_steps: st.max_steps };
+        let mut episode = Episode { uav, ship, time_s: 0.0, steps: 0, command, max_steps: st.max_steps, distance_m: 0.0 };
         let sensed = self.sense(&episode);
+        episode.distance_m = sensed.distance;
         let obs = self.observe(&episode, &sensed, false);
         self.episode = Some(episode);
         Ok(obs)
@@ -714,7 +717,7 @@ impl Env for ShipDeckEnv {
         let held = self.episode.as_ref().ok_or(EnvError::NeedsReset)?.command;
         let command = self.command_after(held, action)?;
         let mut e = self.episode.take().ok_or(EnvError::NeedsReset)?;
-        let distance_before = self.sense(&e).distance;
+        let distance_before = e.distance_m;
         e.command = command;
         let substeps = (self.config.decision_interval_s * self.config.physics_hz).round().max(1.0) as usize;
         let dt = 1.0 / self.config.physics_hz;
@@ -737,6 +740,7 @@ impl Env for ShipDeckEnv {
             ending = Some((ShipDeckOutcome::TimeLimit, None));
         }
         let sensed = self.sense(&e);
+        e.distance_m = sensed.distance;
         let m = f64::from(e.max_steps);
         let mut reward = -1.0 / m - sensed.distance / (self.config.max_distance_m * m) + self.config.shaping_per_m * (distance_before - sensed.distance);
         if sensed.marker_visible {
