@@ -572,10 +572,9 @@ impl ShipDeckEnv {
     }
 
     /// What the UAV met during the last physics step, if anything that ends the episode.
-    fn contact(&self, e: &Episode, was_above_deck: bool) -> Option<(ShipDeckOutcome, Option<Touchdown>)> {
+    fn contact(&self, e: &Episode, pose: &ShipPose, was_above_deck: bool) -> Option<(ShipDeckOutcome, Option<Touchdown>)> {
         let p = &self.config.ship;
         let s = e.uav.state();
-        let pose = e.ship.pose(e.time_s);
         let local = pose.to_ship(s.position_ned);
         let [(slo, shi), _] = self.obstacles();
         let margin = 0.2; // the quad's half-span, roughly (arm 0.2275 m)
@@ -590,7 +589,7 @@ impl ShipDeckEnv {
             let pad = self.pad_ship();
             let error = ((local.x - pad.x).powi(2) + (local.y - pad.y).powi(2)).sqrt();
             let relative = pose.rotation().inverse() * (s.velocity_ned - pose.point_velocity(local));
-            let touchdown = Touchdown { position_error_m: error, relative_descent_mps: relative.z, marker_visible: self.marker_visible(&pose, s) };
+            let touchdown = Touchdown { position_error_m: error, relative_descent_mps: relative.z, marker_visible: self.marker_visible(pose, s) };
             let outcome = if error > p.pad_radius_m {
                 ShipDeckOutcome::OffPad
             } else if touchdown.relative_descent_mps >= self.config.max_touchdown_descent_mps {
@@ -615,8 +614,7 @@ impl ShipDeckEnv {
         None
     }
 
-    fn above_deck(&self, e: &Episode) -> bool {
-        let pose = e.ship.pose(e.time_s);
+    fn above_deck(&self, e: &Episode, pose: &ShipPose) -> bool {
         pose.to_ship(e.uav.state().position_ned).z < -self.config.ship.freeboard_m
     }
 }
@@ -722,14 +720,18 @@ impl Env for ShipDeckEnv {
         let substeps = (self.config.decision_interval_s * self.config.physics_hz).round().max(1.0) as usize;
         let dt = 1.0 / self.config.physics_hz;
         let mut ending = None;
+        // One ship pose per substep: the one after it judges the contact and is the
+        // next substep's "before".
+        let mut above = self.above_deck(&e, &e.ship.pose(e.time_s));
         for _ in 0..substeps {
-            let above = self.above_deck(&e);
             e.uav.advance(&command, dt);
             e.time_s += dt;
-            if let Some(c) = self.contact(&e, above) {
+            let pose = e.ship.pose(e.time_s);
+            if let Some(c) = self.contact(&e, &pose, above) {
                 ending = Some(c);
                 break;
             }
+            above = self.above_deck(&e, &pose);
         }
         let s = e.uav.state();
         if !(s.position_ned.iter().chain(s.velocity_ned.iter()).all(|v| v.is_finite())) {
