@@ -510,7 +510,7 @@ pub fn render_status(s: &JobStatus) -> String {
          curriculum       phase {phase}: {name} (phases began at steps {history:?})\n\
          last episodes    mean return {ret:.1}, success {success:.1} %\n\
          transitions      produced {produced}\n\
-         \x20 consumed       {consumed}\n\
+         \x20 consumed       {consumed} ({behind} collected by a policy behind the learner's)\n\
          \x20 buffered       {buffered}\n\
          \x20 dropped        stale {stale}, overflow {overflow}, actor died {died}, malformed {malformed}, replay restart {restart}, undelivered {undelivered}\n\
          \x20 in flight      {in_flight}\n\
@@ -532,6 +532,7 @@ pub fn render_status(s: &JobStatus) -> String {
         success = 100.0 * s.success_rate,
         produced = a.produced,
         consumed = a.consumed,
+        behind = a.consumed_behind,
         buffered = a.buffered,
         stale = a.dropped_stale,
         overflow = a.dropped_overflow,

@@ -205,3 +205,144 @@ critic_hidden = [128, 128]
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A relay in `ns` that holds every byte `delay_ms` ± `jitter_ms` each way (what `tc
+/// netem delay` would add on the link; this kernel has no netem), listening on the
+/// namespace's loopback; `None` with its output if it did not start.
+fn delayed_link(ns: &str, listen: u16, to: &str, delay_ms: u32, seed: u32) -> Result<Child, String> {
+    let mut relay = in_ns(ns, env!("CARGO_BIN_EXE_coordinator"))
+        .args(["relay", "--listen", &format!("127.0.0.1:{listen}"), "--to", to, "--delay-ms", &delay_ms.to_string(), "--jitter-ms", &(delay_ms / 6).to_string(), "--seed", &seed.to_string()])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .map_err(|e| e.to_string())?;
+    let mut line = String::new();
+    let stderr = relay.stderr.take().ok_or("no stderr")?;
+    std::io::BufRead::read_line(&mut std::io::BufReader::new(stderr), &mut line).map_err(|e| e.to_string())?;
+    if line.starts_with("relaying") { Ok(relay) } else { Err(line) }
+}
+
+/// Paper 002's setup broke under 60 ms between its simulator and learner (§4.3). Here
+/// two actors sit behind 60 ms ± 10 ms links (both ways: gRPC for registration and
+/// checkpoints, zenoh for transitions) and PPO trains with a policy lag of one version,
+/// so an actor keeps collecting while the next version is on its way: the job reaches
+/// its budget, every transition arrives once and in order (a lost frame would be
+/// counted undelivered, a reordered one refused as malformed), the rollouts collected a
+/// version behind are counted, and CartPole is still learned.
+#[test]
+fn actors_behind_60_ms_links_lose_nothing_and_their_lagging_rollouts_are_counted() {
+    let Some(hosts) = Hosts::create(2) else {
+        eprintln!("SKIPPED actors_behind_60_ms_links_lose_nothing_and_their_lagging_rollouts_are_counted: cannot create network namespaces here (needs root and iproute2)");
+        return;
+    };
+    let host = hosts.coordinator_ip();
+    let (grpc, replay, zenoh) = (free_port(), free_port(), free_port());
+    let dir = std::env::temp_dir().join(format!("glidepath-latency-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("dir");
+    let pki = common::test_pki(&dir.join("pki"), &[&host]);
+    std::fs::write(dir.join("token"), "latency-test-token\n").expect("token");
+    let config = format!(
+        r#"
+[job]
+name = "latency-{pid}"
+seed = 3
+total_steps = 40960
+
+[grpc]
+coordinator = "{host}:{grpc}"
+replay = "127.0.0.1:{replay}"
+token_file = "token"
+
+[grpc.tls]
+cert_file = "pki/coordinator.pem"
+key_file = "pki/coordinator.key"
+ca_file = "pki/ca.pem"
+server_name = "{host}"
+
+[transport]
+kind = "zenoh"
+endpoint = "tcp/{host}:{zenoh}"
+
+[actors]
+count = 0
+envs_per_actor = 4
+
+[env]
+kind = "cartpole"
+
+[algorithm]
+kind = "ppo"
+preset = "cartpole"
+max_policy_lag = 1
+
+# One update trains on both remote actors' rollouts.
+[algorithm.set]
+n_envs = 8
+
+[evaluation]
+every_steps = 8192
+episodes = 5
+"#,
+        pid = std::process::id()
+    );
+    let cfg = dir.join("run.in.toml");
+    std::fs::write(&cfg, config).expect("config");
+    let run = dir.join("run");
+    let up_log = dir.join("up.log");
+    let mut up = in_ns(&hosts.coordinator, env!("CARGO_BIN_EXE_coordinator"))
+        .args(["up", "--config"])
+        .arg(&cfg)
+        .arg("--run-dir")
+        .arg(&run)
+        .stdout(Stdio::null())
+        .stderr(std::fs::File::create(&up_log).expect("log"))
+        .spawn()
+        .expect("coordinator up");
+    let mut relays = Vec::new();
+    let logs: Vec<PathBuf> = (0..2).map(|i| dir.join(format!("actor-{i}.log"))).collect();
+    let mut actors: Vec<Child> = Vec::new();
+    for (i, (ns, log)) in hosts.actors.iter().zip(&logs).enumerate() {
+        let (local_grpc, local_zenoh) = (free_port(), free_port());
+        for (listen, to) in [(local_grpc, format!("{host}:{grpc}")), (local_zenoh, format!("{host}:{zenoh}"))] {
+            relays.push(delayed_link(ns, listen, &to, 60, i as u32).unwrap_or_else(|e| panic!("relay in {ns}: {e}")));
+        }
+        let out = std::fs::File::create(log).expect("log");
+        let actor = in_ns(ns, env!("CARGO_BIN_EXE_actor"))
+            .args(["--coordinator", &format!("https://127.0.0.1:{local_grpc}"), "--tls-server-name", &host, "--zenoh-endpoint", &format!("tcp/127.0.0.1:{local_zenoh}")])
+            .arg("--tls-ca")
+            .arg(&pki.ca)
+            .arg("--token-file")
+            .arg(dir.join("token"))
+            .stdout(Stdio::null())
+            .stderr(out)
+            .spawn()
+            .expect("actor");
+        actors.push(actor);
+    }
+    let up_status = wait(&mut up, Duration::from_secs(300));
+    let actor_status: Vec<_> = actors.iter_mut().map(|a| wait(a, Duration::from_secs(30))).collect();
+    for mut r in relays {
+        let _ = r.kill();
+        let _ = r.wait();
+    }
+    let read_log = |p: &PathBuf| std::fs::read_to_string(p).unwrap_or_default();
+    assert!(up_status.is_some_and(|s| s.success()), "coordinator up: {up_status:?}\n{}\nactor logs: {:?}", read_log(&up_log), logs.iter().map(read_log).collect::<Vec<_>>());
+    for (i, (status, log)) in actor_status.iter().zip(&logs).enumerate() {
+        assert!(status.is_some_and(|s| s.success()), "actor {i} behind the delayed link: {status:?}\n{}", read_log(log));
+    }
+    let s = JobStatus::decode(std::fs::read(run.join("status.pb")).expect("status.pb").as_slice()).expect("status");
+    let a = s.accounting.expect("accounting");
+    assert!(s.finish_reason.contains("step budget") && a.produced >= 40960, "{s:?}");
+    assert_eq!(a.accounted(), a.produced, "every transition is accounted for: {a:?}");
+    assert_eq!(a.dropped_undelivered + a.dropped_malformed + a.dropped_overflow + a.dropped_actor_died + a.dropped_replay_restart, 0, "nothing lost, nothing refused out of order: {a:?}");
+    // Each actor may collect a second rollout with a version while the next one travels:
+    // the learner takes those a version behind, and says how many.
+    assert!(a.consumed_behind > 0 && a.consumed_behind < a.consumed, "rollouts collected a version behind: {a:?}");
+    // Learned across the delayed links: rl-zoo's CartPole PPO passes a mean return of
+    // 150 (random play: about 22) well within 40 k steps.
+    let csv = std::fs::read_to_string(run.join("evaluations.csv")).expect("evaluations.csv");
+    let best = csv.lines().skip(1).filter_map(|l| l.split(',').nth(3)?.parse::<f64>().ok()).fold(f64::MIN, f64::max);
+    assert!(best >= 150.0, "best evaluation return {best} behind 60 ms links:\n{csv}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -37,6 +37,7 @@ pub mod v1 {
             self.dropped_malformed += other.dropped_malformed;
             self.dropped_replay_restart += other.dropped_replay_restart;
             self.dropped_undelivered += other.dropped_undelivered;
+            self.consumed_behind += other.consumed_behind;
         }
     }
 }

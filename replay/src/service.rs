@@ -72,6 +72,9 @@ pub struct Ledger {
     pub received: u64,
     /// Handed to the learner (on-policy batches).
     pub consumed: u64,
+    /// Of `consumed`: collected by a policy older than the learner's newest (on-policy,
+    /// within `max_policy_lag`).
+    pub consumed_behind: u64,
     /// Overwritten in the replay ring after being available for sampling (off-policy).
     pub retired: u64,
     /// Waiting: queued batches, or transitions in the replay ring.
@@ -97,6 +100,7 @@ impl Ledger {
     pub fn to_proto(&self) -> Accounting {
         Accounting {
             consumed: self.consumed + self.retired,
+            consumed_behind: self.consumed_behind,
             buffered: self.buffered,
             dropped_stale: self.dropped_stale,
             dropped_overflow: self.dropped_overflow,
@@ -350,6 +354,9 @@ impl ReplayService {
                 continue;
             }
             self.ledger.consumed += batch.len as u64;
+            if batch.policy_version < self.policy_version {
+                self.ledger.consumed_behind += batch.len as u64;
+            }
             return Some(batch);
         }
         None
@@ -457,6 +464,8 @@ mod tests {
         assert_eq!(s.next_rollout().map(|b| b.policy_version), Some(2));
         assert_eq!(s.next_rollout(), None);
         assert_eq!(s.ledger().consumed, 16);
+        assert_eq!(s.ledger().consumed_behind, 8, "version 1's batch was collected a version behind the learner's");
+        assert_eq!(s.ledger().to_proto().consumed_behind, 8);
         assert!(s.ledger().balanced(), "{:?}", s.ledger());
     }
 

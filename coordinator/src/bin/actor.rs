@@ -38,6 +38,10 @@ struct Args {
     /// of the one the job's configuration names on the coordinator's host.
     #[arg(long)]
     zenoh_config: Option<std::path::PathBuf>,
+    /// The replay's zenoh endpoint as this host reaches it (through a relay, a tunnel or
+    /// a NAT), e.g. `tcp/127.0.0.1:7447`, in place of the job's `[transport] endpoint`.
+    #[arg(long)]
+    zenoh_endpoint: Option<String>,
 }
 
 
@@ -58,6 +62,10 @@ fn main() -> Result<()> {
     if let Some(file) = &args.zenoh_config {
         let TransportConfig::Zenoh(z) = &mut config.transport else { bail!("--zenoh-config: job {} sends over {}, not zenoh", registration.job_id, config.transport.name()) };
         z.config_file = Some(file.clone());
+    }
+    if let Some(endpoint) = &args.zenoh_endpoint {
+        let TransportConfig::Zenoh(z) = &mut config.transport else { bail!("--zenoh-endpoint: job {} sends over {}, not zenoh", registration.job_id, config.transport.name()) };
+        z.endpoint.clone_from(endpoint);
     }
     let seed = acting::actor_seed(&config, registration.actor_index);
     eprintln!("actor {actor_id}: job {} actor #{} ({} × {})", registration.job_id, registration.actor_index, config.actors.envs_per_actor, config.env.name());

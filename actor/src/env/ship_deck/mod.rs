@@ -43,6 +43,8 @@ pub const MAX_YAW_RATE_DEG_S: f64 = 5.0;
 /// Table 1's velocity step.
 pub const DELTA_V_MPS: f64 = 0.25;
 pub const DELTA_YAW_RATE_DEG_S: f64 = 1.0;
+/// Standard gravity, m/s² (the observation's scale for the deck's acceleration).
+pub const G_MPS2: f64 = 9.80665;
 
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -67,8 +69,10 @@ pub enum ShipDeckObservation {
     /// `paper`'s eight, then what the paper's detector gave the policy of the pad, in
     /// the heading frame: the pad's position relative to the UAV (forward, right, up) /
     /// 50 m, its velocity relative to the UAV / 5 m/s, the held command / its bounds
-    /// (the actions are steps on it), and the sine and cosine of the ship's heading
-    /// relative to the UAV's.
+    /// (the actions are steps on it), the sine and cosine of the ship's heading relative
+    /// to the UAV's, and the pad's vertical acceleration / g (what a deck's motion
+    /// reference unit reports; with the relative velocity it gives the heave's phase, so
+    /// a memoryless policy can time its touchdown).
     #[default]
     Relative,
 }
@@ -78,7 +82,7 @@ impl ShipDeckObservation {
         let paper = ["v_forward", "v_right", "v_up", "height", "distance", "collision", "front_distance", "marker_visible"];
         let mut names = paper.to_vec();
         if self == Self::Relative {
-            names.extend(["pad_forward", "pad_right", "pad_up", "pad_v_forward", "pad_v_right", "pad_v_up", "cmd_forward", "cmd_right", "cmd_up", "cmd_yaw_rate", "ship_heading_sin", "ship_heading_cos"]);
+            names.extend(["pad_forward", "pad_right", "pad_up", "pad_v_forward", "pad_v_right", "pad_v_up", "cmd_forward", "cmd_right", "cmd_up", "cmd_yaw_rate", "ship_heading_sin", "ship_heading_cos", "pad_a_up"]);
         }
         names
     }
@@ -393,6 +397,8 @@ struct Sensed {
     distance: f64,
     marker_visible: bool,
     front_distance: Option<f64>,
+    /// The pad's vertical acceleration, up, m/s².
+    pad_accel_up: f64,
 }
 
 impl ShipDeckEnv {
@@ -441,7 +447,12 @@ impl ShipDeckEnv {
         let pad = pose.to_world(self.pad_ship());
         let s = e.uav.state();
         let distance = (pad - s.position_ned).norm();
-        Sensed { marker_visible: self.marker_visible(&pose, s), front_distance: self.front_distance(&pose, s), pose, pad, distance }
+        // A central difference: the deck's slowest motion has a period of seconds, so
+        // its error at ±0.05 s is below 0.1 %.
+        let h = 0.05;
+        let v_up = |t: f64| -e.ship.pose(t).point_velocity(self.pad_ship()).z;
+        let pad_accel_up = (v_up(e.time_s + h) - v_up(e.time_s - h)) / (2.0 * h);
+        Sensed { marker_visible: self.marker_visible(&pose, s), front_distance: self.front_distance(&pose, s), pose, pad, distance, pad_accel_up }
     }
 
     /// Whether the marker is detected: a part of it (a point of a 5 × 5 grid over it)
@@ -530,7 +541,7 @@ impl ShipDeckEnv {
             let (rf, rr, ru) = heading(sensed.pose.point_velocity(self.pad_ship()) - s.velocity_ned);
             let rel = sensed.pose.heading_rad - s.yaw_rad;
             obs.extend([pf / 50.0, pr / 50.0, pu / 50.0, rf / MAX_SPEED_MPS, rr / MAX_SPEED_MPS, ru / MAX_SPEED_MPS]);
-            obs.extend([e.command.forward_mps / MAX_SPEED_MPS, e.command.right_mps / MAX_SPEED_MPS, e.command.up_mps / MAX_SPEED_MPS, e.command.yaw_rate_rad_s.to_degrees() / MAX_YAW_RATE_DEG_S, rel.sin(), rel.cos()]);
+            obs.extend([e.command.forward_mps / MAX_SPEED_MPS, e.command.right_mps / MAX_SPEED_MPS, e.command.up_mps / MAX_SPEED_MPS, e.command.yaw_rate_rad_s.to_degrees() / MAX_YAW_RATE_DEG_S, rel.sin(), rel.cos(), sensed.pad_accel_up / G_MPS2]);
         }
         obs.into_iter().map(|v| v as f32).collect()
     }

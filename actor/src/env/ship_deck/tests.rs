@@ -227,6 +227,31 @@ fn the_deck_heaves_at_sea_state_4_and_the_ship_makes_its_speed() {
 }
 
 #[test]
+fn the_relative_observation_carries_the_decks_heave_rate_and_acceleration() {
+    let mut e = env(ShipDeckConfig { settings: ShipDeckSettings { sea_state_min: 5, sea_state_max: 5, ..Default::default() }, ..calm() });
+    let names = ShipDeckObservation::Relative.names();
+    let at = |n: &str| names.iter().position(|m| *m == n).expect(n);
+    let (v_up, pad_v_up, pad_a_up) = (at("v_up"), at("pad_v_up"), at("pad_a_up"));
+    let first = e.reset(Some(3), Some(&start(0.0, 0.0, 8.0))).unwrap();
+    // The deck's own vertical speed: the pad's relative to the UAV plus the UAV's.
+    let deck_v = |o: &[f32]| f64::from(o[pad_v_up] + o[v_up]) * MAX_SPEED_MPS;
+    let mut obs = vec![first];
+    for _ in 0..80 {
+        obs.push(e.step(&[8.0]).unwrap().obs);
+    }
+    let dt = e.config().decision_interval_s;
+    let (mut err2, mut sig2) = (0.0, 0.0);
+    for w in obs.windows(3) {
+        let differenced = (deck_v(&w[2]) - deck_v(&w[0])) / (2.0 * dt);
+        let reported = f64::from(w[1][pad_a_up]) * G_MPS2;
+        err2 += (differenced - reported).powi(2);
+        sig2 += reported.powi(2);
+    }
+    assert!(sig2.sqrt() / (obs.len() as f64).sqrt() > 0.1, "the deck accelerates at sea state 5: rms {} m/s²", (sig2 / obs.len() as f64).sqrt());
+    assert!(err2 < 0.01 * sig2, "the reported acceleration is the heave rate's slope: error² {err2} vs signal² {sig2}");
+}
+
+#[test]
 fn the_baseline_lands_on_a_calm_deck_and_on_a_moving_one() {
     let mut e = env(ShipDeckConfig { actions: ShipDeckActions::Continuous, ..calm() });
     let landed = (0..6).filter(|&seed| fly_baseline(&mut e, seed, None).info.outcome == Some(ShipDeckOutcome::Landed)).count();
