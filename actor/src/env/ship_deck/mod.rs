@@ -19,6 +19,7 @@
 //!   or with the marker out of view, leaving the bounds, climbing above the ceiling,
 //!   running out of steps (that last one reported as truncation).
 
+pub mod camera;
 pub mod guidance;
 pub mod scene;
 
@@ -75,17 +76,30 @@ pub enum ShipDeckObservation {
     /// a memoryless policy can time its touchdown).
     #[default]
     Relative,
+    /// The camera's picture — `camera.pixels`² grey levels in [0, 1], row-major, top row
+    /// first, drawn by the renderer (`renderer`) — then `relative`'s values: what the
+    /// paper's MultiInputPolicy took, the image and the vector.
+    Image,
 }
 
 impl ShipDeckObservation {
     pub fn names(self) -> Vec<&'static str> {
         let paper = ["v_forward", "v_right", "v_up", "height", "distance", "collision", "front_distance", "marker_visible"];
         let mut names = paper.to_vec();
-        if self == Self::Relative {
+        if self != Self::Paper {
             names.extend(["pad_forward", "pad_right", "pad_up", "pad_v_forward", "pad_v_right", "pad_v_up", "cmd_forward", "cmd_right", "cmd_up", "cmd_yaw_rate", "ship_heading_sin", "ship_heading_cos", "pad_a_up"]);
         }
         names
     }
+}
+
+/// Builds the picture the `image` observation carries (Gymnasium's `render_mode`: an env
+/// built without one draws nothing and cannot give images).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ShipDeckRenderer {
+    /// The software rasteriser of [`camera`].
+    Raster,
 }
 
 /// The camera the marker is seen with: forward-looking as the paper's FPV camera,
@@ -240,6 +254,9 @@ pub struct ShipDeckConfig {
     /// Wave components in a sea's realisation.
     pub wave_components: usize,
     pub camera: CameraConfig,
+    /// The renderer for the `image` observation; none by default (the other observations
+    /// never draw).
+    pub renderer: Option<ShipDeckRenderer>,
     pub multirotor: MultirotorParams,
     pub ship: ShipParams,
     /// The first episodes' settings.
@@ -262,6 +279,7 @@ impl Default for ShipDeckConfig {
             shaping_per_m: 0.0,
             wave_components: 24,
             camera: CameraConfig::default(),
+            renderer: None,
             multirotor: MultirotorParams::default(),
             ship: ShipParams::default(),
             settings: ShipDeckSettings::default(),
@@ -270,6 +288,12 @@ impl Default for ShipDeckConfig {
 }
 
 impl ShipDeckConfig {
+    /// The values of the camera's picture at the start of each observation (0 without
+    /// the `image` observation).
+    pub fn image_len(&self) -> usize {
+        if self.observation == ShipDeckObservation::Image { (self.camera.pixels as usize).pow(2) } else { 0 }
+    }
+
     pub fn validate(&self) -> Result<(), EnvError> {
         for (field, v) in [
             ("decision_interval_s", self.decision_interval_s),
@@ -293,6 +317,9 @@ impl ShipDeckConfig {
         }
         if self.wave_components == 0 || self.wave_components > 256 {
             return Err(setting("wave_components", format!("must be within 1–256, got {}", self.wave_components)));
+        }
+        if self.observation == ShipDeckObservation::Image && self.renderer.is_none() {
+            return Err(setting("observation", "`image` asks for camera pictures, and this env is built without a renderer: set `renderer = \"raster\"`"));
         }
         let c = &self.camera;
         if !(c.fov_deg > 0.0 && c.fov_deg < 170.0 && (0.0..=90.0).contains(&c.pitch_down_deg) && c.pixels >= 8 && c.min_marker_px > 0.0 && (0.0..1.0).contains(&c.height_m)) {
@@ -406,12 +433,16 @@ impl ShipDeckEnv {
 
     pub fn new(config: ShipDeckConfig) -> Result<Self, EnvError> {
         config.validate()?;
-        let n = config.observation.names().len();
+        let features = config.observation.names().len();
+        let pixels = config.image_len();
+        let (mut low, mut high) = (vec![0.0; pixels], vec![1.0; pixels]);
+        low.resize(pixels + features, f32::NEG_INFINITY);
+        high.resize(pixels + features, f32::INFINITY);
         let act_space = match config.actions {
             ShipDeckActions::Discrete => Space::Discrete { n: 9 },
             ShipDeckActions::Continuous => Space::uniform_box(4, -1.0, 1.0),
         };
-        Ok(Self { settings: config.settings.clone(), obs_space: Space::uniform_box(n, f32::NEG_INFINITY, f32::INFINITY), act_space, config, rng: ChaCha8Rng::seed_from_u64(0), episode: None })
+        Ok(Self { settings: config.settings.clone(), obs_space: Space::Box { low, high }, act_space, config, rng: ChaCha8Rng::seed_from_u64(0), episode: None })
     }
 
     pub fn config(&self) -> &ShipDeckConfig {
@@ -536,14 +567,30 @@ impl ShipDeckEnv {
             sensed.front_distance.map_or(1.0, |d| d / self.config.front_sensor_range_m),
             f64::from(u8::from(sensed.marker_visible)),
         ];
-        if self.config.observation == ShipDeckObservation::Relative {
+        if self.config.observation != ShipDeckObservation::Paper {
             let (pf, pr, pu) = heading(sensed.pad - s.position_ned);
             let (rf, rr, ru) = heading(sensed.pose.point_velocity(self.pad_ship()) - s.velocity_ned);
             let rel = sensed.pose.heading_rad - s.yaw_rad;
             obs.extend([pf / 50.0, pr / 50.0, pu / 50.0, rf / MAX_SPEED_MPS, rr / MAX_SPEED_MPS, ru / MAX_SPEED_MPS]);
             obs.extend([e.command.forward_mps / MAX_SPEED_MPS, e.command.right_mps / MAX_SPEED_MPS, e.command.up_mps / MAX_SPEED_MPS, e.command.yaw_rate_rad_s.to_degrees() / MAX_YAW_RATE_DEG_S, rel.sin(), rel.cos(), sensed.pad_accel_up / G_MPS2]);
         }
-        obs.into_iter().map(|v| v as f32).collect()
+        let features = obs.into_iter().map(|v| v as f32);
+        if self.config.observation != ShipDeckObservation::Image {
+            return features.collect();
+        }
+        let mut image = self.camera_image(&sensed.pose, s);
+        image.extend(features);
+        image
+    }
+
+    /// The camera's picture of the ship at `pose` from the UAV in state `s`.
+    pub fn camera_image(&self, pose: &ShipPose, s: &MultirotorState) -> Vec<f32> {
+        let c = &self.config.camera;
+        let n = c.pixels as usize;
+        let view = camera::View { position_ned: s.position_ned - Vector3::new(0.0, 0.0, c.height_m), yaw_rad: s.yaw_rad, pitch_down_rad: c.pitch_down_deg.to_radians(), fov_rad: c.fov_deg.to_radians(), pixels: n };
+        let (mut image, mut depth) = (vec![0.0; n * n], vec![0.0; n * n]);
+        camera::render(&view, pose, &self.config.ship, &mut image, &mut depth);
+        image
     }
 
     /// The command after `action` (Table 1, or the continuous scaling).

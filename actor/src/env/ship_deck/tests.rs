@@ -251,6 +251,62 @@ fn the_relative_observation_carries_the_decks_heave_rate_and_acceleration() {
     assert!(err2 < 0.01 * sig2, "the reported acceleration is the heave rate's slope: error² {err2} vs signal² {sig2}");
 }
 
+fn imaging(config: ShipDeckConfig) -> ShipDeckConfig {
+    ShipDeckConfig { observation: ShipDeckObservation::Image, renderer: Some(ShipDeckRenderer::Raster), ..config }
+}
+
+#[test]
+fn the_image_observation_shows_sky_sea_and_the_marker_when_it_is_detected() {
+    let config = ShipDeckConfig { actions: ShipDeckActions::Continuous, settings: ShipDeckSettings { sea_state_min: 4, sea_state_max: 4, vessel_speed_mps: 2.5, ..Default::default() }, ..calm() };
+    let mut e = env(imaging(config.clone()));
+    // The same world without the camera, stepped alongside.
+    let mut twin = env(config);
+    let pixels = 64 * 64;
+    let features = ShipDeckObservation::Relative.names().len();
+    let Space::Box { low, high } = e.observation_space().clone() else { panic!("a box") };
+    assert_eq!(low.len(), pixels + features);
+    assert!(low[..pixels].iter().all(|v| *v == 0.0) && high[..pixels].iter().all(|v| *v == 1.0) && low[pixels].is_infinite());
+    // Far out with the camera 20° down: the horizon crosses the image 32·tan 20° = 11.6
+    // rows above its centre, sky above it, sea below.
+    let mut level = env(imaging(ShipDeckConfig { camera: CameraConfig { pitch_down_deg: 20.0, ..CameraConfig::default() }, ..calm() }));
+    let first = level.reset(Some(2), Some(&ShipDeckStart { yaw_from_ship_deg: 90.0, ..start(-150.0, 0.0, 10.0) })).unwrap();
+    let sky_rows: Vec<usize> = (0..64).filter(|r| first[r * 64..(r + 1) * 64].iter().all(|v| *v > 0.8)).collect();
+    assert_eq!(sky_rows, (0..20).collect::<Vec<_>>(), "sky rows");
+    assert!(first[21 * 64..pixels].iter().filter(|v| **v == 0.2).count() > 40 * 64, "sea below the horizon");
+    // The baseline's approach: the marker's white pixels appear whenever the detector
+    // flag is up; when it is down they are absent or only one or two, the marker spanning
+    // less than the flag's 2 px.
+    let flag = pixels + ShipDeckObservation::Relative.names().iter().position(|n| *n == "marker_visible").unwrap();
+    let g = DeckGuidance::default();
+    let mut held = VelocityCommand::default();
+    let (mut obs, mut seen, mut steps) = (e.reset(Some(2), None).unwrap(), 0, 0);
+    let mut twin_obs = twin.reset(Some(2), None).unwrap();
+    loop {
+        let white = obs[..pixels].iter().filter(|v| **v == 1.0).count();
+        let visible = obs[flag] == 1.0;
+        assert!(if visible { white > 0 } else { white <= 2 }, "step {steps}: flag {visible}, {white} marker pixels");
+        seen += usize::from(visible);
+        steps += 1;
+        assert_eq!(obs[pixels..], twin_obs[..], "the features follow the picture unchanged");
+        let action = g.action(&e, &held).unwrap();
+        twin_obs = twin.step(&action).unwrap().obs;
+        let s = e.step(&action).unwrap();
+        held = s.info.command;
+        obs = s.obs;
+        if s.terminated || s.truncated {
+            assert_eq!(s.info.outcome, Some(ShipDeckOutcome::Landed));
+            break;
+        }
+    }
+    assert!(seen > 100, "the marker detected on {seen} of {steps} steps");
+}
+
+#[test]
+fn an_image_asked_of_an_env_without_a_renderer_is_refused_by_name() {
+    let err = ShipDeckEnv::new(ShipDeckConfig { observation: ShipDeckObservation::Image, ..calm() }).err().expect("refused").to_string();
+    assert!(err.contains("observation") && err.contains("renderer"), "{err}");
+}
+
 #[test]
 fn the_baseline_lands_on_a_calm_deck_and_on_a_moving_one() {
     let mut e = env(ShipDeckConfig { actions: ShipDeckActions::Continuous, ..calm() });
