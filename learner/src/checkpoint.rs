@@ -368,7 +368,7 @@ impl Policy {
         let dev = infer_device();
         let x = matrix(&o, 1, dim, &dev);
         Ok(match (&self.net, &self.meta.network) {
-            (Net::ActorCritic(m), NetworkSpec::ActorCritic(c)) => c.head.sample(&values(m.actor.forward(x)), &self.log_std, allowed, deterministic, rng).env_action,
+            (Net::ActorCritic(m), NetworkSpec::ActorCritic(c)) => c.head.sample(&values(m.actor_forward(x)), &self.log_std, allowed, deterministic, rng).env_action,
             (Net::Recurrent(m), NetworkSpec::RecurrentActorCritic(c)) => {
                 let s = state.0.take().unwrap_or_else(|| m.initial_state(1));
                 let start = vector(&[if episode_start { 1.0 } else { 0.0 }], &dev);

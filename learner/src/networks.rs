@@ -7,7 +7,7 @@ use rand::Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{ConfigError, TrainError};
-use crate::nn::{Activation, Categorical, DiagGaussian, Device, Init, int_vector, matrix, LstmCell, LstmState, Mlp, MlpConfig, Tensor, vector};
+use crate::nn::{Activation, Categorical, ImageEncoder, ImageInput, DiagGaussian, Device, Init, int_vector, matrix, LstmCell, LstmState, Mlp, MlpConfig, Tensor, vector};
 
 /// What the actor network outputs.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -165,10 +165,17 @@ pub struct ActorCriticConfig {
     /// Orthogonal init (√2 hidden, 0.01 policy head, 1 value head) as SB3 and CleanRL do.
     pub ortho_init: bool,
     pub log_std_init: f32,
+    /// Observations that begin with a picture: a CNN reads it, and the actor and critic
+    /// take its features with the rest of the observation (SB3's `MultiInputPolicy`,
+    /// its extractor shared by both as SB3's default `share_features_extractor`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub image: Option<ImageInput>,
 }
 
 #[derive(Module, Debug)]
 pub struct ActorCritic {
+    /// Present for observations that begin with a picture.
+    pub encoder: Option<ImageEncoder>,
     pub actor: Mlp,
     pub critic: Mlp,
     /// Present for Gaussian heads.
@@ -187,21 +194,37 @@ impl ActorCriticConfig {
     pub fn init(&self, device: &Device, rng: &mut impl Rng) -> ActorCritic {
         let (hidden, pi_head) = inits(self.ortho_init, 0.01);
         let (_, vf_head) = inits(self.ortho_init, 1.0);
-        let actor = MlpConfig::new(self.obs_dim, &self.pi, self.head.outputs(), self.activation).with_init(hidden, pi_head).init(device, rng);
-        let critic = MlpConfig::new(self.obs_dim, &self.vf, 1, self.activation).with_init(hidden, vf_head).init(device, rng);
+        let encoder = self.image.as_ref().map(|image| image.init(device, rng));
+        let input = self.image.as_ref().map_or(self.obs_dim, |image| image.output(self.obs_dim));
+        let actor = MlpConfig::new(input, &self.pi, self.head.outputs(), self.activation).with_init(hidden, pi_head).init(device, rng);
+        let critic = MlpConfig::new(input, &self.vf, 1, self.activation).with_init(hidden, vf_head).init(device, rng);
         let log_std = match &self.head {
             ActionHead::Gaussian { low, .. } => Some(Param::from_tensor(vector(&vec![self.log_std_init; low.len()], device))),
             ActionHead::Categorical { .. } => None,
         };
-        ActorCritic { actor, critic, log_std }
+        ActorCritic { encoder, actor, critic, log_std }
     }
 }
 
 impl ActorCritic {
+    /// What the MLPs take: the observation, or the CNN's features and the vector.
+    fn features(&self, obs: Tensor<2>) -> Tensor<2> {
+        match &self.encoder {
+            Some(encoder) => encoder.forward(obs),
+            None => obs,
+        }
+    }
+
     /// Actor output (logits or mean) `[batch, outputs]` and value `[batch]`.
     pub fn forward(&self, obs: Tensor<2>) -> (Tensor<2>, Tensor<1>) {
         let [b, _] = obs.dims();
-        (self.actor.forward(obs.clone()), self.critic.forward(obs).reshape([b]))
+        let x = self.features(obs);
+        (self.actor.forward(x.clone()), self.critic.forward(x).reshape([b]))
+    }
+
+    /// The actor's output alone.
+    pub fn actor_forward(&self, obs: Tensor<2>) -> Tensor<2> {
+        self.actor.forward(self.features(obs))
     }
 
     pub fn device(&self) -> Device {

@@ -110,7 +110,7 @@ impl PolicyNetwork for ActorCritic {
         self.forward(obs)
     }
     fn actor_sequence(&self, obs: Tensor<2>, _: usize, _: Option<&[Vec<f32>]>, _: &[f32]) -> Tensor<2> {
-        self.actor.forward(obs)
+        self.actor_forward(obs)
     }
     fn actor_states_along(&self, _: &[f32], _: usize, episodes: &[(usize, usize)], every: usize) -> Vec<Vec<StateParts>> {
         episodes.iter().map(|&(_, len)| vec![Vec::new(); len.div_ceil(every)]).collect()

@@ -20,7 +20,7 @@ use crate::checkpoint::{CheckpointError, Policy};
 use crate::cloning::KeptCloning;
 use crate::error::{ConfigError, TrainError, check};
 use crate::networks::{ActionHead, ActorCritic, ActorCriticConfig};
-use crate::nn::{Activation, Categorical, DiagGaussian, Tensor, clip_grad_norm, matrix, scalar, train_device, values, vector};
+use crate::nn::{Activation, Categorical, DiagGaussian, ImageInput, Tensor, clip_grad_norm, matrix, scalar, train_device, values, vector};
 use crate::normalize::{ObsNormalizer, RewardScaler};
 use crate::policy_network::{PolicyNetwork, Sequence, StateParts, minibatches};
 use crate::rollout::{ObsNorm, PolicyRollout, RolloutCollector, explained_variance};
@@ -70,6 +70,11 @@ pub struct PpoConfig {
     /// `clip_range`, `ent_coef`, `vf_coef` and `target_kl` are not used.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub trust_region: Option<TrustRegion>,
+    /// Observations that begin with a picture, read by this CNN (paper 002's
+    /// MultiInputPolicy); e.g. `image = { channels = 1, height = 64, width = 64, features
+    /// = 128, conv = [{ filters = 8, kernel = 8, stride = 4 }, …] }`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub image: Option<ImageInput>,
 }
 
 impl Default for PpoConfig {
@@ -101,6 +106,7 @@ impl Default for PpoConfig {
             adam_eps: 1e-5,
             mask_actions: false,
             trust_region: None,
+            image: None,
         }
     }
 }
@@ -417,14 +423,19 @@ impl PpoSetup for PpoConfig {
     fn into_parts(self, obs_space: &Space, act_space: &Space) -> Result<(PpoConfig, usize, ActorCriticConfig), TrainError> {
         self.validate()?;
         let head = ActionHead::for_space(act_space, "PPO")?.masking(self.mask_actions)?;
+        let obs_dim = box_obs_dim(obs_space, "PPO")?;
+        if let Some(problem) = self.image.as_ref().and_then(|image| image.problem(obs_dim)) {
+            return Err(ConfigError::new("image", problem).into());
+        }
         let net = ActorCriticConfig {
-            obs_dim: box_obs_dim(obs_space, "PPO")?,
+            obs_dim,
             head,
             pi: self.pi.clone(),
             vf: self.vf.clone(),
             activation: self.activation,
             ortho_init: self.ortho_init,
             log_std_init: self.log_std_init,
+            image: self.image.clone(),
         };
         Ok((self, 0, net))
     }
@@ -443,7 +454,7 @@ impl Ppo<ActorCritic> {
         if let Some(norm) = &self.obs_norm {
             norm.normalize(&mut o);
         }
-        let out = values(policy.actor.forward(matrix(&o, rows, d, &policy.device())));
+        let out = values(policy.actor_forward(matrix(&o, rows, d, &policy.device())));
         let k = self.net.head.outputs();
         let log_std: Vec<f32> = policy.log_std.as_ref().map(|p| values(p.val())).unwrap_or_default();
         (0..rows)
@@ -702,6 +713,7 @@ impl<N: PolicyNetwork> Ppo<N> {
 mod tests {
     use super::*;
     use crate::nn::values;
+    use rand::Rng;
 
     #[test]
     fn a_restored_learner_holds_the_published_policy() {
@@ -723,6 +735,96 @@ mod tests {
         // Another architecture is refused, naming the network.
         let mut wider = Ppo::new(PpoConfig { pi: vec![8], ..config }, obs, act, 2).expect("ppo");
         assert!(matches!(wider.restore_policy(&published), Err(CheckpointError::SpaceMismatch { which: "network", .. })));
+    }
+
+    /// One decision per episode: a 16 × 16 picture with a bright 4 × 4 square on its left
+    /// or right half, and a vector of noise; reward 1 for naming the side. Only the
+    /// picture carries the answer.
+    struct WhichSide {
+        obs: Vec<f32>,
+        right: bool,
+        rng: ChaCha8Rng,
+        obs_space: glidepath_actor::env::Space,
+        act_space: glidepath_actor::env::Space,
+    }
+
+    impl WhichSide {
+        fn new(seed: u64) -> Self {
+            let space = glidepath_actor::env::Space::uniform_box(16 * 16 + 2, -1.0, 1.0);
+            Self { obs: Vec::new(), right: false, rng: ChaCha8Rng::seed_from_u64(seed), obs_space: space, act_space: glidepath_actor::env::Space::Discrete { n: 2 } }
+        }
+
+        fn draw(&mut self) -> Vec<f32> {
+            self.right = self.rng.random();
+            let (col, row) = (self.rng.random_range(0..5) + if self.right { 9 } else { 1 }, self.rng.random_range(0..12));
+            let mut obs = vec![0.1; 16 * 16];
+            for r in row..row + 4 {
+                for c in col..col + 4 {
+                    obs[r * 16 + c] = 1.0;
+                }
+            }
+            obs.extend([self.rng.random_range(-1.0..1.0), self.rng.random_range(-1.0..1.0)]);
+            self.obs.clone_from(&obs);
+            obs
+        }
+    }
+
+    impl glidepath_actor::env::Env for WhichSide {
+        type Options = ();
+        type Info = ();
+        fn observation_space(&self) -> &glidepath_actor::env::Space {
+            &self.obs_space
+        }
+        fn action_space(&self) -> &glidepath_actor::env::Space {
+            &self.act_space
+        }
+        fn reset(&mut self, seed: Option<u64>, _: Option<&()>) -> Result<Vec<f32>, glidepath_actor::env::EnvError> {
+            if let Some(seed) = seed {
+                self.rng = ChaCha8Rng::seed_from_u64(seed);
+            }
+            Ok(self.draw())
+        }
+        fn step(&mut self, action: &[f32]) -> Result<glidepath_actor::env::Step<()>, glidepath_actor::env::EnvError> {
+            let reward = if (action[0] == 1.0) == self.right { 1.0 } else { 0.0 };
+            Ok(glidepath_actor::env::Step { obs: self.draw(), reward, terminated: true, truncated: false, info: () })
+        }
+    }
+
+    #[test]
+    fn the_multi_input_policy_learns_from_the_picture() {
+        use glidepath_actor::env::{Env, VecEnv};
+        let probe = WhichSide::new(0);
+        let (obs, act) = (probe.observation_space().clone(), probe.action_space().clone());
+        let image = ImageInput { channels: 1, height: 16, width: 16, conv: vec![crate::nn::ConvLayer { filters: 4, kernel: 4, stride: 2 }, crate::nn::ConvLayer { filters: 8, kernel: 3, stride: 2 }], features: 32 };
+        let config = PpoConfig { n_envs: 4, n_steps: 64, batch_size: 64, n_epochs: 4, learning_rate: 1e-3, ent_coef: 0.0, image: Some(image), ..PpoConfig::default() };
+        // A picture larger than the observation is refused by name.
+        let too_big = PpoConfig { image: Some(ImageInput { height: 17, ..config.image.clone().unwrap() }), ..config.clone() };
+        assert!(Ppo::new(too_big, &obs, &act, 0).err().is_some_and(|e| e.to_string().contains("image")));
+        let mut ppo = Ppo::new(config, &obs, &act, 3).expect("ppo");
+        assert!(ppo.policy().expect("policy").meta.weights_sha256.len() == 64);
+        let mut env = VecEnv::new((0..4).map(WhichSide::new).collect()).expect("envs");
+        let mut rewards = Vec::new();
+        for round in 0..40 {
+            let data = ppo.collect(&mut env, round).expect("collect");
+            rewards.push(data.rollout.rewards.iter().sum::<f32>() / data.rollout.rewards.len() as f32);
+            ppo.update(&data).expect("update");
+        }
+        let last: f32 = rewards[35..].iter().sum::<f32>() / 5.0;
+        assert!(rewards[0] < 0.7 && last > 0.9, "right answers per rollout: {rewards:?}");
+        // The checkpointed policy acts the same: deterministic answers from a reloaded copy.
+        let policy = ppo.policy().expect("policy");
+        let dir = std::env::temp_dir().join(format!("glidepath-multi-input-{}", std::process::id()));
+        policy.save(&dir).expect("saves");
+        let reloaded = Policy::load(&dir).expect("reloads");
+        let _ = std::fs::remove_dir_all(&dir);
+        let mut probe = WhichSide::new(99);
+        let mut correct = 0;
+        for _ in 0..200 {
+            let o = probe.draw();
+            let a = reloaded.act(&o, &mut reloaded.initial_state(), true, true, &mut ChaCha8Rng::seed_from_u64(0)).expect("acts");
+            correct += usize::from((a[0] == 1.0) == probe.right);
+        }
+        assert!(correct > 180, "{correct} of 200 from the reloaded checkpoint");
     }
 
     #[test]

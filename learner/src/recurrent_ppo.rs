@@ -108,6 +108,9 @@ impl PpoSetup for RecurrentPpoConfig {
         if self.ppo.trust_region.is_some() {
             return Err(ConfigError::new("ppo.trust_region", "TRPO takes feed-forward policies only (sb3-contrib has no recurrent TRPO)").into());
         }
+        if self.ppo.image.is_some() {
+            return Err(ConfigError::new("ppo.image", "recurrent PPO reads vectors only; a picture needs `ppo`'s multi-input policy").into());
+        }
         let head = ActionHead::for_space(act_space, "recurrent PPO")?.masking(self.ppo.mask_actions).map_err(|e| ConfigError::new(format!("ppo.{}", e.key), e.reason))?;
         let p = self.ppo;
         let net = RecurrentActorCriticConfig {

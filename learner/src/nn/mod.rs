@@ -5,6 +5,7 @@
 //! is reproducible from its seed alone.
 
 pub mod clip;
+pub mod cnn;
 pub mod distributions;
 pub mod init;
 pub mod lstm;
@@ -13,6 +14,7 @@ pub mod params;
 
 pub use burn::tensor::{Device, Int, Tensor, TensorData};
 pub use clip::clip_grad_norm;
+pub use cnn::{ConvLayer, ImageEncoder, ImageInput};
 pub use distributions::{Categorical, DiagGaussian};
 pub use init::Init;
 pub use lstm::{LstmCell, LstmState};
