@@ -14,6 +14,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 from stable_baselines3 import PPO, TD3
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
 
 def median(xs):
@@ -39,6 +40,59 @@ def ppo_samples_per_s(batch, steps):
         with torch.no_grad():
             log_ratio = log_prob - old_log_prob
             float(torch.mean((torch.exp(log_ratio) - 1) - log_ratio))
+        policy.optimizer.zero_grad()
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(policy.parameters(), 0.5)
+        policy.optimizer.step()
+
+    step()
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        step()
+    return steps * batch / (time.perf_counter() - t0)
+
+
+class PictureThenVector(BaseFeaturesExtractor):
+    """Glidepath's multi-input encoder in torch: the first 64 x 64 values through the small
+    Nature CNN (8 8x8/4, 16 4x4/2, 16 3x3/1, ReLU; 128 features, ReLU), the rest as they are."""
+
+    def __init__(self, observation_space):
+        super().__init__(observation_space, features_dim=128 + observation_space.shape[0] - 64 * 64)
+        self.cnn = torch.nn.Sequential(
+            torch.nn.Conv2d(1, 8, 8, stride=4), torch.nn.ReLU(),
+            torch.nn.Conv2d(8, 16, 4, stride=2), torch.nn.ReLU(),
+            torch.nn.Conv2d(16, 16, 3, stride=1), torch.nn.ReLU(),
+            torch.nn.Flatten(), torch.nn.Linear(16 * 4 * 4, 128), torch.nn.ReLU())
+
+    def forward(self, obs):
+        picture = obs[:, :64 * 64].reshape(-1, 1, 64, 64)
+        return torch.cat([self.cnn(picture), obs[:, 64 * 64:]], dim=1)
+
+
+class PictureEnv(gym.Env):
+    """Only its spaces are used: a 64 x 64 picture and 21 values, nine actions."""
+
+    observation_space = gym.spaces.Box(0.0, 1.0, (64 * 64 + 21,), np.float32)
+    action_space = gym.spaces.Discrete(9)
+
+
+def ppo_image_samples_per_s(steps):
+    batch = 64
+    model = PPO("MlpPolicy", PictureEnv(), device="cpu", seed=0, policy_kwargs=dict(features_extractor_class=PictureThenVector))
+    policy = model.policy
+    obs = torch.rand(batch, 64 * 64 + 21) * 0.4 - 0.2
+    actions = torch.randint(0, 9, (batch,))
+    old_log_prob = torch.full((batch,), -np.log(9.0))
+    advantages = torch.randn(batch)
+    returns = torch.rand(batch) * 10
+
+    def step():
+        values, log_prob, entropy = policy.evaluate_actions(obs, actions)
+        adv = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
+        ratio = torch.exp(log_prob - old_log_prob)
+        policy_loss = -torch.min(adv * ratio, adv * torch.clamp(ratio, 0.8, 1.2)).mean()
+        value_loss = F.mse_loss(returns, values.flatten())
+        loss = policy_loss + 0.0 * -torch.mean(entropy) + 0.5 * value_loss
         policy.optimizer.zero_grad()
         loss.backward()
         torch.nn.utils.clip_grad_norm_(policy.parameters(), 0.5)
@@ -95,10 +149,11 @@ def main():
     a = ap.parse_args()
     if a.threads > 0:
         torch.set_num_threads(a.threads)
-    r = {"threads": torch.get_num_threads(), "ppo64": [], "ppo256": [], "td3": []}
+    r = {"threads": torch.get_num_threads(), "ppo64": [], "ppo256": [], "ppo_image64": [], "td3": []}
     for _ in range(5):
         r["ppo64"].append(ppo_samples_per_s(64, 200))
         r["ppo256"].append(ppo_samples_per_s(256, 100))
+        r["ppo_image64"].append(ppo_image_samples_per_s(20))
         r["td3"].append(td3_samples_per_s(40))
     print(json.dumps({k: (median(v) if isinstance(v, list) else v) for k, v in r.items()}))
 

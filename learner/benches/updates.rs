@@ -3,6 +3,9 @@
 //! `cargo bench -p glidepath-learner --bench updates` — medians of 5 rounds of:
 //! - a PPO gradient step (forward, clipped loss, backward, global-norm clip, Adam) on the
 //!   CartPole network (64-64 tanh) at minibatch 64 and 256, in samples per second;
+//! - the same PPO step on paper 002's multi-input policy (a 64 × 64 picture through the
+//!   small Nature CNN, 8-16-16 filters and 128 features, with 21 more values; 64-64 tanh
+//!   heads, nine actions) at minibatch 64;
 //! - a TD3 update (critic step + delayed actor step + Polyak targets, [400, 300] ReLU) at
 //!   batch 256 on Pendulum, in samples per second;
 //! - bytes per stored transition of the replay buffer (uniform and prioritized).
@@ -16,7 +19,8 @@
 use std::process::Command;
 use std::time::Instant;
 
-use glidepath_actor::env::{CartPole, Env, GlideConfig, GlideEnv, Pendulum};
+use glidepath_actor::env::{CartPole, Env, GlideConfig, GlideEnv, Pendulum, Space};
+use glidepath_learner::nn::ImageInput;
 use glidepath_learner::ppo::{Ppo, PpoConfig};
 use glidepath_learner::rollout::{PolicyRollout, Rollout};
 use glidepath_learner::td3::{Td3, Td3Config};
@@ -32,17 +36,23 @@ fn median(mut v: Vec<f64>) -> f64 {
 
 /// A synthetic CartPole rollout of `n` steps with plausible values.
 fn rollout(n: usize) -> Rollout {
+    rollout_of(n, 4, 2)
+}
+
+/// A synthetic rollout of `n` steps of `obs_dim` values in [−0.2, 0.2) and `actions`
+/// discrete actions.
+fn rollout_of(n: usize, obs_dim: usize, actions: u32) -> Rollout {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
-    let obs: Vec<f32> = (0..n * 4).map(|_| rng.random_range(-0.2..0.2)).collect();
+    let obs: Vec<f32> = (0..n * obs_dim).map(|_| rng.random_range(-0.2..0.2)).collect();
     Rollout {
         n_envs: 1,
-        obs_dim: 4,
+        obs_dim,
         act_dim: 1,
         env_obs: obs.clone(),
         next_obs: obs.clone(),
         obs,
-        actions: (0..n).map(|_| rng.random_range(0..2) as f32).collect(),
-        log_probs: vec![-std::f32::consts::LN_2; n],
+        actions: (0..n).map(|_| rng.random_range(0..actions) as f32).collect(),
+        log_probs: vec![-(actions as f32).ln(); n],
         values: (0..n).map(|_| rng.random_range(0.0..10.0)).collect(),
         rewards: vec![1.0; n],
         bootstrap: vec![0.0; n],
@@ -63,6 +73,23 @@ fn ppo_samples_per_s(batch: usize, steps: usize) -> f64 {
     let mut ppo = Ppo::new(cfg, probe.observation_space(), probe.action_space(), 0).expect("config");
     ppo.total_timesteps = u64::MAX;
     let r = PolicyRollout { rollout: rollout(batch), states: Vec::new() };
+    ppo.update(&r).expect("warm-up");
+    let t0 = Instant::now();
+    for _ in 0..steps {
+        ppo.update(&r).expect("update");
+    }
+    (steps * batch) as f64 / t0.elapsed().as_secs_f64()
+}
+
+/// PPO steps of the multi-input policy, minibatch 64, one epoch (one gradient step an
+/// update).
+fn ppo_image_samples_per_s(steps: usize) -> f64 {
+    let (batch, obs_dim) = (64, 64 * 64 + 21);
+    let obs_space = Space::Box { low: vec![0.0; obs_dim], high: vec![1.0; obs_dim] };
+    let cfg = PpoConfig { n_envs: 1, n_steps: batch, batch_size: batch, n_epochs: 1, image: Some(ImageInput::small_nature(1, 64, 64)), ..PpoConfig::default() };
+    let mut ppo = Ppo::new(cfg, &obs_space, &Space::Discrete { n: 9 }, 0).expect("config");
+    ppo.total_timesteps = u64::MAX;
+    let r = PolicyRollout { rollout: rollout_of(batch, obs_dim, 9), states: Vec::new() };
     ppo.update(&r).expect("warm-up");
     let t0 = Instant::now();
     for _ in 0..steps {
@@ -108,10 +135,11 @@ fn main() {
     let threads: usize = std::env::var("GLIDEPATH_THREADS").ok().and_then(|v| v.parse().ok()).unwrap_or(1);
     glidepath_learner::set_threads(threads).expect("thread pool");
     println!("learner update throughput, {threads} thread(s), median of {ROUNDS} rounds");
-    let (mut p64, mut p256, mut td3) = (vec![], vec![], vec![]);
+    let (mut p64, mut p256, mut image, mut td3) = (vec![], vec![], vec![], vec![]);
     for _ in 0..ROUNDS {
         p64.push(ppo_samples_per_s(64, 200));
         p256.push(ppo_samples_per_s(256, 100));
+        image.push(ppo_image_samples_per_s(20));
         td3.push(td3_samples_per_s(40));
     }
     let peer = torch_peer(threads);
@@ -119,9 +147,10 @@ fn main() {
         Ok(v) => v[key].as_f64().map_or("peer lacks it".to_string(), |p| format!("torch {p:.0} samples/s → {:.1}×", ours / p)),
         Err(e) => e.clone(),
     };
-    let (p64, p256, td3) = (median(p64), median(p256), median(td3));
+    let (p64, p256, image, td3) = (median(p64), median(p256), median(image), median(td3));
     println!("PPO minibatch 64 (CartPole 64-64 tanh):    {p64:>9.0} samples/s | {}", ratio(p64, "ppo64"));
     println!("PPO minibatch 256 (CartPole 64-64 tanh):   {p256:>9.0} samples/s | {}", ratio(p256, "ppo256"));
+    println!("PPO minibatch 64, picture 64×64 + 21 (CNN):{image:>9.0} samples/s | {}", ratio(image, "ppo_image64"));
     println!("TD3 batch 256 ([400, 300] ReLU, Pendulum): {td3:>9.0} samples/s | {}", ratio(td3, "td3"));
     let glide = GlideEnv::new(GlideConfig::default()).expect("env");
     let (o, a) = (glide.observation_space().flat_dim(), glide.action_space().flat_dim());
