@@ -928,3 +928,50 @@ fn a_killed_coordinator_leaves_no_process_behind_and_resume_continues_the_job() 
     assert!(left.is_empty(), "processes left running: {left:?}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Paper 002's MultiInputPolicy through the service: ship-deck actors draw the camera's
+/// picture (32 × 32 here, to keep the test short) into every observation, the frames
+/// carry it to the replay, the learner's CNN trains on it, and the actors act with the
+/// checkpoints it publishes (the CNN's weights travel with them).
+#[test]
+fn a_ship_deck_job_trains_the_multi_input_policy_on_camera_pictures() {
+    let dir = run_dir("ship-deck-image");
+    let cfg = config_with(
+        &dir,
+        "iceoryx2",
+        2048,
+        r#"
+[actors]
+count = 1
+envs_per_actor = 2
+
+[env]
+kind = "ship_deck"
+task = { observation = "image", renderer = "raster", decision_interval_s = 0.2, camera = { pixels = 32 } }
+
+[algorithm]
+kind = "ppo"
+
+[algorithm.set]
+n_steps = 128
+batch_size = 64
+n_epochs = 2
+image = { channels = 1, height = 32, width = 32, features = 64, conv = [{ filters = 8, kernel = 8, stride = 4 }, { filters = 16, kernel = 3, stride = 2 }] }
+"#,
+    );
+    let out = coordinator().args(["up", "--config"]).arg(&cfg).arg("--run-dir").arg(&dir).output().expect("coordinator up");
+    assert!(out.status.success(), "coordinator up failed\n{}", show(&out));
+    let s = status_of(&dir);
+    let a = s.accounting.expect("accounting");
+    assert!(s.finished && s.env_steps >= 2048 && a.accounted() == a.produced && a.dropped() == 0, "{s:?}");
+    assert!(s.policy_version >= 6, "the learner published its updates: {s:?}");
+    let store = CheckpointStore::open(&dir.join("checkpoints"), 5).expect("store");
+    let latest = store.load(store.latest().expect("a checkpoint").version).expect("loads");
+    assert_eq!(latest.meta.observation_space.flat_dim(), 32 * 32 + 21);
+    let json = serde_json::to_string(&latest.meta.network).expect("network");
+    assert!(json.contains("\"image\"") && json.contains("\"features\":64"), "the checkpoint's network reads the picture: {json}");
+    let log = std::fs::read_to_string(dir.join("logs").join("actor-0.log")).expect("actor log");
+    let version: u64 = log.lines().find_map(|l| l.split("with policy version ").nth(1)).and_then(|v| v.trim().parse().ok()).unwrap_or_else(|| panic!("actor did not stop cleanly:\n{log}"));
+    assert!(version + 3 >= s.policy_version, "the actor acted with the CNN policies it was sent: v{version} of {}", s.policy_version);
+    let _ = std::fs::remove_dir_all(&dir);
+}
