@@ -7,81 +7,14 @@
 
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use glidepath_proto::v1::JobStatus;
 use prost::Message;
 
 mod common;
 use common::free_port;
-
-fn ip(args: &[&str]) -> bool {
-    Command::new("ip").args(args).stdout(Stdio::null()).stderr(Stdio::null()).status().is_ok_and(|s| s.success())
-}
-
-/// The namespaces and links of one test; removed on drop.
-struct Hosts {
-    coordinator: String,
-    actors: Vec<String>,
-    subnet: u32,
-}
-
-impl Hosts {
-    fn create(n_actors: usize) -> Option<Self> {
-        let pid = std::process::id();
-        let subnet = 1 + pid % 250;
-        let hosts = Self { coordinator: format!("gpc{pid}"), actors: (0..n_actors).map(|i| format!("gpa{pid}x{i}")).collect(), subnet };
-        let c = hosts.coordinator.clone();
-        let net = format!("10.77.{subnet}");
-        let mut ok = ip(&["netns", "add", &c])
-            && ip(&["-n", &c, "link", "set", "lo", "up"])
-            && ip(&["-n", &c, "link", "add", "br0", "type", "bridge"])
-            && ip(&["-n", &c, "addr", "add", &format!("{net}.1/24"), "dev", "br0"])
-            && ip(&["-n", &c, "link", "set", "br0", "up"]);
-        for (i, a) in hosts.actors.iter().enumerate() {
-            let (outer, inner) = (format!("gpv{pid}x{i}"), format!("gpw{pid}x{i}"));
-            ok = ok
-                && ip(&["netns", "add", a])
-                && ip(&["-n", a, "link", "set", "lo", "up"])
-                && ip(&["link", "add", &outer, "netns", &c, "type", "veth", "peer", "name", &inner, "netns", a])
-                && ip(&["-n", &c, "link", "set", &outer, "master", "br0"])
-                && ip(&["-n", &c, "link", "set", &outer, "up"])
-                && ip(&["-n", a, "addr", "add", &format!("{net}.{}/24", i + 2), "dev", &inner])
-                && ip(&["-n", a, "link", "set", &inner, "up"]);
-        }
-        ok.then_some(hosts)
-    }
-
-    fn coordinator_ip(&self) -> String {
-        format!("10.77.{}.1", self.subnet)
-    }
-}
-
-impl Drop for Hosts {
-    fn drop(&mut self) {
-        for ns in self.actors.iter().chain(std::iter::once(&self.coordinator)) {
-            ip(&["netns", "del", ns]);
-        }
-    }
-}
-
-fn in_ns(ns: &str, program: &str) -> Command {
-    let mut c = Command::new("ip");
-    c.args(["netns", "exec", ns, program]);
-    c
-}
-
-fn wait(child: &mut Child, timeout: Duration) -> Option<std::process::ExitStatus> {
-    let deadline = Instant::now() + timeout;
-    while Instant::now() < deadline {
-        if let Ok(Some(s)) = child.try_wait() {
-            return Some(s);
-        }
-        std::thread::sleep(Duration::from_millis(100));
-    }
-    let _ = child.kill();
-    None
-}
+use common::netns::{Hosts, delayed_link, in_ns, wait};
 
 #[test]
 fn actors_in_other_network_namespaces_join_stream_and_follow_checkpoints() {
@@ -206,29 +139,13 @@ critic_hidden = [128, 128]
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// A relay in `ns` that holds every byte `delay_ms` ± `jitter_ms` each way (what `tc
-/// netem delay` would add on the link; this kernel has no netem), listening on the
-/// namespace's loopback; `None` with its output if it did not start.
-fn delayed_link(ns: &str, listen: u16, to: &str, delay_ms: u32, seed: u32) -> Result<Child, String> {
-    let mut relay = in_ns(ns, env!("CARGO_BIN_EXE_coordinator"))
-        .args(["relay", "--listen", &format!("127.0.0.1:{listen}"), "--to", to, "--delay-ms", &delay_ms.to_string(), "--jitter-ms", &(delay_ms / 6).to_string(), "--seed", &seed.to_string()])
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .map_err(|e| e.to_string())?;
-    let mut line = String::new();
-    let stderr = relay.stderr.take().ok_or("no stderr")?;
-    std::io::BufRead::read_line(&mut std::io::BufReader::new(stderr), &mut line).map_err(|e| e.to_string())?;
-    if line.starts_with("relaying") { Ok(relay) } else { Err(line) }
-}
-
 /// Paper 002's setup broke under 60 ms between its simulator and learner (§4.3). Here
 /// two actors sit behind 60 ms ± 10 ms links (both ways: gRPC for registration and
 /// checkpoints, zenoh for transitions) and PPO trains with a policy lag of one version,
 /// so an actor keeps collecting while the next version is on its way: the job reaches
 /// its budget, every transition arrives once and in order (a lost frame would be
 /// counted undelivered, a reordered one refused as malformed), the rollouts collected a
-/// version behind are counted, and CartPole is still learned.
+/// version behind are counted, few arrive too old to use, and CartPole is still learned.
 #[test]
 fn actors_behind_60_ms_links_lose_nothing_and_their_lagging_rollouts_are_counted() {
     let Some(hosts) = Hosts::create(2) else {
@@ -337,8 +254,11 @@ episodes = 5
     assert_eq!(a.accounted(), a.produced, "every transition is accounted for: {a:?}");
     assert_eq!(a.dropped_undelivered + a.dropped_malformed + a.dropped_overflow + a.dropped_actor_died + a.dropped_replay_restart, 0, "nothing lost, nothing refused out of order: {a:?}");
     // Each actor may collect a second rollout with a version while the next one travels:
-    // the learner takes those a version behind, and says how many.
-    assert!(a.consumed_behind > 0 && a.consumed_behind < a.consumed, "rollouts collected a version behind: {a:?}");
+    // the learner takes those a version behind, and says how many. Paced by the versions
+    // published, the actors collect little that arrives too old to use (a rollout or so
+    // at the end).
+    assert!(a.consumed_behind > 0 && a.consumed_behind <= a.consumed, "rollouts collected a version behind: {a:?}");
+    assert!(a.dropped_stale * 20 < a.produced, "actors kept at most one rollout ahead: {a:?}");
     // Learned across the delayed links: rl-zoo's CartPole PPO passes a mean return of
     // 150 (random play: about 22) well within 40 k steps.
     let csv = std::fs::read_to_string(run.join("evaluations.csv")).expect("evaluations.csv");

@@ -3,6 +3,8 @@
 
 use std::path::{Path, PathBuf};
 
+pub mod netns;
+
 /// A port free now and not handed out before in this test process: the kernel may give
 /// a just-closed ephemeral port to the next bind, and a job whose coordinator and replay
 /// got the same port fails to start.

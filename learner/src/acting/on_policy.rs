@@ -5,9 +5,13 @@
 //!
 //! Pacing (Sample Factory's bounded policy lag, seen from the actor): the replay service
 //! drops rollouts more than `max_policy_lag` versions older than the learner's policy, so
-//! an actor collects at most `1 + max_policy_lag` rollouts with one policy version and
-//! then waits for the next; with lag 0 this is synchronous PPO, where every rollout an
-//! update trains on comes from the policy being updated.
+//! an actor keeps at most `1 + max_policy_lag` rollouts ahead of the learner — sent and
+//! not yet trained on, counting one trained per version the learner publishes (an update
+//! takes one rollout of every actor) — and then waits for the next version; with lag 0
+//! this is synchronous PPO, where every rollout an update trains on comes from the policy
+//! being updated. With lag 1 an actor collects its next rollout while the new version
+//! travels, and in the steady state sends one rollout per version, a version behind —
+//! not two per version, half of which would arrive too old.
 //!
 //! Observation normalisation: an actor normalises with the fixed statistics of the policy
 //! it acts with and sends the raw observations along; the learner grows the statistics
@@ -40,8 +44,10 @@ pub struct OnPolicyActor<E: Tunable> {
     collector: Collector,
     rng: ChaCha8Rng,
     seed: u64,
-    rollouts_per_version: u64,
-    rollouts_with_version: u64,
+    /// Rollouts an actor may have ahead of the learner: `1 + max_policy_lag`.
+    rollouts_ahead_allowed: u64,
+    /// Rollouts sent and not yet trained on (by the versions published since).
+    rollouts_ahead: u64,
     phase: u32,
     steps: u64,
 }
@@ -77,8 +83,8 @@ impl<E: Tunable> OnPolicyActor<E> {
             collector,
             rng: ChaCha8Rng::seed_from_u64(seed ^ 0x0b_9011c7),
             seed,
-            rollouts_per_version: 1 + max_policy_lag,
-            rollouts_with_version: 0,
+            rollouts_ahead_allowed: 1 + max_policy_lag,
+            rollouts_ahead: 0,
             phase: 0,
             steps: 0,
             policy,
@@ -96,18 +102,20 @@ impl<E: Tunable> ServiceActor for OnPolicyActor<E> {
         self.policy.meta.policy_version
     }
 
-    /// On-policy actors are paced by their rollouts (one per policy version, within the
-    /// allowed policy lag), not by a step budget: nothing to change.
+    /// On-policy actors are paced by their rollouts (at most `1 + max_policy_lag` ahead of
+    /// the learner), not by a step budget: nothing to change.
     fn set_pace(&mut self, _steps_per_version: Option<u64>) {}
 
     fn may_act(&self) -> bool {
-        self.rollouts_with_version < self.rollouts_per_version
+        self.rollouts_ahead < self.rollouts_ahead_allowed
     }
 
     fn set_policy(&mut self, policy: Policy) -> Result<Option<TransitionBatch>, TrainError> {
         check(&policy, &self.env, matches!(self.collector, Collector::Recurrent(_)))?;
+        // Each version published since the last one trained on one rollout of ours.
+        let published = policy.meta.policy_version.saturating_sub(self.policy.meta.policy_version);
+        self.rollouts_ahead = self.rollouts_ahead.saturating_sub(published);
         self.policy = policy;
-        self.rollouts_with_version = 0;
         // Rollouts are sent whole: nothing is pending between them.
         Ok(None)
     }
@@ -159,7 +167,7 @@ impl<E: Tunable> ServiceActor for OnPolicyActor<E> {
             })
             .collect();
         self.steps += rollout.len() as u64;
-        self.rollouts_with_version += 1;
+        self.rollouts_ahead += 1;
         let mut batch = rollout.to_batch(version, normalized);
         batch.recurrent_state = initial_states;
         Ok(ActorOutput { batch: Some(batch), episodes })
@@ -171,5 +179,46 @@ impl<E: Tunable> ServiceActor for OnPolicyActor<E> {
 
     fn steps(&self) -> u64 {
         self.steps
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use glidepath_actor::env::{CartPole, Env, VecEnv};
+
+    use super::*;
+    use crate::ppo::Ppo;
+
+    #[test]
+    fn an_actor_keeps_at_most_one_plus_the_lag_rollouts_ahead_of_the_learner() {
+        let probe = CartPole::new();
+        let config = PpoConfig { n_envs: 2, n_steps: 8, batch_size: 16, ..PpoConfig::default() };
+        let ppo = Ppo::new(config.clone(), probe.observation_space(), probe.action_space(), 0).expect("ppo");
+        let version = |v: u64| {
+            let mut p = ppo.policy().expect("policy");
+            p.meta.policy_version = v;
+            p
+        };
+        for lag in [0, 1] {
+            let env = VecEnv::new(vec![CartPole::new(), CartPole::new()]).expect("envs");
+            let mut actor = OnPolicyActor::new(env, version(3), &config, 1, lag).expect("actor");
+            for _ in 0..=lag {
+                assert!(actor.may_act(), "lag {lag}: a rollout ahead is allowed");
+                assert!(actor.act().expect("collects").batch.is_some_and(|b| b.policy_version == 3));
+            }
+            assert!(!actor.may_act(), "lag {lag}: {} rollouts ahead, it waits", lag + 1);
+            // The learner trained on one of them and published: one more, and no more.
+            actor.set_policy(version(4)).expect("policy");
+            assert!(actor.may_act());
+            actor.act().expect("collects");
+            assert!(!actor.may_act(), "lag {lag}: one rollout per version in the steady state, not {}", lag + 1);
+            // Versions it never saw (it was slow to fetch) trained on its older rollouts.
+            actor.set_policy(version(7)).expect("policy");
+            for _ in 0..=lag {
+                assert!(actor.may_act());
+                actor.act().expect("collects");
+            }
+            assert!(!actor.may_act(), "lag {lag}: never more than {} ahead", lag + 1);
+        }
     }
 }

@@ -456,7 +456,7 @@ impl<R: ReplayAccess> Learner for PpoTrainer<R> {
         }
     }
 
-    /// An actor collects at most `max_policy_lag` rollouts ahead of the learner, then
+    /// An actor collects at most `1 + max_policy_lag` rollouts ahead of the learner, then
     /// waits for the next policy.
     fn actors_wait_for_policies(&self) -> bool {
         true
