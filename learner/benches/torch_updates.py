@@ -21,12 +21,11 @@ def median(xs):
     return sorted(xs)[len(xs) // 2]
 
 
-def ppo_samples_per_s(batch, steps):
-    model = PPO("MlpPolicy", gym.make("CartPole-v1"), device="cpu", seed=0)
-    policy = model.policy
-    obs = torch.rand(batch, 4) * 0.4 - 0.2
-    actions = torch.randint(0, 2, (batch,))
-    old_log_prob = torch.full((batch,), -np.log(2.0))
+def ppo_steps_per_s(policy, obs_dim, n_actions, batch, steps):
+    """Samples/s of SB3's PPO gradient step on `policy`, one minibatch of `batch`."""
+    obs = torch.rand(batch, obs_dim) * 0.4 - 0.2
+    actions = torch.randint(0, n_actions, (batch,))
+    old_log_prob = torch.full((batch,), -np.log(float(n_actions)))
     advantages = torch.randn(batch)
     returns = torch.rand(batch) * 10
 
@@ -50,6 +49,11 @@ def ppo_samples_per_s(batch, steps):
     for _ in range(steps):
         step()
     return steps * batch / (time.perf_counter() - t0)
+
+
+def ppo_samples_per_s(batch, steps):
+    model = PPO("MlpPolicy", gym.make("CartPole-v1"), device="cpu", seed=0)
+    return ppo_steps_per_s(model.policy, 4, 2, batch, steps)
 
 
 class PictureThenVector(BaseFeaturesExtractor):
@@ -77,32 +81,8 @@ class PictureEnv(gym.Env):
 
 
 def ppo_image_samples_per_s(steps):
-    batch = 64
     model = PPO("MlpPolicy", PictureEnv(), device="cpu", seed=0, policy_kwargs=dict(features_extractor_class=PictureThenVector))
-    policy = model.policy
-    obs = torch.rand(batch, 64 * 64 + 21) * 0.4 - 0.2
-    actions = torch.randint(0, 9, (batch,))
-    old_log_prob = torch.full((batch,), -np.log(9.0))
-    advantages = torch.randn(batch)
-    returns = torch.rand(batch) * 10
-
-    def step():
-        values, log_prob, entropy = policy.evaluate_actions(obs, actions)
-        adv = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
-        ratio = torch.exp(log_prob - old_log_prob)
-        policy_loss = -torch.min(adv * ratio, adv * torch.clamp(ratio, 0.8, 1.2)).mean()
-        value_loss = F.mse_loss(returns, values.flatten())
-        loss = policy_loss + 0.0 * -torch.mean(entropy) + 0.5 * value_loss
-        policy.optimizer.zero_grad()
-        loss.backward()
-        torch.nn.utils.clip_grad_norm_(policy.parameters(), 0.5)
-        policy.optimizer.step()
-
-    step()
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        step()
-    return steps * batch / (time.perf_counter() - t0)
+    return ppo_steps_per_s(model.policy, 64 * 64 + 21, 9, 64, steps)
 
 
 def td3_samples_per_s(steps):
