@@ -23,10 +23,11 @@ pub struct Limits {
 }
 
 impl Default for Limits {
-    /// 64 MiB frames, 65 536 transitions, 4 096 dimensions: far above what the papers'
-    /// tasks send (9–17-D observations, rollouts of 2 048 × a few envs).
+    /// 64 MiB frames, 65 536 transitions, 32 768 dimensions: far above what the papers'
+    /// vector tasks send (9–21-D observations, rollouts of 2 048 × a few envs), and room for
+    /// a camera picture with its vector (64 × 64 + 21 for paper 002's; up to 128 × 128).
     fn default() -> Self {
-        Self { max_frame_bytes: 64 << 20, max_batch_len: 1 << 16, max_dim: 4096 }
+        Self { max_frame_bytes: 64 << 20, max_batch_len: 1 << 16, max_dim: 1 << 15 }
     }
 }
 
