@@ -51,6 +51,8 @@ pub enum CheckpointError {
     Format { found: u32 },
     #[error("the checkpoint does not fit the network its metadata describes")]
     Shape(#[from] WeightsError),
+    #[error("the checkpoint's network cannot be built: {reason}")]
+    Network { reason: String },
     #[error("the checkpoint's {which} space is {found}, the caller expects {expected}")]
     SpaceMismatch { which: &'static str, expected: String, found: String },
     #[error("the policy was trained with action masks: it needs the environment's mask of {n} flags allowing at least one action, got {found}")]
@@ -143,6 +145,11 @@ impl Policy {
         // Weights are imported into a freshly built network, so a checkpoint is only ever
         // read into a network of exactly the shape its metadata declares.
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+        if let NetworkSpec::ActorCritic(ActorCriticConfig { image: Some(image), obs_dim, .. }) = &meta.network {
+            if let Some(reason) = image.problem(*obs_dim) {
+                return Err(CheckpointError::Network { reason: format!("image: {reason}") });
+            }
+        }
         let net = match &meta.network {
             NetworkSpec::ActorCritic(c) => Net::ActorCritic(import(c.init(&dev, &mut rng), tensors)?),
             NetworkSpec::RecurrentActorCritic(c) => Net::Recurrent(import(c.init(&dev, &mut rng), tensors)?),

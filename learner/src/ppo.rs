@@ -816,6 +816,13 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("glidepath-multi-input-{}", std::process::id()));
         policy.save(&dir).expect("saves");
         let reloaded = Policy::load(&dir).expect("reloads");
+        // A metadata file whose picture does not fit its observation is refused, not built.
+        let meta = dir.join(crate::checkpoint::METADATA_FILE);
+        let text = std::fs::read_to_string(&meta).expect("metadata");
+        assert!(text.contains("height = 16"), "{text}");
+        std::fs::write(&meta, text.replace("height = 16", "height = 99")).expect("write");
+        let err = Policy::load(&dir).err().expect("refused").to_string();
+        assert!(err.contains("image") && err.contains("values"), "{err}");
         let _ = std::fs::remove_dir_all(&dir);
         let mut probe = WhichSide::new(99);
         let mut correct = 0;
