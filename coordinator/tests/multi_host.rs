@@ -16,24 +16,11 @@ mod common;
 use common::free_port;
 use common::netns::{Hosts, delayed_link, in_ns, wait};
 
-#[test]
-fn actors_in_other_network_namespaces_join_stream_and_follow_checkpoints() {
-    let Some(hosts) = Hosts::create(2) else {
-        eprintln!("SKIPPED actors_in_other_network_namespaces_join_stream_and_follow_checkpoints: cannot create network namespaces here (needs root and iproute2)");
-        return;
-    };
-    let host = hosts.coordinator_ip();
-    let (grpc, replay, zenoh) = (free_port(), free_port(), free_port());
-    let dir = std::env::temp_dir().join(format!("glidepath-multihost-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("dir");
-    let config = format!(
-        r#"
-[job]
-name = "multihost-{pid}"
-total_steps = 3000
-
-[grpc]
+/// A job's service tables for a coordinator at `host`: gRPC over TLS (the certificates
+/// of `common::test_pki` in `pki/`) with the token in `token`, zenoh to the replay.
+fn service(host: &str, grpc: u16, replay: u16, zenoh: u16) -> String {
+    format!(
+        r#"[grpc]
 coordinator = "{host}:{grpc}"
 replay = "127.0.0.1:{replay}"
 token_file = "token"
@@ -47,7 +34,29 @@ server_name = "{host}"
 [transport]
 kind = "zenoh"
 endpoint = "tcp/{host}:{zenoh}"
+"#
+    )
+}
 
+#[test]
+fn actors_in_other_network_namespaces_join_stream_and_follow_checkpoints() {
+    let Some(hosts) = Hosts::create(2) else {
+        eprintln!("SKIPPED actors_in_other_network_namespaces_join_stream_and_follow_checkpoints: cannot create network namespaces here (needs root and iproute2)");
+        return;
+    };
+    let host = hosts.coordinator_ip();
+    let (grpc, replay, zenoh) = (free_port(), free_port(), free_port());
+    let dir = std::env::temp_dir().join(format!("glidepath-multihost-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("dir");
+    let tables = service(&host, grpc, replay, zenoh);
+    let config = format!(
+        r#"
+[job]
+name = "multihost-{pid}"
+total_steps = 3000
+
+{tables}
 [actors]
 count = 0
 envs_per_actor = 2
@@ -159,6 +168,7 @@ fn actors_behind_60_ms_links_lose_nothing_and_their_lagging_rollouts_are_counted
     std::fs::create_dir_all(&dir).expect("dir");
     let pki = common::test_pki(&dir.join("pki"), &[&host]);
     std::fs::write(dir.join("token"), "latency-test-token\n").expect("token");
+    let tables = service(&host, grpc, replay, zenoh);
     let config = format!(
         r#"
 [job]
@@ -166,21 +176,7 @@ name = "latency-{pid}"
 seed = 3
 total_steps = 40960
 
-[grpc]
-coordinator = "{host}:{grpc}"
-replay = "127.0.0.1:{replay}"
-token_file = "token"
-
-[grpc.tls]
-cert_file = "pki/coordinator.pem"
-key_file = "pki/coordinator.key"
-ca_file = "pki/ca.pem"
-server_name = "{host}"
-
-[transport]
-kind = "zenoh"
-endpoint = "tcp/{host}:{zenoh}"
-
+{tables}
 [actors]
 count = 0
 envs_per_actor = 4

@@ -424,8 +424,6 @@ struct Sensed {
     distance: f64,
     marker_visible: bool,
     front_distance: Option<f64>,
-    /// The pad's vertical acceleration, up, m/s².
-    pad_accel_up: f64,
 }
 
 impl ShipDeckEnv {
@@ -478,12 +476,7 @@ impl ShipDeckEnv {
         let pad = pose.to_world(self.pad_ship());
         let s = e.uav.state();
         let distance = (pad - s.position_ned).norm();
-        // A central difference: the deck's slowest motion has a period of seconds, so
-        // its error at ±0.05 s is below 0.1 %.
-        let h = 0.05;
-        let v_up = |t: f64| -e.ship.pose(t).point_velocity(self.pad_ship()).z;
-        let pad_accel_up = (v_up(e.time_s + h) - v_up(e.time_s - h)) / (2.0 * h);
-        Sensed { marker_visible: self.marker_visible(&pose, s), front_distance: self.front_distance(&pose, s), pose, pad, distance, pad_accel_up }
+        Sensed { marker_visible: self.marker_visible(&pose, s), front_distance: self.front_distance(&pose, s), pose, pad, distance }
     }
 
     /// Whether the marker is detected: a part of it (a point of a 5 × 5 grid over it)
@@ -572,7 +565,7 @@ impl ShipDeckEnv {
             let (rf, rr, ru) = heading(sensed.pose.point_velocity(self.pad_ship()) - s.velocity_ned);
             let rel = sensed.pose.heading_rad - s.yaw_rad;
             obs.extend([pf / 50.0, pr / 50.0, pu / 50.0, rf / MAX_SPEED_MPS, rr / MAX_SPEED_MPS, ru / MAX_SPEED_MPS]);
-            obs.extend([e.command.forward_mps / MAX_SPEED_MPS, e.command.right_mps / MAX_SPEED_MPS, e.command.up_mps / MAX_SPEED_MPS, e.command.yaw_rate_rad_s.to_degrees() / MAX_YAW_RATE_DEG_S, rel.sin(), rel.cos(), sensed.pad_accel_up / G_MPS2]);
+            obs.extend([e.command.forward_mps / MAX_SPEED_MPS, e.command.right_mps / MAX_SPEED_MPS, e.command.up_mps / MAX_SPEED_MPS, e.command.yaw_rate_rad_s.to_degrees() / MAX_YAW_RATE_DEG_S, rel.sin(), rel.cos(), self.pad_accel_up(e) / G_MPS2]);
         }
         let features = obs.into_iter().map(|v| v as f32);
         if self.config.observation != ShipDeckObservation::Image {
@@ -581,6 +574,15 @@ impl ShipDeckEnv {
         let mut image = self.camera_image(&sensed.pose, s);
         image.extend(features);
         image
+    }
+
+    /// The pad's vertical acceleration now, up, m/s²: a central difference of its
+    /// vertical velocity (the deck's quickest motion has a period of seconds, so the
+    /// error at ±0.05 s is below 0.1 %).
+    fn pad_accel_up(&self, e: &Episode) -> f64 {
+        let h = 0.05;
+        let v_up = |t: f64| -e.ship.pose(t).point_velocity(self.pad_ship()).z;
+        (v_up(e.time_s + h) - v_up(e.time_s - h)) / (2.0 * h)
     }
 
     /// The camera's picture of the ship at `pose` from the UAV in state `s`.
