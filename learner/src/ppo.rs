@@ -24,7 +24,7 @@ use crate::nn::{Activation, Categorical, DiagGaussian, ImageInput, Tensor, clip_
 use crate::normalize::{ObsNormalizer, RewardScaler};
 use crate::policy_network::{PolicyNetwork, Sequence, StateParts, minibatches};
 use crate::rollout::{ObsNorm, PolicyRollout, RolloutCollector, explained_variance};
-use crate::schedule::Schedule;
+use crate::schedule::{Schedule, StepSchedule, value_at_step};
 use crate::trainer::{OnPolicyNetwork, learn_serially};
 use crate::trpo::{PolicyBatch, TrustRegion, policy_step};
 
@@ -39,6 +39,11 @@ pub struct PpoConfig {
     pub batch_size: usize,
     pub n_epochs: usize,
     pub gamma: f32,
+    /// γ at environment steps ([`StepSchedule`]), from `gamma` at step 0: a task whose
+    /// early phases need a short horizon to learn at all and whose later ones must not
+    /// trade success for speed (the ship-deck job). Empty: `gamma` throughout.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub gamma_schedule: StepSchedule,
     pub gae_lambda: f32,
     pub clip_range: f32,
     pub clip_range_schedule: Schedule,
@@ -85,6 +90,7 @@ impl Default for PpoConfig {
             batch_size: 64,
             n_epochs: 10,
             gamma: 0.99,
+            gamma_schedule: StepSchedule::new(),
             gae_lambda: 0.95,
             clip_range: 0.2,
             clip_range_schedule: Schedule::Constant,
@@ -112,6 +118,11 @@ impl Default for PpoConfig {
 }
 
 impl PpoConfig {
+    /// γ at environment step `step` (`gamma`, or `gamma_schedule`'s value there).
+    pub fn gamma_at(&self, step: u64) -> f32 {
+        value_at_step(&self.gamma_schedule, f64::from(self.gamma), step) as f32
+    }
+
     /// rl-baselines3-zoo's tuned `CartPole-v1` hyper-parameters (hyperparams/ppo.yml),
     /// which reach 500 in 100 k steps.
     pub fn cartpole() -> Self {
@@ -161,6 +172,17 @@ impl PpoConfig {
             ));
         }
         check::discount("gamma", self.gamma as f64)?;
+        let mut last_step = 0;
+        for (i, &(step, value)) in self.gamma_schedule.iter().enumerate() {
+            if step <= last_step {
+                return Err(ConfigError::new("gamma_schedule", format!("point {i} is at step {step}: the steps must rise from above 0")));
+            }
+            check::discount("gamma_schedule", value)?;
+            last_step = step;
+        }
+        if !self.gamma_schedule.is_empty() && self.normalize_reward {
+            return Err(ConfigError::new("gamma_schedule", "does not combine with normalize_reward (its running return is over one γ)"));
+        }
         check::unit("gae_lambda", self.gae_lambda as f64)?;
         check::positive("clip_range", self.clip_range as f64)?;
         if let Some(v) = self.clip_range_vf {
@@ -355,6 +377,8 @@ pub struct PpoStats {
     pub grad_norm: f32,
     pub explained_variance: f64,
     pub learning_rate: f64,
+    /// The discount the update's advantages took (`gamma_schedule`'s value).
+    pub gamma: f32,
     /// Epochs run before the target-KL stop (or all of them).
     pub epochs: usize,
     /// TRPO: the line-search step whose policy was kept (0 the full step), −1 none.
@@ -509,6 +533,7 @@ impl<N: PolicyNetwork> Ppo<N> {
             return Err(ConfigError::new("n_envs", format!("is {n} but the vectorised environment has {}", env.num_envs())).into());
         }
         let policy = self.model.valid();
+        self.collector.gamma = self.config.gamma_at(self.timesteps);
         let data = self.collector.collect(env, seed, &policy, N::head(&self.net), ObsNorm::training(&mut self.obs_norm), &mut self.rng, |_| {})?;
         self.timesteps += (n * self.config.n_steps) as u64;
         Ok(data)
@@ -525,7 +550,8 @@ impl<N: PolicyNetwork> Ppo<N> {
             return self.trust_region_update(data, tr);
         }
         let r = &data.rollout;
-        let (advantages, returns) = r.advantages(c.gamma, c.gae_lambda);
+        let gamma = c.gamma_at(self.timesteps);
+        let (advantages, returns) = r.advantages(gamma, c.gae_lambda);
         let progress = self.progress_remaining();
         let lr = c.lr_schedule.value(c.learning_rate, progress);
         let clip = c.clip_range_schedule.value(c.clip_range as f64, progress) as f32;
@@ -533,7 +559,7 @@ impl<N: PolicyNetwork> Ppo<N> {
         let head = N::head(&self.net).clone();
         let device = train_device();
         let mut seqs = N::sequences(&r.episode_starts, r.n_envs, self.bptt_len);
-        let mut stats = PpoStats { update: self.updates + 1, learning_rate: lr, ..PpoStats::default() };
+        let mut stats = PpoStats { update: self.updates + 1, learning_rate: lr, gamma, ..PpoStats::default() };
         let mut acc = Accumulator::default();
         // The experts' observations under this update's normalisation, as the policy sees them.
         let expert_obs = self.kept_cloning.as_ref().map(|k| {
@@ -626,11 +652,12 @@ impl<N: PolicyNetwork> Ppo<N> {
     fn trust_region_update(&mut self, data: &PolicyRollout, tr: &TrustRegion) -> Result<PpoStats, TrainError> {
         let c = self.config.clone();
         let r = &data.rollout;
-        let (advantages, returns) = r.advantages(c.gamma, c.gae_lambda);
+        let gamma = c.gamma_at(self.timesteps);
+        let (advantages, returns) = r.advantages(gamma, c.gae_lambda);
         let lr = c.lr_schedule.value(c.learning_rate, self.progress_remaining());
         let head = N::head(&self.net).clone();
         let device = train_device();
-        let mut stats = PpoStats { update: self.updates + 1, learning_rate: lr, ..PpoStats::default() };
+        let mut stats = PpoStats { update: self.updates + 1, learning_rate: lr, gamma, ..PpoStats::default() };
         let mut seqs = N::sequences(&r.episode_starts, r.n_envs, self.bptt_len);
         let mut all = self.batch(data, &seqs, &advantages, &returns)?;
         let total: f32 = all.mask.iter().sum();
@@ -735,6 +762,30 @@ mod tests {
         // Another architecture is refused, naming the network.
         let mut wider = Ppo::new(PpoConfig { pi: vec![8], ..config }, obs, act, 2).expect("ppo");
         assert!(matches!(wider.restore_policy(&published), Err(CheckpointError::SpaceMismatch { which: "network", .. })));
+    }
+
+    #[test]
+    fn the_discount_follows_its_schedule_over_the_steps_trained() {
+        use glidepath_actor::env::{CartPole, Env, VecEnv};
+        let probe = CartPole::new();
+        let (obs, act) = (probe.observation_space(), probe.action_space());
+        let plain = PpoConfig { n_envs: 2, n_steps: 16, batch_size: 32, n_epochs: 1, ..PpoConfig::default() };
+        let scheduled = PpoConfig { gamma_schedule: vec![(32, 0.5)], ..plain.clone() };
+        assert_eq!((scheduled.gamma_at(0), scheduled.gamma_at(16), scheduled.gamma_at(32)), (0.99, 0.745, 0.5));
+        let mut stats = Vec::new();
+        for config in [plain, scheduled] {
+            let mut ppo = Ppo::new(config, obs, act, 1).expect("ppo");
+            let mut env = VecEnv::new(vec![CartPole::new(), CartPole::new()]).expect("envs");
+            let rollout = ppo.collect(&mut env, 3).expect("collect");
+            stats.push(ppo.update(&rollout).expect("update"));
+        }
+        // The same rollout and weights: only the discount of the 32-step update differs.
+        assert_eq!((stats[0].gamma, stats[1].gamma), (0.99, 0.5));
+        assert_ne!(stats[0].value_loss, stats[1].value_loss);
+        let bad = |gamma_schedule: Vec<(u64, f64)>, normalize_reward: bool| PpoConfig { gamma_schedule, normalize_reward, ..PpoConfig::default() }.validate().expect_err("refused");
+        for e in [bad(vec![(0, 0.99)], false), bad(vec![(10, 0.99), (10, 0.999)], false), bad(vec![(10, 1.5)], false), bad(vec![(10, 0.999)], true)] {
+            assert_eq!(e.key, "gamma_schedule", "{e}");
+        }
     }
 
     /// One decision per episode: a 16 × 16 picture with a bright 4 × 4 square on its left

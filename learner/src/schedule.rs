@@ -24,9 +24,43 @@ impl Schedule {
     }
 }
 
+/// A value set at environment steps, linear between them and held after the last
+/// (RLlib's piecewise schedules); before the first point it runs from `initial` at step
+/// 0. Empty: `initial` throughout. E.g. `[[2_000_000, 0.99], [3_000_000, 0.999]]` holds
+/// 0.99 to 2 M steps and raises it to 0.999 by 3 M.
+pub type StepSchedule = Vec<(u64, f64)>;
+
+/// The value of `points` (a [`StepSchedule`]) at environment step `step`.
+pub fn value_at_step(points: &[(u64, f64)], initial: f64, step: u64) -> f64 {
+    let mut before = (0u64, initial);
+    for &(at, value) in points {
+        if step < at {
+            let span = (at - before.0) as f64;
+            let f = if span > 0.0 { (step - before.0) as f64 / span } else { 1.0 };
+            return before.1 + f * (value - before.1);
+        }
+        before = (at, value);
+    }
+    before.1
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_step_schedule_starts_at_the_initial_value_and_holds_its_last_point() {
+        let points = [(2_000_000, 0.99), (3_000_000, 0.999)];
+        assert_eq!(value_at_step(&points, 0.99, 0), 0.99);
+        assert_eq!(value_at_step(&points, 0.99, 1_999_999), 0.99);
+        assert!((value_at_step(&points, 0.99, 2_500_000) - 0.9945).abs() < 1e-12);
+        assert_eq!(value_at_step(&points, 0.99, 3_000_000), 0.999);
+        assert_eq!(value_at_step(&points, 0.99, u64::MAX), 0.999);
+        assert!((value_at_step(&[(100, 1.0)], 0.5, 50) - 0.75).abs() < 1e-12);
+        assert_eq!(value_at_step(&[], 0.9, 7), 0.9);
+        let parsed: std::collections::BTreeMap<String, StepSchedule> = toml::from_str("gamma = [[2_000_000, 0.99], [3_000_000, 0.999]]").unwrap();
+        assert_eq!(parsed["gamma"], points);
+    }
 
     #[test]
     fn schedules_run_from_the_initial_value_to_their_end() {

@@ -31,6 +31,7 @@ use crate::normalize::RewardScaler;
 use crate::networks::{ActorCritic, RecurrentActorCritic};
 use crate::ppo::PpoConfig;
 use crate::rollout::{ObsNorm, RolloutCollector};
+use crate::schedule::{StepSchedule, value_at_step};
 
 /// The collection loop for the policy's network, chosen by the first policy.
 enum Collector {
@@ -50,6 +51,8 @@ pub struct OnPolicyActor<E: Tunable> {
     rollouts_ahead: u64,
     phase: u32,
     steps: u64,
+    /// The discount's schedule, for the time-limit bootstraps of the policy's step.
+    gamma: (f32, StepSchedule),
 }
 
 /// Refuse a policy over other spaces, or not of the network kind the actor collects
@@ -87,6 +90,7 @@ impl<E: Tunable> OnPolicyActor<E> {
             rollouts_ahead: 0,
             phase: 0,
             steps: 0,
+            gamma: (config.gamma, config.gamma_schedule.clone()),
             policy,
             env,
         })
@@ -137,13 +141,18 @@ impl<E: Tunable> ServiceActor for OnPolicyActor<E> {
                 }
             }
         };
+        // γ where the learner stood when it published this policy; the learner's own
+        // (a rollout later) discounts the advantages.
+        let gamma = value_at_step(&self.gamma.1, f64::from(self.gamma.0), self.policy.meta.training_step) as f32;
         const CHECKED: &str = "new and set_policy accept only policies of the collector's network kind";
         let data = match &mut self.collector {
             Collector::FeedForward(c) => {
+                c.gamma = gamma;
                 let Some((model, net)) = self.policy.actor_critic() else { unreachable!("{CHECKED}") };
                 c.collect(&mut self.env, self.seed, model, &net.head, norm, &mut self.rng, on_step)?
             }
             Collector::Recurrent(c) => {
+                c.gamma = gamma;
                 let Some((model, net)) = self.policy.recurrent_actor_critic() else { unreachable!("{CHECKED}") };
                 c.collect(&mut self.env, self.seed, model, &net.head, norm, &mut self.rng, on_step)?
             }

@@ -397,6 +397,7 @@ impl<R: ReplayAccess> PpoTrainer<R> {
 const PPO_DIAGNOSTICS: &[&str] = &[
     "train/approx_kl", "train/clip_fraction", "train/entropy_loss", "train/explained_variance", "train/policy_gradient_loss",
     "train/value_loss", "train/learning_rate", "train/n_updates", "train/behaviour_cloning_loss", "train/grad_norm", "train/epochs",
+    "train/gamma",
 ];
 
 /// The same, then the discriminator's round under `imitation`'s names: its loss and its
@@ -404,7 +405,7 @@ const PPO_DIAGNOSTICS: &[&str] = &[
 const ADVERSARIAL_DIAGNOSTICS: &[&str] = &[
     "train/approx_kl", "train/clip_fraction", "train/entropy_loss", "train/explained_variance", "train/policy_gradient_loss",
     "train/value_loss", "train/learning_rate", "train/n_updates", "train/behaviour_cloning_loss", "train/grad_norm", "train/epochs",
-    "disc/disc_loss", "disc/disc_acc_expert", "disc/disc_acc_gen", "disc/mean_learned_reward",
+    "train/gamma", "disc/disc_loss", "disc/disc_acc_expert", "disc/disc_acc_gen", "disc/mean_learned_reward",
 ];
 
 impl<R: ReplayAccess> Learner for PpoTrainer<R> {
@@ -432,6 +433,7 @@ impl<R: ReplayAccess> Learner for PpoTrainer<R> {
         let mut v = vec![
             f64::from(s.approx_kl), f64::from(s.clip_fraction), -f64::from(s.entropy), s.explained_variance, f64::from(s.policy_loss),
             f64::from(s.value_loss), s.learning_rate, s.update as f64, f64::from(s.behaviour_cloning_loss), f64::from(s.grad_norm), s.epochs as f64,
+            f64::from(s.gamma),
         ];
         if self.discriminator.is_some() {
             let d = round.unwrap_or_default();
