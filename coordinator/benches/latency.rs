@@ -13,7 +13,8 @@
 //!   learner the bottleneck, which the links should not change.
 //!
 //! `GLIDEPATH_LATENCY_JOBS` (default `cartpole,ship-deck`) and `GLIDEPATH_LATENCY_MS`
-//! (default `0,60,200`) choose. Both jobs use `max_policy_lag = 1`: an actor collects its
+//! (default `0,60,200`) choose; `GLIDEPATH_LATENCY_DIR` keeps the runs there (for
+//! `coordinator eval --checkpoint DIR/ship-deck-0-60/run`), a temporary folder otherwise. Both jobs use `max_policy_lag = 1`: an actor collects its
 //! next rollout with the version it has while the new one travels.
 
 use std::path::{Path, PathBuf};
@@ -120,7 +121,8 @@ fn main() {
     let jobs = list("GLIDEPATH_LATENCY_JOBS", "cartpole,ship-deck");
     let delays: Vec<u32> = list("GLIDEPATH_LATENCY_MS", "0,60,200").iter().map(|d| d.parse().expect("delays in ms")).collect();
     let steps: u64 = std::env::var("GLIDEPATH_LATENCY_STEPS").ok().and_then(|v| v.parse().ok()).unwrap_or(300_000);
-    let root = std::env::temp_dir().join(format!("glidepath-latency-bench-{}", std::process::id()));
+    let kept = std::env::var_os("GLIDEPATH_LATENCY_DIR").map(PathBuf::from);
+    let root = kept.clone().unwrap_or_else(|| std::env::temp_dir().join(format!("glidepath-latency-bench-{}", std::process::id())));
     println!("| job | seed | one-way delay | wall s | steps | steps/s | rollouts a version behind | lost or refused | best evaluation |");
     println!("|---|---|---|---|---|---|---|---|---|");
     for job in &jobs {
@@ -148,5 +150,7 @@ fn main() {
             }
         }
     }
-    let _ = std::fs::remove_dir_all(&root);
+    if kept.is_none() {
+        let _ = std::fs::remove_dir_all(&root);
+    }
 }

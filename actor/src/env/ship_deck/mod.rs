@@ -71,9 +71,12 @@ pub enum ShipDeckObservation {
     /// the heading frame: the pad's position relative to the UAV (forward, right, up) /
     /// 50 m, its velocity relative to the UAV / 5 m/s, the held command / its bounds
     /// (the actions are steps on it), the sine and cosine of the ship's heading relative
-    /// to the UAV's, and the pad's vertical acceleration / g (what a deck's motion
-    /// reference unit reports; with the relative velocity it gives the heave's phase, so
-    /// a memoryless policy can time its touchdown).
+    /// to the UAV's, the pad's vertical acceleration / g (what a deck's motion reference
+    /// unit reports; with the relative velocity it gives the heave's phase, so a
+    /// memoryless policy can time its touchdown), and the pad's height and vertical
+    /// speed relative to the UAV again at touchdown scale, / 5 m and / 1 m/s clamped to
+    /// ±1 (at / 50 m and / 5 m/s the last metres and the 0.5-m/s landing limit span a
+    /// few hundredths of the input).
     #[default]
     Relative,
     /// The camera's picture — `camera.pixels`² grey levels in [0, 1], row-major, top row
@@ -87,7 +90,7 @@ impl ShipDeckObservation {
         let paper = ["v_forward", "v_right", "v_up", "height", "distance", "collision", "front_distance", "marker_visible"];
         let mut names = paper.to_vec();
         if self != Self::Paper {
-            names.extend(["pad_forward", "pad_right", "pad_up", "pad_v_forward", "pad_v_right", "pad_v_up", "cmd_forward", "cmd_right", "cmd_up", "cmd_yaw_rate", "ship_heading_sin", "ship_heading_cos", "pad_a_up"]);
+            names.extend(["pad_forward", "pad_right", "pad_up", "pad_v_forward", "pad_v_right", "pad_v_up", "cmd_forward", "cmd_right", "cmd_up", "cmd_yaw_rate", "ship_heading_sin", "ship_heading_cos", "pad_a_up", "pad_up_near", "pad_v_up_near"]);
         }
         names
     }
@@ -566,6 +569,7 @@ impl ShipDeckEnv {
             let rel = sensed.pose.heading_rad - s.yaw_rad;
             obs.extend([pf / 50.0, pr / 50.0, pu / 50.0, rf / MAX_SPEED_MPS, rr / MAX_SPEED_MPS, ru / MAX_SPEED_MPS]);
             obs.extend([e.command.forward_mps / MAX_SPEED_MPS, e.command.right_mps / MAX_SPEED_MPS, e.command.up_mps / MAX_SPEED_MPS, e.command.yaw_rate_rad_s.to_degrees() / MAX_YAW_RATE_DEG_S, rel.sin(), rel.cos(), self.pad_accel_up(e) / G_MPS2]);
+            obs.extend([(pu / 5.0).clamp(-1.0, 1.0), ru.clamp(-1.0, 1.0)]);
         }
         let features = obs.into_iter().map(|v| v as f32);
         if self.config.observation != ShipDeckObservation::Image {

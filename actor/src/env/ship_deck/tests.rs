@@ -251,6 +251,31 @@ fn the_relative_observation_carries_the_decks_heave_rate_and_acceleration() {
     assert!(err2 < 0.01 * sig2, "the reported acceleration is the heave rate's slope: error² {err2} vs signal² {sig2}");
 }
 
+#[test]
+fn the_relative_observation_repeats_the_pads_height_and_closing_speed_at_touchdown_scale() {
+    let mut e = env(ShipDeckConfig { settings: ShipDeckSettings { sea_state_min: 5, sea_state_max: 5, ..Default::default() }, ..calm() });
+    let names = ShipDeckObservation::Relative.names();
+    let at = |n: &str| names.iter().position(|m| *m == n).expect(n);
+    let (up, v_up, up_near, v_up_near) = (at("pad_up"), at("pad_v_up"), at("pad_up_near"), at("pad_v_up_near"));
+    let mut obs = vec![e.reset(Some(3), Some(&start(0.0, 0.0, 8.0))).unwrap()];
+    // Down at one of Table 1's steps (0.25 m/s) until the deck is reached: from 8 m
+    // (clamped) into the last metres.
+    for i in 0..400 {
+        let step = e.step(&[if i == 0 { 5.0 } else { 8.0 }]).unwrap();
+        obs.push(step.obs);
+        if step.terminated || step.truncated {
+            break;
+        }
+    }
+    let (mut clamped, mut near) = (0, 0);
+    for o in &obs {
+        let (h, v) = (f64::from(o[up]) * 50.0, f64::from(o[v_up]) * MAX_SPEED_MPS);
+        assert!((f64::from(o[up_near]) - (h / 5.0).clamp(-1.0, 1.0)).abs() < 1e-5 && (f64::from(o[v_up_near]) - v.clamp(-1.0, 1.0)).abs() < 1e-5, "{o:?}");
+        if h.abs() > 5.0 { clamped += 1 } else { near += 1 }
+    }
+    assert!(clamped > 0 && near > 0, "the descent starts above the clamp and ends inside it: {clamped} / {near}");
+}
+
 fn imaging(config: ShipDeckConfig) -> ShipDeckConfig {
     ShipDeckConfig { observation: ShipDeckObservation::Image, renderer: Some(ShipDeckRenderer::Raster), ..config }
 }
