@@ -967,7 +967,7 @@ image = { channels = 1, height = 32, width = 32, features = 64, conv = [{ filter
     assert!(s.policy_version >= 6, "the learner published its updates: {s:?}");
     let store = CheckpointStore::open(&dir.join("checkpoints"), 5).expect("store");
     let latest = store.load(store.latest().expect("a checkpoint").version).expect("loads");
-    assert_eq!(latest.meta.observation_space.flat_dim(), 32 * 32 + 21);
+    assert_eq!(latest.meta.observation_space.flat_dim(), 32 * 32 + 23, "the picture, then `relative`'s 23 values");
     let json = serde_json::to_string(&latest.meta.network).expect("network");
     assert!(json.contains("\"image\"") && json.contains("\"features\":64"), "the checkpoint's network reads the picture: {json}");
     let log = std::fs::read_to_string(dir.join("logs").join("actor-0.log")).expect("actor log");
