@@ -14,8 +14,9 @@
 //!
 //! `GLIDEPATH_LATENCY_JOBS` (default `cartpole,ship-deck`) and `GLIDEPATH_LATENCY_MS`
 //! (default `0,60,200`) choose; `GLIDEPATH_LATENCY_DIR` keeps the runs there (for
-//! `coordinator eval --checkpoint DIR/ship-deck-0-60/run`), a temporary folder otherwise. Both jobs use `max_policy_lag = 1`: an actor collects its
-//! next rollout with the version it has while the new one travels.
+//! `coordinator eval --checkpoint DIR/ship-deck-0-60/run`), a temporary folder
+//! otherwise. Both jobs use `max_policy_lag = 1`: an actor collects its next rollout
+//! with the version it has while the new one travels.
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Stdio};
