@@ -1424,7 +1424,7 @@ mod tests {
         let p = c.ppo().expect("ppo");
         assert_eq!((p.n_envs * p.n_steps, p.batch_size, p.n_epochs, p.gamma, p.gae_lambda, p.clip_range, p.ent_coef, p.learning_rate), (8192, 64, 10, 0.99, 0.95, 0.2, 0.01, 3e-4));
         assert_eq!(p.lr_schedule, glidepath_learner::schedule::Schedule::LinearTo(1e-6));
-        assert_eq!((p.gamma_at(2_000_000), p.gamma_at(3_000_000)), (0.99, 0.999), "γ 0.99 while it learns to land, then 0.999");
+        assert_eq!((p.gamma_at(600_000), p.gamma_at(1_000_000)), (0.99, 0.999), "γ 0.99 while it learns to land, then 0.999");
         let EnvSpec::ShipDeck { task } = &c.env else { panic!("{:?}", c.env) };
         assert_eq!((task.settings.vessel_speed_mps, task.settings.sea_state_max), (0.0, 0), "a calm sea until the curriculum says otherwise");
         let phases = c.curriculum().expect("valid").expect("a curriculum").phases;
@@ -1445,7 +1445,7 @@ mod tests {
         assert!(e.contains("vessel_speed_mps") && e.contains("beyond the vessel's limits"), "{e}");
         let e = refused("settings = { vessel_speed_mps", "settings = { deck_speed = 1.0, vessel_speed_mps");
         assert!(e.contains("evaluation.settings.deck_speed"), "{e}");
-        let e = refused("[3_000_000, 0.999]", "[1_000_000, 0.999]");
+        let e = refused("[1_000_000, 0.999]", "[500_000, 0.999]");
         assert!(e.contains("gamma_schedule") && e.contains("must rise"), "{e}");
         let e = refused("shaping_per_m = 0.05", "shaping_per_m = 0.05\nsea_state = 4");
         assert!(e.contains("sea_state"), "an unknown task key: {e}");
