@@ -1435,6 +1435,7 @@ mod tests {
             assert_eq!(p.settings["vessel_speed_mps"], 1.0);
         }
         assert_eq!(phases[10].settings, e_settings_with_max_steps(&c), "the last phase flies the evaluation's conditions");
+        assert!(phases[7..].iter().all(|p| p.fall_back == Some(crate::curriculum::FallBack::SuccessRateBelow(0.2))) && phases[..7].iter().all(|p| p.fall_back.is_none()), "the moving-deck phases fall back");
         let e = c.evaluation.as_ref().expect("evaluation");
         assert_eq!((e.every_steps, e.settings["vessel_speed_mps"], e.settings["sea_state_max"]), (25_000, 2.5, 5.0));
         assert_eq!(c.env.spaces().expect("spaces").1, Space::Discrete { n: 9 });

@@ -1,6 +1,7 @@
 //! Curricula as data: ordered phases, each with environment settings (name → value, as
 //! the environment's [`Tunable`](glidepath_actor::env::Tunable) names them) and a
-//! condition to advance, optionally annealed linearly from the previous phase's values.
+//! condition to advance, optionally annealed linearly from the previous phase's values,
+//! optionally with a condition to fall back to the previous phase.
 //! [`CurriculumState`] steps through them from the episodes the actors report; the
 //! coordinator hands the current settings to actors with every heartbeat reply.
 
@@ -31,6 +32,17 @@ pub enum Advance {
     SuccessfulLengthBelow(f64),
 }
 
+/// When a phase goes back to the one before it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum FallBack {
+    /// Share of successful episodes over the window below this: the step to this phase
+    /// was too large and the policy has stopped succeeding (paper 002's job stopped
+    /// landing for good when its ship sped up; easier settings give it successes to
+    /// learn from again).
+    SuccessRateBelow(f64),
+}
+
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Phase {
@@ -43,6 +55,10 @@ pub struct Phase {
     /// environment steps after the phase starts (paper 000 Eq. 9); 0 switches at once.
     #[serde(default)]
     pub anneal_steps: u64,
+    /// Go back to the previous phase when this holds over a full window; the phase is
+    /// then entered again as at its start (its anneal too).
+    #[serde(default)]
+    pub fall_back: Option<FallBack>,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -91,7 +107,7 @@ impl Curriculum {
                     s.extend([("wind_speed_min_fpm", 0.0), ("wind_speed_max_fpm", WIND_FPM[p])]);
                     name += &format!(", wind ≤ {} ft/min", WIND_FPM[p]);
                 }
-                Phase { name, settings: settings(&s), advance: ENTER_ABOVE.get(p).map(|&t| Advance::MeanReturnAbove(t)), anneal_steps: 0 }
+                Phase { name, settings: settings(&s), advance: ENTER_ABOVE.get(p).map(|&t| Advance::MeanReturnAbove(t)), anneal_steps: 0, fall_back: None }
             })
             .collect();
         Self { phases, window: default_window() }
@@ -107,6 +123,7 @@ impl Curriculum {
             settings: settings(&[("wind_speed_min_fpm", 0.0), ("wind_speed_max_fpm", max_fpm), ("wind_from_min_deg", from.0), ("wind_from_max_deg", from.1)]),
             advance: advance.then_some(Advance::SuccessRateAtLeast(0.8)),
             anneal_steps: 0,
+            fall_back: None,
         };
         Self {
             phases: vec![
@@ -136,6 +153,7 @@ impl Curriculum {
                     settings: settings(&[("max_steps", m)]),
                     advance: MAX_STEPS.get(i + 1).map(|next| Advance::SuccessfulLengthBelow(0.6 * next)),
                     anneal_steps: 0,
+                    fall_back: None,
                 })
                 .collect(),
             window: default_window(),
@@ -152,6 +170,7 @@ impl Curriculum {
             settings: settings(&[("max_start_nm", nm), ("heading_tolerance_deg", tol), ("near_start_ratio", near)]),
             advance: advance.map(Advance::SuccessRateAtLeast),
             anneal_steps,
+            fall_back: None,
         };
         Self {
             phases: vec![
@@ -192,6 +211,25 @@ impl Curriculum {
             if p.anneal_steps > 0 && i == 0 {
                 return bad("phases[0].anneal_steps".into(), "the first phase has no previous one to anneal from".into());
             }
+            if let Some(FallBack::SuccessRateBelow(t)) = p.fall_back {
+                let field = format!("phases[{i}].fall_back");
+                let Some(previous) = i.checked_sub(1).and_then(|j| self.phases.get(j)) else {
+                    return bad(field, "the first phase has no previous one to fall back to".into());
+                };
+                if !(t > 0.0 && t < 1.0) {
+                    return bad(field, format!("success_rate_below must lie in (0, 1), got {t}"));
+                }
+                if let Some(Advance::SuccessRateAtLeast(a)) = p.advance
+                    && t >= a
+                {
+                    return bad(field, format!("success_rate_below {t} must be under the phase's advance at {a}"));
+                }
+                // Going back sends the previous phase's settings over the actors' current
+                // ones: each setting this phase changes must be set there to be undone.
+                if let Some(k) = p.settings.keys().find(|k| !previous.settings.contains_key(*k)) {
+                    return bad(field, format!("the previous phase `{}` does not set `{k}`, so falling back would not undo it", previous.name));
+                }
+            }
         }
         Ok(())
     }
@@ -231,7 +269,8 @@ impl CurriculumState {
     }
 
     /// Take one finished episode; returns the new phase when this episode completed the
-    /// current one. Episodes run under an earlier phase's settings do not count.
+    /// current one, or met its condition to fall back. Episodes run under another phase's
+    /// settings do not count.
     pub fn observe(&mut self, curriculum: &Curriculum, episode: &EpisodeSummary, env_step: u64) -> Option<u32> {
         if episode.curriculum_phase != self.phase {
             return None;
@@ -253,10 +292,20 @@ impl CurriculumState {
                 }
                 None => false,
             };
-        if !done || self.phase as usize + 1 >= curriculum.phases.len() {
+        let fall_back = full
+            && self.phase > 0
+            && match phase.fall_back {
+                Some(FallBack::SuccessRateBelow(t)) => (self.window.iter().filter(|w| w.1).count() as f64) / n < t,
+                None => false,
+            };
+        let next = if done && (self.phase as usize) + 1 < curriculum.phases.len() {
+            self.phase + 1
+        } else if fall_back {
+            self.phase - 1
+        } else {
             return None;
-        }
-        self.phase += 1;
+        };
+        self.phase = next;
         self.window.clear();
         self.history.push(PhaseChange { phase: self.phase, env_step });
         Some(self.phase)
@@ -360,6 +409,58 @@ mod tests {
             s.observe(&c, &episode(1, 0.0, i % 2 == 0), 2_000);
         }
         assert_eq!(s.phase, 1);
+    }
+
+    /// Two phases of a ship's speed, the second falling back below 20 % successes.
+    fn with_fall_back(toml_fall_back: &str) -> Result<Curriculum, CurriculumError> {
+        let text = format!(
+            "window = 10\n[[phases]]\nname = \"slow\"\nsettings = {{ vessel_speed_mps = 1.0, sea_state_max = 2 }}\nadvance = {{ success_rate_at_least = 0.7 }}\n[[phases]]\nname = \"fast\"\nsettings = {{ vessel_speed_mps = 1.5, sea_state_max = 3 }}\nadvance = {{ success_rate_at_least = 0.7 }}\n{toml_fall_back}\n[[phases]]\nname = \"last\"\nsettings = {{ vessel_speed_mps = 2.5 }}\n"
+        );
+        let c: Curriculum = toml::from_str(&text).expect("parses");
+        c.validate(&["vessel_speed_mps", "sea_state_max"]).map(|()| c)
+    }
+
+    #[test]
+    fn a_phase_that_stops_succeeding_falls_back_to_the_one_before_and_comes_again() {
+        let c = with_fall_back("fall_back = { success_rate_below = 0.2 }").expect("valid");
+        let mut s = CurriculumState::default();
+        let run = |s: &mut CurriculumState, phase: u32, n: usize, success: bool, step: u64| (0..n).filter_map(|_| s.observe(&c, &episode(phase, 0.0, success), step)).last();
+        assert_eq!(run(&mut s, 0, 10, true, 100), Some(1));
+        // 9 failures are not a full window; a 10th falls back, on the previous settings.
+        assert_eq!(run(&mut s, 1, 9, false, 200), None);
+        assert_eq!(s.observe(&c, &episode(1, 0.0, false), 210), Some(0));
+        assert_eq!(s.settings(&c, 210).settings, vec![("sea_state_max".to_owned(), 2.0), ("vessel_speed_mps".to_owned(), 1.0)].into_iter().collect());
+        // Episodes still arriving from the phase left do not count in the one entered.
+        assert_eq!(run(&mut s, 1, 20, false, 220), None);
+        assert_eq!(run(&mut s, 0, 10, true, 300), Some(1));
+        // Two successes in ten (20 %) is not below 20 %: the phase holds.
+        for i in 0..30 {
+            assert_eq!(s.observe(&c, &episode(1, 0.0, i % 5 == 0), 400), None);
+        }
+        assert_eq!(s.history.iter().map(|h| (h.phase, h.env_step)).collect::<Vec<_>>(), vec![(0, 0), (1, 100), (0, 210), (1, 300)]);
+        // Without the condition the phase never goes back.
+        let c = with_fall_back("").expect("valid");
+        let mut s = CurriculumState::default();
+        assert_eq!((0..10).filter_map(|_| s.observe(&c, &episode(0, 0.0, true), 1)).last(), Some(1));
+        assert_eq!((0..50).filter_map(|_| s.observe(&c, &episode(1, 0.0, false), 2)).last(), None);
+    }
+
+    #[test]
+    fn a_fall_back_is_refused_where_it_could_not_undo_its_phase() {
+        let e = with_fall_back("fall_back = { success_rate_below = 0.8 }").expect_err("not under the advance");
+        assert!(e.to_string().contains("phases[1].fall_back") && e.to_string().contains("under the phase's advance"), "{e}");
+        let e = with_fall_back("fall_back = { success_rate_below = 0.0 }").expect_err("never holds");
+        assert!(e.to_string().contains("(0, 1)"), "{e}");
+        let e = toml::from_str::<Phase>("name = \"p\"\nsettings = {}\nfall_back = { success_below = 0.2 }").expect_err("unknown condition").to_string();
+        assert!(e.contains("success_below"), "{e}");
+        let mut c = with_fall_back("fall_back = { success_rate_below = 0.2 }").expect("valid");
+        c.phases[0].settings.remove("sea_state_max");
+        let e = c.validate(&["vessel_speed_mps", "sea_state_max"]).expect_err("phase 0 leaves the sea state out");
+        assert!(e.to_string().contains("`slow` does not set `sea_state_max`"), "{e}");
+        c.phases[0].fall_back = Some(FallBack::SuccessRateBelow(0.2));
+        c.phases[0].settings.insert("sea_state_max".into(), 2.0);
+        let e = c.validate(&["vessel_speed_mps", "sea_state_max"]).expect_err("no phase before the first");
+        assert!(e.to_string().contains("phases[0].fall_back"), "{e}");
     }
 
     #[test]

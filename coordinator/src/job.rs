@@ -507,7 +507,7 @@ pub fn render_status(s: &JobStatus) -> String {
         "job {job}: {state}\n\
          env steps        {steps} ({sps:.0}/s now, {mean_sps:.0}/s over the run), {episodes} episodes, {alive} actors alive\n\
          learner          {updates} updates ({ups:.1}/s), policy version {version}, replay ratio {ratio:.2}\n\
-         curriculum       phase {phase}: {name} (phases began at steps {history:?})\n\
+         curriculum       phase {phase}: {name} (phase changes at steps {history:?})\n\
          last episodes    mean return {ret:.1}, success {success:.1} %\n\
          transitions      produced {produced}\n\
          \x20 consumed       {consumed} ({behind} collected by a policy behind the learner's)\n\
@@ -665,7 +665,7 @@ mod tests {
 
     #[tokio::test]
     async fn only_final_phase_episodes_score_versions() {
-        let phase = |name: &str, advance| Phase { name: name.into(), settings: Default::default(), advance, anneal_steps: 0 };
+        let phase = |name: &str, advance| Phase { name: name.into(), settings: Default::default(), advance, anneal_steps: 0, fall_back: None };
         // Two phases; the first advances after two episodes with any return.
         let curriculum = Curriculum { phases: vec![phase("easy", Some(Advance::MeanReturnAbove(f64::MIN))), phase("hard", None)], window: 2 };
         let service = CoordinatorService::new(JobState::new("t", String::new(), Some(curriculum), JobProgress::default(), 100));
