@@ -282,10 +282,11 @@ impl CurriculumState {
         let phase = curriculum.phases.get(self.phase as usize)?;
         let full = self.window.len() == curriculum.window;
         let n = self.window.len() as f64;
+        let success_rate = self.window.iter().filter(|w| w.1).count() as f64 / n;
         let done = full
             && match phase.advance {
                 Some(Advance::MeanReturnAbove(t)) => self.window.iter().map(|w| w.0).sum::<f64>() / n > t,
-                Some(Advance::SuccessRateAtLeast(t)) => self.window.iter().filter(|w| w.1).count() as f64 / n >= t,
+                Some(Advance::SuccessRateAtLeast(t)) => success_rate >= t,
                 Some(Advance::SuccessfulLengthBelow(t)) => {
                     let lengths: Vec<f64> = self.window.iter().filter(|w| w.1).map(|w| f64::from(w.2)).collect();
                     2 * lengths.len() >= self.window.len() && lengths.iter().sum::<f64>() < t * lengths.len() as f64
@@ -295,7 +296,7 @@ impl CurriculumState {
         let fall_back = full
             && self.phase > 0
             && match phase.fall_back {
-                Some(FallBack::SuccessRateBelow(t)) => (self.window.iter().filter(|w| w.1).count() as f64) / n < t,
+                Some(FallBack::SuccessRateBelow(t)) => success_rate < t,
                 None => false,
             };
         let next = if done && (self.phase as usize) + 1 < curriculum.phases.len() {
