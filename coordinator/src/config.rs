@@ -1424,18 +1424,19 @@ mod tests {
         let p = c.ppo().expect("ppo");
         assert_eq!((p.n_envs * p.n_steps, p.batch_size, p.n_epochs, p.gamma, p.gae_lambda, p.clip_range, p.ent_coef, p.learning_rate), (8192, 64, 10, 0.99, 0.95, 0.2, 0.01, 3e-4));
         assert_eq!(p.lr_schedule, glidepath_learner::schedule::Schedule::LinearTo(1e-6));
-        assert_eq!((p.gamma_at(600_000), p.gamma_at(1_000_000)), (0.99, 0.999), "γ 0.99 while it learns to land, then 0.999");
+        assert_eq!((p.gamma_at(2_000_000), p.gamma_at(3_000_000)), (0.99, 0.999), "γ 0.99 while it learns to land, then 0.999");
         let EnvSpec::ShipDeck { task } = &c.env else { panic!("{:?}", c.env) };
         assert_eq!((task.settings.vessel_speed_mps, task.settings.sea_state_max), (0.0, 0), "a calm sea until the curriculum says otherwise");
         let phases = c.curriculum().expect("valid").expect("a curriculum").phases;
-        assert_eq!(phases.iter().map(|p| p.settings["max_steps"]).collect::<Vec<_>>(), vec![4500.0, 3000.0, 2000.0, 1400.0, 1000.0, 700.0, 700.0, 700.0, 700.0, 700.0, 700.0]);
+        assert_eq!(phases.iter().map(|p| p.settings["max_steps"]).collect::<Vec<_>>(), vec![4500.0, 4500.0, 3000.0, 2000.0, 1400.0, 1000.0, 700.0, 700.0, 700.0, 700.0, 700.0, 700.0]);
         let preset = crate::curriculum::Curriculum::paper_002().phases;
-        for (p, q) in phases[..5].iter().zip(&preset) {
+        assert_eq!((phases[0].settings["spawn_distance_max_m"], phases[1].settings["spawn_distance_max_m"]), (40.0, 160.0), "near starts first, then the paper's");
+        for (p, q) in phases[1..6].iter().zip(&preset) {
             assert_eq!((p.settings["max_steps"], &p.advance), (q.settings["max_steps"], &q.advance), "the preset's MaxSteps schedule");
             assert_eq!(p.settings["vessel_speed_mps"], 1.0);
         }
-        assert_eq!(phases[10].settings, e_settings_with_max_steps(&c), "the last phase flies the evaluation's conditions");
-        assert!(phases[7..].iter().all(|p| p.fall_back == Some(crate::curriculum::FallBack::SuccessRateBelow(0.2))) && phases[..7].iter().all(|p| p.fall_back.is_none()), "the moving-deck phases fall back");
+        assert_eq!(phases[11].settings, e_settings_with_max_steps(&c), "the last phase flies the evaluation's conditions");
+        assert!(phases[8..].iter().all(|p| p.fall_back == Some(crate::curriculum::FallBack::SuccessRateBelow(0.2))) && phases[..8].iter().all(|p| p.fall_back.is_none()), "the moving-deck phases fall back");
         let e = c.evaluation.as_ref().expect("evaluation");
         assert_eq!((e.every_steps, e.settings["vessel_speed_mps"], e.settings["sea_state_max"]), (25_000, 2.5, 5.0));
         assert_eq!(c.env.spaces().expect("spaces").1, Space::Discrete { n: 9 });
@@ -1446,7 +1447,7 @@ mod tests {
         assert!(e.contains("vessel_speed_mps") && e.contains("beyond the vessel's limits"), "{e}");
         let e = refused("settings = { vessel_speed_mps", "settings = { deck_speed = 1.0, vessel_speed_mps");
         assert!(e.contains("evaluation.settings.deck_speed"), "{e}");
-        let e = refused("[1_000_000, 0.999]", "[500_000, 0.999]");
+        let e = refused("[3_000_000, 0.999]", "[1_000_000, 0.999]");
         assert!(e.contains("gamma_schedule") && e.contains("must rise"), "{e}");
         let e = refused("shaping_per_m = 0.05", "shaping_per_m = 0.05\nsea_state = 4");
         assert!(e.contains("sea_state"), "an unknown task key: {e}");

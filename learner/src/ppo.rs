@@ -5,7 +5,8 @@
 //! clipping, linear schedules; categorical and Gaussian actions. A rollout an older
 //! policy collected (an actor ahead of the learner over a long link) takes decoupled PPO's
 //! objective (Hilton et al. 2021): clipped on the policy the update starts from, weighted
-//! by its ratio to the behaviour policy; a fresh one takes SB3's to the bit.
+//! by its ratio to the behaviour policy, its advantages from the learner's critic rather
+//! than the actor's; a fresh one takes SB3's to the bit.
 //!
 //! The actor side ([`Ppo::collect`], one rollout) and the learner side ([`Ppo::update`])
 //! are separate steps so that the service can run them in different processes;
@@ -281,6 +282,21 @@ struct SequenceBatch<S> {
     old_value: Vec<f32>,
     returns: Vec<f32>,
     advantages: Vec<f32>,
+}
+
+/// The network an update starts from, on every step of its rollout.
+struct UpdateStart {
+    log_probs: Vec<f32>,
+    values: Vec<f32>,
+}
+
+/// What the losses take per step of a rollout, indexed as the rollout's steps.
+struct StepTargets<'a> {
+    proximal_log_probs: &'a [f32],
+    /// V(s) the advantages were taken from (and the value clip's anchor).
+    values: &'a [f32],
+    advantages: &'a [f32],
+    returns: &'a [f32],
 }
 
 #[derive(PartialEq)]
@@ -576,15 +592,16 @@ impl<N: PolicyNetwork> Ppo<N> {
         }
         let r = &data.rollout;
         let gamma = c.gamma_at(self.timesteps);
-        let (advantages, returns) = r.advantages(gamma, c.gae_lambda);
+        let mut seqs = N::sequences(&r.episode_starts, r.n_envs, self.bptt_len);
+        let start = self.update_start(data, &seqs)?;
+        let (advantages, returns) = r.advantages_from(&start.values, gamma, c.gae_lambda);
+        let targets = StepTargets { proximal_log_probs: &start.log_probs, values: &start.values, advantages: &advantages, returns: &returns };
         let progress = self.progress_remaining();
         let lr = c.lr_schedule.value(c.learning_rate, progress);
         let clip = c.clip_range_schedule.value(c.clip_range as f64, progress) as f32;
         let obs_dim = r.obs_dim;
         let head = N::head(&self.net).clone();
         let device = train_device();
-        let mut seqs = N::sequences(&r.episode_starts, r.n_envs, self.bptt_len);
-        let proximal = self.proximal_log_probs(data, &seqs, &advantages, &returns)?;
         let mut stats = PpoStats { update: self.updates + 1, learning_rate: lr, gamma, ..PpoStats::default() };
         let mut acc = Accumulator::default();
         // The experts' observations under this update's normalisation, as the policy sees them.
@@ -603,7 +620,7 @@ impl<N: PolicyNetwork> Ppo<N> {
                     (Some(k), Some(o)) => Some(k.loss(&self.model, &self.net, o, batch.iter().map(|s| s.len).sum(), &mut self.rng)),
                     _ => None,
                 };
-                let b = self.batch(data, batch, &proximal, &advantages, &returns)?;
+                let b = self.batch(data, batch, Some(&targets))?;
                 let (out, value) = self.model.sequence(matrix(&b.obs, b.rows, obs_dim, &device), b.max_len, b.state, &b.starts);
                 let (log_prob, entropy) = head.log_prob_entropy(out, self.model.log_std(), &b.actions, b.action_masks.as_deref());
                 let mb = Minibatch {
@@ -626,44 +643,54 @@ impl<N: PolicyNetwork> Ppo<N> {
             stats.epochs = epoch + 1;
         }
         acc.write(&mut stats);
-        stats.explained_variance = explained_variance(&r.values, &returns);
+        stats.explained_variance = explained_variance(&start.values, &returns);
         stats.timesteps = self.timesteps;
         stats.episode_return = r.mean_episode_return();
         self.updates += 1;
         Ok(stats)
     }
 
-    /// log π(a|s) of every step under the policy this update starts from (decoupled PPO's
-    /// proximal policy): the behaviour policy's own numbers where it is that policy, the
-    /// network's where the rollout is stale.
-    fn proximal_log_probs(&self, data: &PolicyRollout, seqs: &[Sequence], advantages: &[f32], returns: &[f32]) -> Result<Vec<f32>, TrainError> {
+    /// log π(a|s) and V(s) of every step under the network this update starts from
+    /// (decoupled PPO's proximal policy, and the critic whose advantages the update
+    /// follows): the rollout's own numbers where the actor acted with that network, the
+    /// network's where the rollout is stale. A stale rollout's values are the actor's
+    /// critic's, a version old — an update behind the returns the learner's critic has
+    /// since fitted — so its advantages are taken from the learner's critic, as IMPALA's
+    /// and APPO's learners take theirs. The values at the rollout's end and at time-limit
+    /// cuts (`last_values`, `bootstrap`) stay the actor's: for a recurrent network the
+    /// state after the last step is not in the rollout.
+    fn update_start(&self, data: &PolicyRollout, seqs: &[Sequence]) -> Result<UpdateStart, TrainError> {
         let r = &data.rollout;
-        let mut proximal = r.log_probs.clone();
+        let mut start = UpdateStart { log_probs: r.log_probs.clone(), values: r.values.clone() };
         let stale: Vec<Sequence> = seqs.iter().filter(|s| r.stale.get(s.env).copied().unwrap_or(false)).copied().collect();
         if stale.is_empty() {
-            return Ok(proximal);
+            return Ok(start);
         }
         let (head, device) = (N::head(&self.net), train_device());
         // No gradient is taken here, so a pass may be as large as memory allows.
         for batch in &minibatches(&stale, |s| s.len, 4096) {
-            let b = self.batch(data, batch, &r.log_probs, advantages, returns)?;
-            let (out, _) = self.model.sequence(matrix(&b.obs, b.rows, r.obs_dim, &device), b.max_len, b.state, &b.starts);
+            let b = self.batch(data, batch, None)?;
+            let (out, value) = self.model.sequence(matrix(&b.obs, b.rows, r.obs_dim, &device), b.max_len, b.state, &b.starts);
             let (log_prob, _) = head.log_prob_entropy(out, self.model.log_std(), &b.actions, b.action_masks.as_deref());
-            let log_prob = values(log_prob.detach());
+            let (log_prob, value) = (values(log_prob.detach()), values(value.detach()));
             // Rows are time-major over the batch's sequences (see `batch`).
             for (j, s) in batch.iter().enumerate() {
                 for t in 0..s.len {
-                    proximal[(s.start + t) * r.n_envs + s.env] = log_prob[t * batch.len() + j];
+                    let i = (s.start + t) * r.n_envs + s.env;
+                    start.log_probs[i] = log_prob[t * batch.len() + j];
+                    start.values[i] = value[t * batch.len() + j];
                 }
             }
         }
-        Ok(proximal)
+        Ok(start)
     }
 
     /// A batch of whole sequences as the network trains on it: time-major rows, padded to
     /// the longest sequence (padding masked 0), each sequence from the state it was
     /// collected from.
-    fn batch(&self, data: &PolicyRollout, batch: &[Sequence], proximal: &[f32], advantages: &[f32], returns: &[f32]) -> Result<SequenceBatch<N::State>, TrainError> {
+    /// `targets`: the per-step numbers the losses need; without them the batch is the
+    /// network's input alone.
+    fn batch(&self, data: &PolicyRollout, batch: &[Sequence], targets: Option<&StepTargets>) -> Result<SequenceBatch<N::State>, TrainError> {
         let r = &data.rollout;
         let (n, obs_dim, act_dim, width) = (r.n_envs, r.obs_dim, r.act_dim, N::state_width(&self.net));
         let s_count = batch.len();
@@ -700,11 +727,13 @@ impl<N: PolicyNetwork> Ppo<N> {
                 b.starts.push(if t == 0 { r.episode_starts[i] } else { 0.0 });
                 b.mask.push(if t < s.len { 1.0 } else { 0.0 });
                 b.actions.extend_from_slice(&r.actions[i * act_dim..(i + 1) * act_dim]);
-                b.old_log_prob.push(r.log_probs[i]);
-                b.proximal_log_prob.push(proximal[i]);
-                b.advantages.push(advantages[i]);
-                b.returns.push(returns[i]);
-                b.old_value.push(r.values[i]);
+                if let Some(tg) = targets {
+                    b.old_log_prob.push(r.log_probs[i]);
+                    b.proximal_log_prob.push(tg.proximal_log_probs[i]);
+                    b.advantages.push(tg.advantages[i]);
+                    b.returns.push(tg.returns[i]);
+                    b.old_value.push(tg.values[i]);
+                }
             }
         }
         // Padded steps repeat a sequence's last step, its action mask too.
@@ -725,7 +754,8 @@ impl<N: PolicyNetwork> Ppo<N> {
         let device = train_device();
         let mut stats = PpoStats { update: self.updates + 1, learning_rate: lr, gamma, ..PpoStats::default() };
         let mut seqs = N::sequences(&r.episode_starts, r.n_envs, self.bptt_len);
-        let mut all = self.batch(data, &seqs, &r.log_probs, &advantages, &returns)?;
+        let targets = StepTargets { proximal_log_probs: &r.log_probs, values: &r.values, advantages: &advantages, returns: &returns };
+        let mut all = self.batch(data, &seqs, Some(&targets))?;
         let total: f32 = all.mask.iter().sum();
         if c.normalize_advantage && total > 1.0 {
             let mean = all.advantages.iter().zip(&all.mask).map(|(a, m)| a * m).sum::<f32>() / total;
@@ -744,7 +774,7 @@ impl<N: PolicyNetwork> Ppo<N> {
         for _ in 0..c.n_epochs {
             seqs.shuffle(&mut self.rng);
             for mb in minibatches(&seqs, |s| s.len, c.batch_size) {
-                let b = self.batch(data, &mb, &r.log_probs, &advantages, &returns)?;
+                let b = self.batch(data, &mb, Some(&targets))?;
                 let (_, value) = self.model.sequence(matrix(&b.obs, b.rows, r.obs_dim, &device), b.max_len, b.state, &b.starts);
                 let m = vector(&b.mask, &device);
                 let loss = (vector(&b.returns, &device) - value).square().mul(m).sum().div_scalar(b.mask.iter().sum::<f32>().max(1.0));
@@ -1093,9 +1123,9 @@ mod tests {
         let (mut decoupled, _) = learner_after_one_update();
         let stale = PolicyRollout { rollout: Rollout { stale: vec![true; 2], ..old.rollout.clone() }, states: old.states.clone() };
         let seqs = ActorCritic::sequences(&old.rollout.episode_starts, 2, 0);
-        let (adv, ret) = old.rollout.advantages(0.99, 0.95);
-        assert_eq!(decoupled.proximal_log_probs(&old, &seqs, &adv, &ret).expect("fresh"), old.rollout.log_probs, "a fresh rollout's are the behaviour's own");
-        let proximal = decoupled.proximal_log_probs(&stale, &seqs, &adv, &ret).expect("stale");
+        let fresh_start = decoupled.update_start(&old, &seqs).expect("fresh");
+        assert_eq!((fresh_start.log_probs, fresh_start.values), (old.rollout.log_probs.clone(), old.rollout.values.clone()), "a fresh rollout's are the behaviour's own");
+        let proximal = decoupled.update_start(&stale, &seqs).expect("stale").log_probs;
         let current = decoupled.log_probs(&old.rollout.obs, &old.rollout.actions, None);
         assert!(proximal.iter().zip(&current).all(|(p, c)| (p - c).abs() < 1e-5), "the proximal policy is the learner's own");
         let moved = proximal.iter().zip(&old.rollout.log_probs).map(|(p, b)| (p - b).abs()).fold(0.0, f32::max);
@@ -1104,6 +1134,41 @@ mod tests {
         let on_proximal = decoupled.update(&stale).expect("update");
         assert!(on_behaviour.clip_fraction > 0.05 && on_behaviour.approx_kl > 1e-3, "{on_behaviour:?}");
         assert!(on_proximal.clip_fraction == 0.0 && on_proximal.approx_kl < 1e-6, "{on_proximal:?}");
+    }
+
+    /// A stale rollout's advantages come from the learner's critic: the values the actor
+    /// stored with it do not change the update (they do for a fresh rollout).
+    #[test]
+    fn a_stale_rollouts_advantages_come_from_the_learners_critic() {
+        use glidepath_actor::env::{CartPole, Env, VecEnv};
+        let probe = CartPole::new();
+        let (obs, act) = (probe.observation_space(), probe.action_space());
+        let config = PpoConfig { n_envs: 2, n_steps: 64, batch_size: 64, n_epochs: 2, learning_rate: 0.01, ..PpoConfig::default() };
+        let learner_after_one_update = || {
+            let mut ppo = Ppo::new(config.clone(), obs, act, 1).expect("ppo");
+            let mut env = VecEnv::new(vec![CartPole::new(), CartPole::new()]).expect("envs");
+            let old = ppo.collect(&mut env, 3).expect("collect");
+            ppo.update(&old).expect("update");
+            (ppo, old)
+        };
+        let (learner, old) = learner_after_one_update();
+        let seqs = ActorCritic::sequences(&old.rollout.episode_starts, 2, 0);
+        let stale = PolicyRollout { rollout: Rollout { stale: vec![true; 2], ..old.rollout.clone() }, states: old.states.clone() };
+        let start = learner.update_start(&stale, &seqs).expect("stale");
+        let policy = learner.model.valid();
+        let (_, critic) = policy.forward(matrix(&old.rollout.obs, old.rollout.len(), old.rollout.obs_dim, &policy.device()));
+        let critic = values(critic);
+        assert!(start.values.iter().zip(&critic).all(|(a, b)| (a - b).abs() < 1e-5), "the values are the learner's critic's");
+        let moved = start.values.iter().zip(&old.rollout.values).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+        assert!(moved > 1e-3, "the first update barely moved the critic ({moved}): the test shows nothing");
+        let garbled = |r: &PolicyRollout| PolicyRollout { rollout: Rollout { values: r.rollout.values.iter().map(|v| v + 5.0).collect(), ..r.rollout.clone() }, states: r.states.clone() };
+        let weights_after = |data: &PolicyRollout| {
+            let (mut ppo, _) = learner_after_one_update();
+            ppo.update(data).expect("update");
+            ppo.policy().expect("policy").meta.weights_sha256
+        };
+        assert_eq!(weights_after(&stale), weights_after(&garbled(&stale)), "a stale rollout's stored values changed the update");
+        assert_ne!(weights_after(&old), weights_after(&garbled(&old)), "a fresh rollout's stored values did not change the update: the test shows nothing");
     }
 
     #[test]

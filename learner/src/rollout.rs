@@ -202,8 +202,13 @@ impl Rollout {
 
     /// Advantages and returns (advantage + value) by GAE(λ).
     pub fn advantages(&self, gamma: f32, lambda: f32) -> (Vec<f32>, Vec<f32>) {
+        self.advantages_from(&self.values, gamma, lambda)
+    }
+
+    /// [`Self::advantages`] from other values of the rollout's steps (a newer critic's).
+    pub fn advantages_from(&self, values: &[f32], gamma: f32, lambda: f32) -> (Vec<f32>, Vec<f32>) {
         let rewards: Vec<f32> = self.rewards.iter().zip(&self.bootstrap).map(|(r, b)| r + b).collect();
-        gae(&rewards, &self.values, &self.dones, &self.last_values, self.n_envs, gamma, lambda)
+        gae(&rewards, values, &self.dones, &self.last_values, self.n_envs, gamma, lambda)
     }
 }
 

@@ -112,9 +112,11 @@ enum Command {
     },
     /// Fly a glide policy and the Dubins baseline on the same episodes (paper 004's
     /// metrics table, mean ± std over seeds), an F-16 policy and the PID baseline on
-    /// paper 003's scenarios (MCAP recordings and PNG plots), or a transport-pitch policy
+    /// paper 003's scenarios (MCAP recordings and PNG plots), a transport-pitch policy
     /// and the pilot model that made its demonstrations (paper 001: check returns, time
-    /// histories, learning curves, AIRL's reward map).
+    /// histories, learning curves, AIRL's reward map), or a ship-deck policy and the
+    /// guidance baseline on the held-out moving-deck starts (paper 002: landings per sea
+    /// state, touchdown errors and descent rates, MCAP recordings).
     Eval {
         /// A checkpoint directory, or a run directory (its best-scored checkpoint, else
         /// its latest).
