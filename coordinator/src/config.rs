@@ -1452,7 +1452,7 @@ mod tests {
         let e = refused("shaping_per_m = 0.05", "shaping_per_m = 0.05\nsea_state = 4");
         assert!(e.contains("sea_state"), "an unknown task key: {e}");
         let e = refused("settings = { max_steps = 3000, vessel_speed_mps = 1.0 }", "settings = { max_steps = 3000, sea_state_max = 9 }");
-        assert!(e.contains("curriculum.phases[1]") && e.contains("sea_state_max"), "{e}");
+        assert!(e.contains("curriculum.phases[2]") && e.contains("sea_state_max"), "{e}");
     }
 
     /// deploy/f16-heading-altitude.toml is paper 003: Table 2's DDPG, Table 4's budget and
