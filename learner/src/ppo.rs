@@ -1102,25 +1102,27 @@ mod tests {
         let _ = std::fs::remove_dir_all(&dir);
     }
 
+    /// A CartPole learner of two environments after one update of `config`, and the
+    /// rollout it updated on (the next update's rollout a version old).
+    fn cartpole_learner_after_one_update(config: &PpoConfig) -> (Ppo, PolicyRollout) {
+        use glidepath_actor::env::{CartPole, Env, VecEnv};
+        let probe = CartPole::new();
+        let mut ppo = Ppo::new(config.clone(), probe.observation_space(), probe.action_space(), 1).expect("ppo");
+        let mut env = VecEnv::new(vec![CartPole::new(), CartPole::new()]).expect("envs");
+        let old = ppo.collect(&mut env, 3).expect("collect");
+        ppo.update(&old).expect("update");
+        (ppo, old)
+    }
+
     /// A rollout an older policy collected is clipped on the policy the update starts
     /// from (decoupled PPO): its first minibatch starts inside the clip range, where
     /// clipped on the behaviour policy it starts outside it.
     #[test]
     fn a_stale_rollout_is_clipped_on_the_policy_the_update_starts_from() {
-        use glidepath_actor::env::{CartPole, Env, VecEnv};
-        let probe = CartPole::new();
-        let (obs, act) = (probe.observation_space(), probe.action_space());
         // One minibatch, one epoch: the update's figures are those before its only step.
         let config = PpoConfig { n_envs: 2, n_steps: 64, batch_size: 128, n_epochs: 1, learning_rate: 0.05, ..PpoConfig::default() };
-        let learner_after_one_update = || {
-            let mut ppo = Ppo::new(config.clone(), obs, act, 1).expect("ppo");
-            let mut env = VecEnv::new(vec![CartPole::new(), CartPole::new()]).expect("envs");
-            let old = ppo.collect(&mut env, 3).expect("collect");
-            ppo.update(&old).expect("update");
-            (ppo, old)
-        };
-        let (mut coupled, old) = learner_after_one_update();
-        let (mut decoupled, _) = learner_after_one_update();
+        let (mut coupled, old) = cartpole_learner_after_one_update(&config);
+        let (mut decoupled, _) = cartpole_learner_after_one_update(&config);
         let stale = PolicyRollout { rollout: Rollout { stale: vec![true; 2], ..old.rollout.clone() }, states: old.states.clone() };
         let seqs = ActorCritic::sequences(&old.rollout.episode_starts, 2, 0);
         let fresh_start = decoupled.update_start(&old, &seqs).expect("fresh");
@@ -1140,18 +1142,8 @@ mod tests {
     /// stored with it do not change the update (they do for a fresh rollout).
     #[test]
     fn a_stale_rollouts_advantages_come_from_the_learners_critic() {
-        use glidepath_actor::env::{CartPole, Env, VecEnv};
-        let probe = CartPole::new();
-        let (obs, act) = (probe.observation_space(), probe.action_space());
         let config = PpoConfig { n_envs: 2, n_steps: 64, batch_size: 64, n_epochs: 2, learning_rate: 0.01, ..PpoConfig::default() };
-        let learner_after_one_update = || {
-            let mut ppo = Ppo::new(config.clone(), obs, act, 1).expect("ppo");
-            let mut env = VecEnv::new(vec![CartPole::new(), CartPole::new()]).expect("envs");
-            let old = ppo.collect(&mut env, 3).expect("collect");
-            ppo.update(&old).expect("update");
-            (ppo, old)
-        };
-        let (learner, old) = learner_after_one_update();
+        let (learner, old) = cartpole_learner_after_one_update(&config);
         let seqs = ActorCritic::sequences(&old.rollout.episode_starts, 2, 0);
         let stale = PolicyRollout { rollout: Rollout { stale: vec![true; 2], ..old.rollout.clone() }, states: old.states.clone() };
         let start = learner.update_start(&stale, &seqs).expect("stale");
@@ -1163,7 +1155,7 @@ mod tests {
         assert!(moved > 1e-3, "the first update barely moved the critic ({moved}): the test shows nothing");
         let garbled = |r: &PolicyRollout| PolicyRollout { rollout: Rollout { values: r.rollout.values.iter().map(|v| v + 5.0).collect(), ..r.rollout.clone() }, states: r.states.clone() };
         let weights_after = |data: &PolicyRollout| {
-            let (mut ppo, _) = learner_after_one_update();
+            let (mut ppo, _) = cartpole_learner_after_one_update(&config);
             ppo.update(data).expect("update");
             ppo.policy().expect("policy").meta.weights_sha256
         };
