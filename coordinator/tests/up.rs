@@ -342,7 +342,7 @@ fn ppo_job_runs_to_its_budget(transport: &str, recurrent: bool) {
     // entropy_loss being −entropy (positive for two actions in play).
     let updates = train_column(&dir, "train/n_updates");
     assert!(updates.len() >= 2 && updates.windows(2).all(|w| w[0] < w[1]), "{transport}: {updates:?}");
-    for name in ["train/approx_kl", "train/clip_fraction", "train/explained_variance", "train/policy_gradient_loss", "train/value_loss", "train/learning_rate", "train/gamma"] {
+    for name in ["train/approx_kl", "train/clip_fraction", "train/explained_variance", "train/policy_gradient_loss", "train/value_loss", "train/learning_rate", "train/gamma", "train/ent_coef"] {
         assert!(train_column(&dir, name).iter().all(|v| v.is_finite()), "{transport}: {name}");
     }
     assert!(train_column(&dir, "train/entropy_loss").iter().all(|v| *v < 0.0), "{transport}");

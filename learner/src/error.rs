@@ -71,6 +71,20 @@ pub(crate) mod check {
         if v >= 1 { Ok(()) } else { Err(ConfigError::new(key, "must be at least 1")) }
     }
 
+    /// A [`StepSchedule`](crate::schedule::StepSchedule): steps rising from above 0, each
+    /// value passing `value`.
+    pub fn step_schedule(key: &str, points: &[(u64, f64)], value: fn(&str, f64) -> Result<(), ConfigError>) -> Result<(), ConfigError> {
+        let mut last_step = 0;
+        for (i, &(step, v)) in points.iter().enumerate() {
+            if step <= last_step {
+                return Err(ConfigError::new(key, format!("point {i} is at step {step}: the steps must rise from above 0")));
+            }
+            value(key, v)?;
+            last_step = step;
+        }
+        Ok(())
+    }
+
     pub fn widths(key: &str, v: &[usize]) -> Result<(), ConfigError> {
         if v.iter().all(|w| *w > 0) { Ok(()) } else { Err(ConfigError::new(key, format!("layer widths must be positive, got {v:?}"))) }
     }

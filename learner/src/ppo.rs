@@ -54,6 +54,12 @@ pub struct PpoConfig {
     /// Clip the value update around the old value by this much (SB3's `clip_range_vf`).
     pub clip_range_vf: Option<f32>,
     pub ent_coef: f32,
+    /// The entropy bonus at environment steps ([`StepSchedule`]), from `ent_coef` at step
+    /// 0: a bonus that keeps a policy of many small steps exploring while it learns, and
+    /// whose remaining noise costs precision once it has (the ship-deck job). Empty:
+    /// `ent_coef` throughout.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub ent_coef_schedule: StepSchedule,
     pub vf_coef: f32,
     pub max_grad_norm: f32,
     /// Stop the epoch loop when the approximate KL exceeds 1.5 × this (SB3's rule).
@@ -100,6 +106,7 @@ impl Default for PpoConfig {
             clip_range_schedule: Schedule::Constant,
             clip_range_vf: None,
             ent_coef: 0.0,
+            ent_coef_schedule: StepSchedule::new(),
             vf_coef: 0.5,
             max_grad_norm: 0.5,
             target_kl: None,
@@ -125,6 +132,12 @@ impl PpoConfig {
     /// γ at environment step `step` (`gamma`, or `gamma_schedule`'s value there).
     pub fn gamma_at(&self, step: u64) -> f32 {
         value_at_step(&self.gamma_schedule, f64::from(self.gamma), step) as f32
+    }
+
+    /// The entropy coefficient at environment step `step` (`ent_coef`, or
+    /// `ent_coef_schedule`'s value there).
+    pub fn ent_coef_at(&self, step: u64) -> f32 {
+        value_at_step(&self.ent_coef_schedule, f64::from(self.ent_coef), step) as f32
     }
 
     /// rl-baselines3-zoo's tuned `CartPole-v1` hyper-parameters (hyperparams/ppo.yml),
@@ -176,14 +189,7 @@ impl PpoConfig {
             ));
         }
         check::discount("gamma", self.gamma as f64)?;
-        let mut last_step = 0;
-        for (i, &(step, value)) in self.gamma_schedule.iter().enumerate() {
-            if step <= last_step {
-                return Err(ConfigError::new("gamma_schedule", format!("point {i} is at step {step}: the steps must rise from above 0")));
-            }
-            check::discount("gamma_schedule", value)?;
-            last_step = step;
-        }
+        check::step_schedule("gamma_schedule", &self.gamma_schedule, check::discount)?;
         if !self.gamma_schedule.is_empty() && self.normalize_reward {
             return Err(ConfigError::new("gamma_schedule", "does not combine with normalize_reward (its running return is over one γ)"));
         }
@@ -193,6 +199,7 @@ impl PpoConfig {
             check::positive("clip_range_vf", v as f64)?;
         }
         check::non_negative("ent_coef", self.ent_coef as f64)?;
+        check::step_schedule("ent_coef_schedule", &self.ent_coef_schedule, check::non_negative)?;
         check::non_negative("vf_coef", self.vf_coef as f64)?;
         check::positive("max_grad_norm", self.max_grad_norm as f64)?;
         if let Some(v) = self.target_kl {
@@ -331,6 +338,14 @@ impl Accumulator {
     }
 }
 
+/// One update's values of the scheduled coefficients.
+#[derive(Clone, Copy)]
+struct Scheduled {
+    clip: f32,
+    lr: f64,
+    ent_coef: f32,
+}
+
 /// The PPO objective on one minibatch and one optimiser step: advantage normalisation,
 /// clipped surrogate, optional value clipping, entropy bonus, target-KL check (before the
 /// step, as SB3), NaN refusal, global-norm clipping.
@@ -339,8 +354,7 @@ fn optimize_minibatch<M: Module>(
     optimizer: &mut ModuleOptimizer,
     mut mb: Minibatch,
     c: &PpoConfig,
-    clip: f32,
-    lr: f64,
+    Scheduled { clip, lr, ent_coef }: Scheduled,
     acc: &mut Accumulator,
     update: u64,
 ) -> Result<KlStop, TrainError> {
@@ -367,7 +381,7 @@ fn optimize_minibatch<M: Module>(
     };
     let value_loss = masked_mean((vector(&mb.returns, &device) - value_pred).square());
     let entropy = masked_mean(mb.entropy);
-    let mut loss = policy_loss.clone() + value_loss.clone().mul_scalar(c.vf_coef) - entropy.clone().mul_scalar(c.ent_coef);
+    let mut loss = policy_loss.clone() + value_loss.clone().mul_scalar(c.vf_coef) - entropy.clone().mul_scalar(ent_coef);
     if let Some(bc) = mb.behaviour_cloning.clone() {
         loss = loss + bc;
     }
@@ -420,6 +434,8 @@ pub struct PpoStats {
     pub learning_rate: f64,
     /// The discount the update's advantages took (`gamma_schedule`'s value).
     pub gamma: f32,
+    /// The entropy coefficient of the update's loss (`ent_coef_schedule`'s value).
+    pub ent_coef: f32,
     /// Epochs run before the target-KL stop (or all of them).
     pub epochs: usize,
     /// TRPO: the line-search step whose policy was kept (0 the full step), −1 none.
@@ -599,10 +615,11 @@ impl<N: PolicyNetwork> Ppo<N> {
         let progress = self.progress_remaining();
         let lr = c.lr_schedule.value(c.learning_rate, progress);
         let clip = c.clip_range_schedule.value(c.clip_range as f64, progress) as f32;
+        let ent_coef = c.ent_coef_at(self.timesteps);
         let obs_dim = r.obs_dim;
         let head = N::head(&self.net).clone();
         let device = train_device();
-        let mut stats = PpoStats { update: self.updates + 1, learning_rate: lr, gamma, ..PpoStats::default() };
+        let mut stats = PpoStats { update: self.updates + 1, learning_rate: lr, gamma, ent_coef, ..PpoStats::default() };
         let mut acc = Accumulator::default();
         // The experts' observations under this update's normalisation, as the policy sees them.
         let expert_obs = self.kept_cloning.as_ref().map(|k| {
@@ -635,7 +652,7 @@ impl<N: PolicyNetwork> Ppo<N> {
                     mask: b.mask,
                     behaviour_cloning,
                 };
-                if optimize_minibatch(&mut self.model, &mut self.optimizer, mb, &c, clip, lr, &mut acc, stats.update)? == KlStop::Stop {
+                if optimize_minibatch(&mut self.model, &mut self.optimizer, mb, &c, Scheduled { clip, lr, ent_coef }, &mut acc, stats.update)? == KlStop::Stop {
                     stats.epochs = epoch;
                     break 'epochs;
                 }
@@ -882,6 +899,33 @@ mod tests {
         let bad = |gamma_schedule: Vec<(u64, f64)>, normalize_reward: bool| PpoConfig { gamma_schedule, normalize_reward, ..PpoConfig::default() }.validate().expect_err("refused");
         for e in [bad(vec![(0, 0.99)], false), bad(vec![(10, 0.99), (10, 0.999)], false), bad(vec![(10, 1.5)], false), bad(vec![(10, 0.999)], true)] {
             assert_eq!(e.key, "gamma_schedule", "{e}");
+        }
+    }
+
+    #[test]
+    fn the_entropy_bonus_follows_its_schedule_over_the_steps_trained() {
+        use glidepath_actor::env::{Env, Pendulum, VecEnv};
+        // A Gaussian policy: its entropy's gradient (on log σ) is never zero, as a nearly
+        // uniform categorical's is at initialisation.
+        let probe = Pendulum::new();
+        let (obs, act) = (probe.observation_space(), probe.action_space());
+        let plain = PpoConfig { n_envs: 2, n_steps: 16, batch_size: 32, n_epochs: 2, ent_coef: 0.01, ..PpoConfig::default() };
+        let scheduled = PpoConfig { ent_coef_schedule: vec![(16, 0.01), (48, 0.5)], ..plain.clone() };
+        assert_eq!((scheduled.ent_coef_at(0), scheduled.ent_coef_at(16), scheduled.ent_coef_at(32), scheduled.ent_coef_at(99)), (0.01, 0.01, 0.255, 0.5));
+        let mut stats = Vec::new();
+        for config in [plain, scheduled] {
+            let mut ppo = Ppo::new(config, obs, act, 1).expect("ppo");
+            let mut env = VecEnv::new(vec![Pendulum::new(), Pendulum::new()]).expect("envs");
+            let rollout = ppo.collect(&mut env, 3).expect("collect");
+            stats.push(ppo.update(&rollout).expect("update"));
+        }
+        // The same rollout and weights: only the 32-step update's entropy bonus differs,
+        // and with it the second epoch's policy.
+        assert_eq!((stats[0].ent_coef, stats[1].ent_coef), (0.01, 0.255));
+        assert_ne!(stats[0].entropy, stats[1].entropy);
+        let bad = |ent_coef_schedule: Vec<(u64, f64)>| PpoConfig { ent_coef_schedule, ..PpoConfig::default() }.validate().expect_err("refused");
+        for e in [bad(vec![(0, 0.01)]), bad(vec![(10, 0.01), (5, 0.0)]), bad(vec![(10, -0.01)]), bad(vec![(10, f64::NAN)])] {
+            assert_eq!(e.key, "ent_coef_schedule", "{e}");
         }
     }
 

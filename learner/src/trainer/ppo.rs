@@ -397,11 +397,11 @@ impl<R: ReplayAccess> PpoTrainer<R> {
 
 /// Stable-Baselines3's PPO names (its `entropy_loss` is −entropy), then the cloning loss
 /// kept beside PPO's (0 without one), the gradient norm before clipping and the epochs run
-/// before the target-KL stop.
+/// before the target-KL stop, the discount and the entropy coefficient.
 const PPO_DIAGNOSTICS: &[&str] = &[
     "train/approx_kl", "train/clip_fraction", "train/entropy_loss", "train/explained_variance", "train/policy_gradient_loss",
     "train/value_loss", "train/learning_rate", "train/n_updates", "train/behaviour_cloning_loss", "train/grad_norm", "train/epochs",
-    "train/gamma",
+    "train/gamma", "train/ent_coef",
 ];
 
 /// The same, then the discriminator's round under `imitation`'s names: its loss and its
@@ -409,7 +409,7 @@ const PPO_DIAGNOSTICS: &[&str] = &[
 const ADVERSARIAL_DIAGNOSTICS: &[&str] = &[
     "train/approx_kl", "train/clip_fraction", "train/entropy_loss", "train/explained_variance", "train/policy_gradient_loss",
     "train/value_loss", "train/learning_rate", "train/n_updates", "train/behaviour_cloning_loss", "train/grad_norm", "train/epochs",
-    "train/gamma", "disc/disc_loss", "disc/disc_acc_expert", "disc/disc_acc_gen", "disc/mean_learned_reward",
+    "train/gamma", "train/ent_coef", "disc/disc_loss", "disc/disc_acc_expert", "disc/disc_acc_gen", "disc/mean_learned_reward",
 ];
 
 impl<R: ReplayAccess> Learner for PpoTrainer<R> {
@@ -437,7 +437,7 @@ impl<R: ReplayAccess> Learner for PpoTrainer<R> {
         let mut v = vec![
             f64::from(s.approx_kl), f64::from(s.clip_fraction), -f64::from(s.entropy), s.explained_variance, f64::from(s.policy_loss),
             f64::from(s.value_loss), s.learning_rate, s.update as f64, f64::from(s.behaviour_cloning_loss), f64::from(s.grad_norm), s.epochs as f64,
-            f64::from(s.gamma),
+            f64::from(s.gamma), f64::from(s.ent_coef),
         ];
         if self.discriminator.is_some() {
             let d = round.unwrap_or_default();
