@@ -1435,7 +1435,11 @@ mod tests {
             assert_eq!((p.settings["max_steps"], &p.advance), (q.settings["max_steps"], &q.advance), "the preset's MaxSteps schedule");
             assert_eq!(p.settings["vessel_speed_mps"], 1.0);
         }
-        assert_eq!(phases[11].settings, e_settings_with_max_steps(&c), "the last phase flies the evaluation's conditions");
+        let mut trained = e_settings_with_max_steps(&c);
+        trained.insert("max_touchdown_descent_mps".into(), 0.4);
+        assert_eq!(phases[11].settings, trained, "the last phase flies the evaluation's conditions, and lands below 0.4 m/s");
+        assert!(phases[7..11].iter().all(|p| p.settings["max_touchdown_descent_mps"] == 0.5), "the phases before it land below §4.2.5's 0.5 m/s");
+        assert_eq!(c.evaluation.as_ref().map(|e| e.settings["max_touchdown_descent_mps"]), Some(0.5), "the evaluation judges by §4.2.5's limit");
         assert!(phases[8..].iter().all(|p| p.fall_back == Some(crate::curriculum::FallBack::SuccessRateBelow(0.2))) && phases[..8].iter().all(|p| p.fall_back.is_none()), "the moving-deck phases fall back");
         let e = c.evaluation.as_ref().expect("evaluation");
         assert_eq!((e.every_steps, e.settings["vessel_speed_mps"], e.settings["sea_state_max"]), (25_000, 2.5, 5.0));
@@ -1449,6 +1453,8 @@ mod tests {
         assert!(e.contains("evaluation.settings.deck_speed"), "{e}");
         let e = refused("[3_000_000, 0.999]", "[1_000_000, 0.999]");
         assert!(e.contains("gamma_schedule") && e.contains("must rise"), "{e}");
+        let e = refused("max_touchdown_descent_mps = 0.4", "max_touchdown_descent_mps = 0.0");
+        assert!(e.contains("curriculum.phases[11]") && e.contains("max_touchdown_descent_mps"), "{e}");
         let e = refused("shaping_per_m = 0.05", "shaping_per_m = 0.05\nsea_state = 4");
         assert!(e.contains("sea_state"), "an unknown task key: {e}");
         let e = refused("settings = { max_steps = 3000, vessel_speed_mps = 1.0 }", "settings = { max_steps = 3000, sea_state_max = 9 }");

@@ -204,15 +204,16 @@ fn endings(l: &[Landing]) -> String {
 }
 
 impl ShipDeckEvaluation {
-    /// Issue 31's aim, at sea state 4: at least 95 % of the policy's episodes landed.
+    /// Issue 31's aim, at sea state 4: at least 95 % of the policy's episodes landed, a
+    /// landing's descent limit §4.2.5's 0.5 m/s or stricter.
     pub fn meets_aim(&self) -> Option<bool> {
-        self.by_sea_state.iter().find(|r| r.sea_state == 4).map(|r| landed_pct(&r.policy) >= 95.0)
+        self.by_sea_state.iter().find(|r| r.sea_state == 4).map(|r| landed_pct(&r.policy) >= 95.0 && self.settings.max_touchdown_descent_mps <= 0.5)
     }
 
     pub fn table(&self) -> String {
         let s = &self.settings;
         let mut out = format!(
-            "Evaluation of {} (policy version {}, {} training steps): the ship at {} m/s, wind {} m/s, gusts W20 {} m/s, MaxSteps {}; {} episodes per sea state and controller, the same starts (seeds from {EVAL_SEED}); the policy deterministic, the baseline the guidance law\n\n| sea state | controller | landed (%) | touchdown error, m (median / p95) | relative descent, m/s (median / p95) | mean steps | other endings |\n|---|---|---|---|---|---|---|\n",
+            "Evaluation of {} (policy version {}, {} training steps): the ship at {} m/s, wind {} m/s, gusts W20 {} m/s, MaxSteps {}, landings below {} m/s relative to the deck; {} episodes per sea state and controller, the same starts (seeds from {EVAL_SEED}); the policy deterministic, the baseline the guidance law\n\n| sea state | controller | landed (%) | touchdown error, m (median / p95) | relative descent, m/s (median / p95) | mean steps | other endings |\n|---|---|---|---|---|---|---|\n",
             self.checkpoint.display(),
             self.policy_version,
             self.training_step,
@@ -220,6 +221,7 @@ impl ShipDeckEvaluation {
             s.wind_speed_mps,
             s.turbulence_w20_mps,
             s.max_steps,
+            s.max_touchdown_descent_mps,
             self.by_sea_state.first().map_or(0, |r| r.policy.len()),
         );
         for r in &self.by_sea_state {

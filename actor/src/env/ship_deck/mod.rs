@@ -147,6 +147,9 @@ pub struct ShipDeckSettings {
     pub spawn_distance_m: Interval,
     /// Height above the deck at the start, m.
     pub spawn_height_m: Interval,
+    /// The highest descent rate relative to the deck a landing may have, m/s (§4.2.5:
+    /// 0.5). A setting so that training can ask for a margin the evaluation does not.
+    pub max_touchdown_descent_mps: f64,
 }
 
 impl Default for ShipDeckSettings {
@@ -160,6 +163,7 @@ impl Default for ShipDeckSettings {
             turbulence_w20_mps: 0.0,
             spawn_distance_m: Interval::new(0.0, 160.0),
             spawn_height_m: Interval::new(5.0, 20.0),
+            max_touchdown_descent_mps: 0.5,
         }
     }
 }
@@ -186,6 +190,9 @@ impl ShipDeckSettings {
             if !(v.is_finite() && (0.0..=20.0).contains(&v)) {
                 return Err(setting(field, format!("must be within 0–20 m/s (the quad flies at 5), got {v}")));
             }
+        }
+        if !(self.max_touchdown_descent_mps.is_finite() && self.max_touchdown_descent_mps > 0.0) {
+            return Err(setting("max_touchdown_descent_mps", format!("must be a positive number, got {}", self.max_touchdown_descent_mps)));
         }
         self.spawn_distance_m.validate("spawn_distance_m")?;
         self.spawn_height_m.validate("spawn_height_m")?;
@@ -218,6 +225,7 @@ impl ShipDeckSettings {
                 "wind_speed_mps" => s.wind_speed_mps = v,
                 "turbulence_w20_mps" => s.turbulence_w20_mps = v,
                 "spawn_distance_max_m" => s.spawn_distance_m = Interval::new(s.spawn_distance_m.min, v),
+                "max_touchdown_descent_mps" => s.max_touchdown_descent_mps = v,
                 _ => s.spawn_height_m = Interval::new(s.spawn_height_m.min, v),
             }
         }
@@ -244,8 +252,6 @@ pub struct ShipDeckConfig {
     pub max_height_m: f64,
     /// The frontal obstacle sensor's range, m.
     pub front_sensor_range_m: f64,
-    /// The highest descent rate relative to the deck a landing may have, m/s (§4.2.5).
-    pub max_touchdown_descent_mps: f64,
     pub success_reward: f64,
     pub failure_penalty: f64,
     /// Potential-based shaping (Ng, Harada & Russell 1999) of the distance to the pad's
@@ -276,7 +282,6 @@ impl Default for ShipDeckConfig {
             max_distance_m: 200.0,
             max_height_m: 40.0,
             front_sensor_range_m: 20.0,
-            max_touchdown_descent_mps: 0.5,
             success_reward: 10.0,
             failure_penalty: 10.0,
             shaping_per_m: 0.0,
@@ -304,7 +309,6 @@ impl ShipDeckConfig {
             ("max_distance_m", self.max_distance_m),
             ("max_height_m", self.max_height_m),
             ("front_sensor_range_m", self.front_sensor_range_m),
-            ("max_touchdown_descent_mps", self.max_touchdown_descent_mps),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(setting(field, format!("must be a positive number, got {v}")));
@@ -416,6 +420,8 @@ struct Episode {
     steps: u32,
     command: VelocityCommand,
     max_steps: u32,
+    /// The settings' landing limit when the episode began, m/s.
+    max_touchdown_descent_mps: f64,
     /// The distance to the pad after the last step (the shaping's d).
     distance_m: f64,
 }
@@ -430,7 +436,7 @@ struct Sensed {
 }
 
 impl ShipDeckEnv {
-    pub const SETTINGS: &'static [&'static str] = &["max_steps", "vessel_speed_mps", "sea_state_min", "sea_state_max", "wind_speed_mps", "turbulence_w20_mps", "spawn_distance_max_m", "spawn_height_max_m"];
+    pub const SETTINGS: &'static [&'static str] = &["max_steps", "vessel_speed_mps", "sea_state_min", "sea_state_max", "wind_speed_mps", "turbulence_w20_mps", "spawn_distance_max_m", "spawn_height_max_m", "max_touchdown_descent_mps"];
 
     pub fn new(config: ShipDeckConfig) -> Result<Self, EnvError> {
         config.validate()?;
@@ -656,7 +662,7 @@ impl ShipDeckEnv {
             let touchdown = Touchdown { position_error_m: error, relative_descent_mps: relative.z, marker_visible: self.marker_visible(pose, s) };
             let outcome = if error > p.pad_radius_m {
                 ShipDeckOutcome::OffPad
-            } else if touchdown.relative_descent_mps >= self.config.max_touchdown_descent_mps {
+            } else if touchdown.relative_descent_mps >= e.max_touchdown_descent_mps {
                 ShipDeckOutcome::HardLanding
             } else if !touchdown.marker_visible {
                 ShipDeckOutcome::MarkerNotVisible
@@ -767,7 +773,7 @@ impl Env for ShipDeckEnv {
         let uav = Multirotor::new(self.config.multirotor.clone(), MultirotorState::flying(position, velocity, yaw), &wind, self.config.physics_hz).map_err(|e| setting(&format!("multirotor.{}", e.field), e.reason))?;
         let (ys, yc) = yaw.sin_cos();
         let command = VelocityCommand { forward_mps: yc * velocity.x + ys * velocity.y, right_mps: -ys * velocity.x + yc * velocity.y, up_mps: 0.0, yaw_rate_rad_s: 0.0 };
-        let mut episode = Episode { uav, ship, time_s: 0.0, steps: 0, command, max_steps: st.max_steps, distance_m: 0.0 };
+        let mut episode = Episode { uav, ship, time_s: 0.0, steps: 0, command, max_steps: st.max_steps, max_touchdown_descent_mps: st.max_touchdown_descent_mps, distance_m: 0.0 };
         let sensed = self.sense(&episode);
         episode.distance_m = sensed.distance;
         let obs = self.observe(&episode, &sensed, false);

@@ -180,6 +180,12 @@ fn touchdowns_are_judged_by_place_speed_and_the_marker() {
     assert!(t.position_error_m < 0.05 && (t.relative_descent_mps - 0.3).abs() < 0.02 && t.marker_visible, "{t:?}");
     assert!(s.reward > 9.9 && s.terminated);
     assert_eq!(ShipDeckEnv::outcome(&s.info), Some(("landed", true)));
+    // The same touchdown under a stricter limit, set by name as a curriculum phase sets it.
+    e.apply_settings(&BTreeMap::from([("max_touchdown_descent_mps".to_string(), 0.25)])).unwrap();
+    let s = hold(&mut e, &start(0.0, 0.0, 2.0), [0.0, 0.0, -0.06, 0.0]);
+    assert_eq!(s.info.outcome, Some(ShipDeckOutcome::HardLanding), "{:?}", s.info.touchdown);
+    assert!((s.info.touchdown.unwrap().relative_descent_mps - 0.3).abs() < 0.02 && s.reward < -9.9);
+    e.apply_settings(&BTreeMap::from([("max_touchdown_descent_mps".to_string(), 0.5)])).unwrap();
     let s = hold(&mut e, &start(0.0, 0.0, 3.0), [0.0, 0.0, -0.3, 0.0]);
     assert_eq!(s.info.outcome, Some(ShipDeckOutcome::HardLanding));
     assert!(s.info.touchdown.unwrap().relative_descent_mps > 1.0 && s.reward < -9.9);
@@ -356,6 +362,9 @@ fn bad_settings_are_refused_by_name() {
     let e = err(sea(ShipDeckSettings { vessel_speed_mps: 12.0, ..Default::default() }));
     assert!(e.contains("vessel_speed_mps") && e.contains("beyond the vessel's limits"), "{e}");
     assert!(err(sea(ShipDeckSettings { sea_state_min: 3, sea_state_max: 2, ..Default::default() })).contains("sea_state_min"));
+    for limit in [0.0, -0.5, f64::NAN] {
+        assert!(err(sea(ShipDeckSettings { max_touchdown_descent_mps: limit, ..Default::default() })).contains("max_touchdown_descent_mps"));
+    }
     assert!(err(ShipDeckConfig { ship: ShipParams { pad_radius_m: 0.5, marker_side_m: 1.5, ..Default::default() }, ..calm() }).contains("ship.marker_side_m"));
     let parsed: Result<ShipDeckConfig, _> = toml::from_str("observation = \"relative\"\nsea_state = 4");
     assert!(parsed.unwrap_err().to_string().contains("sea_state"));
