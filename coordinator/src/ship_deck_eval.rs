@@ -252,6 +252,9 @@ mod tests {
         let e = ShipDeckEvaluation { checkpoint: "x".into(), policy_version: 1, training_step: 2, settings: ShipDeckSettings::default(), by_sea_state: vec![SeaStateResult { sea_state: 4, policy: landings.clone(), baseline: landings }], written: vec![] };
         assert_eq!(e.meets_aim(), Some(true));
         let t = e.table();
-        assert!(t.contains("| 4 | policy | 100.0 |") && t.contains(": met"), "{t}");
+        assert!(t.contains("| 4 | policy | 100.0 |") && t.contains(": met") && t.contains("landings below 0.5 m/s"), "{t}");
+        // Landings judged by a looser limit than §4.2.5's do not meet the aim.
+        let loose = ShipDeckEvaluation { settings: ShipDeckSettings { max_touchdown_descent_mps: 0.6, ..Default::default() }, ..e };
+        assert_eq!(loose.meets_aim(), Some(false));
     }
 }
