@@ -198,10 +198,10 @@ kind = "{env}"
 /// in its LSTM: broken state carrying, resets or sequence replay would leave it at the
 /// memoryless level (under 100, tests/learning.rs; near 41 in the verification table).
 fn ppo_job_learns_and_actors_follow_new_policies(t: Transport, replay: ReplayPlacement, kind: OnPolicyJob) {
-    // Enough steps for at least ten heartbeats (every half second) on a quiet machine:
-    // at 32,768 the feed-forward CartPole job over zenoh finished in 3.5 s here
-    // (2026-12-24) and its actors reported 8–9 versions; the discriminator's reward also
-    // needs them. The recurrent job's updates are slower: 32,768 last long enough.
+    // Enough steps for at least ten heartbeats (every half second) on a quiet machine: at
+    // 32,768 the feed-forward CartPole job over zenoh can finish in 3.5 s, its actors
+    // reporting 8–9 versions; the discriminator's reward also needs them. The recurrent
+    // job's updates are slower: 32,768 last long enough.
     let total_steps: u64 = if matches!(kind, OnPolicyJob::Recurrent) { 32_768 } else { 65_536 };
     let (expert, returns) = demonstrations::record(&mut CartPole::new(), 10, 500, |o, _| cartpole_expert(o)).expect("demonstrations");
     assert!(returns.iter().all(|r| *r >= 475.0), "the expert balances: {returns:?}");

@@ -55,9 +55,8 @@ pub struct PpoConfig {
     pub clip_range_vf: Option<f32>,
     pub ent_coef: f32,
     /// The entropy bonus at environment steps ([`StepSchedule`]), from `ent_coef` at step
-    /// 0: a bonus that keeps a policy of many small steps exploring while it learns, and
-    /// whose remaining noise costs precision once it has (the ship-deck job). Empty:
-    /// `ent_coef` throughout.
+    /// 0 (RLlib's `entropy_coeff_schedule`): exploration while a policy learns, less noise
+    /// once it has. Empty: `ent_coef` throughout.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub ent_coef_schedule: StepSchedule,
     pub vf_coef: f32,
